@@ -1,0 +1,32 @@
+//! Plane geometry for the planner: points, rotated ellipses, and the one
+//! tolerance policy every query shares.
+//!
+//! Shapes are plain data; each query is written once in the ellipse's local
+//! frame (or the unit-circle frame it scales to) and the world-frame entry
+//! point transforms in and out, in the manner of parry's shape queries.
+
+pub mod ellipse;
+pub mod tolerance;
+
+pub use ellipse::{Ellipse, LineIntersection, SegmentHit, TangentPair};
+
+/// A position in the plane, metres.
+pub type Point = nalgebra::Point2<f64>;
+/// A displacement in the plane, metres.
+pub type Vector = nalgebra::Vector2<f64>;
+
+/// The z component of the 3D cross product: positive when `v` turns left of `u`.
+pub fn cross(u: &Vector, v: &Vector) -> f64 {
+    u.x * v.y - u.y * v.x
+}
+
+/// Shortest distance from `p` to the segment `a`-`b`.
+pub fn point_segment_distance(p: &Point, a: &Point, b: &Point) -> f64 {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    if len2 == 0.0 {
+        return (p - a).norm();
+    }
+    let t = ((p - a).dot(&ab) / len2).clamp(0.0, 1.0);
+    (p - (a + ab * t)).norm()
+}
