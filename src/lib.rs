@@ -16,5 +16,6 @@
 
 pub mod geometry;
 pub mod map;
+pub mod planner;
 pub mod scene;
 pub mod verify;

@@ -1,0 +1,124 @@
+//! A fast proof that no path exists: a conservative occupancy grid over the
+//! bounds where a cell counts as blocked only when one inflated ellipse
+//! contains all four of its corners (an ellipse is convex, so then it contains
+//! the whole cell). A flood fill over the other cells from the start's cell
+//! that never reaches the goal's cell proves the two are separated; the
+//! blocked cells bordering the filled region name the wall.
+//!
+//! The proof is one-sided: a wall thinner than a cell is never seen as
+//! blocked, so "not separated" means only "not proven separated".
+
+use crate::geometry::{Point, Vector};
+use crate::map::ObstacleId;
+use crate::scene::Scene;
+use std::collections::VecDeque;
+
+/// About this many cells; 400 x 400 on a square map.
+const TARGET_CELLS: f64 = 160_000.0;
+
+/// If the grid proves `start` and `goal` separated, the ids of the obstacles
+/// forming the wall around the start's region (sorted by map order).
+pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec<ObstacleId>> {
+    let b = scene.map().bounds;
+    let cell = ((b.width() * b.height()) / TARGET_CELLS).sqrt();
+    let nx = ((b.width() / cell).ceil() as usize).max(1);
+    let ny = ((b.height() / cell).ceil() as usize).max(1);
+    let (cw, ch) = (b.width() / nx as f64, b.height() / ny as f64);
+    let corner = |ix: usize, iy: usize| Point::new(b.min.x + ix as f64 * cw, b.min.y + iy as f64 * ch);
+    let half_diag = 0.5 * cw.hypot(ch);
+    // blocker[c] = the obstacle that swallows cell c, if any.
+    let mut blocker: Vec<Option<u32>> = vec![None; nx * ny];
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let corners = [corner(ix, iy), corner(ix + 1, iy), corner(ix, iy + 1), corner(ix + 1, iy + 1)];
+            let center = corners[0] + Vector::new(0.5 * cw, 0.5 * ch);
+            blocker[iy * nx + ix] = scene
+                .near(&center, half_diag)
+                .into_iter()
+                .find(|&i| corners.iter().all(|c| scene.inflated()[i].contains(c)))
+                .map(|i| i as u32);
+        }
+    }
+    let cell_of = |p: &Point| {
+        let ix = (((p.x - b.min.x) / cw) as usize).min(nx - 1);
+        let iy = (((p.y - b.min.y) / ch) as usize).min(ny - 1);
+        iy * nx + ix
+    };
+    let (s, g) = (cell_of(start), cell_of(goal));
+    let mut reached = vec![false; nx * ny];
+    let mut wall: Vec<u32> = Vec::new();
+    let mut queue = VecDeque::from([s]);
+    reached[s] = true;
+    while let Some(c) = queue.pop_front() {
+        if c == g {
+            return None;
+        }
+        let (ix, iy) = (c % nx, c / nx);
+        let neighbours = [
+            (ix > 0).then(|| c - 1),
+            (ix + 1 < nx).then(|| c + 1),
+            (iy > 0).then(|| c - nx),
+            (iy + 1 < ny).then(|| c + nx),
+        ];
+        for n in neighbours.into_iter().flatten() {
+            if reached[n] {
+                continue;
+            }
+            match blocker[n] {
+                Some(o) => wall.push(o),
+                None => {
+                    reached[n] = true;
+                    queue.push_back(n);
+                }
+            }
+        }
+    }
+    wall.sort_unstable();
+    wall.dedup();
+    Some(wall.into_iter().map(|i| scene.obstacle_id(i as usize).clone()).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::{Bounds, Map, Obstacle};
+    use std::f64::consts::PI;
+
+    fn ring_scene(gap: bool) -> Scene {
+        // Twelve overlapping circles of radius 12 on a ring of radius 40.
+        let obstacles = (0..12)
+            .filter(|i| !(gap && *i == 0))
+            .map(|i| {
+                let phi = 2.0 * PI * i as f64 / 12.0;
+                Obstacle {
+                    id: ObstacleId::Int(i),
+                    x: 100.0 + 40.0 * phi.cos(),
+                    y: 100.0 + 40.0 * phi.sin(),
+                    a: 12.0,
+                    b: 12.0,
+                    theta: 0.0,
+                }
+            })
+            .collect();
+        Scene::new(Map {
+            name: "ring".into(),
+            bounds: Bounds::from([0.0, 0.0, 200.0, 200.0]),
+            safety_margin: 1.0,
+            obstacles,
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_closed_ring_separates_and_names_its_obstacles() {
+        let s = ring_scene(false);
+        let wall = separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0)).unwrap();
+        assert_eq!(wall, (0..12).map(ObstacleId::Int).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn an_open_ring_is_not_separated() {
+        let s = ring_scene(true);
+        assert_eq!(separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0)), None);
+    }
+}

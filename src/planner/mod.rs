@@ -1,0 +1,106 @@
+//! The planner interface every planner implements, its budget, and its typed
+//! answers: a path, or "no path" with a reason that names what blocked it.
+//!
+//! Like OMPL's `Planner::solve` under a termination condition, a planner gets
+//! the prepared scene, the query and a [`Budget`], and returns a value; it
+//! never blocks on anything but its own computation.
+
+pub mod connectivity;
+pub mod s_tig;
+
+use crate::geometry::Point;
+use crate::map::ObstacleId;
+use crate::scene::Scene;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+pub use s_tig::{STig, STigParams, Variant};
+
+/// How much work a planner may do before it gives up.
+#[derive(Debug, Clone)]
+pub struct Budget {
+    /// Node expansions at most. Default 200,000.
+    pub max_expansions: usize,
+    /// Wall-clock deadline, checked every few expansions.
+    pub deadline: Option<Instant>,
+    /// Set by another thread to abandon the search.
+    pub cancel: Option<Arc<AtomicBool>>,
+}
+
+impl Default for Budget {
+    fn default() -> Self {
+        Budget { max_expansions: 200_000, deadline: None, cancel: None }
+    }
+}
+
+impl Budget {
+    pub fn with_timeout(timeout: Duration) -> Self {
+        Budget { deadline: Some(Instant::now() + timeout), ..Budget::default() }
+    }
+
+    /// Why the search must stop now, if it must.
+    pub fn exhausted(&self, expansions: usize) -> Option<NoPathReason> {
+        if expansions >= self.max_expansions {
+            return Some(NoPathReason::ExpansionLimit { max_expansions: self.max_expansions });
+        }
+        if self.cancel.as_ref().is_some_and(|c| c.load(Ordering::Relaxed)) {
+            return Some(NoPathReason::Cancelled);
+        }
+        if self.deadline.is_some_and(|d| Instant::now() >= d) {
+            return Some(NoPathReason::DeadlineExceeded);
+        }
+        None
+    }
+}
+
+/// What every planner reports about its own work.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PlanStats {
+    pub expansions: usize,
+    pub plan_time: Duration,
+}
+
+/// A collision-free polyline from start to goal inclusive.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub waypoints: Vec<Point>,
+    pub stats: PlanStats,
+}
+
+/// Why there is no path. "No path" is an answer, not an error.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NoPathReason {
+    /// Overlapping obstacles (and possibly the bounds) wall the start off from
+    /// the goal; the ids are the obstacles forming the wall.
+    #[error("the start and the goal are separated by a closed wall of obstacles {}", join_ids(.wall))]
+    Separated { wall: Vec<ObstacleId> },
+    /// The search tried every candidate it generates without reaching the goal.
+    #[error("the search exhausted its candidates without reaching the goal")]
+    SearchExhausted,
+    #[error("the search used its budget of {max_expansions} expansions")]
+    ExpansionLimit { max_expansions: usize },
+    #[error("the planning deadline passed")]
+    DeadlineExceeded,
+    #[error("planning was cancelled")]
+    Cancelled,
+}
+
+fn join_ids(ids: &[ObstacleId]) -> String {
+    ids.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", ")
+}
+
+/// A failed plan: the reason and the work spent finding it out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoPath {
+    pub reason: NoPathReason,
+    pub stats: PlanStats,
+}
+
+/// A path planner over a prepared scene. `start` and `goal` must already be
+/// validated (inside the bounds, outside every inflated obstacle).
+pub trait Planner {
+    /// The name the CLI and the service select it by (`s-tig`, ...).
+    fn name(&self) -> &'static str;
+    fn plan(&self, scene: &Scene, start: Point, goal: Point, budget: &Budget) -> Result<Plan, NoPath>;
+}

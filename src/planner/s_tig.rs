@@ -1,0 +1,633 @@
+//! S-TIG, the static Tangent Intersection Guidance planner (paper section 4.1,
+//! Algorithm 1), followed by a tightening pass that pulls the path taut
+//! around the obstacles it wraps.
+//!
+//! # The search (Algorithm 1)
+//! A best-first search over waypoints. Expanding node `N` starts the
+//! `to_Explore` recursion with the goal as the temporary target: when the
+//! segment from `N` to the target is clear, the target becomes a candidate
+//! waypoint; otherwise the two tangents from `N` to the first obstacle hit
+//! give two waypoints on that obstacle's virtual ellipse (Eq. 2, axes
+//! `a + d`, `b + d`, the intersection beyond the tangent point), which become
+//! temporary targets in turn. A virtual waypoint that lands inside or behind
+//! another obstacle keeps its faithful branch (tangents to that obstacle)
+//! and also gets a clipped twin halfway between the tangent point and the
+//! blocking obstacle, which is what handles overlapping and touching
+//! obstacles (Fig. 3's failure cases never arise: no waypoint is ever an
+//! intersection of two tangents).
+//!
+//! # Decisions where the paper is ambiguous
+//! * `P` in Eq. 3 counts the obstacles the `to_Explore` recursion had to
+//!   wrap to produce the waypoint (the segment `N -> w` itself is clear by
+//!   construction, so counting obstacles "intersecting" it would always give
+//!   zero).
+//! * The two uses of alpha are two parameters: `alpha` weighs `P` in Eq. 3
+//!   (metres per obstacle) and `max_turn_rad` is Alg. 1 line 10's angle test
+//!   (a candidate whose turn at `N` exceeds it is dropped).
+//! * The treatedSet is keyed by (obstacle, side, eccentric-angle bin of the
+//!   waypoint on the virtual ellipse): exact points never repeat, so exact
+//!   keys never stop a loop, while coarse bins close real corridors.
+//! * [`Variant::CostSoFar`] (the default) ranks candidates by the length
+//!   travelled so far plus Eq. 3, as A* would; [`Variant::Paper`] ranks by
+//!   Eq. 3 exactly as printed (no cost so far), which is greedy and circles
+//!   U-shaped traps.
+//!
+//! # Tightening
+//! Every vertex of the found path remembers the obstacle and side it wraps.
+//! Passes alternate a shortcut (drop vertices whose neighbours see each other)
+//! with re-wrapping each run of vertices on one obstacle: the run is replaced
+//! by the polygon circumscribed about the obstacle between the tangent lines
+//! from its neighbours, with a vertex at most every [`WRAP_STEP_RAD`] of
+//! turn. Each change is kept only if it is clear and shorter, so the result is
+//! never worse than the search's path.
+
+use super::{connectivity, Budget, NoPath, NoPathReason, Plan, PlanStats, Planner};
+use crate::geometry::tolerance::TANGENT_GROWTH;
+use crate::geometry::{cross, Ellipse, LineIntersection, Point, Vector};
+use crate::scene::Scene;
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+use std::f64::consts::PI;
+use std::time::Instant;
+
+/// Largest turn one vertex of a re-wrapped obstacle may take. The polygon
+/// circumscribed with this step is longer than the true arc by about
+/// `step^2 / 12` of the arc (0.1% at 6 degrees).
+pub const WRAP_STEP_RAD: f64 = 6.0 * PI / 180.0;
+
+/// How S-TIG orders its candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Variant {
+    /// Cost so far plus Eq. 3: `g(w) + alpha * P + D(w, T)`. Shorter paths.
+    #[default]
+    CostSoFar,
+    /// Eq. 3 as printed: `D(N, w) + alpha * P + D(w, T)`.
+    Paper,
+}
+
+/// S-TIG's parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct STigParams {
+    /// Weight of the obstacle count `P` in Eq. 3, metres per obstacle.
+    /// Default 0; sane range 0 to a few metres (larger values trade length for
+    /// fewer wrapped obstacles).
+    pub alpha: f64,
+    /// Alg. 1 line 10's angle test: candidates turning more than this at
+    /// their parent are dropped. Radians, default pi (no limit).
+    pub max_turn_rad: f64,
+    /// `d` of Eq. 2: the virtual ellipse's margin beyond the inflated
+    /// obstacle, metres. Default 1. Larger values cost length on every
+    /// wrapped obstacle and close gaps narrower than `d`.
+    pub virtual_margin_m: f64,
+    /// Width of the treatedSet's angle bins, radians. Default 0.5 degrees;
+    /// bins above about 5 degrees make solvable dense maps fail.
+    pub angle_bin_rad: f64,
+    /// Run the tightening passes after the search. Default true.
+    pub tighten: bool,
+    pub variant: Variant,
+    /// Expansions after which the connectivity proof is tried once, so an
+    /// enclosed goal is answered fast. Default 2,000.
+    pub connectivity_after: usize,
+}
+
+impl Default for STigParams {
+    fn default() -> Self {
+        STigParams {
+            alpha: 0.0,
+            max_turn_rad: PI,
+            virtual_margin_m: 1.0,
+            angle_bin_rad: 0.5_f64.to_radians(),
+            tighten: true,
+            variant: Variant::CostSoFar,
+            connectivity_after: 2_000,
+        }
+    }
+}
+
+/// The S-TIG planner.
+#[derive(Debug, Clone, Default)]
+pub struct STig {
+    pub params: STigParams,
+}
+
+/// Which obstacle a waypoint goes around, and on which side (+1: the
+/// obstacle is on the left of the path, -1: on the right).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Wrap {
+    obstacle: u32,
+    side: i8,
+}
+
+#[derive(Debug, Clone)]
+struct Node {
+    pos: Point,
+    parent: Option<u32>,
+    g: f64,
+    wrap: Option<Wrap>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Open {
+    key: f64,
+    node: u32,
+}
+
+impl Eq for Open {}
+
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> Ordering {
+        // Min-heap on the key; ties go to the newer node (deeper search).
+        other.key.total_cmp(&self.key).then(self.node.cmp(&other.node))
+    }
+}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// A candidate produced by one `to_Explore` recursion.
+struct Candidate {
+    pos: Point,
+    wrap: Option<Wrap>,
+    depth: u32,
+}
+
+impl Planner for STig {
+    fn name(&self) -> &'static str {
+        match self.params.variant {
+            Variant::CostSoFar => "s-tig",
+            Variant::Paper => "s-tig-paper",
+        }
+    }
+
+    fn plan(&self, scene: &Scene, start: Point, goal: Point, budget: &Budget) -> Result<Plan, NoPath> {
+        let t0 = Instant::now();
+        let mut search = Search::new(self, scene, goal);
+        let outcome = search.run(start, budget);
+        let expansions = search.expansions;
+        let stats = |t0: Instant| PlanStats { expansions, plan_time: t0.elapsed() };
+        match outcome {
+            Ok(mut path) => {
+                if self.params.tighten {
+                    tighten(scene, &mut path);
+                }
+                Ok(Plan { waypoints: path.into_iter().map(|(p, _)| p).collect(), stats: stats(t0) })
+            }
+            Err(reason) => Err(NoPath { reason, stats: stats(t0) }),
+        }
+    }
+}
+
+struct Search<'a> {
+    params: &'a STigParams,
+    scene: &'a Scene,
+    goal: Point,
+    nodes: Vec<Node>,
+    open: BinaryHeap<Open>,
+    closed: Vec<bool>,
+    /// treatedSet: the best node per (wrap, angle bin).
+    treated: HashMap<(Wrap, i64), u32>,
+    expansions: usize,
+    /// Tangent geometry per obstacle: the grown ellipse (for tangents) and
+    /// the virtual ellipse (for waypoints), computed on first use.
+    shapes: HashMap<u32, (Ellipse, Ellipse)>,
+}
+
+impl<'a> Search<'a> {
+    fn new(stig: &'a STig, scene: &'a Scene, goal: Point) -> Self {
+        Search {
+            params: &stig.params,
+            scene,
+            goal,
+            nodes: Vec::new(),
+            open: BinaryHeap::new(),
+            closed: Vec::new(),
+            treated: HashMap::new(),
+            expansions: 0,
+            shapes: HashMap::new(),
+        }
+    }
+
+    fn run(&mut self, start: Point, budget: &Budget) -> Result<Vec<(Point, Option<Wrap>)>, NoPathReason> {
+        self.push(Node { pos: start, parent: None, g: 0.0, wrap: None }, 0.0);
+        let mut checked_connectivity = false;
+        while let Some(Open { node, .. }) = self.open.pop() {
+            if self.closed[node as usize] {
+                continue;
+            }
+            self.closed[node as usize] = true;
+            if self.nodes[node as usize].pos == self.goal {
+                return Ok(self.path_to(node));
+            }
+            if let Some(reason) = budget.exhausted(self.expansions) {
+                return Err(self.explain(start, reason));
+            }
+            if !checked_connectivity && self.expansions >= self.params.connectivity_after {
+                checked_connectivity = true;
+                if let Some(wall) = connectivity::separating_wall(self.scene, &start, &self.goal) {
+                    return Err(NoPathReason::Separated { wall });
+                }
+            }
+            self.expansions += 1;
+            self.expand(node);
+        }
+        Err(self.explain(start, NoPathReason::SearchExhausted))
+    }
+
+    /// Prefers the proof of separation, which names the wall, over "gave up".
+    fn explain(&self, start: Point, reason: NoPathReason) -> NoPathReason {
+        match connectivity::separating_wall(self.scene, &start, &self.goal) {
+            Some(wall) => NoPathReason::Separated { wall },
+            None => reason,
+        }
+    }
+
+    fn push(&mut self, node: Node, key: f64) -> u32 {
+        let idx = self.nodes.len() as u32;
+        self.nodes.push(node);
+        self.closed.push(false);
+        self.open.push(Open { key, node: idx });
+        idx
+    }
+
+    fn path_to(&self, mut node: u32) -> Vec<(Point, Option<Wrap>)> {
+        let mut path = Vec::new();
+        loop {
+            let n = &self.nodes[node as usize];
+            path.push((n.pos, n.wrap));
+            match n.parent {
+                Some(p) => node = p,
+                None => break,
+            }
+        }
+        path.reverse();
+        path
+    }
+
+    fn shapes(&mut self, obstacle: u32) -> (Ellipse, Ellipse) {
+        let scene = self.scene;
+        let d = self.params.virtual_margin_m;
+        *self.shapes.entry(obstacle).or_insert_with(|| {
+            let e = scene.inflated()[obstacle as usize];
+            (e.grown(TANGENT_GROWTH), e.grown(TANGENT_GROWTH).inflated(d))
+        })
+    }
+
+    /// One pass of Alg. 1 lines 7-19 from `node`.
+    fn expand(&mut self, node: u32) {
+        let n = self.nodes[node as usize].clone();
+        let p = n.pos;
+        let incoming = n.parent.map(|q| p - self.nodes[q as usize].pos);
+        for c in self.explore_from(p) {
+            if let Some(dir) = incoming {
+                let out = c.pos - p;
+                if cross(&dir, &out).atan2(dir.dot(&out)).abs() > self.params.max_turn_rad {
+                    continue;
+                }
+            }
+            let step = (c.pos - p).norm();
+            let g = n.g + step;
+            let h = (self.goal - c.pos).norm() + self.params.alpha * c.depth as f64;
+            let key = match self.params.variant {
+                Variant::CostSoFar => g + h,
+                Variant::Paper => step + h,
+            };
+            let child = Node { pos: c.pos, parent: Some(node), g, wrap: c.wrap };
+            match c.wrap {
+                None => {
+                    self.push(child, key);
+                }
+                Some(wrap) => {
+                    let (_, virt) = self.shapes(wrap.obstacle);
+                    let bin = (virt.eccentric_angle(&c.pos) / self.params.angle_bin_rad).floor() as i64;
+                    match self.treated.get(&(wrap, bin)) {
+                        Some(&old) if self.params.variant == Variant::Paper => {
+                            let _ = old;
+                        }
+                        Some(&old) if self.nodes[old as usize].g <= g => {}
+                        _ => {
+                            let idx = self.push(child, key);
+                            self.treated.insert((wrap, bin), idx);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The `to_Explore` recursion (Alg. 1 lines 8-18): every clear candidate
+    /// waypoint reachable from `p` by wrapping first-hit obstacles.
+    fn explore_from(&mut self, p: Point) -> Vec<Candidate> {
+        let bounds = self.scene.map().bounds;
+        let mut out = Vec::new();
+        // Temporary targets: (point, its wrap, recursion depth).
+        let mut to_explore: Vec<(Point, Option<Wrap>, u32)> = vec![(self.goal, None, 0)];
+        let mut explored_obstacles: Vec<u32> = Vec::new();
+        while let Some((target, wrap, depth)) = to_explore.pop() {
+            let Some(hit) = self.scene.first_hit(&p, &target) else {
+                out.push(Candidate { pos: target, wrap, depth });
+                continue;
+            };
+            let blocker = hit.obstacle_idx as u32;
+            // The clipped twin of a virtual waypoint blocked beyond its own
+            // tangent point: halfway between passing its obstacle and the
+            // obstacle that blocks it.
+            if let Some(w) = wrap {
+                let (grown, _) = self.shapes(w.obstacle);
+                let t_tangent = tangent_parameter(&grown, &p, &target);
+                if hit.t > t_tangent {
+                    let t = 0.5 * (t_tangent + hit.t);
+                    out.push(Candidate { pos: p + (target - p) * t, wrap, depth });
+                }
+            }
+            if explored_obstacles.contains(&blocker) {
+                continue;
+            }
+            explored_obstacles.push(blocker);
+            let (grown, virt) = self.shapes(blocker);
+            let Some(tangents) = grown
+                .tangent_points(&p)
+                .or_else(|| self.scene.inflated()[blocker as usize].tangent_points(&p))
+            else {
+                continue;
+            };
+            // Left tangent point: the obstacle is on the right of the path.
+            for (tp, side) in [(tangents.left, -1i8), (tangents.right, 1i8)] {
+                let dir = tp - p;
+                let LineIntersection::Secant(_, t_far) = virt.line_intersections(&p, &dir) else {
+                    continue;
+                };
+                let t = clip_to_bounds(&bounds, &p, &dir, t_far);
+                if t <= 1.0 {
+                    continue;
+                }
+                let w = p + dir * t;
+                to_explore.push((w, Some(Wrap { obstacle: blocker, side }), depth + 1));
+            }
+        }
+        out
+    }
+}
+
+/// The parameter along `p -> q` of the point closest to `e` along the line,
+/// i.e. where a tangent from `p` touches: the projection of the ellipse's
+/// nearest line point. Used only to tell "beyond the tangent point".
+fn tangent_parameter(e: &Ellipse, p: &Point, q: &Point) -> f64 {
+    let d = q - p;
+    let len2 = d.norm_squared();
+    if len2 == 0.0 {
+        return 0.0;
+    }
+    // The tangent point is where the line comes closest to the centre in the
+    // ellipse's unit frame.
+    let l0 = e.world_to_local(p);
+    let ld = e.world_to_local(q) - l0;
+    let (u0, ud) = (Vector::new(l0.x / e.a, l0.y / e.b), Vector::new(ld.x / e.a, ld.y / e.b));
+    let udd = ud.norm_squared();
+    if udd == 0.0 {
+        return 0.0;
+    }
+    -u0.dot(&ud) / udd
+}
+
+/// Shrinks `t_max` so that `p + dir * t` stays inside the bounds.
+fn clip_to_bounds(b: &crate::map::Bounds, p: &Point, dir: &Vector, t_max: f64) -> f64 {
+    let mut t = t_max;
+    for (pc, dc, lo, hi) in [(p.x, dir.x, b.min.x, b.max.x), (p.y, dir.y, b.min.y, b.max.y)] {
+        if dc > 0.0 {
+            t = t.min((hi - pc) / dc);
+        } else if dc < 0.0 {
+            t = t.min((lo - pc) / dc);
+        }
+    }
+    t
+}
+
+fn path_length(path: &[(Point, Option<Wrap>)]) -> f64 {
+    path.windows(2).map(|w| (w[1].0 - w[0].0).norm()).sum()
+}
+
+/// Pulls the path taut: shortcuts and re-wrapping until neither shortens it.
+fn tighten(scene: &Scene, path: &mut Vec<(Point, Option<Wrap>)>) {
+    let mut len = path_length(path);
+    for _ in 0..30 {
+        shortcut(scene, path);
+        rewrap(scene, path);
+        let new_len = path_length(path);
+        if new_len > len - 1e-9 * len.max(1.0) {
+            break;
+        }
+        len = new_len;
+    }
+    shortcut(scene, path);
+}
+
+/// Drops every vertex whose neighbours see each other, greedily from the start.
+fn shortcut(scene: &Scene, path: &mut Vec<(Point, Option<Wrap>)>) {
+    if path.len() <= 2 {
+        return;
+    }
+    let mut out = vec![path[0]];
+    let mut i = 0;
+    while i + 1 < path.len() {
+        let mut j = path.len() - 1;
+        while j > i + 1 && !scene.is_clear(&path[i].0, &path[j].0) {
+            j -= 1;
+        }
+        out.push(path[j]);
+        i = j;
+    }
+    *path = out;
+}
+
+/// Replaces each run of vertices wrapping one obstacle on one side by the
+/// circumscribed polygon between its neighbours' tangents, when that is clear
+/// and shorter.
+fn rewrap(scene: &Scene, path: &mut Vec<(Point, Option<Wrap>)>) {
+    let mut i = 1;
+    while i + 1 < path.len() {
+        let Some(wrap) = path[i].1 else {
+            i += 1;
+            continue;
+        };
+        let mut j = i;
+        while j + 2 < path.len() && path[j + 1].1 == Some(wrap) {
+            j += 1;
+        }
+        let (prev, next) = (path[i - 1].0, path[j + 1].0);
+        let grown = scene.inflated()[wrap.obstacle as usize].grown(TANGENT_GROWTH);
+        if let Some(chain) = wrap_chain(&grown, &prev, &path[i].0, &next) {
+            let old: f64 = std::iter::once(prev)
+                .chain(path[i..=j].iter().map(|v| v.0))
+                .chain(std::iter::once(next))
+                .collect::<Vec<_>>()
+                .windows(2)
+                .map(|w| (w[1] - w[0]).norm())
+                .sum();
+            let new_pts: Vec<Point> =
+                std::iter::once(prev).chain(chain.iter().copied()).chain(std::iter::once(next)).collect();
+            let new: f64 = new_pts.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+            let bounds = scene.map().bounds;
+            if new < old - 1e-12 * old.max(1.0)
+                && chain.iter().all(|c| bounds.contains(c))
+                && new_pts.windows(2).all(|w| scene.is_clear(&w[0], &w[1]))
+            {
+                let n_new = chain.len();
+                path.splice(i..=j, chain.into_iter().map(|c| (c, Some(wrap))));
+                i += n_new;
+                continue;
+            }
+        }
+        i = j + 1;
+    }
+}
+
+/// The polygon circumscribed about `e` from the tangent line through `prev`
+/// to the tangent line through `next`, going round `e` the short way that
+/// the path from `prev` to `next` bends. `None` when there is no such wrap
+/// (either point inside, `via` on the chord, or a wrap of half a turn or more).
+fn wrap_chain(e: &Ellipse, prev: &Point, via: &Point, next: &Point) -> Option<Vec<Point>> {
+    let from_prev = e.tangent_points(prev)?;
+    let from_next = e.tangent_points(next)?;
+    // The path bends the way `via` lies from the chord prev -> next. Bending
+    // left puts e on the path's right: it passes e's left flank as seen from
+    // prev, which is e's right flank as seen from next.
+    let side = cross(&(next - prev), &(via - prev));
+    if side == 0.0 {
+        return None;
+    }
+    let (t1, t2) =
+        if side > 0.0 { (from_prev.left, from_next.right) } else { (from_prev.right, from_next.left) };
+    let phi1 = e.eccentric_angle(&t1);
+    let phi2 = e.eccentric_angle(&t2);
+    // With e on its right the path runs clockwise round it, and the affine
+    // map to the unit frame keeps orientation, so the eccentric angle falls.
+    let mut sweep = phi2 - phi1;
+    if side > 0.0 {
+        while sweep > 0.0 {
+            sweep -= 2.0 * PI;
+        }
+    } else {
+        while sweep < 0.0 {
+            sweep += 2.0 * PI;
+        }
+    }
+    if sweep.abs() >= PI - 1e-9 {
+        return None;
+    }
+    // The turn of the path equals the sweep of the eccentric angle only for
+    // circles; for an ellipse split by the eccentric angle finely enough
+    // that no vertex turns much more than the step.
+    let k = ((sweep.abs() / WRAP_STEP_RAD).ceil() as usize).max(1);
+    let delta = sweep / k as f64;
+    let r = 1.0 / (0.5 * delta).cos();
+    Some(
+        (0..k)
+            .map(|i| {
+                let m = phi1 + (i as f64 + 0.5) * delta;
+                e.local_to_world(&Vector::new(e.a * r * m.cos(), e.b * r * m.sin()))
+            })
+            .collect(),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::{Bounds, Map, Obstacle, ObstacleId};
+    use crate::verify::verify_polyline;
+
+    fn scene(obstacles: &[(f64, f64, f64, f64, f64)], size: f64) -> Scene {
+        let obstacles = obstacles
+            .iter()
+            .enumerate()
+            .map(|(i, &(x, y, a, b, theta))| Obstacle { id: ObstacleId::Int(i as i64), x, y, a, b, theta })
+            .collect();
+        Scene::new(Map {
+            name: String::new(),
+            bounds: Bounds::from([0.0, 0.0, size, size]),
+            safety_margin: 2.0,
+            obstacles,
+        })
+        .unwrap()
+    }
+
+    fn plan(s: &Scene, start: (f64, f64), goal: (f64, f64)) -> Result<Plan, NoPath> {
+        STig::default().plan(s, Point::new(start.0, start.1), Point::new(goal.0, goal.1), &Budget::default())
+    }
+
+    #[test]
+    fn open_space_is_a_straight_line() {
+        let s = scene(&[(50.0, 80.0, 5.0, 5.0, 0.0)], 100.0);
+        let p = plan(&s, (10.0, 10.0), (90.0, 10.0)).unwrap();
+        assert_eq!(p.waypoints, vec![Point::new(10.0, 10.0), Point::new(90.0, 10.0)]);
+    }
+
+    #[test]
+    fn wraps_one_circle_close_to_the_true_optimum() {
+        // Circle of radius 20 + 2 margin centred between start and goal.
+        let s = scene(&[(50.0, 50.0, 20.0, 20.0, 0.0)], 100.0);
+        let p = plan(&s, (0.0, 50.0), (100.0, 50.0)).unwrap();
+        verify_polyline(&s, &p.waypoints).unwrap();
+        // Optimum: two tangents of length sqrt(50^2 - 22^2) and the arc between.
+        let r = 22.0f64;
+        let tangent = (50.0f64 * 50.0 - r * r).sqrt();
+        let arc = r * (PI - 2.0 * (r / 50.0).acos());
+        let optimum = 2.0 * tangent + arc;
+        let len: f64 = p.waypoints.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        assert!(len >= optimum - 1e-6, "{len} below the optimum {optimum}");
+        assert!(len < optimum * 1.002, "{len} vs optimum {optimum}");
+    }
+
+    #[test]
+    fn goal_inside_a_closed_ring_is_reported_with_the_wall() {
+        let ring: Vec<_> = (0..10)
+            .map(|i| {
+                let phi = 2.0 * PI * i as f64 / 10.0;
+                (100.0 + 40.0 * phi.cos(), 100.0 + 40.0 * phi.sin(), 16.0, 10.0, phi + PI / 2.0)
+            })
+            .collect();
+        let s = scene(&ring, 200.0);
+        let err = plan(&s, (5.0, 5.0), (100.0, 100.0)).unwrap_err();
+        match err.reason {
+            NoPathReason::Separated { wall } => assert_eq!(wall.len(), 10),
+            other => panic!("expected a wall, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn fig3_scenarios_are_solved() {
+        // (a) S and T hug one long obstacle: the tangent intersection would be
+        // far away; (b) the tangents from S and T are parallel; (c) they do
+        // not meet ahead. In each S-TIG finds a valid path.
+        let cases = [
+            (vec![(50.0, 50.0, 40.0, 3.0, 0.0)], (5.0, 50.0), (95.0, 50.0)),
+            (vec![(50.0, 50.0, 3.0, 30.0, 0.0)], (44.0, 20.0), (56.0, 20.0)),
+            (vec![(50.0, 50.0, 30.0, 10.0, 0.3), (50.0, 75.0, 30.0, 8.0, -0.3)], (10.0, 60.0), (90.0, 60.0)),
+        ];
+        for (obstacles, start, goal) in cases {
+            let s = scene(&obstacles, 100.0);
+            let p = plan(&s, start, goal).unwrap();
+            verify_polyline(&s, &p.waypoints).unwrap();
+        }
+    }
+
+    #[test]
+    fn paper_variant_also_finds_paths() {
+        let s = scene(&[(50.0, 50.0, 20.0, 10.0, 0.4), (70.0, 70.0, 10.0, 15.0, 0.0)], 100.0);
+        let stig = STig { params: STigParams { variant: Variant::Paper, ..STigParams::default() } };
+        let p = stig.plan(&s, Point::new(5.0, 5.0), Point::new(95.0, 95.0), &Budget::default()).unwrap();
+        verify_polyline(&s, &p.waypoints).unwrap();
+    }
+
+    #[test]
+    fn expansion_budget_is_honoured() {
+        let s = scene(&[(50.0, 50.0, 20.0, 10.0, 0.4)], 100.0);
+        let budget = Budget { max_expansions: 0, ..Budget::default() };
+        let err =
+            STig::default().plan(&s, Point::new(5.0, 5.0), Point::new(95.0, 95.0), &budget).unwrap_err();
+        assert_eq!(err.reason, NoPathReason::ExpansionLimit { max_expansions: 0 });
+    }
+}
