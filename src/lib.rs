@@ -28,3 +28,4 @@ pub mod scene;
 pub mod smoothing;
 pub mod svg;
 pub mod verify;
+pub mod service;

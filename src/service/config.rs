@@ -1,0 +1,52 @@
+//! The service's limits and tunables. `tig serve` fills them from flags and
+//! environment variables; tests build them directly.
+
+use std::time::Duration;
+
+/// Limits and tunables of one server. Every limit, when reached, answers
+/// RESOURCE_EXHAUSTED naming the flag that raises it.
+#[derive(Debug, Clone)]
+pub struct ServiceConfig {
+    /// Map sessions at most.
+    pub max_maps: usize,
+    /// Obstacles in one map (stored or inline) at most.
+    pub max_obstacles: usize,
+    /// Active flights at most, over all maps.
+    pub max_flights: usize,
+    /// Open watch streams at most, over all maps and flights.
+    pub max_watchers: usize,
+    /// Largest request message, bytes.
+    pub max_message_bytes: usize,
+    /// Versions of each map kept for planning at an older version.
+    pub max_versions: usize,
+    /// Events buffered per watch stream before the watcher is told to resync.
+    pub watch_buffer: usize,
+    /// Longest a unary request may take (the planner's deadline when the
+    /// client sets none or a later one).
+    pub request_timeout: Duration,
+    /// Requests in progress at once; more are shed with RESOURCE_EXHAUSTED.
+    pub concurrency_limit: usize,
+    /// Expansion budget of each flight replan (flights replan in the
+    /// background, where no client deadline applies).
+    pub flight_max_expansions: usize,
+    /// How long shutdown waits for requests and streams to finish.
+    pub drain_timeout: Duration,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        ServiceConfig {
+            max_maps: 1_000,
+            max_obstacles: 20_000,
+            max_flights: 10_000,
+            max_watchers: 1_000,
+            max_message_bytes: 4 * 1024 * 1024,
+            max_versions: 16,
+            watch_buffer: 256,
+            request_timeout: Duration::from_secs(30),
+            concurrency_limit: 256,
+            flight_max_expansions: 50_000,
+            drain_timeout: Duration::from_secs(10),
+        }
+    }
+}

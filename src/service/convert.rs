@@ -1,0 +1,306 @@
+//! Proto <-> core conversion, at the edge: every proto message a handler
+//! receives is checked and turned into core types here (errors name the
+//! request field), and every core answer is turned back into proto here.
+
+use super::pb;
+use super::status::ServiceError;
+use super::store::Change;
+use crate::geometry::Point;
+use crate::map::{Bounds, Map, Obstacle, ObstacleId};
+use crate::metrics::PathMetrics;
+use crate::pipeline::PlannedPath;
+use crate::planner::{Budget, NoPathReason, STig, STigParams, Variant};
+use crate::smoothing::{PathPiece, SmoothParams, SmoothedPath};
+use std::time::Duration;
+
+/// Longest obstacle name, bytes.
+const MAX_NAME_BYTES: usize = 128;
+/// A smoothed polyline has at most about this many points per map diagonal:
+/// finer sample spacings are refused so no request can make the server
+/// build an unbounded polyline.
+const MAX_SAMPLES_PER_DIAGONAL: f64 = 20_000.0;
+
+fn finite(field: &str, v: f64) -> Result<f64, ServiceError> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(ServiceError::invalid(field, format!("must be a finite number, got {v}")))
+    }
+}
+
+/// A required point.
+pub fn point(field: &str, p: Option<&pb::Point>) -> Result<Point, ServiceError> {
+    let p = p.ok_or_else(|| ServiceError::invalid(field, "is required"))?;
+    Ok(Point::new(finite(&format!("{field}.x"), p.x)?, finite(&format!("{field}.y"), p.y)?))
+}
+
+pub fn obstacle_id(field: &str, id: Option<&pb::ObstacleId>) -> Result<ObstacleId, ServiceError> {
+    match id.and_then(|i| i.kind.as_ref()) {
+        None => Err(ServiceError::invalid(field, "is required (num or name)")),
+        Some(pb::obstacle_id::Kind::Num(n)) => Ok(ObstacleId::Int(*n)),
+        Some(pb::obstacle_id::Kind::Name(s)) if s.is_empty() || s.len() > MAX_NAME_BYTES => {
+            Err(ServiceError::invalid(field, format!("name must be 1 to {MAX_NAME_BYTES} bytes")))
+        }
+        Some(pb::obstacle_id::Kind::Name(s)) => Ok(ObstacleId::Str(s.clone())),
+    }
+}
+
+/// An obstacle's id and numbers; its geometry (finite, positive axes) is
+/// checked by the core with the obstacle's id in the message.
+pub fn obstacle(field: &str, o: &pb::Obstacle) -> Result<Obstacle, ServiceError> {
+    Ok(Obstacle {
+        id: obstacle_id(&format!("{field}.id"), o.id.as_ref())?,
+        x: o.x,
+        y: o.y,
+        a: o.a,
+        b: o.b,
+        theta: o.theta,
+    })
+}
+
+/// A map spec; the core validates bounds, margin and obstacles.
+pub fn map_spec(field: &str, spec: Option<&pb::MapSpec>) -> Result<Map, ServiceError> {
+    let spec = spec.ok_or_else(|| ServiceError::invalid(field, "is required"))?;
+    let b = spec.bounds.as_ref().ok_or_else(|| ServiceError::invalid(format!("{field}.bounds"), "is required"))?;
+    let obstacles = spec
+        .obstacles
+        .iter()
+        .enumerate()
+        .map(|(i, o)| obstacle(&format!("{field}.obstacles[{i}]"), o))
+        .collect::<Result<_, _>>()?;
+    Ok(Map {
+        name: spec.name.clone(),
+        bounds: Bounds::from([b.xmin, b.ymin, b.xmax, b.ymax]),
+        safety_margin: spec.safety_margin,
+        obstacles,
+    })
+}
+
+pub fn changes(list: &[pb::ObstacleChange]) -> Result<Vec<Change>, ServiceError> {
+    if list.is_empty() {
+        return Err(ServiceError::invalid("changes", "at least one change is required"));
+    }
+    list.iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let field = format!("changes[{i}]");
+            match &c.change {
+                None => Err(ServiceError::invalid(field, "is empty (set add, update or remove)")),
+                Some(pb::obstacle_change::Change::Add(o)) => Ok(Change::Add(obstacle(&format!("{field}.add"), o)?)),
+                Some(pb::obstacle_change::Change::Update(o)) => {
+                    Ok(Change::Update(obstacle(&format!("{field}.update"), o)?))
+                }
+                Some(pb::obstacle_change::Change::Remove(id)) => {
+                    Ok(Change::Remove(obstacle_id(&format!("{field}.remove"), Some(id))?))
+                }
+            }
+        })
+        .collect()
+}
+
+/// How one plan is made: the planner, the smoothing and the budget.
+#[derive(Debug, Clone)]
+pub struct PlanSetup {
+    pub stig: STig,
+    pub smoothing: Option<SmoothParams>,
+    pub budget: Budget,
+}
+
+/// Checks the options against `map` (the sample spacing's floor depends on
+/// its size).
+pub fn plan_options(o: Option<&pb::PlanOptions>, map: &Map) -> Result<PlanSetup, ServiceError> {
+    let default = pb::PlanOptions::default();
+    let o = o.unwrap_or(&default);
+    let variant = match pb::PlannerKind::try_from(o.planner) {
+        Ok(pb::PlannerKind::Unspecified | pb::PlannerKind::STig) => Variant::CostSoFar,
+        Ok(pb::PlannerKind::STigPaper) => Variant::Paper,
+        Err(_) => return Err(ServiceError::invalid("options.planner", format!("unknown planner {}", o.planner))),
+    };
+    let non_negative = |field: &str, v: Option<f64>, default: f64| -> Result<f64, ServiceError> {
+        match v {
+            None => Ok(default),
+            Some(v) if v.is_finite() && v >= 0.0 => Ok(v),
+            Some(v) => Err(ServiceError::invalid(field, format!("must be a finite number >= 0, got {v}"))),
+        }
+    };
+    let defaults = STigParams::default();
+    let stig = STig {
+        params: STigParams {
+            alpha: non_negative("options.alpha", o.alpha, defaults.alpha)?,
+            virtual_margin_m: non_negative("options.virtual_margin_m", o.virtual_margin_m, defaults.virtual_margin_m)?,
+            variant,
+            ..defaults
+        },
+    };
+    let min_turn_radius_m = o.min_turn_radius_m.map(|r| non_negative("options.min_turn_radius_m", Some(r), 0.0)).transpose()?;
+    let sample_spacing_m = match o.sample_spacing_m {
+        None => crate::smoothing::DEFAULT_SAMPLE_SPACING_M,
+        Some(s) if s.is_finite() && s > 0.0 => s,
+        Some(s) => {
+            return Err(ServiceError::invalid("options.sample_spacing_m", format!("must be a finite number > 0, got {s}")))
+        }
+    };
+    let floor = map.bounds.diagonal() / MAX_SAMPLES_PER_DIAGONAL;
+    if o.smoothing != Some(false) && sample_spacing_m < floor {
+        return Err(ServiceError::invalid(
+            "options.sample_spacing_m",
+            format!("{sample_spacing_m} m is too fine for this map: at least {floor:.3e} m"),
+        ));
+    }
+    let smoothing = (o.smoothing != Some(false)).then_some(SmoothParams { min_turn_radius_m, sample_spacing_m });
+    let mut budget = Budget::default();
+    match o.max_expansions {
+        Some(0) => return Err(ServiceError::invalid("options.max_expansions", "must be >= 1")),
+        Some(n) => budget.max_expansions = n as usize,
+        None => {}
+    }
+    Ok(PlanSetup { stig, smoothing, budget })
+}
+
+pub fn pb_point(p: &Point) -> pb::Point {
+    pb::Point { x: p.x, y: p.y }
+}
+
+pub fn pb_points(ps: &[Point]) -> Vec<pb::Point> {
+    ps.iter().map(pb_point).collect()
+}
+
+pub fn pb_obstacle_id(id: &ObstacleId) -> pb::ObstacleId {
+    pb::ObstacleId {
+        kind: Some(match id {
+            ObstacleId::Int(n) => pb::obstacle_id::Kind::Num(*n),
+            ObstacleId::Str(s) => pb::obstacle_id::Kind::Name(s.clone()),
+        }),
+    }
+}
+
+pub fn pb_obstacle(o: &Obstacle) -> pb::Obstacle {
+    pb::Obstacle { id: Some(pb_obstacle_id(&o.id)), x: o.x, y: o.y, a: o.a, b: o.b, theta: o.theta }
+}
+
+pub fn pb_map_spec(map: &Map) -> pb::MapSpec {
+    pb::MapSpec {
+        name: map.name.clone(),
+        bounds: Some(pb::Bounds {
+            xmin: map.bounds.min.x,
+            ymin: map.bounds.min.y,
+            xmax: map.bounds.max.x,
+            ymax: map.bounds.max.y,
+        }),
+        safety_margin: map.safety_margin,
+        obstacles: map.obstacles.iter().map(pb_obstacle).collect(),
+    }
+}
+
+pub fn pb_duration(d: Duration) -> prost_types::Duration {
+    prost_types::Duration { seconds: d.as_secs() as i64, nanos: d.subsec_nanos() as i32 }
+}
+
+fn pb_metrics(m: &PathMetrics) -> pb::PathMetrics {
+    pb::PathMetrics {
+        length_m: m.length_m,
+        turning_rad: m.turning_rad,
+        min_clearance_inflated_m: m.min_clearance_inflated_m,
+        min_clearance_real_m: m.min_clearance_real_m,
+        n_points: m.n_waypoints as u32,
+    }
+}
+
+fn pb_smoothed(s: &SmoothedPath) -> pb::SmoothedPath {
+    let pieces = s
+        .pieces
+        .iter()
+        .map(|piece| pb::PathPiece {
+            piece: Some(match piece {
+                PathPiece::Line { from, to } => {
+                    pb::path_piece::Piece::Line(pb::LineSegment { from: Some(pb_point(from)), to: Some(pb_point(to)) })
+                }
+                PathPiece::Curve(c) => pb::path_piece::Piece::Curve(pb::QuadBezier {
+                    p0: Some(pb_point(&c.p0)),
+                    p1: Some(pb_point(&c.p1)),
+                    p2: Some(pb_point(&c.p2)),
+                }),
+            }),
+        })
+        .collect();
+    pb::SmoothedPath {
+        pieces,
+        polyline: pb_points(&s.polyline),
+        min_radius_violations: s.min_radius_violations.iter().map(|&i| i as u32).collect(),
+    }
+}
+
+/// A found path.
+pub fn pb_planned(path: &PlannedPath) -> pb::PlanPathResponse {
+    pb::PlanPathResponse {
+        status: pb::PlanStatus::Ok as i32,
+        planner: path.planner.to_string(),
+        waypoints: pb_points(&path.waypoints),
+        smoothed: path.smoothed.as_ref().map(pb_smoothed),
+        raw_metrics: Some(pb_metrics(&path.raw)),
+        smoothed_metrics: path.smooth.as_ref().map(pb_metrics),
+        expansions: path.expansions as u64,
+        plan_time: Some(pb_duration(path.plan_time)),
+        total_time: Some(pb_duration(path.plan_time + path.smooth_time + path.verify_time)),
+        ..Default::default()
+    }
+}
+
+/// "No path" as an answer. The deadline and cancellation reasons are
+/// errors, not answers: the caller maps those before calling this.
+pub fn pb_no_path(reason: &NoPathReason) -> pb::NoPath {
+    let (code, obstacles) = match reason {
+        NoPathReason::Separated { wall } => (pb::NoPathCode::Separated, wall.clone()),
+        NoPathReason::GoalCovered { obstacle } => (pb::NoPathCode::GoalCovered, vec![obstacle.clone()]),
+        NoPathReason::SearchExhausted => (pb::NoPathCode::SearchExhausted, vec![]),
+        NoPathReason::ExpansionLimit { .. } => (pb::NoPathCode::ExpansionLimit, vec![]),
+        NoPathReason::DeadlineExceeded | NoPathReason::Cancelled => (pb::NoPathCode::Unspecified, vec![]),
+    };
+    pb::NoPath {
+        code: code as i32,
+        message: reason.to_string(),
+        obstacles: obstacles.iter().map(pb_obstacle_id).collect(),
+    }
+}
+
+pub fn pb_vehicle_inside(obstacle: &ObstacleId) -> pb::NoPath {
+    pb::NoPath {
+        code: pb::NoPathCode::VehicleInside as i32,
+        message: format!("the vehicle is inside inflated obstacle {obstacle}"),
+        obstacles: vec![pb_obstacle_id(obstacle)],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small_map() -> Map {
+        Map { name: "t".into(), bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]), safety_margin: 1.0, obstacles: vec![] }
+    }
+
+    #[test]
+    fn bad_options_name_their_field() {
+        let map = small_map();
+        let bad = |o: pb::PlanOptions| plan_options(Some(&o), &map).unwrap_err().to_string();
+        assert!(bad(pb::PlanOptions { alpha: Some(f64::NAN), ..Default::default() }).starts_with("options.alpha:"));
+        assert!(bad(pb::PlanOptions { sample_spacing_m: Some(0.0), ..Default::default() })
+            .starts_with("options.sample_spacing_m:"));
+        assert!(bad(pb::PlanOptions { sample_spacing_m: Some(1e-6), ..Default::default() }).contains("too fine"));
+        assert!(bad(pb::PlanOptions { planner: 9, ..Default::default() }).starts_with("options.planner:"));
+        let ok = plan_options(None, &map).unwrap();
+        assert_eq!(ok.smoothing, Some(SmoothParams::default()));
+        let raw = plan_options(Some(&pb::PlanOptions { smoothing: Some(false), ..Default::default() }), &map).unwrap();
+        assert_eq!(raw.smoothing, None);
+    }
+
+    #[test]
+    fn obstacle_ids_must_be_set_and_short() {
+        assert!(obstacle_id("id", None).is_err());
+        assert!(obstacle_id("id", Some(&pb::ObstacleId { kind: None })).is_err());
+        let empty = pb::ObstacleId { kind: Some(pb::obstacle_id::Kind::Name(String::new())) };
+        assert_eq!(obstacle_id("x.id", Some(&empty)).unwrap_err().to_string(), "x.id: name must be 1 to 128 bytes");
+        let seven = pb::ObstacleId { kind: Some(pb::obstacle_id::Kind::Num(7)) };
+        assert_eq!(obstacle_id("id", Some(&seven)).unwrap(), ObstacleId::Int(7));
+    }
+}

@@ -1,0 +1,127 @@
+//! The server: the planner service plus `grpc.health.v1` and server
+//! reflection (v1 and v1alpha, since grpcurl 1.8 speaks only v1alpha), behind
+//! tower layers for load shedding and a global concurrency limit, with a
+//! per-request timeout and a tracing span per RPC.
+//!
+//! Shutdown ([`run`]'s `shutdown` future resolving): health turns
+//! NOT_SERVING, the listener stops accepting, every watch stream ends cleanly
+//! (status OK after its last event), background replans are cancelled, and
+//! in-flight requests get at most `drain_timeout` to finish.
+
+use super::api::Api;
+use super::config::ServiceConfig;
+use super::pb;
+use super::pb::planner_service_server::PlannerServiceServer;
+use super::store::Store;
+use std::future::Future;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use tokio::net::TcpListener;
+use tokio::sync::{oneshot, watch};
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::codegen::http;
+use tower::limit::GlobalConcurrencyLimitLayer;
+use tower::ServiceBuilder;
+
+/// Why the server could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error("reflection descriptors: {0}")]
+    Reflection(#[from] tonic_reflection::server::Error),
+    #[error("transport: {0}")]
+    Transport(#[from] tonic::transport::Error),
+}
+
+/// The planner service's full name, as health checks and reflection list it.
+pub const SERVICE_NAME: &str = "tig.v1.PlannerService";
+
+/// Serves on `listener` until `shutdown` resolves, then drains.
+pub async fn run(
+    listener: TcpListener,
+    config: ServiceConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    let store = Arc::new(Store::new(config.clone()));
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let planner = PlannerServiceServer::new(Api::new(store.clone(), stop_rx))
+        // Over-size requests are answered RESOURCE_EXHAUSTED (see
+        // `oversize_is_exhausted`).
+        .max_decoding_message_size(config.max_message_bytes)
+        .max_encoding_message_size(usize::MAX);
+
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health.set_serving::<PlannerServiceServer<Api>>().await;
+
+    let reflection_v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()?;
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()?;
+
+    let layers = ServiceBuilder::new()
+        .map_response(oversize_is_exhausted)
+        .load_shed()
+        .layer(GlobalConcurrencyLimitLayer::new(config.concurrency_limit.max(1)));
+
+    let (fired_tx, fired_rx) = oneshot::channel::<()>();
+    let signal = {
+        let (health, store) = (health.clone(), store.clone());
+        async move {
+            shutdown.await;
+            tracing::info!("shutting down: health NOT_SERVING, ending streams");
+            health.set_not_serving::<PlannerServiceServer<Api>>().await;
+            health.set_service_status("", tonic_health::ServingStatus::NotServing).await;
+            let _ = stop_tx.send(true);
+            for f in store.flights.iter() {
+                f.cancel.store(true, Ordering::Relaxed);
+            }
+            let _ = fired_tx.send(());
+        }
+    };
+
+    let addr = listener.local_addr().ok();
+    tracing::info!(?addr, "serving tig.v1.PlannerService");
+    let serve = tonic::transport::Server::builder()
+        .timeout(config.request_timeout)
+        .trace_fn(|req| tracing::info_span!("rpc", method = %req.uri().path()))
+        .layer(layers)
+        .add_service(health_service)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(planner)
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), signal);
+    tokio::pin!(serve);
+    let drain = config.drain_timeout;
+    tokio::select! {
+        r = &mut serve => r?,
+        _ = async {
+            // Only after the signal: wait `drain` for the serve future.
+            if fired_rx.await.is_ok() {
+                tokio::time::sleep(drain).await;
+            } else {
+                std::future::pending::<()>().await;
+            }
+        } => tracing::warn!(?drain, "drain timeout: closing the remaining connections"),
+    }
+    tracing::info!("stopped");
+    Ok(())
+}
+
+/// tonic answers a request over `max_decoding_message_size` with
+/// OUT_OF_RANGE; gRPC's convention (and grpc-go, grpc-java) is
+/// RESOURCE_EXHAUSTED, which is what the API documents.
+fn oversize_is_exhausted(mut response: http::Response<tonic::body::Body>) -> http::Response<tonic::body::Body> {
+    let headers = response.headers_mut();
+    let oversize = headers.get("grpc-status").is_some_and(|s| s == "11")
+        && headers
+            .get("grpc-message")
+            .and_then(|m| m.to_str().ok())
+            .is_some_and(|m| m.contains("message%20length%20too%20large") || m.contains("message length too large"));
+    if oversize {
+        headers.insert("grpc-status", http::HeaderValue::from_static("8"));
+    }
+    response
+}

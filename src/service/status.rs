@@ -1,0 +1,189 @@
+//! The service's errors and the one place they become gRPC status codes.
+//!
+//! Every failure a handler can meet is a [`ServiceError`]; [`to_status`] maps
+//! it, and the core errors it wraps, with exhaustive matches (no `_` arm), so
+//! a new core error variant cannot reach a client without a decision about
+//! its code. The codes follow the `tonic::Status` constructor docs:
+//! INVALID_ARGUMENT for input that is wrong whatever the state, NOT_FOUND for
+//! a missing resource, FAILED_PRECONDITION for input the current state
+//! rejects (a start inside an obstacle), ABORTED for a failed test-and-set (a
+//! stale `expected_version`: re-read and retry), RESOURCE_EXHAUSTED for a
+//! configured limit.
+
+use crate::dynamic::FlightError;
+use crate::map::MapError;
+use crate::pipeline::PlanFailure;
+use crate::planner::NoPathReason;
+use tonic::{Code, Status};
+
+/// What kind of limit a request ran into.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Limit {
+    Maps,
+    ObstaclesPerMap,
+    Flights,
+    Watchers,
+    MessageBytes,
+}
+
+impl Limit {
+    /// The `tig serve` flag that sets the limit.
+    pub fn flag(self) -> &'static str {
+        match self {
+            Limit::Maps => "--max-maps",
+            Limit::ObstaclesPerMap => "--max-obstacles",
+            Limit::Flights => "--max-flights",
+            Limit::Watchers => "--max-watchers",
+            Limit::MessageBytes => "--max-message-bytes",
+        }
+    }
+
+    fn what(self) -> &'static str {
+        match self {
+            Limit::Maps => "maps",
+            Limit::ObstaclesPerMap => "obstacles per map",
+            Limit::Flights => "active flights",
+            Limit::Watchers => "watch streams",
+            Limit::MessageBytes => "bytes per message",
+        }
+    }
+}
+
+/// Why a request failed. A failed request changes nothing.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ServiceError {
+    /// A field is missing or malformed; `field` is its path in the request.
+    #[error("{field}: {message}")]
+    InvalidArgument { field: String, message: String },
+    /// The map, its geometry or a query on it is invalid.
+    #[error(transparent)]
+    Map(#[from] MapError),
+    /// A flight refused an update.
+    #[error(transparent)]
+    Flight(#[from] FlightError),
+    /// `kind` (map, flight, obstacle, map version) `id` does not exist.
+    #[error("{kind} {id} not found")]
+    NotFound { kind: &'static str, id: String },
+    /// An id given for a new map, flight or obstacle is taken.
+    #[error("{kind} {id} already exists")]
+    AlreadyExists { kind: &'static str, id: String },
+    /// `expected_version` is stale.
+    #[error("map {map_id} is at version {actual}, not the expected {expected}: re-read the map and retry")]
+    VersionMismatch { map_id: String, expected: u64, actual: u64 },
+    /// The request is valid but the resource's state rejects it.
+    #[error("{0}")]
+    FailedPrecondition(String),
+    /// A configured limit would be exceeded.
+    #[error("limit of {max} {} reached (raise it with {})", .limit.what(), .limit.flag())]
+    LimitReached { limit: Limit, max: usize },
+    /// The planner returned a path that failed verification: a bug, reported
+    /// rather than handed out.
+    #[error(transparent)]
+    Plan(PlanFailure),
+    /// Planning ran out of the request's deadline.
+    #[error("planning did not finish within the request deadline")]
+    DeadlineExceeded,
+    /// The client went away or the server is shutting down.
+    #[error("the request was cancelled")]
+    Cancelled,
+    /// The server is shutting down.
+    #[error("the server is shutting down")]
+    ShuttingDown,
+    /// A blocking task failed (panicked): a bug.
+    #[error("internal error: {0}")]
+    Internal(String),
+}
+
+impl ServiceError {
+    pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
+        ServiceError::InvalidArgument { field: field.into(), message: message.into() }
+    }
+
+    pub fn not_found(kind: &'static str, id: impl Into<String>) -> Self {
+        ServiceError::NotFound { kind, id: id.into() }
+    }
+
+    /// The gRPC code of this error.
+    pub fn code(&self) -> Code {
+        match self {
+            ServiceError::InvalidArgument { .. } => Code::InvalidArgument,
+            ServiceError::Map(e) => map_error_code(e),
+            ServiceError::Flight(e) => match e {
+                FlightError::Map(e) => map_error_code(e),
+                FlightError::UnknownObstacle(_) => Code::NotFound,
+                FlightError::NoInitialPath(reason) => no_path_code(reason),
+            },
+            ServiceError::NotFound { .. } => Code::NotFound,
+            ServiceError::AlreadyExists { .. } => Code::AlreadyExists,
+            ServiceError::VersionMismatch { .. } => Code::Aborted,
+            ServiceError::FailedPrecondition(_) => Code::FailedPrecondition,
+            ServiceError::LimitReached { .. } => Code::ResourceExhausted,
+            ServiceError::Plan(e) => match e {
+                PlanFailure::NoPath(no) => no_path_code(&no.reason),
+                PlanFailure::Rejected { .. } => Code::Internal,
+            },
+            ServiceError::DeadlineExceeded => Code::DeadlineExceeded,
+            ServiceError::Cancelled => Code::Cancelled,
+            ServiceError::ShuttingDown => Code::Unavailable,
+            ServiceError::Internal(_) => Code::Internal,
+        }
+    }
+}
+
+/// Invalid numbers and shapes are the caller's mistake whatever the state;
+/// an endpoint inside an obstacle is valid input the map rejects.
+fn map_error_code(e: &MapError) -> Code {
+    match e {
+        MapError::Malformed(_)
+        | MapError::NotFinite { .. }
+        | MapError::EmptyBounds
+        | MapError::NegativeMargin(_)
+        | MapError::NonPositiveAxis { .. }
+        | MapError::OutsideBounds { .. } => Code::InvalidArgument,
+        MapError::DuplicateId(_) => Code::AlreadyExists,
+        MapError::InsideObstacle { .. } => Code::FailedPrecondition,
+    }
+}
+
+/// Where "no path" is an error (a flight cannot start without one), the
+/// budget-related reasons keep their own codes.
+fn no_path_code(reason: &NoPathReason) -> Code {
+    match reason {
+        NoPathReason::Separated { .. }
+        | NoPathReason::GoalCovered { .. }
+        | NoPathReason::SearchExhausted
+        | NoPathReason::ExpansionLimit { .. } => Code::FailedPrecondition,
+        NoPathReason::DeadlineExceeded => Code::DeadlineExceeded,
+        NoPathReason::Cancelled => Code::Cancelled,
+    }
+}
+
+/// The status a client sees for `e`.
+pub fn to_status(e: ServiceError) -> Status {
+    Status::new(e.code(), e.to_string())
+}
+
+impl From<ServiceError> for Status {
+    fn from(e: ServiceError) -> Status {
+        to_status(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::ObstacleId;
+
+    #[test]
+    fn codes_follow_the_grpc_conventions() {
+        let inside = MapError::InsideObstacle { which: "start", x: 1.0, y: 2.0, id: ObstacleId::Int(3) };
+        assert_eq!(ServiceError::Map(inside.clone()).code(), Code::FailedPrecondition);
+        assert_eq!(ServiceError::Flight(FlightError::Map(inside)).code(), Code::FailedPrecondition);
+        assert_eq!(ServiceError::Map(MapError::EmptyBounds).code(), Code::InvalidArgument);
+        let stale = ServiceError::VersionMismatch { map_id: "m".into(), expected: 1, actual: 2 };
+        assert_eq!(stale.code(), Code::Aborted);
+        assert!(stale.to_string().contains("version 2, not the expected 1"));
+        let limit = ServiceError::LimitReached { limit: Limit::Maps, max: 3 };
+        assert_eq!(to_status(limit).message(), "limit of 3 maps reached (raise it with --max-maps)");
+    }
+}

@@ -1,0 +1,340 @@
+//! Map sessions: each map is a chain of immutable versions, shared by `Arc`.
+//!
+//! A version ([`MapVersion`]) is a validated [`Scene`] and never changes; an
+//! obstacle update builds the next one from the latest and swaps it in.
+//! Planning takes the `Arc` of a version and works on it for as long as it
+//! likes, so plans never block updates and never see half an update.
+//!
+//! Locks, and why each is what it is (all `std::sync`, held only in
+//! synchronous code, never across an `.await`):
+//! - `Store::maps` is a `DashMap`; every access clones the `Arc` out and drops
+//!   the guard in the same statement.
+//! - `MapSession::writer` serialises writers of one map for the whole
+//!   read-modify-write (check `expected_version`, apply, build the scene,
+//!   publish), so a batch is atomic and no update is lost. Readers never take
+//!   it.
+//! - `MapSession::latest` is read-locked only to clone the `Arc`.
+//! - `MapSession::flights` guards the set of the map's flights and the
+//!   `deleted` flag together, so no flight starts on a deleted map.
+
+use super::config::ServiceConfig;
+use super::flights::FlightSession;
+use super::pb;
+use super::status::{Limit, ServiceError};
+use crate::map::{validate_obstacle, Map, Obstacle, ObstacleId};
+use crate::scene::Scene;
+use dashmap::DashMap;
+use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, RwLock};
+use tokio::sync::{broadcast, watch};
+
+/// One immutable version of a map.
+#[derive(Debug)]
+pub struct MapVersion {
+    pub map_id: String,
+    /// 1 for the created map, +1 per accepted change.
+    pub version: u64,
+    pub scene: Arc<Scene>,
+    /// Obstacle id -> index into `scene.map().obstacles`.
+    pub index: HashMap<ObstacleId, usize>,
+}
+
+impl MapVersion {
+    fn new(map_id: &str, version: u64, scene: Scene) -> MapVersion {
+        let index = scene.map().obstacles.iter().enumerate().map(|(i, o)| (o.id.clone(), i)).collect();
+        MapVersion { map_id: map_id.to_string(), version, scene: Arc::new(scene), index }
+    }
+
+    pub fn map(&self) -> &Map {
+        self.scene.map()
+    }
+
+    pub fn obstacle(&self, id: &ObstacleId) -> Option<&Obstacle> {
+        self.index.get(id).map(|&i| &self.map().obstacles[i])
+    }
+}
+
+/// What a map's watchers receive.
+#[derive(Debug, Clone)]
+pub enum MapEvent {
+    /// An event of one of the map's flights.
+    Flight(Arc<pb::FlightEvent>),
+    /// The map was deleted: its watch streams end.
+    Deleted,
+}
+
+/// One change of an obstacle batch.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Change {
+    /// A new id; fails if the id exists.
+    Add(Obstacle),
+    /// New geometry for an existing id; fails if the id is unknown.
+    Update(Obstacle),
+    /// Add or update (sensed obstacles).
+    Upsert(Obstacle),
+    Remove(ObstacleId),
+}
+
+/// The flights of a map, and whether the map is gone.
+#[derive(Default)]
+pub struct MapFlights {
+    pub deleted: bool,
+    pub by_id: BTreeMap<String, Arc<FlightSession>>,
+}
+
+/// One map session.
+pub struct MapSession {
+    pub id: String,
+    /// Creation order, for listings.
+    created: u64,
+    /// Held by a writer for its whole read-modify-write; guards the retained
+    /// versions, oldest first, the latest last.
+    writer: Mutex<VecDeque<Arc<MapVersion>>>,
+    latest: RwLock<Arc<MapVersion>>,
+    pub flights: Mutex<MapFlights>,
+    /// Every event of every flight on the map, for `WatchMap`.
+    pub events: broadcast::Sender<MapEvent>,
+    /// The latest version number; wakes the map's flight worker.
+    pub changed: watch::Sender<u64>,
+}
+
+impl MapSession {
+    /// The latest version.
+    pub fn latest(&self) -> Arc<MapVersion> {
+        self.latest.read().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
+    /// `version` 0 is the latest; older ones while retained.
+    pub fn version(&self, version: u64) -> Result<Arc<MapVersion>, ServiceError> {
+        if version == 0 {
+            return Ok(self.latest());
+        }
+        let history = self.writer.lock().unwrap_or_else(|e| e.into_inner());
+        history.iter().find(|v| v.version == version).cloned().ok_or_else(|| {
+            let (oldest, newest) = (history.front().map_or(0, |v| v.version), history.back().map_or(0, |v| v.version));
+            ServiceError::not_found(
+                "map version",
+                format!("{version} of map {} (retained: {oldest}..={newest})", self.id),
+            )
+        })
+    }
+
+    pub fn n_flights(&self) -> usize {
+        self.flights.lock().unwrap_or_else(|e| e.into_inner()).by_id.len()
+    }
+
+    /// The map's flights now.
+    pub fn flight_list(&self) -> Vec<Arc<FlightSession>> {
+        self.flights.lock().unwrap_or_else(|e| e.into_inner()).by_id.values().cloned().collect()
+    }
+}
+
+/// All map sessions and flights of one server.
+pub struct Store {
+    pub config: ServiceConfig,
+    maps: DashMap<String, Arc<MapSession>>,
+    /// Maps created and not deleted, counted before insertion so that
+    /// concurrent creates cannot overshoot the limit.
+    n_maps: AtomicUsize,
+    next_map: AtomicU64,
+    next_created: AtomicU64,
+    pub flights: DashMap<String, Arc<FlightSession>>,
+    pub n_flights: AtomicUsize,
+    pub next_flight: AtomicU64,
+    /// Open watch streams.
+    pub n_watchers: AtomicUsize,
+}
+
+/// Checks a client-chosen id: 1 to 64 characters of `[A-Za-z0-9_.-]`.
+pub fn validate_id(field: &str, id: &str) -> Result<(), ServiceError> {
+    if id.is_empty() || id.len() > 64 || !id.bytes().all(|c| c.is_ascii_alphanumeric() || b"_.-".contains(&c)) {
+        return Err(ServiceError::invalid(field, format!("{id:?} is not 1 to 64 characters of [A-Za-z0-9_.-]")));
+    }
+    Ok(())
+}
+
+impl Store {
+    pub fn new(config: ServiceConfig) -> Store {
+        Store {
+            config,
+            maps: DashMap::new(),
+            n_maps: AtomicUsize::new(0),
+            next_map: AtomicU64::new(1),
+            next_created: AtomicU64::new(0),
+            flights: DashMap::new(),
+            n_flights: AtomicUsize::new(0),
+            next_flight: AtomicU64::new(1),
+            n_watchers: AtomicUsize::new(0),
+        }
+    }
+
+    /// Validates `map` and stores it as version 1. Empty `map_id` picks
+    /// `map-N`. CPU: builds the scene.
+    pub fn create_map(&self, map_id: &str, map: Map) -> Result<Arc<MapSession>, ServiceError> {
+        if !map_id.is_empty() {
+            validate_id("map_id", map_id)?;
+        }
+        self.check_obstacles(map.obstacles.len())?;
+        let scene = Scene::new(map)?;
+        reserve(&self.n_maps, self.config.max_maps, Limit::Maps)?;
+        let id = if map_id.is_empty() {
+            loop {
+                let id = format!("map-{}", self.next_map.fetch_add(1, Ordering::Relaxed));
+                if !self.maps.contains_key(&id) {
+                    break id;
+                }
+            }
+        } else {
+            map_id.to_string()
+        };
+        let first = Arc::new(MapVersion::new(&id, 1, scene));
+        let session = Arc::new(MapSession {
+            id: id.clone(),
+            created: self.next_created.fetch_add(1, Ordering::Relaxed),
+            writer: Mutex::new(VecDeque::from([first.clone()])),
+            latest: RwLock::new(first),
+            flights: Mutex::new(MapFlights::default()),
+            events: broadcast::channel(self.config.watch_buffer.max(1)).0,
+            changed: watch::channel(1).0,
+        });
+        match self.maps.entry(id.clone()) {
+            dashmap::Entry::Occupied(_) => {
+                self.n_maps.fetch_sub(1, Ordering::Relaxed);
+                Err(ServiceError::AlreadyExists { kind: "map", id })
+            }
+            dashmap::Entry::Vacant(slot) => {
+                slot.insert(session.clone());
+                Ok(session)
+            }
+        }
+    }
+
+    pub fn map(&self, map_id: &str) -> Result<Arc<MapSession>, ServiceError> {
+        let found = self.maps.get(map_id).map(|s| s.value().clone());
+        found.ok_or_else(|| ServiceError::not_found("map", map_id))
+    }
+
+    /// Every map, in creation order.
+    pub fn list_maps(&self) -> Vec<Arc<MapSession>> {
+        let mut all: Vec<Arc<MapSession>> = self.maps.iter().map(|e| e.value().clone()).collect();
+        all.sort_by_key(|s| s.created);
+        all
+    }
+
+    /// Removes the map (if still at `expected`) and returns its flights, which
+    /// the caller ends.
+    pub fn delete_map(
+        &self,
+        map_id: &str,
+        expected: Option<u64>,
+    ) -> Result<Vec<Arc<FlightSession>>, ServiceError> {
+        let session = self.map(map_id)?;
+        // Under the writer lock no update can slip in between the version
+        // check and the removal.
+        let _writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
+        let actual = session.latest().version;
+        if let Some(expected) = expected.filter(|&e| e != actual) {
+            return Err(ServiceError::VersionMismatch { map_id: map_id.to_string(), expected, actual });
+        }
+        if self.maps.remove_if(map_id, |_, s| Arc::ptr_eq(s, &session)).is_none() {
+            return Err(ServiceError::not_found("map", map_id));
+        }
+        self.n_maps.fetch_sub(1, Ordering::Relaxed);
+        let flights = {
+            let mut f = session.flights.lock().unwrap_or_else(|e| e.into_inner());
+            f.deleted = true;
+            std::mem::take(&mut f.by_id).into_values().collect()
+        };
+        let _ = session.events.send(MapEvent::Deleted);
+        Ok(flights)
+    }
+
+    /// Applies `changes` in order to the latest version, all or nothing, as
+    /// one new version. CPU: builds the scene.
+    pub fn update_obstacles(
+        &self,
+        session: &MapSession,
+        expected: Option<u64>,
+        changes: &[Change],
+    ) -> Result<Arc<MapVersion>, ServiceError> {
+        let mut history = session.writer.lock().unwrap_or_else(|e| e.into_inner());
+        let latest = session.latest();
+        if let Some(expected) = expected.filter(|&e| e != latest.version) {
+            return Err(ServiceError::VersionMismatch {
+                map_id: session.id.clone(),
+                expected,
+                actual: latest.version,
+            });
+        }
+        let mut map = latest.map().clone();
+        let mut index = latest.index.clone();
+        for change in changes {
+            match change {
+                Change::Add(o) | Change::Update(o) | Change::Upsert(o) => {
+                    validate_obstacle(o)?;
+                    match (change, index.get(&o.id)) {
+                        (Change::Add(_), Some(_)) => {
+                            return Err(ServiceError::AlreadyExists { kind: "obstacle", id: o.id.to_string() })
+                        }
+                        (Change::Update(_), None) => return Err(ServiceError::not_found("obstacle", o.id.to_string())),
+                        (_, Some(&i)) => map.obstacles[i] = o.clone(),
+                        (_, None) => {
+                            index.insert(o.id.clone(), map.obstacles.len());
+                            map.obstacles.push(o.clone());
+                        }
+                    }
+                }
+                Change::Remove(id) => {
+                    let Some(i) = index.remove(id) else {
+                        return Err(ServiceError::not_found("obstacle", id.to_string()));
+                    };
+                    map.obstacles.remove(i);
+                    for v in index.values_mut() {
+                        if *v > i {
+                            *v -= 1;
+                        }
+                    }
+                }
+            }
+        }
+        self.check_obstacles(map.obstacles.len())?;
+        let next = Arc::new(MapVersion::new(&session.id, latest.version + 1, Scene::new(map)?));
+        history.push_back(next.clone());
+        while history.len() > self.config.max_versions.max(1) {
+            history.pop_front();
+        }
+        *session.latest.write().unwrap_or_else(|e| e.into_inner()) = next.clone();
+        session.changed.send_replace(next.version);
+        Ok(next)
+    }
+
+    pub fn check_obstacles(&self, n: usize) -> Result<(), ServiceError> {
+        if n > self.config.max_obstacles {
+            return Err(ServiceError::LimitReached { limit: Limit::ObstaclesPerMap, max: self.config.max_obstacles });
+        }
+        Ok(())
+    }
+
+    pub fn flight(&self, flight_id: &str) -> Result<Arc<FlightSession>, ServiceError> {
+        let found = self.flights.get(flight_id).map(|f| f.value().clone());
+        found.ok_or_else(|| ServiceError::not_found("flight", flight_id))
+    }
+
+    /// Takes one unit of `counter` under `max`, or says which limit is hit.
+    pub fn reserve(&self, limit: Limit) -> Result<(), ServiceError> {
+        match limit {
+            Limit::Flights => reserve(&self.n_flights, self.config.max_flights, limit),
+            Limit::Watchers => reserve(&self.n_watchers, self.config.max_watchers, limit),
+            Limit::Maps => reserve(&self.n_maps, self.config.max_maps, limit),
+            Limit::ObstaclesPerMap | Limit::MessageBytes => Ok(()),
+        }
+    }
+}
+
+fn reserve(counter: &AtomicUsize, max: usize, limit: Limit) -> Result<(), ServiceError> {
+    counter
+        .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| (n < max).then_some(n + 1))
+        .map(|_| ())
+        .map_err(|_| ServiceError::LimitReached { limit, max })
+}

@@ -1,0 +1,178 @@
+//! Watch streams: fan-out of flight events to any number of clients, none of
+//! which can slow the planner or each other.
+//!
+//! Flights publish into `tokio::sync::broadcast` channels (one per flight,
+//! one per map), whose `send` never waits: a full buffer overwrites its
+//! oldest event. Each watcher is a task that forwards from its broadcast
+//! receiver into a small bounded `mpsc` feeding the client's HTTP/2 stream. A
+//! slow client only stalls its own task; if it stalls long enough for the
+//! broadcast buffer to wrap, its receiver reports `Lagged`, and the watcher
+//! sends RESYNC followed by fresh SNAPSHOTs instead of the events it missed,
+//! so no data is dropped silently.
+//!
+//! Each watcher subscribes *before* taking its snapshots and then skips
+//! events whose `seq` its snapshot already covers: events are published
+//! under the flight's lock, so nothing falls between the two.
+
+use super::flights::FlightSession;
+use super::pb;
+use super::store::{MapEvent, MapSession, Store};
+use std::collections::HashMap;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use tokio::sync::{broadcast, mpsc, watch};
+use tonic::Status;
+
+/// Items of a watch response stream.
+pub type WatchItem = Result<pb::FlightEvent, Status>;
+
+/// Events queued between a watcher task and its client's stream.
+const CLIENT_QUEUE: usize = 16;
+
+/// Releases a watcher's slot of `--max-watchers` when its task ends.
+pub struct WatcherSlot(pub Arc<Store>);
+
+impl Drop for WatcherSlot {
+    fn drop(&mut self) {
+        self.0.n_watchers.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+/// Streams one flight. The stream ends after ENDED, or when the server
+/// stops, or when the client goes away.
+pub fn watch_flight(
+    slot: WatcherSlot,
+    flight: Arc<FlightSession>,
+    mut stop: watch::Receiver<bool>,
+) -> mpsc::Receiver<WatchItem> {
+    let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
+    let mut events = flight.events.subscribe();
+    tokio::spawn(async move {
+        let _slot = slot;
+        let first = flight.snapshot_event();
+        let mut seen = first.seq;
+        let ended = first.state == pb::FlightState::Ended as i32;
+        if tx.send(Ok(first)).await.is_err() || ended {
+            return;
+        }
+        loop {
+            let next = tokio::select! {
+                r = events.recv() => r,
+                _ = stop.wait_for(|s| *s) => return,
+            };
+            match next {
+                Ok(ev) if ev.seq <= seen => {}
+                Ok(ev) => {
+                    seen = ev.seq;
+                    let ended = ev.kind == pb::EventKind::Ended as i32;
+                    if tx.send(Ok((*ev).clone())).await.is_err() || ended {
+                        return;
+                    }
+                }
+                Err(broadcast::error::RecvError::Lagged(missed)) => {
+                    let snap = flight.snapshot_event();
+                    seen = snap.seq;
+                    let ended = snap.state == pb::FlightState::Ended as i32;
+                    if tx.send(Ok(resync(&snap, missed))).await.is_err()
+                        || tx.send(Ok(snap)).await.is_err()
+                        || ended
+                    {
+                        return;
+                    }
+                }
+                Err(broadcast::error::RecvError::Closed) => return,
+            }
+        }
+    });
+    rx
+}
+
+/// Streams every flight of a map. The stream ends when the map is deleted,
+/// the server stops, or the client goes away.
+pub fn watch_map(
+    slot: WatcherSlot,
+    map: Arc<MapSession>,
+    mut stop: watch::Receiver<bool>,
+) -> mpsc::Receiver<WatchItem> {
+    let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
+    let mut events = map.events.subscribe();
+    tokio::spawn(async move {
+        let _slot = slot;
+        // Last seq sent per flight.
+        let mut seen: HashMap<String, u64> = HashMap::new();
+        if send_snapshots(&tx, &map, &mut seen, None).await.is_err() {
+            return;
+        }
+        loop {
+            let next = tokio::select! {
+                r = events.recv() => r,
+                _ = stop.wait_for(|s| *s) => return,
+            };
+            match next {
+                Ok(MapEvent::Flight(ev)) => {
+                    let last = seen.entry(ev.flight_id.clone()).or_insert(0);
+                    if ev.seq <= *last {
+                        continue;
+                    }
+                    *last = ev.seq;
+                    if ev.kind == pb::EventKind::Ended as i32 {
+                        seen.remove(&ev.flight_id);
+                    }
+                    if tx.send(Ok((*ev).clone())).await.is_err() {
+                        return;
+                    }
+                }
+                Ok(MapEvent::Deleted) | Err(broadcast::error::RecvError::Closed) => return,
+                Err(broadcast::error::RecvError::Lagged(missed)) => {
+                    if send_snapshots(&tx, &map, &mut seen, Some(missed)).await.is_err() {
+                        return;
+                    }
+                }
+            }
+        }
+    });
+    rx
+}
+
+/// A RESYNC (when `missed` is given), then a SNAPSHOT of each of the map's
+/// flights.
+async fn send_snapshots(
+    tx: &mpsc::Sender<WatchItem>,
+    map: &MapSession,
+    seen: &mut HashMap<String, u64>,
+    missed: Option<u64>,
+) -> Result<(), ()> {
+    let flights = map.flight_list();
+    let snaps: Vec<pb::FlightEvent> = flights.iter().map(|f| f.snapshot_event()).collect();
+    if let Some(missed) = missed {
+        let marker = pb::FlightEvent {
+            kind: pb::EventKind::Resync as i32,
+            map_id: map.id.clone(),
+            map_version: map.latest().version,
+            missed,
+            ..Default::default()
+        };
+        tx.send(Ok(marker)).await.map_err(|_| ())?;
+        // Flights that ended while this watcher lagged are no longer listed;
+        // their ENDED events may be among the missed ones.
+        seen.clear();
+    }
+    for snap in snaps {
+        seen.insert(snap.flight_id.clone(), snap.seq);
+        tx.send(Ok(snap)).await.map_err(|_| ())?;
+    }
+    Ok(())
+}
+
+/// The RESYNC marker for one flight.
+fn resync(snap: &pb::FlightEvent, missed: u64) -> pb::FlightEvent {
+    pb::FlightEvent {
+        kind: pb::EventKind::Resync as i32,
+        flight_id: snap.flight_id.clone(),
+        map_id: snap.map_id.clone(),
+        map_version: snap.map_version,
+        seq: snap.seq,
+        missed,
+        ..Default::default()
+    }
+}
