@@ -25,6 +25,12 @@ enum Command {
     Simulate(cli::simulate::SimulateArgs),
     /// Benchmark S-TIG per map family and over a scaling series.
     Bench(cli::bench::BenchArgs),
+    /// Run the gRPC server (tig.v1.PlannerService, health, reflection).
+    Serve(cli::serve::ServeArgs),
+    /// Check a server's health (exit 0: SERVING, 1: anything else).
+    Health(cli::health::HealthArgs),
+    /// Load a running server with concurrent clients and report latencies.
+    Loadgen(cli::loadgen::LoadgenArgs),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +40,9 @@ fn main() -> ExitCode {
         Command::Gen(a) => cli::gen::run(&a),
         Command::Simulate(a) => cli::simulate::run(&a),
         Command::Bench(a) => cli::bench::run(&a),
+        Command::Serve(a) => cli::serve::run(&a),
+        Command::Health(a) => cli::health::run(&a),
+        Command::Loadgen(a) => cli::loadgen::run(&a),
     };
     match result {
         Ok(code) => code,

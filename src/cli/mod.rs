@@ -2,7 +2,10 @@
 
 pub mod bench;
 pub mod gen;
+pub mod health;
+pub mod loadgen;
 pub mod plan;
+pub mod serve;
 pub mod simulate;
 
 use tig_planner::geometry::Point;

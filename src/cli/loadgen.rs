@@ -1,0 +1,333 @@
+//! `tig loadgen`: load for a running `tig serve`. N concurrent clients send
+//! back-to-back requests for a fixed time per phase: the health check (the
+//! baseline), PlanPath on a short map, PlanPath on a dense map; then a fleet
+//! phase measures how long an obstacle update takes to reach a map watcher
+//! as a replanned subpath, with many flights active on one map.
+//!
+//! Every answer is checked (a plan must be OK and run from the start to the
+//! goal; each replan must be the blocked flight's, on the new version), so a
+//! server that answers fast but wrong fails the run instead of looking good.
+//! Loops are bounded in time and count; point it only at your own server.
+
+use super::health::endpoint_uri;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tig_planner::map::MapFile;
+use tig_planner::mapgen::{generate, Family};
+use tig_planner::service::convert::{pb_map_spec, pb_point};
+use tig_planner::service::pb;
+use tig_planner::service::pb::planner_service_client::PlannerServiceClient;
+use tonic::transport::Channel;
+use tonic_health::pb::health_client::HealthClient;
+use tonic_health::pb::HealthCheckRequest;
+
+#[derive(clap::Args)]
+pub struct LoadgenArgs {
+    /// The server, HOST:PORT.
+    #[arg(long, env = "TIG_LOADGEN_ADDR", default_value = "127.0.0.1:50051")]
+    addr: String,
+    /// Concurrent clients (requests in flight) per phase.
+    #[arg(long, default_value_t = 64)]
+    clients: usize,
+    /// HTTP/2 connections the clients share.
+    #[arg(long, default_value_t = 4)]
+    connections: usize,
+    /// Seconds per phase (at most 600).
+    #[arg(long, default_value_t = 5.0)]
+    duration_s: f64,
+    /// Active flights on the fleet map.
+    #[arg(long, default_value_t = 100)]
+    flights: usize,
+    /// Obstacle updates in the fleet phase (each waits for its replan).
+    #[arg(long, default_value_t = 300)]
+    updates: usize,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Latencies of one phase.
+struct Phase {
+    name: &'static str,
+    ok: usize,
+    errors: usize,
+    elapsed: Duration,
+    latencies: Vec<Duration>,
+}
+
+impl Phase {
+    fn percentile(&self, p: f64) -> Duration {
+        if self.latencies.is_empty() {
+            return Duration::ZERO;
+        }
+        let i = ((self.latencies.len() as f64 - 1.0) * p).round() as usize;
+        self.latencies[i]
+    }
+
+    fn throughput(&self) -> f64 {
+        self.ok as f64 / self.elapsed.as_secs_f64().max(1e-9)
+    }
+
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "phase": self.name, "ok": self.ok, "errors": self.errors,
+            "throughput_per_s": self.throughput(),
+            "p50_us": self.percentile(0.5).as_micros() as u64,
+            "p99_us": self.percentile(0.99).as_micros() as u64,
+            "max_us": self.latencies.last().map_or(0, |d| d.as_micros() as u64),
+        })
+    }
+}
+
+/// Runs `clients` loops of `call` for `duration`; `call` returns whether the
+/// answer was right.
+async fn closed_loop<F, Fut>(name: &'static str, clients: usize, duration: Duration, call: F) -> Phase
+where
+    F: Fn(usize) -> Fut + Send + Sync + 'static,
+    Fut: std::future::Future<Output = bool> + Send,
+{
+    let call = Arc::new(call);
+    let stop = Arc::new(AtomicBool::new(false));
+    let started = Instant::now();
+    let mut tasks = Vec::with_capacity(clients);
+    for c in 0..clients {
+        let (call, stop) = (call.clone(), stop.clone());
+        tasks.push(tokio::spawn(async move {
+            let (mut lat, mut errors) = (Vec::new(), 0usize);
+            while !stop.load(Ordering::Relaxed) {
+                let t = Instant::now();
+                if call(c).await {
+                    lat.push(t.elapsed());
+                } else {
+                    errors += 1;
+                }
+            }
+            (lat, errors)
+        }));
+    }
+    tokio::time::sleep(duration).await;
+    stop.store(true, Ordering::Relaxed);
+    let mut phase = Phase { name, ok: 0, errors: 0, elapsed: Duration::ZERO, latencies: Vec::new() };
+    for t in tasks {
+        if let Ok((lat, errors)) = t.await {
+            phase.latencies.extend(lat);
+            phase.errors += errors;
+        }
+    }
+    phase.elapsed = started.elapsed();
+    phase.ok = phase.latencies.len();
+    phase.latencies.sort();
+    phase
+}
+
+fn plan_request(map_id: &str, file: &MapFile) -> pb::PlanPathRequest {
+    pb::PlanPathRequest {
+        target: Some(pb::plan_path_request::Target::MapId(map_id.to_string())),
+        start: Some(pb_point(&file.start)),
+        goal: Some(pb_point(&file.goal)),
+        ..Default::default()
+    }
+}
+
+/// A right answer: OK, from the start to the goal.
+fn plan_is_right(r: &pb::PlanPathResponse, file: &MapFile) -> bool {
+    let ends = |pts: &[pb::Point]| {
+        pts.first().is_some_and(|p| p.x == file.start.x && p.y == file.start.y)
+            && pts.last().is_some_and(|p| p.x == file.goal.x && p.y == file.goal.y)
+    };
+    r.status == pb::PlanStatus::Ok as i32 && ends(&r.waypoints)
+}
+
+/// A generated map of `family` whose query has a path (seeds tried in order).
+async fn solvable_map(client: &mut PlannerServiceClient<Channel>, family: Family, id: &str) -> anyhow::Result<MapFile> {
+    for seed in 1..=20u64 {
+        let file = generate(family, seed);
+        let map_id = format!("{id}-{seed}");
+        client
+            .create_map(pb::CreateMapRequest { map_id: map_id.clone(), spec: Some(pb_map_spec(&file.map)) })
+            .await?;
+        let r = client.plan_path(plan_request(&map_id, &file)).await?.into_inner();
+        if plan_is_right(&r, &file) {
+            let mut file = file;
+            file.map.name = map_id;
+            return Ok(file);
+        }
+    }
+    anyhow::bail!("no solvable {} map among seeds 1..=20", family.name())
+}
+
+/// The fleet phase: `n` flights on parallel lanes; each update moves one
+/// probe obstacle onto one lane and waits for that flight's replan at a map
+/// watcher.
+async fn fleet_phase(
+    mut client: PlannerServiceClient<Channel>,
+    run_id: &str,
+    n: usize,
+    updates: usize,
+) -> anyhow::Result<(Phase, Phase)> {
+    let lane_m = 10.0;
+    let height = lane_m * (n as f64 + 1.0);
+    let map_id = format!("{run_id}-fleet");
+    let probe = |x: f64, y: f64| pb::Obstacle {
+        id: Some(pb::ObstacleId { kind: Some(pb::obstacle_id::Kind::Name("probe".into())) }),
+        x,
+        y,
+        a: 2.0,
+        b: 2.0,
+        theta: 0.0,
+    };
+    let spec = pb::MapSpec {
+        name: map_id.clone(),
+        bounds: Some(pb::Bounds { xmin: 0.0, ymin: 0.0, xmax: 1000.0, ymax: height }),
+        safety_margin: 1.0,
+        // The probe starts in a corner no lane passes.
+        obstacles: vec![probe(5.0, 5.0)],
+    };
+    client.create_map(pb::CreateMapRequest { map_id: map_id.clone(), spec: Some(spec) }).await?;
+    let lane_y = |i: usize| lane_m * (i as f64 + 1.0);
+    for i in 0..n {
+        client
+            .start_flight(pb::StartFlightRequest {
+                map_id: map_id.clone(),
+                flight_id: format!("{run_id}-f{i}"),
+                start: Some(pb::Point { x: 20.0, y: lane_y(i) }),
+                goal: Some(pb::Point { x: 980.0, y: lane_y(i) }),
+                ..Default::default()
+            })
+            .await?;
+    }
+    let mut stream = client.watch_map(pb::WatchMapRequest { map_id: map_id.clone() }).await?.into_inner();
+    // The snapshots first.
+    for _ in 0..n {
+        stream.message().await?;
+    }
+    let mut rpc = Phase { name: "UpdateObstacles rpc", ok: 0, errors: 0, elapsed: Duration::ZERO, latencies: vec![] };
+    let mut replan = Phase { name: "update -> watcher replan", ok: 0, errors: 0, elapsed: Duration::ZERO, latencies: vec![] };
+    let started = Instant::now();
+    for k in 0..updates {
+        let lane = (k * 37) % n;
+        let flight_id = format!("{run_id}-f{lane}");
+        // Along the lane, away from the start, goal and earlier detours.
+        let x = 100.0 + ((k / n) as f64 * 61.0) % 780.0;
+        let t = Instant::now();
+        let r = client
+            .update_obstacles(pb::UpdateObstaclesRequest {
+                map_id: map_id.clone(),
+                changes: vec![pb::ObstacleChange {
+                    change: Some(pb::obstacle_change::Change::Update(probe(x, lane_y(lane)))),
+                }],
+                ..Default::default()
+            })
+            .await?
+            .into_inner();
+        rpc.latencies.push(t.elapsed());
+        let wait = tokio::time::timeout(Duration::from_secs(5), async {
+            while let Some(ev) = stream.message().await? {
+                if ev.flight_id == flight_id
+                    && ev.kind == pb::EventKind::Replanned as i32
+                    && ev.map_version == r.version
+                    && !ev.subpath.is_empty()
+                {
+                    return anyhow::Ok(true);
+                }
+            }
+            anyhow::Ok(false)
+        })
+        .await;
+        match wait {
+            Ok(Ok(true)) => replan.latencies.push(t.elapsed()),
+            _ => replan.errors += 1,
+        }
+    }
+    rpc.elapsed = started.elapsed();
+    replan.elapsed = rpc.elapsed;
+    for p in [&mut rpc, &mut replan] {
+        p.ok = p.latencies.len();
+        p.latencies.sort();
+    }
+    client.delete_map(pb::DeleteMapRequest { map_id, expected_version: None }).await?;
+    Ok((rpc, replan))
+}
+
+pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.clients >= 1 && args.connections >= 1 && args.flights >= 1, "counts must be >= 1");
+    anyhow::ensure!(args.duration_s > 0.0 && args.duration_s <= 600.0, "--duration-s must be in (0, 600]");
+    let duration = Duration::from_secs_f64(args.duration_s);
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    runtime.block_on(async {
+        let uri = endpoint_uri(&args.addr);
+        let mut channels = Vec::new();
+        for _ in 0..args.connections {
+            channels.push(tonic::transport::Endpoint::from_shared(uri.clone())?.connect().await?);
+        }
+        let run_id = format!("loadgen-{}", std::process::id());
+        let mut setup = PlannerServiceClient::new(channels[0].clone());
+        let short = Arc::new(solvable_map(&mut setup, Family::Short, &format!("{run_id}-short")).await?);
+        let dense = Arc::new(solvable_map(&mut setup, Family::Dense, &format!("{run_id}-dense")).await?);
+        let channels = Arc::new(channels);
+        let mut phases = Vec::new();
+
+        let ch = channels.clone();
+        phases.push(
+            closed_loop("health Check", args.clients, duration, move |c| {
+                let mut client = HealthClient::new(ch[c % ch.len()].clone());
+                async move {
+                    client.check(HealthCheckRequest { service: String::new() }).await.is_ok_and(|r| r.into_inner().status == 1)
+                }
+            })
+            .await,
+        );
+        for (name, file) in [("PlanPath short", short.clone()), ("PlanPath dense", dense.clone())] {
+            let ch = channels.clone();
+            phases.push(
+                closed_loop(name, args.clients, duration, move |c| {
+                    let mut client = PlannerServiceClient::new(ch[c % ch.len()].clone());
+                    let file = file.clone();
+                    async move {
+                        match client.plan_path(plan_request(&file.map.name, &file)).await {
+                            Ok(r) => plan_is_right(&r.into_inner(), &file),
+                            Err(_) => false,
+                        }
+                    }
+                })
+                .await,
+            );
+        }
+        let (rpc, replan) = fleet_phase(setup.clone(), &run_id, args.flights, args.updates).await?;
+        phases.push(rpc);
+        phases.push(replan);
+        for id in [&short.map.name, &dense.map.name] {
+            setup.delete_map(pb::DeleteMapRequest { map_id: id.clone(), expected_version: None }).await?;
+        }
+
+        if args.json {
+            let all: Vec<_> = phases.iter().map(Phase::json).collect();
+            println!(
+                "{}",
+                serde_json::json!({"clients": args.clients, "connections": args.connections,
+                    "duration_s": args.duration_s, "flights": args.flights, "phases": all})
+            );
+        } else {
+            println!(
+                "{} clients on {} connections, {} s per phase; fleet: {} flights, {} updates",
+                args.clients, args.connections, args.duration_s, args.flights, args.updates
+            );
+            println!("{:<26} {:>9} {:>7} {:>12} {:>10} {:>10}", "phase", "ok", "errors", "per second", "p50 ms", "p99 ms");
+            for p in &phases {
+                println!(
+                    "{:<26} {:>9} {:>7} {:>12.0} {:>10.3} {:>10.3}",
+                    p.name,
+                    p.ok,
+                    p.errors,
+                    p.throughput(),
+                    p.percentile(0.5).as_secs_f64() * 1e3,
+                    p.percentile(0.99).as_secs_f64() * 1e3
+                );
+            }
+        }
+        let errors: usize = phases.iter().map(|p| p.errors).sum();
+        anyhow::Ok(if errors == 0 { ExitCode::SUCCESS } else { ExitCode::from(2) })
+    })
+}

@@ -1,0 +1,118 @@
+//! `tig serve`: the gRPC server with its in-memory store. Every flag has an
+//! environment variable (`TIG_*`), for containers.
+
+use std::process::ExitCode;
+use std::time::Duration;
+use tig_planner::service::{self, ServiceConfig};
+
+#[derive(clap::Args)]
+pub struct ServeArgs {
+    /// Address to listen on (port 0 picks a free port; the chosen address is logged).
+    #[arg(long, env = "TIG_ADDR", default_value = "127.0.0.1:50051")]
+    addr: String,
+    /// Log format: text or json (one JSON object per line).
+    #[arg(long, env = "TIG_LOG_FORMAT", default_value = "text", value_parser = ["text", "json"])]
+    log_format: String,
+    /// Log filter (tracing-subscriber EnvFilter syntax), e.g. info or tig_planner=debug.
+    #[arg(long, env = "TIG_LOG", default_value = "info")]
+    log: String,
+    /// Map sessions at most.
+    #[arg(long, env = "TIG_MAX_MAPS", default_value_t = ServiceConfig::default().max_maps)]
+    max_maps: usize,
+    /// Obstacles per map (stored or inline) at most.
+    #[arg(long, env = "TIG_MAX_OBSTACLES", default_value_t = ServiceConfig::default().max_obstacles)]
+    max_obstacles: usize,
+    /// Active flights at most.
+    #[arg(long, env = "TIG_MAX_FLIGHTS", default_value_t = ServiceConfig::default().max_flights)]
+    max_flights: usize,
+    /// Open watch streams at most.
+    #[arg(long, env = "TIG_MAX_WATCHERS", default_value_t = ServiceConfig::default().max_watchers)]
+    max_watchers: usize,
+    /// Largest request message, bytes.
+    #[arg(long, env = "TIG_MAX_MESSAGE_BYTES", default_value_t = ServiceConfig::default().max_message_bytes)]
+    max_message_bytes: usize,
+    /// Versions of each map kept for planning at an older version.
+    #[arg(long, env = "TIG_MAX_VERSIONS", default_value_t = ServiceConfig::default().max_versions)]
+    max_versions: usize,
+    /// Events buffered per watch stream before a slow watcher gets RESYNC.
+    #[arg(long, env = "TIG_WATCH_BUFFER", default_value_t = ServiceConfig::default().watch_buffer)]
+    watch_buffer: usize,
+    /// Longest a request may take, milliseconds (caps the client's deadline).
+    #[arg(long, env = "TIG_REQUEST_TIMEOUT_MS", default_value_t = 30_000)]
+    request_timeout_ms: u64,
+    /// Requests in progress at once; more are shed with RESOURCE_EXHAUSTED.
+    #[arg(long, env = "TIG_CONCURRENCY_LIMIT", default_value_t = ServiceConfig::default().concurrency_limit)]
+    concurrency_limit: usize,
+    /// Expansion budget of each background flight replan.
+    #[arg(long, env = "TIG_FLIGHT_MAX_EXPANSIONS", default_value_t = ServiceConfig::default().flight_max_expansions)]
+    flight_max_expansions: usize,
+    /// How long shutdown waits for requests and streams, milliseconds.
+    #[arg(long, env = "TIG_DRAIN_TIMEOUT_MS", default_value_t = 10_000)]
+    drain_timeout_ms: u64,
+}
+
+impl ServeArgs {
+    fn config(&self) -> ServiceConfig {
+        ServiceConfig {
+            max_maps: self.max_maps,
+            max_obstacles: self.max_obstacles,
+            max_flights: self.max_flights,
+            max_watchers: self.max_watchers,
+            max_message_bytes: self.max_message_bytes,
+            max_versions: self.max_versions,
+            watch_buffer: self.watch_buffer,
+            request_timeout: Duration::from_millis(self.request_timeout_ms),
+            concurrency_limit: self.concurrency_limit,
+            flight_max_expansions: self.flight_max_expansions,
+            drain_timeout: Duration::from_millis(self.drain_timeout_ms),
+        }
+    }
+}
+
+fn init_logging(format: &str, filter: &str) -> anyhow::Result<()> {
+    let filter = tracing_subscriber::EnvFilter::try_new(filter)?;
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let result = if format == "json" { builder.json().try_init() } else { builder.try_init() };
+    result.map_err(|e| anyhow::anyhow!("logging: {e}"))
+}
+
+/// Resolves on SIGINT or SIGTERM.
+async fn shutdown_signal() {
+    let interrupt = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::error!(error = %e, "cannot listen for SIGTERM");
+                let _ = interrupt.await;
+                return;
+            }
+        };
+        tokio::select! {
+            _ = interrupt => tracing::info!("SIGINT"),
+            _ = term.recv() => tracing::info!("SIGTERM"),
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = interrupt.await;
+    }
+}
+
+pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
+    init_logging(&args.log_format, &args.log)?;
+    let config = args.config();
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(&args.addr)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.addr))?;
+        tracing::info!(addr = %listener.local_addr()?, "listening");
+        service::run(listener, config, shutdown_signal()).await?;
+        anyhow::Ok(())
+    })?;
+    // Blocking tasks still finishing a cancelled plan are not waited for.
+    runtime.shutdown_timeout(Duration::from_millis(100));
+    Ok(ExitCode::SUCCESS)
+}
