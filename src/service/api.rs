@@ -13,7 +13,7 @@ use super::status::{Limit, ServiceError};
 use super::store::{Change, MapSession, MapVersion, Store};
 use super::watch::{watch_flight, watch_map, WatchItem, WatcherSlot};
 use crate::pipeline::{plan_path, PlanFailure};
-use crate::planner::NoPathReason;
+use crate::planner::{NoPathReason, Planner};
 use crate::scene::Scene;
 use std::sync::Arc;
 use std::time::Instant;
@@ -194,10 +194,18 @@ impl PlannerService for Api {
             let cancel = CancelOnDrop::new();
             setup.budget.deadline = Some(deadline);
             setup.budget.cancel = Some(cancel.flag());
-            let planned = blocking(move || {
+            let planner = setup.stig.clone();
+            let work = blocking(move || {
                 Ok(plan_path(&scene, &setup.stig, start, goal, setup.smoothing.as_ref(), &setup.budget))
-            })
-            .await?;
+            });
+            // The planner checks the deadline itself; this answers on time
+            // even when one step of its work overruns it (the guard then
+            // cancels the abandoned plan).
+            let planned = match tokio::time::timeout_at(deadline.into(), work).await {
+                Ok(r) => r?,
+                Err(_) => return Err(ServiceError::DeadlineExceeded),
+            };
+            drop(cancel);
             let mut response = match planned {
                 Ok(path) => convert::pb_planned(&path),
                 Err(PlanFailure::NoPath(no)) => match no.reason {
@@ -206,7 +214,7 @@ impl PlannerService for Api {
                     reason => pb::PlanPathResponse {
                         status: pb::PlanStatus::NoPath as i32,
                         no_path: Some(convert::pb_no_path(&reason)),
-                        planner: setup_name(&req.options),
+                        planner: planner.name().to_string(),
                         expansions: no.stats.expansions as u64,
                         plan_time: Some(convert::pb_duration(no.stats.plan_time)),
                         ..Default::default()
@@ -359,12 +367,5 @@ impl PlannerService for Api {
             Ok(ReceiverStream::new(watch_map(slot, map, self.stop.clone())))
         })();
         outcome(t, r)
-    }
-}
-
-fn setup_name(options: &Option<pb::PlanOptions>) -> String {
-    match options.as_ref().map(|o| o.planner) {
-        Some(p) if p == pb::PlannerKind::STigPaper as i32 => "s-tig-paper".into(),
-        _ => "s-tig".into(),
     }
 }

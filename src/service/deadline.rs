@@ -36,8 +36,9 @@ pub fn parse_grpc_timeout(value: &str) -> Option<Duration> {
 pub fn request_deadline(metadata: &MetadataMap, started: Instant, server_timeout: Duration) -> Instant {
     let client = metadata.get("grpc-timeout").and_then(|v| v.to_str().ok()).and_then(parse_grpc_timeout);
     let timeout = client.map_or(server_timeout, |c| c.min(server_timeout));
-    // Leave the handler time to answer before the transport's timer fires.
-    let slack = (timeout / 10).min(Duration::from_millis(50));
+    // Leave time for the answer to reach the client before its own timer
+    // (which started before the request was sent) fires.
+    let slack = (timeout / 5).min(Duration::from_millis(100));
     started + timeout.saturating_sub(slack)
 }
 
@@ -85,11 +86,11 @@ mod tests {
     fn the_earlier_of_client_and_server_timeouts_wins() {
         let t = Instant::now();
         let mut md = MetadataMap::new();
-        assert_eq!(request_deadline(&md, t, Duration::from_secs(1)), t + Duration::from_millis(950));
+        assert_eq!(request_deadline(&md, t, Duration::from_secs(1)), t + Duration::from_millis(900));
         md.insert("grpc-timeout", "100m".parse().unwrap());
-        assert_eq!(request_deadline(&md, t, Duration::from_secs(1)), t + Duration::from_millis(90));
+        assert_eq!(request_deadline(&md, t, Duration::from_secs(1)), t + Duration::from_millis(80));
         md.insert("grpc-timeout", "100S".parse().unwrap());
-        assert_eq!(request_deadline(&md, t, Duration::from_secs(1)), t + Duration::from_millis(950));
+        assert_eq!(request_deadline(&md, t, Duration::from_secs(1)), t + Duration::from_millis(900));
     }
 
     #[test]

@@ -139,8 +139,8 @@ fn map_error_code(e: &MapError) -> Code {
         | MapError::EmptyBounds
         | MapError::NegativeMargin(_)
         | MapError::NonPositiveAxis { .. }
-        | MapError::OutsideBounds { .. } => Code::InvalidArgument,
-        MapError::DuplicateId(_) => Code::AlreadyExists,
+        | MapError::OutsideBounds { .. }
+        | MapError::DuplicateId(_) => Code::InvalidArgument,
         MapError::InsideObstacle { .. } => Code::FailedPrecondition,
     }
 }
