@@ -25,7 +25,7 @@ pub mod metrics;
 pub mod pipeline;
 pub mod planner;
 pub mod scene;
+pub mod service;
 pub mod smoothing;
 pub mod svg;
 pub mod verify;
-pub mod service;

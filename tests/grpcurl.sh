@@ -40,11 +40,11 @@ for _ in $(seq 100); do
 done
 [ -n "$addr" ] || fail "the server did not log its address: $(cat "$work/serve.log")"
 for _ in $(seq 50); do "$tig" health --addr "$addr" >/dev/null && break; sleep 0.1; done
-"$tig" health --addr "$addr" | grep -q SERVING && ok "tig health --addr $addr: SERVING"
+"$tig" health --addr "$addr" | grep -q SERVING && ok "tig health --addr $addr: SERVING" || fail "tig health --addr $addr: SERVING"
 
 g() { grpcurl -plaintext "$@"; }
-g "$addr" list | grep -qx tig.v1.PlannerService && ok "list shows tig.v1.PlannerService"
-g "$addr" list | grep -qx grpc.health.v1.Health && ok "list shows grpc.health.v1.Health"
+g "$addr" list | grep -qx tig.v1.PlannerService && ok "list shows tig.v1.PlannerService" || fail "list shows tig.v1.PlannerService"
+g "$addr" list | grep -qx grpc.health.v1.Health && ok "list shows grpc.health.v1.Health" || fail "list shows grpc.health.v1.Health"
 g "$addr" describe tig.v1.PlannerService | grep -q 'rpc PlanPath ( .tig.v1.PlanPathRequest ) returns ( .tig.v1.PlanPathResponse )' \
     && ok "describe tig.v1.PlannerService" || fail "describe tig.v1.PlannerService"
 g "$addr" describe tig.v1.FlightEvent | grep -q 'google.protobuf.Duration replan_time' \
@@ -55,7 +55,7 @@ g -d '{"service": "tig.v1.PlannerService"}' "$addr" grpc.health.v1.Health/Check 
 g -d '{"map_id": "yard", "spec": {"name": "yard", "bounds": {"xmin": 0, "ymin": 0, "xmax": 400, "ymax": 200},
       "safety_margin": 2, "obstacles": [{"id": {"num": 1}, "x": 200, "y": 100, "a": 30, "b": 15, "theta": 0.4}]}}' \
     "$addr" tig.v1.PlannerService/CreateMap >"$work/create.json" || fail "CreateMap"
-grep -q '"version": "1"' "$work/create.json" && ok "CreateMap -d JSON"
+grep -q '"version": "1"' "$work/create.json" && ok "CreateMap -d JSON" || fail "CreateMap -d JSON"
 
 g -d '{"map_id": "yard", "start": {"x": 10, "y": 100}, "goal": {"x": 390, "y": 100},
       "options": {"min_turn_radius_m": 5, "sample_spacing_m": 2}}' \
@@ -72,7 +72,7 @@ set -e
 
 g -d '{"map_id": "yard", "flight_id": "uav-1", "start": {"x": 10, "y": 30}, "goal": {"x": 390, "y": 30}}' \
     "$addr" tig.v1.PlannerService/StartFlight >"$work/flight.json" || fail "StartFlight"
-grep -q FLIGHT_STATE_ACTIVE "$work/flight.json" && ok "StartFlight"
+grep -q FLIGHT_STATE_ACTIVE "$work/flight.json" && ok "StartFlight" || fail "StartFlight"
 
 g -max-time 30 -d '{"flight_id": "uav-1"}' "$addr" tig.v1.PlannerService/WatchFlight >"$work/watch.json" 2>&1 &
 watcher=$!

@@ -49,7 +49,11 @@ impl Server {
     async fn shutdown(mut self) -> Duration {
         let t = Instant::now();
         let _ = self.stop.take().unwrap().send(());
-        tokio::time::timeout(Duration::from_secs(20), self.task).await.expect("server stops").unwrap().unwrap();
+        tokio::time::timeout(Duration::from_secs(20), self.task)
+            .await
+            .expect("server stops")
+            .unwrap()
+            .unwrap();
         t.elapsed()
     }
 }
@@ -90,7 +94,11 @@ fn example(name: &str) -> MapFile {
 }
 
 async fn create(client: &mut Client, id: &str, spec: pb::MapSpec) -> pb::Map {
-    client.create_map(pb::CreateMapRequest { map_id: id.into(), spec: Some(spec) }).await.unwrap().into_inner()
+    client
+        .create_map(pb::CreateMapRequest { map_id: id.into(), spec: Some(spec) })
+        .await
+        .unwrap()
+        .into_inner()
 }
 
 fn add(o: pb::Obstacle) -> pb::ObstacleChange {
@@ -112,7 +120,11 @@ async fn change(
     changes: Vec<pb::ObstacleChange>,
 ) -> Result<pb::UpdateObstaclesResponse, tonic::Status> {
     client
-        .update_obstacles(pb::UpdateObstaclesRequest { map_id: map_id.into(), expected_version: expected, changes })
+        .update_obstacles(pb::UpdateObstaclesRequest {
+            map_id: map_id.into(),
+            expected_version: expected,
+            changes,
+        })
         .await
         .map(|r| r.into_inner())
 }
@@ -176,7 +188,11 @@ async fn next_event(stream: &mut tonic::Streaming<pb::FlightEvent>) -> pb::Fligh
 }
 
 /// Events until one of `kind` for `flight` arrives.
-async fn wait_for(stream: &mut tonic::Streaming<pb::FlightEvent>, flight: &str, kind: pb::EventKind) -> pb::FlightEvent {
+async fn wait_for(
+    stream: &mut tonic::Streaming<pb::FlightEvent>,
+    flight: &str,
+    kind: pb::EventKind,
+) -> pb::FlightEvent {
     loop {
         let ev = next_event(stream).await;
         if ev.flight_id == flight && ev.kind == kind as i32 {
@@ -202,18 +218,22 @@ async fn map_sessions_create_get_list_delete() {
     assert_eq!(ids, vec!["yard", auto.map_id.as_str()]);
     assert_eq!(list[0].n_obstacles, 1);
 
-    let (k, msg) = code(c.create_map(pb::CreateMapRequest { map_id: "yard".into(), spec: Some(corridor()) }).await);
+    let (k, msg) =
+        code(c.create_map(pb::CreateMapRequest { map_id: "yard".into(), spec: Some(corridor()) }).await);
     assert_eq!((k, msg.as_str()), (Code::AlreadyExists, "map yard already exists"));
-    let (k, msg) = code(c.create_map(pb::CreateMapRequest { map_id: "no spaces".into(), spec: Some(corridor()) }).await);
+    let (k, msg) =
+        code(c.create_map(pb::CreateMapRequest { map_id: "no spaces".into(), spec: Some(corridor()) }).await);
     assert_eq!(k, Code::InvalidArgument);
     assert!(msg.starts_with("map_id:"), "{msg}");
 
-    let (k, _) = code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: Some(7) }).await);
+    let (k, _) =
+        code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: Some(7) }).await);
     assert_eq!(k, Code::Aborted);
     c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: Some(1) }).await.unwrap();
     let (k, msg) = code(c.get_map(pb::GetMapRequest { map_id: "yard".into(), version: 0 }).await);
     assert_eq!((k, msg.as_str()), (Code::NotFound, "map yard not found"));
-    let (k, _) = code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: None }).await);
+    let (k, _) =
+        code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: None }).await);
     assert_eq!(k, Code::NotFound);
     assert_eq!(c.list_maps(pb::ListMapsRequest {}).await.unwrap().into_inner().maps.len(), 1);
     server.shutdown().await;
@@ -230,10 +250,26 @@ async fn invalid_input_is_refused_with_the_field_named_and_changes_nothing() {
         pb::CreateMapRequest { map_id: String::new(), spec: Some(s) }
     };
     let cases: Vec<(pb::CreateMapRequest, Code, &str)> = vec![
-        (bad_spec(&|s| s.obstacles[1].x = f64::NAN), Code::InvalidArgument, "obstacle \"tower\": x is not a finite number"),
-        (bad_spec(&|s| s.obstacles[0].b = -1.0), Code::InvalidArgument, "obstacle 1: semi-axis b must be > 0, got -1"),
-        (bad_spec(&|s| s.obstacles[1].id = None), Code::InvalidArgument, "spec.obstacles[1].id: is required (num or name)"),
-        (bad_spec(&|s| s.obstacles[1].id = Some(num(1))), Code::InvalidArgument, "obstacle id 1 is used more than once"),
+        (
+            bad_spec(&|s| s.obstacles[1].x = f64::NAN),
+            Code::InvalidArgument,
+            "obstacle \"tower\": x is not a finite number",
+        ),
+        (
+            bad_spec(&|s| s.obstacles[0].b = -1.0),
+            Code::InvalidArgument,
+            "obstacle 1: semi-axis b must be > 0, got -1",
+        ),
+        (
+            bad_spec(&|s| s.obstacles[1].id = None),
+            Code::InvalidArgument,
+            "spec.obstacles[1].id: is required (num or name)",
+        ),
+        (
+            bad_spec(&|s| s.obstacles[1].id = Some(num(1))),
+            Code::InvalidArgument,
+            "obstacle id 1 is used more than once",
+        ),
         (bad_spec(&|s| s.bounds = None), Code::InvalidArgument, "spec.bounds: is required"),
         (
             bad_spec(&|s| s.bounds.as_mut().unwrap().xmax = -5.0),
@@ -241,13 +277,20 @@ async fn invalid_input_is_refused_with_the_field_named_and_changes_nothing() {
             "bounds must have xmin < xmax and ymin < ymax",
         ),
         (bad_spec(&|s| s.safety_margin = -1.0), Code::InvalidArgument, "safety_margin must be >= 0, got -1"),
-        (pb::CreateMapRequest { map_id: String::new(), spec: None }, Code::InvalidArgument, "spec: is required"),
+        (
+            pb::CreateMapRequest { map_id: String::new(), spec: None },
+            Code::InvalidArgument,
+            "spec: is required",
+        ),
     ];
     for (req, want_code, want_msg) in cases {
         let (k, msg) = code(c.create_map(req).await);
         assert_eq!((k, msg.as_str()), (want_code, want_msg));
     }
-    assert!(c.list_maps(pb::ListMapsRequest {}).await.unwrap().into_inner().maps.is_empty(), "nothing was stored");
+    assert!(
+        c.list_maps(pb::ListMapsRequest {}).await.unwrap().into_inner().maps.is_empty(),
+        "nothing was stored"
+    );
 
     create(&mut c, "m", corridor()).await;
     let plan = |edit: &dyn Fn(&mut pb::PlanPathRequest)| {
@@ -257,8 +300,16 @@ async fn invalid_input_is_refused_with_the_field_named_and_changes_nothing() {
     };
     let cases: Vec<(pb::PlanPathRequest, Code, &str)> = vec![
         (plan(&|r| r.start = None), Code::InvalidArgument, "start: is required"),
-        (plan(&|r| r.goal = Some(p(f64::INFINITY, 1.0))), Code::InvalidArgument, "goal.x: must be a finite number, got inf"),
-        (plan(&|r| r.goal = Some(p(500.0, 1.0))), Code::InvalidArgument, "goal (500, 1) is outside the bounds"),
+        (
+            plan(&|r| r.goal = Some(p(f64::INFINITY, 1.0))),
+            Code::InvalidArgument,
+            "goal.x: must be a finite number, got inf",
+        ),
+        (
+            plan(&|r| r.goal = Some(p(500.0, 1.0))),
+            Code::InvalidArgument,
+            "goal (500, 1) is outside the bounds",
+        ),
         (
             plan(&|r| r.start = Some(p(200.0, 110.0))),
             Code::FailedPrecondition,
@@ -272,7 +323,9 @@ async fn invalid_input_is_refused_with_the_field_named_and_changes_nothing() {
         ),
         (plan(&|r| r.version = 9), Code::NotFound, "map version 9 of map m (retained: 1..=1) not found"),
         (
-            plan(&|r| r.options = Some(pb::PlanOptions { min_turn_radius_m: Some(-2.0), ..Default::default() })),
+            plan(&|r| {
+                r.options = Some(pb::PlanOptions { min_turn_radius_m: Some(-2.0), ..Default::default() })
+            }),
             Code::InvalidArgument,
             "options.min_turn_radius_m: must be a finite number >= 0, got -2",
         ),
@@ -294,9 +347,21 @@ async fn invalid_input_is_refused_with_the_field_named_and_changes_nothing() {
         (update(circle(num(99), 1.0, 1.0, 1.0)), Code::NotFound, "obstacle 99 not found"),
         (remove(name("ghost")), Code::NotFound, "obstacle \"ghost\" not found"),
         (add(circle(num(1), 1.0, 1.0, 1.0)), Code::AlreadyExists, "obstacle 1 already exists"),
-        (add(pb::Obstacle { a: 0.0, ..circle(num(3), 1.0, 1.0, 1.0) }), Code::InvalidArgument, "obstacle 3: semi-axis a must be > 0, got 0"),
-        (pb::ObstacleChange { change: None }, Code::InvalidArgument, "changes[1]: is empty (set add, update or remove)"),
-        (remove(pb::ObstacleId { kind: None }), Code::InvalidArgument, "changes[1].remove: is required (num or name)"),
+        (
+            add(pb::Obstacle { a: 0.0, ..circle(num(3), 1.0, 1.0, 1.0) }),
+            Code::InvalidArgument,
+            "obstacle 3: semi-axis a must be > 0, got 0",
+        ),
+        (
+            pb::ObstacleChange { change: None },
+            Code::InvalidArgument,
+            "changes[1]: is empty (set add, update or remove)",
+        ),
+        (
+            remove(pb::ObstacleId { kind: None }),
+            Code::InvalidArgument,
+            "changes[1].remove: is required (num or name)",
+        ),
     ];
     for (bad, want_code, want_msg) in cases {
         let (k, msg) = code(change(&mut c, "m", None, vec![good.clone(), bad]).await);
@@ -318,7 +383,11 @@ async fn obstacle_batches_are_atomic_versioned_and_optimistic() {
         &mut c,
         "m",
         Some(1),
-        vec![add(circle(name("a"), 100.0, 100.0, 10.0)), update(circle(num(1), 200.0, 60.0, 25.0)), remove(name("a"))],
+        vec![
+            add(circle(name("a"), 100.0, 100.0, 10.0)),
+            update(circle(num(1), 200.0, 60.0, 25.0)),
+            remove(name("a")),
+        ],
     )
     .await
     .unwrap();
@@ -342,7 +411,13 @@ async fn obstacle_batches_are_atomic_versioned_and_optimistic() {
 
     // Only the newest `max_versions` are kept.
     for v in 3..=4 {
-        assert_eq!(change(&mut c, "m", Some(v - 1), vec![add(circle(num(v as i64 * 10), 20.0, 20.0, 1.0))]).await.unwrap().version, v);
+        assert_eq!(
+            change(&mut c, "m", Some(v - 1), vec![add(circle(num(v as i64 * 10), 20.0, 20.0, 1.0))])
+                .await
+                .unwrap()
+                .version,
+            v
+        );
     }
     let (k, msg) = code(c.get_map(pb::GetMapRequest { map_id: "m".into(), version: 1 }).await);
     assert_eq!((k, msg.as_str()), (Code::NotFound, "map version 1 of map m (retained: 2..=4) not found"));
@@ -424,7 +499,14 @@ fn lattice(n: usize) -> pb::MapSpec {
     for i in 0..n {
         for j in 0..n {
             let (x, y) = (20.0 + 20.0 * i as f64 + (j % 3) as f64, 20.0 + 20.0 * j as f64 + (i % 5) as f64);
-            obstacles.push(pb::Obstacle { id: Some(num((i * n + j) as i64)), x, y, a: 6.0, b: 2.0, theta: (i + 2 * j) as f64 });
+            obstacles.push(pb::Obstacle {
+                id: Some(num((i * n + j) as i64)),
+                x,
+                y,
+                a: 6.0,
+                b: 2.0,
+                theta: (i + 2 * j) as f64,
+            });
         }
     }
     let side = 20.0 * (n as f64 + 1.0);
@@ -446,7 +528,10 @@ async fn the_client_deadline_bounds_planning() {
     req.set_timeout(Duration::from_millis(500));
     let t = Instant::now();
     let (k, msg) = code(c.plan_path(req).await);
-    assert_eq!((k, msg.as_str()), (Code::DeadlineExceeded, "planning did not finish within the request deadline"));
+    assert_eq!(
+        (k, msg.as_str()),
+        (Code::DeadlineExceeded, "planning did not finish within the request deadline")
+    );
     assert!(t.elapsed() < Duration::from_secs(2), "answered near the deadline, took {:?}", t.elapsed());
     // The server is fine afterwards.
     let ok = c.plan_path(plan_on("lattice", 0, p(5.0, 5.0), p(15.0, 5.0))).await.unwrap().into_inner();
@@ -468,8 +553,12 @@ async fn configured_limits_answer_resource_exhausted() {
     let mut c = server.client().await;
     create(&mut c, "a", corridor()).await;
     create(&mut c, "b", corridor()).await;
-    let (k, msg) = code(c.create_map(pb::CreateMapRequest { map_id: "c".into(), spec: Some(corridor()) }).await);
-    assert_eq!((k, msg.as_str()), (Code::ResourceExhausted, "limit of 2 maps reached (raise it with --max-maps)"));
+    let (k, msg) =
+        code(c.create_map(pb::CreateMapRequest { map_id: "c".into(), spec: Some(corridor()) }).await);
+    assert_eq!(
+        (k, msg.as_str()),
+        (Code::ResourceExhausted, "limit of 2 maps reached (raise it with --max-maps)")
+    );
     let three: Vec<_> = (10..13).map(|i| add(circle(num(i), 30.0 * i as f64 - 250.0, 30.0, 2.0))).collect();
     let (k, msg) = code(change(&mut c, "a", None, three).await);
     assert_eq!(k, Code::ResourceExhausted, "{msg}");
@@ -484,8 +573,12 @@ async fn configured_limits_answer_resource_exhausted() {
     };
     c.start_flight(start("f1", 20.0)).await.unwrap();
     let (k, msg) = code(c.start_flight(start("f2", 40.0)).await);
-    assert_eq!((k, msg.as_str()), (Code::ResourceExhausted, "limit of 1 active flights reached (raise it with --max-flights)"));
-    let _watch = c.watch_flight(pb::WatchFlightRequest { flight_id: "f1".into() }).await.unwrap().into_inner();
+    assert_eq!(
+        (k, msg.as_str()),
+        (Code::ResourceExhausted, "limit of 1 active flights reached (raise it with --max-flights)")
+    );
+    let _watch =
+        c.watch_flight(pb::WatchFlightRequest { flight_id: "f1".into() }).await.unwrap().into_inner();
     let (k, _) = code(c.watch_map(pb::WatchMapRequest { map_id: "a".into() }).await);
     assert_eq!(k, Code::ResourceExhausted);
     // Ending the flight frees its slot.
@@ -516,10 +609,16 @@ async fn concurrent_writers_lose_no_update_and_plans_see_whole_versions() {
                 // obstacles per batch, so a half-applied batch would show.
                 let id = (100 * (w + 1) + k) as i64;
                 loop {
-                    let v = c.get_map(pb::GetMapRequest { map_id: "m".into(), version: 0 }).await.unwrap().into_inner().version;
+                    let v = c
+                        .get_map(pb::GetMapRequest { map_id: "m".into(), version: 0 })
+                        .await
+                        .unwrap()
+                        .into_inner()
+                        .version;
                     let x = 20.0 + 60.0 * w as f64;
                     let y = 10.0 + 22.0 * k as f64;
-                    let batch = vec![add(circle(num(id), x, y, 2.0)), add(circle(num(-id), x + 10.0, y, 2.0))];
+                    let batch =
+                        vec![add(circle(num(id), x, y, 2.0)), add(circle(num(-id), x + 10.0, y, 2.0))];
                     match change(&mut c, "m", Some(v), batch).await {
                         Ok(_) => break,
                         Err(e) if e.code() == Code::Aborted => retries += 1,
@@ -536,7 +635,8 @@ async fn concurrent_writers_lose_no_update_and_plans_see_whole_versions() {
         planners.push(tokio::spawn(async move {
             let mut seen = Vec::new();
             for _ in 0..10 {
-                let r = c.plan_path(plan_on("m", 0, p(5.0, 195.0), p(395.0, 195.0))).await.unwrap().into_inner();
+                let r =
+                    c.plan_path(plan_on("m", 0, p(5.0, 195.0), p(395.0, 195.0))).await.unwrap().into_inner();
                 assert_eq!(r.status, pb::PlanStatus::Ok as i32);
                 seen.push((r.map_version, core_points(&r.waypoints)));
             }
@@ -577,7 +677,8 @@ async fn an_obstacle_update_replans_blocked_flights_and_streams_the_subpath() {
     assert_eq!((low.seq, low.map_version), (1, 1));
     c.start_flight(flight("high", 170.0)).await.unwrap();
     let mut map_watch = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
-    let mut low_watch = c.watch_flight(pb::WatchFlightRequest { flight_id: "low".into() }).await.unwrap().into_inner();
+    let mut low_watch =
+        c.watch_flight(pb::WatchFlightRequest { flight_id: "low".into() }).await.unwrap().into_inner();
     let snap = next_event(&mut low_watch).await;
     assert_eq!(snap.kind, pb::EventKind::Snapshot as i32);
     assert_eq!(snap.flyable_path, low.flyable_path);
@@ -609,7 +710,10 @@ async fn an_obstacle_update_replans_blocked_flights_and_streams_the_subpath() {
     // the first pop-up did not touch it.
     change(&mut c, "m", None, vec![add(circle(name("popup2"), 100.0, 170.0, 8.0))]).await.unwrap();
     let ev = next_event(&mut map_watch).await;
-    assert_eq!((ev.flight_id.as_str(), ev.kind, ev.map_version), ("high", pb::EventKind::Replanned as i32, 3));
+    assert_eq!(
+        (ev.flight_id.as_str(), ev.kind, ev.map_version),
+        ("high", pb::EventKind::Replanned as i32, 3)
+    );
     let high = c.get_flight(pb::GetFlightRequest { flight_id: "high".into() }).await.unwrap().into_inner();
     assert_eq!(high.flyable_path, ev.flyable_path);
     assert_eq!(high.vehicle_id, "uav-high");
@@ -623,7 +727,8 @@ async fn an_obstacle_update_replans_blocked_flights_and_streams_the_subpath() {
     let ev = wait_for(&mut low_watch, "low", pb::EventKind::Cleared).await;
     assert_eq!(ev.state, pb::FlightState::Active as i32);
 
-    let listed = c.list_flights(pb::ListFlightsRequest { map_id: "m".into() }).await.unwrap().into_inner().flights;
+    let listed =
+        c.list_flights(pb::ListFlightsRequest { map_id: "m".into() }).await.unwrap().into_inner().flights;
     assert_eq!(listed.iter().map(|f| f.flight_id.as_str()).collect::<Vec<_>>(), vec!["high", "low"]);
     server.shutdown().await;
 }
@@ -657,7 +762,14 @@ async fn sensed_obstacles_reach_the_map_and_every_flight_by_its_mode() {
         .report_progress(pb::ReportProgressRequest {
             flight_id: "scout".into(),
             position: Some(p(100.0, 100.0)),
-            sensed: vec![pb::Obstacle { id: Some(name("wall")), x: 140.0, y: 100.0, a: 4.0, b: 25.0, theta: 0.0 }],
+            sensed: vec![pb::Obstacle {
+                id: Some(name("wall")),
+                x: 140.0,
+                y: 100.0,
+                a: 4.0,
+                b: 25.0,
+                theta: 0.0,
+            }],
         })
         .await
         .unwrap()
@@ -673,12 +785,17 @@ async fn sensed_obstacles_reach_the_map_and_every_flight_by_its_mode() {
     // KNOWN learns it at once; PARTIAL is still at x = 10, 130 m away.
     let ev = wait_for(&mut map_watch, "known", pb::EventKind::Replanned).await;
     assert_eq!(ev.map_version, 2);
-    let partial_now = c.get_flight(pb::GetFlightRequest { flight_id: "partial".into() }).await.unwrap().into_inner();
+    let partial_now =
+        c.get_flight(pb::GetFlightRequest { flight_id: "partial".into() }).await.unwrap().into_inner();
     assert_eq!(partial_now.n_known_obstacles, 0);
     assert_eq!(partial_now.flyable_path, partial.flyable_path);
     // Closer, it sees the wall and replans in the report's answer.
     let r = c
-        .report_progress(pb::ReportProgressRequest { flight_id: "partial".into(), position: Some(p(110.0, 90.0)), sensed: vec![] })
+        .report_progress(pb::ReportProgressRequest {
+            flight_id: "partial".into(),
+            position: Some(p(110.0, 90.0)),
+            sensed: vec![],
+        })
         .await
         .unwrap()
         .into_inner();
@@ -712,12 +829,28 @@ async fn sensed_obstacles_reach_the_map_and_every_flight_by_its_mode() {
     assert_eq!(k, Code::InvalidArgument);
     let m = c.get_map(pb::GetMapRequest { map_id: "m".into(), version: 0 }).await.unwrap().into_inner();
     assert_eq!(m.version, 2);
-    let (k, _) = code(c.report_progress(pb::ReportProgressRequest { flight_id: "nope".into(), ..Default::default() }).await);
+    let (k, _) = code(
+        c.report_progress(pb::ReportProgressRequest { flight_id: "nope".into(), ..Default::default() }).await,
+    );
     assert_eq!(k, Code::NotFound);
-    let (k, msg) =
-        code(c.start_flight(pb::StartFlightRequest { sensor_range_m: 0.0, ..start("bad", pb::FlightMode::Unknown, 50.0) }).await);
-    assert_eq!((k, msg.as_str()), (Code::InvalidArgument, "sensor_range_m: must be > 0 for PARTIAL and UNKNOWN flights"));
-    let (k, _) = code(c.start_flight(pb::StartFlightRequest { start: Some(p(140.0, 100.0)), ..start("bad", pb::FlightMode::Known, 0.0) }).await);
+    let (k, msg) = code(
+        c.start_flight(pb::StartFlightRequest {
+            sensor_range_m: 0.0,
+            ..start("bad", pb::FlightMode::Unknown, 50.0)
+        })
+        .await,
+    );
+    assert_eq!(
+        (k, msg.as_str()),
+        (Code::InvalidArgument, "sensor_range_m: must be > 0 for PARTIAL and UNKNOWN flights")
+    );
+    let (k, _) = code(
+        c.start_flight(pb::StartFlightRequest {
+            start: Some(p(140.0, 100.0)),
+            ..start("bad", pb::FlightMode::Known, 0.0)
+        })
+        .await,
+    );
     assert_eq!(k, Code::FailedPrecondition);
     server.shutdown().await;
 }
@@ -740,8 +873,10 @@ async fn a_slow_watcher_gets_resync_and_blocks_no_one() {
     .await
     .unwrap();
     // A watcher that reads nothing for now, and one that keeps up.
-    let mut slow = c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
-    let mut fast = c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
+    let mut slow =
+        c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
+    let mut fast =
+        c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
     let fast_reader = tokio::spawn(async move {
         let mut last = 0;
         let mut kinds = Vec::new();
@@ -771,7 +906,8 @@ async fn a_slow_watcher_gets_resync_and_blocks_no_one() {
         let (a, b) = (&f.raw_path[mid - 1], &f.raw_path[mid]);
         let s = 0.3 + 0.4 * ((k * 7) % 10) as f64 / 10.0;
         let (x, y) = (a.x + s * (b.x - a.x), a.y + s * (b.y - a.y));
-        let version = change(&mut c, "m", None, vec![update(circle(name("o"), x, y, 3.0))]).await.unwrap().version;
+        let version =
+            change(&mut c, "m", None, vec![update(circle(name("o"), x, y, 3.0))]).await.unwrap().version;
         // Wait for the background sync, so the next move sees the new path.
         loop {
             let f = c.get_flight(pb::GetFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
@@ -782,10 +918,12 @@ async fn a_slow_watcher_gets_resync_and_blocks_no_one() {
         }
     }
     let updates_took = t.elapsed();
-    let final_seq = c.get_flight(pb::GetFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner().seq;
+    let final_seq =
+        c.get_flight(pb::GetFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner().seq;
     assert!(final_seq > n as u64 / 2, "the moves replanned the flight ({final_seq} events)");
     c.end_flight(pb::EndFlightRequest { flight_id: "f".into() }).await.unwrap();
-    let (fast_last, fast_kinds) = tokio::time::timeout(Duration::from_secs(20), fast_reader).await.unwrap().unwrap();
+    let (fast_last, fast_kinds) =
+        tokio::time::timeout(Duration::from_secs(20), fast_reader).await.unwrap().unwrap();
     assert_eq!(fast_last, final_seq + 1, "the fast watcher saw up to ENDED");
     assert!(fast_kinds.iter().filter(|&&k| k == pb::EventKind::Replanned as i32).count() > n / 2);
 
@@ -864,7 +1002,11 @@ async fn ending_flights_and_deleting_maps_end_their_streams() {
 
     let mut wb = c.watch_flight(pb::WatchFlightRequest { flight_id: "b".into() }).await.unwrap().into_inner();
     next_event(&mut wb).await;
-    let r = c.delete_map(pb::DeleteMapRequest { map_id: "m".into(), expected_version: None }).await.unwrap().into_inner();
+    let r = c
+        .delete_map(pb::DeleteMapRequest { map_id: "m".into(), expected_version: None })
+        .await
+        .unwrap()
+        .into_inner();
     assert_eq!(r.n_flights_ended, 1);
     assert_eq!(next_event(&mut wb).await.kind, pb::EventKind::Ended as i32);
     assert!(wb.message().await.unwrap().is_none());
@@ -890,16 +1032,22 @@ async fn health_and_reflection() {
     use tonic_reflection::pb::v1::ServerReflectionRequest;
 
     let server = Server::start(config()).await;
-    let channel = tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
+    let channel =
+        tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
     let mut health = HealthClient::new(channel.clone());
     for s in ["", service::SERVICE_NAME] {
         let r = health.check(HealthCheckRequest { service: s.into() }).await.unwrap().into_inner();
         assert_eq!(r.status, 1, "{s:?} is SERVING");
     }
     let mut reflection = ServerReflectionClient::new(channel);
-    let req = ServerReflectionRequest { host: String::new(), message_request: Some(MessageRequest::ListServices(String::new())) };
+    let req = ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
     let mut stream = reflection.server_reflection_info(tokio_stream::iter([req])).await.unwrap().into_inner();
-    let Some(MessageResponse::ListServicesResponse(list)) = stream.message().await.unwrap().unwrap().message_response else {
+    let Some(MessageResponse::ListServicesResponse(list)) =
+        stream.message().await.unwrap().unwrap().message_response
+    else {
         panic!("expected a service list")
     };
     let names: Vec<String> = list.service.into_iter().map(|s| s.name).collect();
@@ -954,7 +1102,8 @@ async fn shutdown_turns_health_not_serving_and_ends_streams_cleanly() {
     let mut wm = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
     next_event(&mut wf).await;
     next_event(&mut wm).await;
-    let channel = tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
+    let channel =
+        tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
     let mut health = HealthClient::new(channel)
         .watch(HealthCheckRequest { service: service::SERVICE_NAME.into() })
         .await

@@ -38,8 +38,9 @@ pub fn run(args: &HealthArgs) -> anyhow::Result<ExitCode> {
                 .connect_timeout(timeout)
                 .connect()
                 .await?;
-            let response =
-                HealthClient::new(channel).check(HealthCheckRequest { service: args.service.clone() }).await?;
+            let response = HealthClient::new(channel)
+                .check(HealthCheckRequest { service: args.service.clone() })
+                .await?;
             anyhow::Ok(response.into_inner().status)
         };
         tokio::time::timeout(timeout, check).await.map_err(|_| anyhow::anyhow!("timed out"))?
@@ -50,7 +51,10 @@ pub fn run(args: &HealthArgs) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Ok(s) => {
-            println!("{}", ServingStatus::try_from(s).map_or("UNKNOWN".into(), |s| s.as_str_name().to_string()));
+            println!(
+                "{}",
+                ServingStatus::try_from(s).map_or("UNKNOWN".into(), |s| s.as_str_name().to_string())
+            );
             Ok(ExitCode::from(1))
         }
         Err(e) => {

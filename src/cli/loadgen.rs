@@ -141,7 +141,11 @@ fn plan_is_right(r: &pb::PlanPathResponse, file: &MapFile) -> bool {
 }
 
 /// A generated map of `family` whose query has a path (seeds tried in order).
-async fn solvable_map(client: &mut PlannerServiceClient<Channel>, family: Family, id: &str) -> anyhow::Result<MapFile> {
+async fn solvable_map(
+    client: &mut PlannerServiceClient<Channel>,
+    family: Family,
+    id: &str,
+) -> anyhow::Result<MapFile> {
     for seed in 1..=20u64 {
         let file = generate(family, seed);
         let map_id = format!("{id}-{seed}");
@@ -203,8 +207,15 @@ async fn fleet_phase(
     for _ in 0..n {
         stream.message().await?;
     }
-    let mut rpc = Phase { name: "UpdateObstacles rpc", ok: 0, errors: 0, elapsed: Duration::ZERO, latencies: vec![] };
-    let mut replan = Phase { name: "update -> watcher replan", ok: 0, errors: 0, elapsed: Duration::ZERO, latencies: vec![] };
+    let mut rpc =
+        Phase { name: "UpdateObstacles rpc", ok: 0, errors: 0, elapsed: Duration::ZERO, latencies: vec![] };
+    let mut replan = Phase {
+        name: "update -> watcher replan",
+        ok: 0,
+        errors: 0,
+        elapsed: Duration::ZERO,
+        latencies: vec![],
+    };
     let started = Instant::now();
     for k in 0..updates {
         let lane = (k * 37) % n;
@@ -274,7 +285,10 @@ pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
             closed_loop("health Check", args.clients, duration, move |c| {
                 let mut client = HealthClient::new(ch[c % ch.len()].clone());
                 async move {
-                    client.check(HealthCheckRequest { service: String::new() }).await.is_ok_and(|r| r.into_inner().status == 1)
+                    client
+                        .check(HealthCheckRequest { service: String::new() })
+                        .await
+                        .is_ok_and(|r| r.into_inner().status == 1)
                 }
             })
             .await,
@@ -314,7 +328,10 @@ pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
                 "{} clients on {} connections, {} s per phase; fleet: {} flights, {} updates",
                 args.clients, args.connections, args.duration_s, args.flights, args.updates
             );
-            println!("{:<26} {:>9} {:>7} {:>12} {:>10} {:>10}", "phase", "ok", "errors", "per second", "p50 ms", "p99 ms");
+            println!(
+                "{:<26} {:>9} {:>7} {:>12} {:>10} {:>10}",
+                "phase", "ok", "errors", "per second", "p50 ms", "p99 ms"
+            );
             for p in &phases {
                 println!(
                     "{:<26} {:>9} {:>7} {:>12.0} {:>10.3} {:>10.3}",

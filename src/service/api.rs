@@ -89,7 +89,11 @@ impl PlannerService for Api {
             self.store.check_obstacles(map.obstacles.len())?;
             let store = self.store.clone();
             let session = blocking(move || store.create_map(&req.map_id, map)).await?;
-            tokio::spawn(flight_worker(Arc::downgrade(&session), session.changed.subscribe(), self.stop.clone()));
+            tokio::spawn(flight_worker(
+                Arc::downgrade(&session),
+                session.changed.subscribe(),
+                self.stop.clone(),
+            ));
             Ok(self.pb_map(&session, &session.latest()))
         }
         .await;
@@ -107,7 +111,10 @@ impl PlannerService for Api {
         outcome(t, r)
     }
 
-    async fn list_maps(&self, _: Request<pb::ListMapsRequest>) -> Result<Response<pb::ListMapsResponse>, Status> {
+    async fn list_maps(
+        &self,
+        _: Request<pb::ListMapsRequest>,
+    ) -> Result<Response<pb::ListMapsResponse>, Status> {
         let t = Instant::now();
         let maps = self
             .store
@@ -154,7 +161,8 @@ impl PlannerService for Api {
             let changes = convert::changes(&req.changes)?;
             let session = self.store.map(&req.map_id)?;
             let (store, s) = (self.store.clone(), session.clone());
-            let version = blocking(move || store.update_obstacles(&s, req.expected_version, &changes)).await?;
+            let version =
+                blocking(move || store.update_obstacles(&s, req.expected_version, &changes)).await?;
             Ok(pb::UpdateObstaclesResponse {
                 map_id: session.id.clone(),
                 version: version.version,
@@ -166,7 +174,10 @@ impl PlannerService for Api {
         outcome(t, r)
     }
 
-    async fn plan_path(&self, request: Request<pb::PlanPathRequest>) -> Result<Response<pb::PlanPathResponse>, Status> {
+    async fn plan_path(
+        &self,
+        request: Request<pb::PlanPathRequest>,
+    ) -> Result<Response<pb::PlanPathResponse>, Status> {
         let t = Instant::now();
         let deadline = request_deadline(request.metadata(), t, self.store.config.request_timeout);
         let r = async {
@@ -230,7 +241,10 @@ impl PlannerService for Api {
         outcome(t, r)
     }
 
-    async fn start_flight(&self, request: Request<pb::StartFlightRequest>) -> Result<Response<pb::Flight>, Status> {
+    async fn start_flight(
+        &self,
+        request: Request<pb::StartFlightRequest>,
+    ) -> Result<Response<pb::Flight>, Status> {
         let t = Instant::now();
         let r = async {
             let req = request.into_inner();
@@ -241,11 +255,16 @@ impl PlannerService for Api {
                 Ok(pb::FlightMode::Unspecified | pb::FlightMode::Known) => Mode::Known,
                 Ok(pb::FlightMode::Partial) => Mode::Partial,
                 Ok(pb::FlightMode::Unknown) => Mode::Unknown,
-                Err(_) => return Err(ServiceError::invalid("mode", format!("unknown flight mode {}", req.mode))),
+                Err(_) => {
+                    return Err(ServiceError::invalid("mode", format!("unknown flight mode {}", req.mode)))
+                }
             };
             let sensor_range_m = positive_or_zero("sensor_range_m", req.sensor_range_m)?;
             if mode != Mode::Known && sensor_range_m == 0.0 {
-                return Err(ServiceError::invalid("sensor_range_m", "must be > 0 for PARTIAL and UNKNOWN flights"));
+                return Err(ServiceError::invalid(
+                    "sensor_range_m",
+                    "must be > 0 for PARTIAL and UNKNOWN flights",
+                ));
             }
             let start = convert::point("start", req.start.as_ref())?;
             let goal = convert::point("goal", req.goal.as_ref())?;
@@ -268,7 +287,10 @@ impl PlannerService for Api {
         outcome(t, r)
     }
 
-    async fn get_flight(&self, request: Request<pb::GetFlightRequest>) -> Result<Response<pb::Flight>, Status> {
+    async fn get_flight(
+        &self,
+        request: Request<pb::GetFlightRequest>,
+    ) -> Result<Response<pb::Flight>, Status> {
         let t = Instant::now();
         let r = self.store.flight(&request.into_inner().flight_id).map(|f| f.snapshot());
         outcome(t, r)
@@ -321,7 +343,10 @@ impl PlannerService for Api {
         outcome(t, r)
     }
 
-    async fn end_flight(&self, request: Request<pb::EndFlightRequest>) -> Result<Response<pb::EndFlightResponse>, Status> {
+    async fn end_flight(
+        &self,
+        request: Request<pb::EndFlightRequest>,
+    ) -> Result<Response<pb::EndFlightResponse>, Status> {
         let t = Instant::now();
         let r = (|| {
             let flight = self.store.flight(&request.into_inner().flight_id)?;
@@ -355,7 +380,10 @@ impl PlannerService for Api {
 
     type WatchMapStream = ReceiverStream<WatchItem>;
 
-    async fn watch_map(&self, request: Request<pb::WatchMapRequest>) -> Result<Response<Self::WatchMapStream>, Status> {
+    async fn watch_map(
+        &self,
+        request: Request<pb::WatchMapRequest>,
+    ) -> Result<Response<Self::WatchMapStream>, Status> {
         let t = Instant::now();
         let r = (|| {
             if *self.stop.borrow() {

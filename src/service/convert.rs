@@ -61,7 +61,10 @@ pub fn obstacle(field: &str, o: &pb::Obstacle) -> Result<Obstacle, ServiceError>
 /// A map spec; the core validates bounds, margin and obstacles.
 pub fn map_spec(field: &str, spec: Option<&pb::MapSpec>) -> Result<Map, ServiceError> {
     let spec = spec.ok_or_else(|| ServiceError::invalid(field, "is required"))?;
-    let b = spec.bounds.as_ref().ok_or_else(|| ServiceError::invalid(format!("{field}.bounds"), "is required"))?;
+    let b = spec
+        .bounds
+        .as_ref()
+        .ok_or_else(|| ServiceError::invalid(format!("{field}.bounds"), "is required"))?;
     let obstacles = spec
         .obstacles
         .iter()
@@ -86,7 +89,9 @@ pub fn changes(list: &[pb::ObstacleChange]) -> Result<Vec<Change>, ServiceError>
             let field = format!("changes[{i}]");
             match &c.change {
                 None => Err(ServiceError::invalid(field, "is empty (set add, update or remove)")),
-                Some(pb::obstacle_change::Change::Add(o)) => Ok(Change::Add(obstacle(&format!("{field}.add"), o)?)),
+                Some(pb::obstacle_change::Change::Add(o)) => {
+                    Ok(Change::Add(obstacle(&format!("{field}.add"), o)?))
+                }
                 Some(pb::obstacle_change::Change::Update(o)) => {
                     Ok(Change::Update(obstacle(&format!("{field}.update"), o)?))
                 }
@@ -114,7 +119,9 @@ pub fn plan_options(o: Option<&pb::PlanOptions>, map: &Map) -> Result<PlanSetup,
     let variant = match pb::PlannerKind::try_from(o.planner) {
         Ok(pb::PlannerKind::Unspecified | pb::PlannerKind::STig) => Variant::CostSoFar,
         Ok(pb::PlannerKind::STigPaper) => Variant::Paper,
-        Err(_) => return Err(ServiceError::invalid("options.planner", format!("unknown planner {}", o.planner))),
+        Err(_) => {
+            return Err(ServiceError::invalid("options.planner", format!("unknown planner {}", o.planner)))
+        }
     };
     let non_negative = |field: &str, v: Option<f64>, default: f64| -> Result<f64, ServiceError> {
         match v {
@@ -127,17 +134,25 @@ pub fn plan_options(o: Option<&pb::PlanOptions>, map: &Map) -> Result<PlanSetup,
     let stig = STig {
         params: STigParams {
             alpha: non_negative("options.alpha", o.alpha, defaults.alpha)?,
-            virtual_margin_m: non_negative("options.virtual_margin_m", o.virtual_margin_m, defaults.virtual_margin_m)?,
+            virtual_margin_m: non_negative(
+                "options.virtual_margin_m",
+                o.virtual_margin_m,
+                defaults.virtual_margin_m,
+            )?,
             variant,
             ..defaults
         },
     };
-    let min_turn_radius_m = o.min_turn_radius_m.map(|r| non_negative("options.min_turn_radius_m", Some(r), 0.0)).transpose()?;
+    let min_turn_radius_m =
+        o.min_turn_radius_m.map(|r| non_negative("options.min_turn_radius_m", Some(r), 0.0)).transpose()?;
     let sample_spacing_m = match o.sample_spacing_m {
         None => crate::smoothing::DEFAULT_SAMPLE_SPACING_M,
         Some(s) if s.is_finite() && s > 0.0 => s,
         Some(s) => {
-            return Err(ServiceError::invalid("options.sample_spacing_m", format!("must be a finite number > 0, got {s}")))
+            return Err(ServiceError::invalid(
+                "options.sample_spacing_m",
+                format!("must be a finite number > 0, got {s}"),
+            ))
         }
     };
     let floor = map.bounds.diagonal() / MAX_SAMPLES_PER_DIAGONAL;
@@ -147,7 +162,8 @@ pub fn plan_options(o: Option<&pb::PlanOptions>, map: &Map) -> Result<PlanSetup,
             format!("{sample_spacing_m} m is too fine for this map: at least {floor:.3e} m"),
         ));
     }
-    let smoothing = (o.smoothing != Some(false)).then_some(SmoothParams { min_turn_radius_m, sample_spacing_m });
+    let smoothing =
+        (o.smoothing != Some(false)).then_some(SmoothParams { min_turn_radius_m, sample_spacing_m });
     let mut budget = Budget::default();
     match o.max_expansions {
         Some(0) => return Err(ServiceError::invalid("options.max_expansions", "must be >= 1")),
@@ -212,9 +228,10 @@ fn pb_smoothed(s: &SmoothedPath) -> pb::SmoothedPath {
         .iter()
         .map(|piece| pb::PathPiece {
             piece: Some(match piece {
-                PathPiece::Line { from, to } => {
-                    pb::path_piece::Piece::Line(pb::LineSegment { from: Some(pb_point(from)), to: Some(pb_point(to)) })
-                }
+                PathPiece::Line { from, to } => pb::path_piece::Piece::Line(pb::LineSegment {
+                    from: Some(pb_point(from)),
+                    to: Some(pb_point(to)),
+                }),
                 PathPiece::Curve(c) => pb::path_piece::Piece::Curve(pb::QuadBezier {
                     p0: Some(pb_point(&c.p0)),
                     p1: Some(pb_point(&c.p1)),
@@ -276,21 +293,30 @@ mod tests {
     use super::*;
 
     fn small_map() -> Map {
-        Map { name: "t".into(), bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]), safety_margin: 1.0, obstacles: vec![] }
+        Map {
+            name: "t".into(),
+            bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
+            safety_margin: 1.0,
+            obstacles: vec![],
+        }
     }
 
     #[test]
     fn bad_options_name_their_field() {
         let map = small_map();
         let bad = |o: pb::PlanOptions| plan_options(Some(&o), &map).unwrap_err().to_string();
-        assert!(bad(pb::PlanOptions { alpha: Some(f64::NAN), ..Default::default() }).starts_with("options.alpha:"));
+        assert!(bad(pb::PlanOptions { alpha: Some(f64::NAN), ..Default::default() })
+            .starts_with("options.alpha:"));
         assert!(bad(pb::PlanOptions { sample_spacing_m: Some(0.0), ..Default::default() })
             .starts_with("options.sample_spacing_m:"));
-        assert!(bad(pb::PlanOptions { sample_spacing_m: Some(1e-6), ..Default::default() }).contains("too fine"));
+        assert!(
+            bad(pb::PlanOptions { sample_spacing_m: Some(1e-6), ..Default::default() }).contains("too fine")
+        );
         assert!(bad(pb::PlanOptions { planner: 9, ..Default::default() }).starts_with("options.planner:"));
         let ok = plan_options(None, &map).unwrap();
         assert_eq!(ok.smoothing, Some(SmoothParams::default()));
-        let raw = plan_options(Some(&pb::PlanOptions { smoothing: Some(false), ..Default::default() }), &map).unwrap();
+        let raw = plan_options(Some(&pb::PlanOptions { smoothing: Some(false), ..Default::default() }), &map)
+            .unwrap();
         assert_eq!(raw.smoothing, None);
     }
 
@@ -299,7 +325,10 @@ mod tests {
         assert!(obstacle_id("id", None).is_err());
         assert!(obstacle_id("id", Some(&pb::ObstacleId { kind: None })).is_err());
         let empty = pb::ObstacleId { kind: Some(pb::obstacle_id::Kind::Name(String::new())) };
-        assert_eq!(obstacle_id("x.id", Some(&empty)).unwrap_err().to_string(), "x.id: name must be 1 to 128 bytes");
+        assert_eq!(
+            obstacle_id("x.id", Some(&empty)).unwrap_err().to_string(),
+            "x.id: name must be 1 to 128 bytes"
+        );
         let seven = pb::ObstacleId { kind: Some(pb::obstacle_id::Kind::Num(7)) };
         assert_eq!(obstacle_id("id", Some(&seven)).unwrap(), ObstacleId::Int(7));
     }

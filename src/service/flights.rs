@@ -16,7 +16,9 @@
 //! new version (coalescing bursts) and syncs the map's flights off the async
 //! threads.
 
-use super::convert::{pb_duration, pb_no_path, pb_obstacle_id, pb_point, pb_points, pb_vehicle_inside, PlanSetup};
+use super::convert::{
+    pb_duration, pb_no_path, pb_obstacle_id, pb_point, pb_points, pb_vehicle_inside, PlanSetup,
+};
 use super::pb;
 use super::status::{Limit, ServiceError};
 use super::store::{Change, MapEvent, MapSession, MapVersion, Store};
@@ -100,7 +102,11 @@ fn in_range(o: &Obstacle, margin: f64, at: &Point, range: f64) -> bool {
 
 impl FlightSession {
     /// Plans the initial path and registers the flight on `map`. CPU: plans.
-    pub fn start(store: &Store, map: &MapSession, spec: FlightSpec) -> Result<Arc<FlightSession>, ServiceError> {
+    pub fn start(
+        store: &Store,
+        map: &MapSession,
+        spec: FlightSpec,
+    ) -> Result<Arc<FlightSession>, ServiceError> {
         let latest = map.latest();
         let world = latest.map();
         world.validate_endpoint("start", &spec.start)?;
@@ -122,7 +128,8 @@ impl FlightSession {
         let mut budget = spec.setup.budget.clone();
         budget.max_expansions = budget.max_expansions.min(store.config.flight_max_expansions);
         budget.cancel = Some(cancel.clone());
-        let params = FlightParams { stig: spec.setup.stig.params.clone(), smoothing: spec.setup.smoothing, budget };
+        let params =
+            FlightParams { stig: spec.setup.stig.params.clone(), smoothing: spec.setup.smoothing, budget };
         let known_map = Map { obstacles: known, ..world.clone() };
         let flight = match Flight::new(known_map, spec.start, spec.goal, params) {
             Ok(f) => f,
@@ -390,7 +397,12 @@ impl FlightSession {
     }
 
     /// Enters BLOCKED; publishes only when the reason is new.
-    fn block(&self, inner: &mut Inner, no: pb::NoPath, blocked_by: &[ObstacleId]) -> Option<Arc<pb::FlightEvent>> {
+    fn block(
+        &self,
+        inner: &mut Inner,
+        no: pb::NoPath,
+        blocked_by: &[ObstacleId],
+    ) -> Option<Arc<pb::FlightEvent>> {
         if inner.state == State::Blocked(no.clone()) {
             return None;
         }
@@ -503,7 +515,11 @@ pub fn forget(store: &Store, map: Option<&MapSession>, flight: &FlightSession) {
 /// Syncs `map`'s flights after each new version until the map is gone or
 /// the server stops. Bursts of versions coalesce: a sync always goes to the
 /// latest.
-pub async fn flight_worker(map: Weak<MapSession>, mut changed: watch::Receiver<u64>, mut stop: watch::Receiver<bool>) {
+pub async fn flight_worker(
+    map: Weak<MapSession>,
+    mut changed: watch::Receiver<u64>,
+    mut stop: watch::Receiver<bool>,
+) {
     loop {
         tokio::select! {
             r = changed.changed() => if r.is_err() { return },

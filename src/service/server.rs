@@ -113,13 +113,14 @@ pub async fn run(
 /// tonic answers a request over `max_decoding_message_size` with
 /// OUT_OF_RANGE; gRPC's convention (and grpc-go, grpc-java) is
 /// RESOURCE_EXHAUSTED, which is what the API documents.
-fn oversize_is_exhausted(mut response: http::Response<tonic::body::Body>) -> http::Response<tonic::body::Body> {
+fn oversize_is_exhausted(
+    mut response: http::Response<tonic::body::Body>,
+) -> http::Response<tonic::body::Body> {
     let headers = response.headers_mut();
     let oversize = headers.get("grpc-status").is_some_and(|s| s == "11")
-        && headers
-            .get("grpc-message")
-            .and_then(|m| m.to_str().ok())
-            .is_some_and(|m| m.contains("message%20length%20too%20large") || m.contains("message length too large"));
+        && headers.get("grpc-message").and_then(|m| m.to_str().ok()).is_some_and(|m| {
+            m.contains("message%20length%20too%20large") || m.contains("message length too large")
+        });
     if oversize {
         headers.insert("grpc-status", http::HeaderValue::from_static("8"));
     }

@@ -112,7 +112,8 @@ impl MapSession {
         }
         let history = self.writer.lock().unwrap_or_else(|e| e.into_inner());
         history.iter().find(|v| v.version == version).cloned().ok_or_else(|| {
-            let (oldest, newest) = (history.front().map_or(0, |v| v.version), history.back().map_or(0, |v| v.version));
+            let (oldest, newest) =
+                (history.front().map_or(0, |v| v.version), history.back().map_or(0, |v| v.version));
             ServiceError::not_found(
                 "map version",
                 format!("{version} of map {} (retained: {oldest}..={newest})", self.id),
@@ -148,8 +149,12 @@ pub struct Store {
 
 /// Checks a client-chosen id: 1 to 64 characters of `[A-Za-z0-9_.-]`.
 pub fn validate_id(field: &str, id: &str) -> Result<(), ServiceError> {
-    if id.is_empty() || id.len() > 64 || !id.bytes().all(|c| c.is_ascii_alphanumeric() || b"_.-".contains(&c)) {
-        return Err(ServiceError::invalid(field, format!("{id:?} is not 1 to 64 characters of [A-Za-z0-9_.-]")));
+    if id.is_empty() || id.len() > 64 || !id.bytes().all(|c| c.is_ascii_alphanumeric() || b"_.-".contains(&c))
+    {
+        return Err(ServiceError::invalid(
+            field,
+            format!("{id:?} is not 1 to 64 characters of [A-Za-z0-9_.-]"),
+        ));
     }
     Ok(())
 }
@@ -275,9 +280,14 @@ impl Store {
                     validate_obstacle(o)?;
                     match (change, index.get(&o.id)) {
                         (Change::Add(_), Some(_)) => {
-                            return Err(ServiceError::AlreadyExists { kind: "obstacle", id: o.id.to_string() })
+                            return Err(ServiceError::AlreadyExists {
+                                kind: "obstacle",
+                                id: o.id.to_string(),
+                            })
                         }
-                        (Change::Update(_), None) => return Err(ServiceError::not_found("obstacle", o.id.to_string())),
+                        (Change::Update(_), None) => {
+                            return Err(ServiceError::not_found("obstacle", o.id.to_string()))
+                        }
                         (_, Some(&i)) => map.obstacles[i] = o.clone(),
                         (_, None) => {
                             index.insert(o.id.clone(), map.obstacles.len());
@@ -311,7 +321,10 @@ impl Store {
 
     pub fn check_obstacles(&self, n: usize) -> Result<(), ServiceError> {
         if n > self.config.max_obstacles {
-            return Err(ServiceError::LimitReached { limit: Limit::ObstaclesPerMap, max: self.config.max_obstacles });
+            return Err(ServiceError::LimitReached {
+                limit: Limit::ObstaclesPerMap,
+                max: self.config.max_obstacles,
+            });
         }
         Ok(())
     }
