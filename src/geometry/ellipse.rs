@@ -245,8 +245,10 @@ fn closest_first_quadrant(e0: f64, e1: f64, y0: f64, y1: f64) -> (f64, f64) {
             let g = z0 * z0 + z1 * z1 - 1.0;
             if g != 0.0 {
                 let r0 = (e0 / e1).powi(2);
-                let sbar = bisect_root(r0, z0, z1, g);
-                (r0 * y0 / (sbar + r0), y1 / (sbar + 1.0))
+                // r0 - 1 without the cancellation of nearly equal axes.
+                let r0m1 = (e0 - e1) * (e0 + e1) / (e1 * e1);
+                let u = bisect_root(r0, r0m1, z0, z1, g);
+                (r0 * y0 / (u + r0m1), y1 / u)
             } else {
                 (y0, y1)
             }
@@ -265,30 +267,37 @@ fn closest_first_quadrant(e0: f64, e1: f64, y0: f64, y1: f64) -> (f64, f64) {
     }
 }
 
-fn bisect_root(r0: f64, z0: f64, z1: f64, g: f64) -> f64 {
+/// The root `u = s + 1` of Eberly's `G(s) = (r0 z0 / (s + r0))^2 + (z1 / (s + 1))^2 - 1`,
+/// by bisection in `u` rather than `s`. For interior points next to the major
+/// axis the root has `s` within about `z1` of -1, where `s + 1` computed from
+/// `s` keeps only a digit or two and the closest point (`y1 / (s + 1)`) and
+/// the distance come out metres wrong; `u` itself keeps full relative
+/// precision however small it is.
+fn bisect_root(r0: f64, r0m1: f64, z0: f64, z1: f64, g: f64) -> f64 {
     let n0 = r0 * z0;
-    let mut s0 = z1 - 1.0;
-    let mut s1 = if g < 0.0 { 0.0 } else { n0.hypot(z1) - 1.0 };
-    let mut s = 0.0;
-    // 1074 halvings exhaust the f64 range; in practice it stops far sooner
-    // when the midpoint no longer moves.
-    for _ in 0..1100 {
-        s = 0.5 * (s0 + s1);
-        if s == s0 || s == s1 {
+    let mut u0 = z1;
+    let mut u1 = if g < 0.0 { 1.0 } else { n0.hypot(z1) };
+    let mut u = 0.0;
+    // Halving from width 1 down to the spacing of doubles near a root as
+    // small as 1e-300 takes about 2100 steps; in practice it stops far
+    // sooner, when the midpoint no longer moves.
+    for _ in 0..2200 {
+        u = 0.5 * (u0 + u1);
+        if u == u0 || u == u1 {
             break;
         }
-        let ratio0 = n0 / (s + r0);
-        let ratio1 = z1 / (s + 1.0);
+        let ratio0 = n0 / (u + r0m1);
+        let ratio1 = z1 / u;
         let g = ratio0 * ratio0 + ratio1 * ratio1 - 1.0;
         if g > 0.0 {
-            s0 = s;
+            u0 = u;
         } else if g < 0.0 {
-            s1 = s;
+            u1 = u;
         } else {
             break;
         }
     }
-    s
+    u
 }
 
 #[cfg(test)]
@@ -344,6 +353,27 @@ mod tests {
         let f = Ellipse::new(Point::new(1.0, 2.0), 1.0, 3.0, FRAC_PI_2);
         for p in [Point::new(6.0, 2.0), Point::new(3.0, 4.0), Point::new(0.5, 2.2)] {
             assert!((e.signed_distance(&p) - f.signed_distance(&p)).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn interior_points_next_to_the_major_axis() {
+        // Inside the evolute (|x| < (a^2 - b^2) / a) the nearest boundary
+        // points of (x, 0) are at x' = a^2 x / (a^2 - b^2), at distance
+        // b sqrt(1 - x^2 / (a^2 - b^2)). Bisecting in s = u - 1 once got
+        // points within 1e-11 of the axis wrong by metres (-15.4 for -21.56
+        // here), which is exactly where the deepest point of a segment
+        // crossing the ellipse lies.
+        let (a, b) = (29.311106700055426, 21.57154391988491);
+        let e = Ellipse::new(Point::new(13.6, 82.9), a, b, 0.36453737261144836);
+        let x = -0.5648809155139;
+        let want = -b * (1.0 - x * x / (a * a - b * b)).sqrt();
+        for y in [0.0, 3e-15, -1e-14, 1e-13, -1e-12, 1e-10, 1e-8] {
+            let p = e.local_to_world(&Vector::new(x, y));
+            let got = e.signed_distance(&p);
+            assert!((got - want).abs() < 1e-8, "y = {y:e}: {got} vs {want}");
+            let c = e.closest_boundary_point(&p);
+            assert!((e.implicit(&c) - 1.0).abs() < 1e-12 && ((c - p).norm() + got).abs() < 1e-8);
         }
     }
 
