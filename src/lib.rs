@@ -16,6 +16,8 @@
 
 pub mod geometry;
 pub mod map;
+pub mod metrics;
 pub mod planner;
 pub mod scene;
+pub mod smoothing;
 pub mod verify;

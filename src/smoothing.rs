@@ -1,0 +1,1138 @@
+//! Collision-checked quadratic Bézier smoothing of a waypoint path (paper
+//! section 4.3).
+//!
+//! Every interior waypoint `A` of a raw path is a turn. It is replaced by the
+//! quadratic Bézier with control points `A'`, `A`, `A''`, where `A'` lies on
+//! the incoming leg and `A''` on the outgoing leg, both at the *cut* distance
+//! `c` from `A`. The paper's Fig. 9 shows why the curve cannot simply be
+//! trusted: the raw path of a tangent planner hugs the obstacles it turns
+//! around, and cutting the corner swings the path into them. So each turn
+//! starts from the largest cut the legs allow and shrinks it until both the
+//! curve and the polyline sampled from it are clear.
+//!
+//! Why start from the largest cut rather than from the cut a minimum turning
+//! radius needs: for a fixed turn angle the curve's minimum radius grows in
+//! proportion to the cut (`R_min = c cos^2(phi/2) / sin(phi/2)`), and so does
+//! the length it saves. A larger clear cut is never worse, so the search
+//! looks for the largest it can find; the radius requirement decides what is
+//! reported, and its cut `c_req` is tried once more if the search ends below
+//! it (clearance need not be monotone in the cut). The largest allowed cut is
+//! half of each interior leg and all of the first and last leg (start and goal
+//! are not turns), so neighbouring curves never overlap.
+//!
+//! The polyline's chords cut inside the curve, toward the obstacle the turn
+//! wraps, so each turn's chords are checked with [`Scene::is_clear`] as well;
+//! straight pieces lie on the raw legs. Hence the polyline passes
+//! [`crate::verify::verify_polyline`] whenever the raw path does.
+//!
+//! The curve check is exact-sufficient, not sampled: a quadratic Bézier lies
+//! in the triangle of its control points, and a triangle misses a convex
+//! ellipse iff no edge enters it and the ellipse is not wholly inside (which,
+//! once the edges miss, its centre decides). Triangles that are not clear are
+//! split by de Casteljau until every piece is clear; a depth or work cap
+//! counts as a collision, which only ever makes the cut smaller.
+//!
+//! A turn whose every positive cut collides keeps its sharp corner: the raw
+//! legs are clear, so the corner is too. With exact arithmetic that cannot
+//! happen while the waypoint lies strictly outside every inflated ellipse (a
+//! small enough curve stays in a clear disc around it); it happens when the
+//! waypoint touches an inflated boundary to rounding, or when the clear cut is
+//! below `2^-MAX_HALVINGS` of the leg limit.
+
+use crate::geometry::{cross, Ellipse, Point, Vector};
+use crate::scene::Scene;
+
+/// Halvings of the cut tried before the turn falls back to its sharp corner;
+/// the smallest cut tried is `2^-30` (about 1e-9) of the leg limit.
+const MAX_HALVINGS: u32 = 30;
+
+/// Bisection steps between the largest clear and the smallest colliding cut
+/// found by halving: the cut ends within `2^-12` of that bracket.
+const BISECTION_STEPS: u32 = 12;
+
+/// De Casteljau subdivision depth beyond which a triangle that is still not
+/// clear counts as a collision: `2^-30` of the curve is far below any
+/// clearance that matters, and a curve that grazes an obstacle never clears.
+const MAX_SUBDIVISION_DEPTH: u32 = 30;
+
+/// Triangles examined per curve check before it gives up and calls the curve
+/// colliding. A clear or grazing curve needs a few per level; only a curve
+/// that runs along a boundary for a long way comes near this.
+const MAX_SUBDIVISION_NODES: usize = 4096;
+
+/// Chords per piece at most, so that a tiny spacing on a long leg cannot
+/// exhaust memory.
+const MAX_CHORDS_PER_PIECE: usize = 100_000;
+
+/// Relative slack when comparing a curve's radius with the requested one, so
+/// that a cut of exactly `c_req` counts as meeting it despite rounding.
+const RADIUS_REL_TOL: f64 = 1e-9;
+
+/// Parameters of [`smooth`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmoothParams {
+    /// The smallest turning radius the vehicle can fly, metres. `None`
+    /// (the default) means no constraint. With `Some(r)`, a turn whose clear
+    /// curve is tighter than `r` is reported in
+    /// [`SmoothedPath::min_radius_violations`]; it is never silently kept as
+    /// if it met `r`. Sane range: 0 to a few hundred metres. `Some(0.0)` is
+    /// met by every turn; negative or NaN values are treated as `None`.
+    pub min_turn_radius_m: Option<f64>,
+    /// Target distance between consecutive points of the output polyline,
+    /// along straight parts and curves, metres. Default 1.0; sane range 0.1 to
+    /// 10. Every curve gets at least two chords. Zero, negative or non-finite
+    /// values are replaced by the default.
+    pub sample_spacing_m: f64,
+}
+
+impl Default for SmoothParams {
+    fn default() -> Self {
+        SmoothParams { min_turn_radius_m: None, sample_spacing_m: DEFAULT_SAMPLE_SPACING_M }
+    }
+}
+
+/// The default [`SmoothParams::sample_spacing_m`], metres.
+pub const DEFAULT_SAMPLE_SPACING_M: f64 = 1.0;
+
+/// Why a [`SmoothParams`] is not acceptable, for edges (the service, the
+/// command line) that want to reject bad input instead of relying on the
+/// substitutions [`smooth`] makes.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SmoothParamsError {
+    /// `sample_spacing_m` is zero, negative or not finite.
+    #[error("sample_spacing_m must be a finite number > 0, got {0}")]
+    BadSpacing(f64),
+    /// `min_turn_radius_m` is negative or NaN.
+    #[error("min_turn_radius_m must be >= 0, got {0}")]
+    BadRadius(f64),
+}
+
+impl SmoothParams {
+    /// Checks the parameters without substituting anything.
+    pub fn validate(&self) -> Result<(), SmoothParamsError> {
+        if !(self.sample_spacing_m.is_finite() && self.sample_spacing_m > 0.0) {
+            return Err(SmoothParamsError::BadSpacing(self.sample_spacing_m));
+        }
+        match self.min_turn_radius_m {
+            Some(r) if r.is_nan() || r < 0.0 => Err(SmoothParamsError::BadRadius(r)),
+            _ => Ok(()),
+        }
+    }
+
+    fn spacing(&self) -> f64 {
+        let s = self.sample_spacing_m;
+        if s.is_finite() && s > 0.0 {
+            s
+        } else {
+            DEFAULT_SAMPLE_SPACING_M
+        }
+    }
+
+    fn radius(&self) -> Option<f64> {
+        self.min_turn_radius_m.filter(|r| *r >= 0.0)
+    }
+}
+
+/// A quadratic Bézier curve `B(t) = (1-t)^2 p0 + 2t(1-t) p1 + t^2 p2`,
+/// `t` in `[0, 1]`. For a smoothed turn `p1` is the waypoint and `p0`, `p2`
+/// lie on its legs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QuadBezier {
+    pub p0: Point,
+    pub p1: Point,
+    pub p2: Point,
+}
+
+impl QuadBezier {
+    /// The point at parameter `t`; exactly `p0` at 0 and `p2` at 1.
+    pub fn eval(&self, t: f64) -> Point {
+        let s = 1.0 - t;
+        Point::from(self.p0.coords * (s * s) + self.p1.coords * (2.0 * s * t) + self.p2.coords * (t * t))
+    }
+
+    /// `dB/dt` at `t`, metres per unit parameter.
+    pub fn derivative(&self, t: f64) -> Vector {
+        (self.p1 - self.p0) * (2.0 * (1.0 - t)) + (self.p2 - self.p1) * (2.0 * t)
+    }
+
+    /// `d^2B/dt^2`, the same for every `t`.
+    pub fn second_derivative(&self) -> Vector {
+        ((self.p2 - self.p1) - (self.p1 - self.p0)) * 2.0
+    }
+
+    /// The two halves at `t` (de Casteljau); each is again a quadratic Bézier
+    /// and together they trace the same curve.
+    pub fn split(&self, t: f64) -> (QuadBezier, QuadBezier) {
+        let a = self.p0 + (self.p1 - self.p0) * t;
+        let b = self.p1 + (self.p2 - self.p1) * t;
+        let m = a + (b - a) * t;
+        (QuadBezier { p0: self.p0, p1: a, p2: m }, QuadBezier { p0: m, p1: b, p2: self.p2 })
+    }
+
+    /// The smallest radius of curvature over `t` in `[0, 1]`, metres.
+    ///
+    /// Exact: `B' x B''` is the same for every `t` (B'' is constant and B' is
+    /// linear in t), so the curvature `|B' x B''| / |B'|^3` is largest where
+    /// the speed `|B'|` is smallest, which is the clamped minimiser of a
+    /// quadratic. For the symmetric turn this is `t = 0.5` and
+    /// `c cos^2(phi/2) / sin(phi/2)`. A straight (collinear) curve has an
+    /// infinite radius; a curve whose speed vanishes (a cusp, e.g. a 180
+    /// degree turn) has radius 0.
+    pub fn min_radius_m(&self) -> f64 {
+        let d0 = self.derivative(0.0);
+        let dd = self.second_derivative();
+        let speed = self.derivative(self.slowest_t()).norm();
+        if speed == 0.0 {
+            return 0.0;
+        }
+        let k = cross(&d0, &dd).abs();
+        if k == 0.0 {
+            return f64::INFINITY;
+        }
+        speed.powi(3) / k
+    }
+
+    /// The parameter in `[0, 1]` where the speed `|B'(t)|` is smallest.
+    fn slowest_t(&self) -> f64 {
+        let dd = self.second_derivative();
+        let dd2 = dd.norm_squared();
+        if dd2 > 0.0 {
+            (-self.derivative(0.0).dot(&dd) / dd2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    }
+
+    /// The arc length, metres, to about 1e-10 of the control polygon's
+    /// length. Adaptive Gauss-Legendre, split where the speed is smallest:
+    /// near a cusp the speed has a sharp corner there that a fixed rule
+    /// integrates badly.
+    pub fn arc_length_m(&self) -> f64 {
+        self.arc_length_between(0.0, 1.0)
+    }
+
+    /// The arc length from parameter `t0` to `t1 >= t0`, metres.
+    fn arc_length_between(&self, t0: f64, t1: f64) -> f64 {
+        let speed = |t: f64| self.derivative(t).norm();
+        let tol = 1e-10 * ((self.p1 - self.p0).norm() + (self.p2 - self.p1).norm());
+        let t_slow = self.slowest_t().clamp(t0, t1);
+        [(t0, t_slow), (t_slow, t1)]
+            .into_iter()
+            .filter(|(a, b)| b > a)
+            .map(|(a, b)| {
+                adaptive_gauss_legendre(&speed, a, b, gauss_legendre_5(&speed, a, b), 0.5 * tol, 40)
+            })
+            .sum()
+    }
+
+    /// `n_chords + 1` points from `p0` to `p2` (both exact), about equally
+    /// spaced along the arc.
+    pub fn sample(&self, n_chords: usize) -> Vec<Point> {
+        self.arc_length_params(n_chords).into_iter().map(|t| self.eval(t)).collect()
+    }
+
+    /// The parameters of [`QuadBezier::sample`]: 0, 1 and `n - 1` between.
+    fn arc_length_params(&self, n_chords: usize) -> Vec<f64> {
+        let n = n_chords.max(1);
+        // Invert the arc length through a table of chords four times finer
+        // than the output: cheap, and even to a few percent even across a
+        // near-cusp, which is all "about the spacing" asks for.
+        let m = 4 * n + 16;
+        let mut cumulative = Vec::with_capacity(m + 1);
+        cumulative.push(0.0);
+        let mut prev = self.p0;
+        for i in 1..=m {
+            let p = self.eval(i as f64 / m as f64);
+            cumulative.push(cumulative[i - 1] + (p - prev).norm());
+            prev = p;
+        }
+        let total = cumulative[m];
+        let mut out = Vec::with_capacity(n + 1);
+        out.push(0.0);
+        let mut j = 0;
+        for k in 1..n {
+            let target = total * k as f64 / n as f64;
+            while j + 1 < m && cumulative[j + 1] < target {
+                j += 1;
+            }
+            let span = cumulative[j + 1] - cumulative[j];
+            let frac = if span > 0.0 { (target - cumulative[j]) / span } else { 0.0 };
+            out.push((j as f64 + frac) / m as f64);
+        }
+        out.push(1.0);
+        out
+    }
+}
+
+/// Five-point Gauss-Legendre quadrature of `f` over `[a, b]`.
+fn gauss_legendre_5(f: &impl Fn(f64) -> f64, a: f64, b: f64) -> f64 {
+    const NODES: [f64; 5] = [
+        -0.906_179_845_938_664,
+        -0.538_469_310_105_683_1,
+        0.0,
+        0.538_469_310_105_683_1,
+        0.906_179_845_938_664,
+    ];
+    const WEIGHTS: [f64; 5] = [
+        0.236_926_885_056_189_1,
+        0.478_628_670_499_366_5,
+        0.568_888_888_888_888_9,
+        0.478_628_670_499_366_5,
+        0.236_926_885_056_189_1,
+    ];
+    let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
+    NODES.iter().zip(WEIGHTS).map(|(x, w)| w * f(mid + half * x)).sum::<f64>() * half
+}
+
+/// Halves `[a, b]` until the two halves agree with the whole to `tol`.
+fn adaptive_gauss_legendre(f: &impl Fn(f64) -> f64, a: f64, b: f64, whole: f64, tol: f64, depth: u32) -> f64 {
+    let m = 0.5 * (a + b);
+    let (left, right) = (gauss_legendre_5(f, a, m), gauss_legendre_5(f, m, b));
+    let err = (left + right - whole).abs();
+    // NaN (from non-finite input) must stop the recursion, not feed it.
+    if depth == 0 || err.is_nan() || err <= tol {
+        left + right
+    } else {
+        adaptive_gauss_legendre(f, a, m, left, 0.5 * tol, depth - 1)
+            + adaptive_gauss_legendre(f, m, b, right, 0.5 * tol, depth - 1)
+    }
+}
+
+/// One piece of a smoothed path, in order from start to goal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PathPiece {
+    /// A straight part of a raw leg (never of zero length).
+    Line { from: Point, to: Point },
+    /// A smoothed turn: `p1` is the raw waypoint.
+    Curve(QuadBezier),
+}
+
+/// What happened at one turn (interior waypoint) of the raw path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TurnReport {
+    /// Index of the waypoint in the input slice.
+    pub waypoint_idx: usize,
+    /// The cut finally used, metres: the distance of the curve's end control
+    /// points from the waypoint along each leg. 0 means the sharp corner was
+    /// kept.
+    pub cut_m: f64,
+    /// The cut the search started from, metres: the largest the legs allow
+    /// (half of an interior leg, all of the first or last leg). `cut_m <
+    /// max_cut_m` means the larger cuts collided.
+    pub max_cut_m: f64,
+    /// The cut a minimum turning radius needs, `R sin(phi/2) / cos^2(phi/2)`,
+    /// metres; `None` without a radius constraint.
+    pub required_cut_m: Option<f64>,
+    /// The turn angle `phi`: how far the heading changes, radians in `[0, pi]`
+    /// (0 = straight on).
+    pub turn_rad: f64,
+    /// The smallest radius of curvature of the turn as flown, metres: of the
+    /// curve, or 0 for a kept sharp corner (infinite if it is straight).
+    pub min_radius_m: f64,
+    /// Whether `min_radius_m` reaches the requested minimum turning radius
+    /// (always true without one).
+    pub meets_min_radius: bool,
+}
+
+/// The result of [`smooth`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SmoothedPath {
+    /// Lines and curves from start to goal; each piece starts where the
+    /// previous one ends.
+    pub pieces: Vec<PathPiece>,
+    /// The pieces sampled about every `sample_spacing_m`, from the start to the
+    /// goal inclusive, without repeated consecutive points. Every chord has
+    /// been checked against the scene (curves) or lies on a raw leg (lines).
+    pub polyline: Vec<Point>,
+    /// One report per turn, in path order (repeated consecutive waypoints are
+    /// merged and have no report of their own).
+    pub turns: Vec<TurnReport>,
+    /// Input indices of the waypoints whose turn could not meet
+    /// `min_turn_radius_m`; empty without a radius constraint.
+    pub min_radius_violations: Vec<usize>,
+}
+
+/// Smooths a raw waypoint path (start to goal inclusive, finite, every
+/// segment clear in `scene`) with collision-checked quadratic Bézier curves
+/// at its turns.
+///
+/// The returned polyline passes [`crate::verify::verify_polyline`] whenever the
+/// raw path does. See the module docs for how each cut is chosen. Cost: a few
+/// to a few dozen curve checks per turn (about 45 at worst), each a handful of
+/// grid queries plus one [`Scene::is_clear`] per chord.
+pub fn smooth(scene: &Scene, waypoints: &[Point], params: &SmoothParams) -> SmoothedPath {
+    let spacing = params.spacing();
+    let radius = params.radius();
+
+    // Repeated consecutive waypoints have no leg between them, hence no turn.
+    let mut pts: Vec<(usize, Point)> = Vec::with_capacity(waypoints.len());
+    for (i, p) in waypoints.iter().enumerate() {
+        if pts.last().is_none_or(|(_, q)| q != p) {
+            pts.push((i, *p));
+        }
+    }
+    let n = pts.len();
+    if n < 2 {
+        let polyline = pts.iter().map(|(_, p)| *p).collect();
+        return SmoothedPath {
+            pieces: Vec::new(),
+            polyline,
+            turns: Vec::new(),
+            min_radius_violations: Vec::new(),
+        };
+    }
+    let legs: Vec<Leg> = pts.windows(2).map(|w| Leg::new(w[0].1, w[1].1)).collect();
+
+    let mut turns = Vec::with_capacity(n - 2);
+    let mut curves: Vec<Option<QuadBezier>> = Vec::with_capacity(n - 2);
+    for i in 1..n - 1 {
+        let (inc, out) = (&legs[i - 1], &legs[i]);
+        // Start and goal are not turns, so the first and last legs belong
+        // wholly to their one turn; an interior leg is shared by two turns and
+        // each may take half, so curves never overlap.
+        let limit_in = if i == 1 { inc.len } else { 0.5 * inc.len };
+        let limit_out = if i == n - 2 { out.len } else { 0.5 * out.len };
+        let max_cut = limit_in.min(limit_out);
+        let turn_rad = cross(&inc.dir, &out.dir).abs().atan2(inc.dir.dot(&out.dir));
+        let required_cut = radius.map(|r| required_cut_m(r, turn_rad));
+        let cut = search_cut(max_cut, required_cut, |c| {
+            let curve = turn_curve(inc, out, c);
+            curve_is_clear(scene, &curve)
+                && chords_are_clear(scene, &curve.sample(curve_chords(&curve, spacing)))
+        });
+        let curve = (cut > 0.0).then(|| turn_curve(inc, out, cut));
+        let min_radius_m = match curve {
+            Some(c) => c.min_radius_m(),
+            None if turn_rad == 0.0 => f64::INFINITY,
+            None => 0.0,
+        };
+        let meets_min_radius = radius.is_none_or(|r| min_radius_m >= r * (1.0 - RADIUS_REL_TOL));
+        turns.push(TurnReport {
+            waypoint_idx: pts[i].0,
+            cut_m: cut,
+            max_cut_m: max_cut,
+            required_cut_m: required_cut,
+            turn_rad,
+            min_radius_m,
+            meets_min_radius,
+        });
+        curves.push(curve);
+    }
+
+    let mut pieces = Vec::with_capacity(2 * n);
+    let mut cursor = pts[0].1;
+    for (i, curve) in curves.iter().enumerate() {
+        match curve {
+            Some(c) => {
+                push_line(&mut pieces, cursor, c.p0);
+                pieces.push(PathPiece::Curve(*c));
+                cursor = c.p2;
+            }
+            None => {
+                let corner = pts[i + 1].1;
+                push_line(&mut pieces, cursor, corner);
+                cursor = corner;
+            }
+        }
+    }
+    push_line(&mut pieces, cursor, pts[n - 1].1);
+
+    let mut polyline = vec![pts[0].1];
+    for piece in &pieces {
+        let points = match piece {
+            PathPiece::Line { from, to } => sample_line(from, to, spacing),
+            PathPiece::Curve(c) => c.sample(curve_chords(c, spacing)),
+        };
+        for p in points {
+            if polyline.last() != Some(&p) {
+                polyline.push(p);
+            }
+        }
+    }
+
+    let min_radius_violations =
+        turns.iter().filter(|t| !t.meets_min_radius).map(|t| t.waypoint_idx).collect();
+    SmoothedPath { pieces, polyline, turns, min_radius_violations }
+}
+
+fn push_line(pieces: &mut Vec<PathPiece>, from: Point, to: Point) {
+    if from != to {
+        pieces.push(PathPiece::Line { from, to });
+    }
+}
+
+/// The cut at which a symmetric turn of angle `turn_rad` reaches radius `r`:
+/// the inverse of `R_min = c cos^2(phi/2) / sin(phi/2)`. Grows without bound
+/// toward a reversal (no cut makes a U-turn on the spot gentle).
+pub fn required_cut_m(r: f64, turn_rad: f64) -> f64 {
+    let half = 0.5 * turn_rad;
+    let cos = half.cos();
+    if cos <= 0.0 {
+        return f64::INFINITY;
+    }
+    r * half.sin() / (cos * cos)
+}
+
+/// A raw leg: where it starts, its displacement, length and direction.
+#[derive(Debug, Clone, Copy)]
+struct Leg {
+    from: Point,
+    d: Vector,
+    len: f64,
+    dir: Vector,
+}
+
+impl Leg {
+    fn new(from: Point, to: Point) -> Leg {
+        let d = to - from;
+        let len = d.norm();
+        Leg { from, d, len, dir: d / len }
+    }
+
+    /// The point at distance `s` from the start. Computed as a fraction of
+    /// `d` so that `s = len` gives the end and `s = len / 2` reached from
+    /// either side gives the same point, exactly.
+    fn at(&self, s: f64) -> Point {
+        self.from + self.d * (s / self.len)
+    }
+}
+
+/// The symmetric turn curve at the waypoint joining `inc` and `out`.
+fn turn_curve(inc: &Leg, out: &Leg, cut: f64) -> QuadBezier {
+    QuadBezier { p0: inc.at(inc.len - cut), p1: out.from, p2: out.at(cut) }
+}
+
+fn curve_chords(c: &QuadBezier, spacing: f64) -> usize {
+    chord_count(c.arc_length_m(), spacing).max(2)
+}
+
+fn chord_count(len: f64, spacing: f64) -> usize {
+    let n = (len / spacing).ceil();
+    if n.is_finite() && n >= 1.0 {
+        (n as usize).min(MAX_CHORDS_PER_PIECE)
+    } else {
+        1
+    }
+}
+
+/// Points along `from`-`to` after `from`, about `spacing` apart, ending
+/// exactly at `to`.
+fn sample_line(from: &Point, to: &Point, spacing: f64) -> Vec<Point> {
+    let d = to - from;
+    let n = chord_count(d.norm(), spacing);
+    let mut out: Vec<Point> = (1..n).map(|k| from + d * (k as f64 / n as f64)).collect();
+    out.push(*to);
+    out
+}
+
+/// Finds the cut for one turn: the largest cut `clear` accepts, searched from
+/// `max_cut` by halving and then bisection, or 0 (keep the corner) when no
+/// halving down to `2^-MAX_HALVINGS` of `max_cut` is clear. `clear` need not
+/// be monotone: the result is always a cut `clear` accepted (or 0). When a
+/// radius is requested and the search lands below `required_cut`, the
+/// required cut itself is tried before giving up on the radius.
+fn search_cut(max_cut: f64, required_cut: Option<f64>, mut clear: impl FnMut(f64) -> bool) -> f64 {
+    if max_cut.is_nan() || max_cut <= 0.0 {
+        return 0.0;
+    }
+    if clear(max_cut) {
+        return max_cut;
+    }
+    let mut hi = max_cut;
+    let mut lo = 0.0;
+    for _ in 0..MAX_HALVINGS {
+        let c = 0.5 * hi;
+        if clear(c) {
+            lo = c;
+            break;
+        }
+        hi = c;
+    }
+    if lo > 0.0 {
+        for _ in 0..BISECTION_STEPS {
+            let mid = 0.5 * (lo + hi);
+            if clear(mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+    }
+    match required_cut {
+        Some(req) if lo < req && req < max_cut && clear(req) => req,
+        _ => lo,
+    }
+}
+
+/// Whether the curve stays outside every inflated ellipse (touching allowed).
+/// Sufficient, never sampled: see the module docs.
+fn curve_is_clear(scene: &Scene, curve: &QuadBezier) -> bool {
+    let ellipses = scene.inflated();
+    let mut stack = vec![(*curve, 0u32)];
+    let mut nodes = 0usize;
+    while let Some((c, depth)) = stack.pop() {
+        nodes += 1;
+        if nodes > MAX_SUBDIVISION_NODES {
+            return false;
+        }
+        let (lo, hi) = triangle_box(&c);
+        let centre = Point::from((lo.coords + hi.coords) * 0.5);
+        let radius = 0.5 * (hi - lo).norm();
+        let mut blocked = false;
+        for idx in scene.near(&centre, radius) {
+            let e = &ellipses[idx];
+            // The piece's end points lie on the curve: inside means a real
+            // collision, and no amount of subdividing will clear it.
+            if e.contains(&c.p0) || e.contains(&c.p2) {
+                return false;
+            }
+            blocked = blocked || !triangle_is_clear(e, &c.p0, &c.p1, &c.p2);
+        }
+        if blocked {
+            if depth >= MAX_SUBDIVISION_DEPTH {
+                return false;
+            }
+            let (left, right) = c.split(0.5);
+            stack.push((right, depth + 1));
+            stack.push((left, depth + 1));
+        }
+    }
+    true
+}
+
+fn triangle_box(c: &QuadBezier) -> (Point, Point) {
+    let lo = Point::new(c.p0.x.min(c.p1.x).min(c.p2.x), c.p0.y.min(c.p1.y).min(c.p2.y));
+    let hi = Point::new(c.p0.x.max(c.p1.x).max(c.p2.x), c.p0.y.max(c.p1.y).max(c.p2.y));
+    (lo, hi)
+}
+
+/// Whether the closed triangle `a b c` misses the open interior of `e`.
+fn triangle_is_clear(e: &Ellipse, a: &Point, b: &Point, c: &Point) -> bool {
+    if e.segment_enters(a, b) || e.segment_enters(b, c) || e.segment_enters(c, a) {
+        return false;
+    }
+    // The edges miss the ellipse, so it is either wholly inside the triangle
+    // or wholly outside; its centre tells which. The test is strict: a centre
+    // on an edge would mean that edge enters, and a degenerate (flat)
+    // triangle has no inside at all.
+    !strictly_inside_triangle(&e.center, a, b, c)
+}
+
+fn strictly_inside_triangle(p: &Point, a: &Point, b: &Point, c: &Point) -> bool {
+    let d1 = cross(&(b - a), &(p - a));
+    let d2 = cross(&(c - b), &(p - b));
+    let d3 = cross(&(a - c), &(p - c));
+    (d1 > 0.0 && d2 > 0.0 && d3 > 0.0) || (d1 < 0.0 && d2 < 0.0 && d3 < 0.0)
+}
+
+/// The chords of a sampled curve cut inside it, toward the obstacle a raw
+/// path usually wraps, so they are checked on their own.
+fn chords_are_clear(scene: &Scene, points: &[Point]) -> bool {
+    points.windows(2).all(|w| scene.is_clear(&w[0], &w[1]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::{Bounds, Map, Obstacle, ObstacleId};
+    use crate::verify::verify_polyline;
+    use proptest::prelude::*;
+    use std::f64::consts::{FRAC_PI_2, PI};
+
+    /// A scene from `(x, y, a, b, theta)` obstacles (real, uninflated).
+    fn scene(bounds: [f64; 4], margin: f64, obstacles: &[(f64, f64, f64, f64, f64)]) -> Scene {
+        let obstacles = obstacles
+            .iter()
+            .enumerate()
+            .map(|(i, &(x, y, a, b, theta))| Obstacle { id: ObstacleId::Int(i as i64), x, y, a, b, theta })
+            .collect();
+        Scene::new(Map {
+            name: String::new(),
+            bounds: Bounds::from(bounds),
+            safety_margin: margin,
+            obstacles,
+        })
+        .unwrap()
+    }
+
+    /// Independent of the triangle test: whether any of `n + 1` evenly spaced
+    /// points of the curve lies inside an inflated ellipse by more than
+    /// rounding.
+    fn dense_sampling_collides(scene: &Scene, curve: &QuadBezier, n: usize) -> bool {
+        (0..=n).any(|i| {
+            let p = curve.eval(i as f64 / n as f64);
+            scene.inflated().iter().any(|e| e.implicit(&p) < 1.0 - 1e-9)
+        })
+    }
+
+    fn symmetric(corner: Point, u: Vector, v: Vector, c: f64) -> QuadBezier {
+        QuadBezier { p0: corner - u * c, p1: corner, p2: corner + v * c }
+    }
+
+    /// Radius of the circle through three points.
+    fn circumradius(a: &Point, b: &Point, c: &Point) -> f64 {
+        let (ab, bc, ca) = ((b - a).norm(), (c - b).norm(), (a - c).norm());
+        ab * bc * ca / (2.0 * cross(&(b - a), &(c - a)).abs())
+    }
+
+    #[test]
+    fn right_angle_in_open_space_matches_the_radius_formula() {
+        let s = scene([0.0, 0.0, 200.0, 200.0], 1.0, &[]);
+        let raw = [Point::new(10.0, 10.0), Point::new(110.0, 10.0), Point::new(110.0, 110.0)];
+        let out = smooth(&s, &raw, &SmoothParams::default());
+        let turn = out.turns[0];
+        // Both legs end at the start or goal, so the whole leg is available.
+        assert_eq!((turn.waypoint_idx, turn.cut_m, turn.max_cut_m), (1, 100.0, 100.0));
+        assert!((turn.turn_rad - FRAC_PI_2).abs() < 1e-15);
+        let half = FRAC_PI_2 / 2.0;
+        let formula = 100.0 * half.cos().powi(2) / half.sin();
+        assert!((turn.min_radius_m - formula).abs() < 1e-9, "{} vs {formula}", turn.min_radius_m);
+        assert!((formula - 50.0 * 2f64.sqrt()).abs() < 1e-9);
+        // The whole path is one curve from start to goal.
+        let [PathPiece::Curve(c)] = out.pieces[..] else { panic!("expected one curve: {:?}", out.pieces) };
+        assert_eq!((c.p0, c.p1, c.p2), (raw[0], raw[1], raw[2]));
+        // The sampled polyline runs from start to goal about 1 m apart.
+        assert_eq!((out.polyline[0], *out.polyline.last().unwrap()), (raw[0], raw[2]));
+        let chords: Vec<f64> = out.polyline.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
+        assert!(
+            chords.iter().all(|&d| d > 0.95 && d <= 1.0),
+            "{:?}",
+            chords.iter().fold((9.0f64, 0.0f64), |m, &d| (m.0.min(d), m.1.max(d)))
+        );
+        assert!(out.min_radius_violations.is_empty());
+        assert_eq!(verify_polyline(&s, &out.polyline), Ok(()));
+    }
+
+    #[test]
+    fn arc_length_known_answers() {
+        // B(t) = (2t - t^2, t^2): speed 2 sqrt(2t^2 - 2t + 1), whose integral
+        // is 1 + asinh(1) / sqrt 2.
+        let quarter =
+            QuadBezier { p0: Point::new(0.0, 0.0), p1: Point::new(1.0, 0.0), p2: Point::new(1.0, 1.0) };
+        assert!((quarter.arc_length_m() - (1.0 + 1f64.asinh() / 2f64.sqrt())).abs() < 1e-12);
+        // A straight curve with p1 off-centre: the length is still the chord.
+        let line =
+            QuadBezier { p0: Point::new(0.0, 0.0), p1: Point::new(9.0, 0.0), p2: Point::new(10.0, 0.0) };
+        assert!((line.arc_length_m() - 10.0).abs() < 1e-9);
+        // A near-cusp that a fixed 40-point rule got wrong in the 6th digit;
+        // reference by composite Simpson on 2e6 panels.
+        let cusp = QuadBezier {
+            p0: Point::new(-38.92191838623045, -55.20385159271114),
+            p1: Point::new(-64.85147155921828, -94.18114093871014),
+            p2: Point::new(0.0, 0.0),
+        };
+        assert!((cusp.arc_length_m() - 94.752_526_652_279_4).abs() < 1e-8);
+    }
+
+    #[test]
+    fn interior_legs_are_shared_half_and_half() {
+        let s = scene([0.0, 0.0, 200.0, 200.0], 1.0, &[]);
+        // A zig-zag: the middle leg (40 m) is shared by two turns.
+        let raw =
+            [Point::new(0.0, 0.0), Point::new(100.0, 0.0), Point::new(100.0, 40.0), Point::new(190.0, 40.0)];
+        let out = smooth(&s, &raw, &SmoothParams::default());
+        assert_eq!(out.turns.iter().map(|t| t.cut_m).collect::<Vec<_>>(), vec![20.0, 20.0]);
+        // Curve, curve and the two outer lines; the curves meet exactly.
+        assert_eq!(out.pieces.len(), 4);
+        let (PathPiece::Curve(a), PathPiece::Curve(b)) = (out.pieces[1], out.pieces[2]) else { panic!() };
+        assert_eq!(a.p2, b.p0);
+        assert!(out.polyline.windows(2).all(|w| w[0] != w[1]));
+    }
+
+    #[test]
+    fn tight_wrap_around_an_obstacle_shrinks_the_cut_until_clear() {
+        // Inflated radius 10 (minus a hair so the tangent legs are clear, not
+        // merely touching), centred at (50, 50). The raw path runs along
+        // y = 40 and x = 60, tangent to it on both legs, turning at (60, 40).
+        let s = scene([0.0, 0.0, 200.0, 200.0], 1.0, &[(50.0, 50.0, 9.0 - 1e-6, 9.0 - 1e-6, 0.0)]);
+        let raw = [Point::new(0.0, 40.0), Point::new(60.0, 40.0), Point::new(60.0, 120.0)];
+        assert!(raw.windows(2).all(|w| s.is_clear(&w[0], &w[1])));
+        let out = smooth(&s, &raw, &SmoothParams::default());
+        let turn = out.turns[0];
+        assert_eq!(turn.max_cut_m, 60.0);
+        // The naive cut swings the curve through the obstacle.
+        let naive = symmetric(raw[1], Vector::x(), Vector::y(), turn.max_cut_m);
+        assert!(dense_sampling_collides(&s, &naive, 2000));
+        // The largest cut whose curve clears the circle, by dense sampling.
+        // (Not where the apex touches: the curve bends tighter than the
+        // circle, so its closest points lie either side of the apex.)
+        let curve_collides =
+            |c: f64| dense_sampling_collides(&s, &symmetric(raw[1], Vector::x(), Vector::y(), c), 4000);
+        let (mut lo, mut hi) = (1.0, 60.0);
+        for _ in 0..30 {
+            let mid = 0.5 * (lo + hi);
+            if curve_collides(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        assert!((lo - 10.0045).abs() < 1e-3, "{lo}");
+        // The chords of the sampled polyline cut inside the curve, toward the
+        // circle, so they bind a little before the curve does; halving and
+        // bisection get within a few percent of it.
+        assert!(turn.cut_m <= lo && turn.cut_m > 0.95 * lo, "{} vs {lo}", turn.cut_m);
+        let fine = smooth(&s, &raw, &SmoothParams { sample_spacing_m: 0.1, ..SmoothParams::default() });
+        assert!(fine.turns[0].cut_m <= lo && fine.turns[0].cut_m > turn.cut_m, "{}", fine.turns[0].cut_m);
+        let [PathPiece::Line { .. }, PathPiece::Curve(c), PathPiece::Line { .. }] = out.pieces[..] else {
+            panic!("{:?}", out.pieces)
+        };
+        assert!(!dense_sampling_collides(&s, &c, 20000));
+        assert_eq!(verify_polyline(&s, &out.polyline), Ok(()));
+        // Every chord of the output, not just the curve, is strictly clear.
+        assert!(out.polyline.windows(2).all(|w| s.is_clear(&w[0], &w[1])));
+    }
+
+    #[test]
+    fn a_curve_clipping_an_obstacle_between_its_samples_is_caught() {
+        // A small obstacle (inflated radius 0.3) on the corner side of the
+        // naive curve's apex (45, 55), which the curve enters by 0.05 m. With
+        // 11 m spacing the 9 chords straddle the apex and pass 0.3 m inside
+        // the curve, clear of it: only the exact curve check sees the hit.
+        let n = Vector::new(1.0, -1.0).normalize();
+        let c = Point::new(45.0, 55.0) + n * 0.25;
+        let s = scene([0.0, 0.0, 200.0, 200.0], 0.1, &[(c.x, c.y, 0.2, 0.2, 0.0)]);
+        let raw = [Point::new(0.0, 40.0), Point::new(60.0, 40.0), Point::new(60.0, 100.0)];
+        let params = SmoothParams { sample_spacing_m: 11.0, ..SmoothParams::default() };
+        let naive = symmetric(raw[1], Vector::x(), Vector::y(), 60.0);
+        assert!(dense_sampling_collides(&s, &naive, 20000));
+        let naive_chords = naive.sample(curve_chords(&naive, params.sample_spacing_m));
+        assert_eq!(naive_chords.len(), 10);
+        assert!(chords_are_clear(&s, &naive_chords), "the chords alone would accept it");
+
+        let out = smooth(&s, &raw, &params);
+        let t = out.turns[0];
+        assert!(t.cut_m < 60.0 && t.cut_m > 50.0, "{}", t.cut_m);
+        let [PathPiece::Line { .. }, PathPiece::Curve(curve), PathPiece::Line { .. }] = out.pieces[..] else {
+            panic!("{:?}", out.pieces)
+        };
+        assert!(!dense_sampling_collides(&s, &curve, 20000));
+        assert_eq!(verify_polyline(&s, &out.polyline), Ok(()));
+    }
+
+    #[test]
+    fn triangle_test_knows_all_three_cases() {
+        let (a, b, c) = (Point::new(0.0, 0.0), Point::new(10.0, 0.0), Point::new(0.0, 10.0));
+        let at = |x, y, r| Ellipse::new(Point::new(x, y), r, r, 0.0);
+        assert!(!triangle_is_clear(&at(2.0, 2.0, 0.5), &a, &b, &c), "wholly inside");
+        assert!(!triangle_is_clear(&at(5.0, -0.5, 1.0), &a, &b, &c), "across an edge");
+        assert!(triangle_is_clear(&at(8.0, 8.0, 2.0), &a, &b, &c), "outside, beyond the hypotenuse");
+        assert!(triangle_is_clear(&at(5.0, -1.0, 1.0), &a, &b, &c), "touching an edge from outside");
+        // A flat triangle has no inside: a centre on its line, beyond its
+        // ends, is not "inside".
+        assert!(triangle_is_clear(&at(20.0, 0.0, 1.0), &a, &b, &Point::new(5.0, 0.0)));
+    }
+
+    #[test]
+    fn min_turn_radius_is_met_or_reported() {
+        let open = scene([0.0, 0.0, 200.0, 200.0], 1.0, &[]);
+        let raw = [Point::new(10.0, 10.0), Point::new(110.0, 10.0), Point::new(110.0, 110.0)];
+        let with_radius = |r| SmoothParams { min_turn_radius_m: Some(r), ..SmoothParams::default() };
+
+        // R = 50 needs c = 50 sin 45 / cos^2 45 = 70.7 of the 100 available.
+        let out = smooth(&open, &raw, &with_radius(50.0));
+        let t = out.turns[0];
+        assert!((t.required_cut_m.unwrap() - 50.0 * 2f64.sqrt()).abs() < 1e-9);
+        assert!(t.meets_min_radius && t.min_radius_m >= 50.0 && out.min_radius_violations.is_empty());
+
+        // R = 100 needs c = 141 > 100: the legs are too short. The largest cut
+        // is still used, and the violation is reported.
+        let out = smooth(&open, &raw, &with_radius(100.0));
+        let t = out.turns[0];
+        assert_eq!(t.cut_m, 100.0);
+        assert!(!t.meets_min_radius && t.min_radius_m < 100.0);
+        assert_eq!(out.min_radius_violations, vec![1]);
+
+        // With an obstacle in the corner the legs would allow R = 20 (c = 28.3
+        // of 60) but the clear cut (about 11.7) does not.
+        let wrapped = scene([0.0, 0.0, 200.0, 200.0], 1.0, &[(50.0, 50.0, 9.0 - 1e-6, 9.0 - 1e-6, 0.0)]);
+        let raw = [Point::new(0.0, 40.0), Point::new(60.0, 40.0), Point::new(60.0, 120.0)];
+        let out = smooth(&wrapped, &raw, &with_radius(20.0));
+        let t = out.turns[0];
+        assert!(t.required_cut_m.unwrap() < t.max_cut_m && t.cut_m < t.required_cut_m.unwrap());
+        assert!(!t.meets_min_radius);
+        assert_eq!(out.min_radius_violations, vec![1]);
+        assert_eq!(verify_polyline(&wrapped, &out.polyline), Ok(()));
+        // The same turn meets a radius its clear cut can give.
+        let out = smooth(&wrapped, &raw, &with_radius(5.0));
+        assert!(out.turns[0].meets_min_radius && out.min_radius_violations.is_empty());
+    }
+
+    #[test]
+    fn cut_search_keeps_the_corner_when_nothing_is_clear() {
+        let mut calls = 0;
+        let cut = search_cut(50.0, None, |_| {
+            calls += 1;
+            false
+        });
+        assert_eq!(cut, 0.0);
+        assert_eq!(calls, 1 + MAX_HALVINGS as usize, "the search is bounded");
+        assert_eq!(search_cut(0.0, None, |_| true), 0.0);
+    }
+
+    #[test]
+    fn cut_search_finds_a_threshold_and_tries_the_required_cut() {
+        assert_eq!(search_cut(8.0, None, |_| true), 8.0);
+        // Clear iff c <= 3: halving finds 2, bisection closes in on 3.
+        let cut = search_cut(8.0, None, |c| c <= 3.0);
+        assert!(cut <= 3.0 && cut > 3.0 - 4.0 / 4096.0, "{cut}");
+        // Not monotone: clear below 1 and on [5, 6]. Halving stops near 1,
+        // but the required 5.5 is tried and taken.
+        let clear = |c: f64| c < 1.0 || (5.0..=6.0).contains(&c);
+        assert!(search_cut(8.0, None, clear) < 1.0);
+        assert_eq!(search_cut(8.0, Some(5.5), clear), 5.5);
+        // A required cut beyond the legs is not tried (the legs cannot hold it).
+        assert!(search_cut(8.0, Some(9.0), |c| c <= 3.0 || c == 9.0) <= 3.0);
+    }
+
+    #[test]
+    fn reversal_and_straight_waypoints() {
+        let s = scene([0.0, 0.0, 200.0, 200.0], 1.0, &[]);
+        // A collinear waypoint is a turn of 0: its "curve" is straight.
+        let raw = [Point::new(0.0, 0.0), Point::new(50.0, 50.0), Point::new(100.0, 100.0)];
+        let out = smooth(&s, &raw, &SmoothParams { min_turn_radius_m: Some(1e3), ..SmoothParams::default() });
+        assert!(out.turns[0].turn_rad.abs() < 1e-15 && out.turns[0].meets_min_radius);
+        // A U-turn on the spot cannot be made gentle: reported, radius 0.
+        let raw = [Point::new(0.0, 0.0), Point::new(50.0, 0.0), Point::new(0.0, 0.0)];
+        let out = smooth(&s, &raw, &SmoothParams { min_turn_radius_m: Some(1.0), ..SmoothParams::default() });
+        assert_eq!(out.turns[0].turn_rad, PI);
+        assert_eq!(out.turns[0].min_radius_m, 0.0);
+        assert_eq!(out.min_radius_violations, vec![1]);
+        assert_eq!(verify_polyline(&s, &out.polyline), Ok(()));
+    }
+
+    #[test]
+    fn repeated_and_degenerate_inputs() {
+        let s = scene([0.0, 0.0, 200.0, 200.0], 1.0, &[]);
+        let p = SmoothParams::default();
+        assert!(smooth(&s, &[], &p).polyline.is_empty());
+        assert_eq!(smooth(&s, &[Point::new(1.0, 1.0)], &p).polyline, vec![Point::new(1.0, 1.0)]);
+        let raw =
+            [Point::new(0.0, 0.0), Point::new(10.0, 0.0), Point::new(10.0, 0.0), Point::new(10.0, 10.0)];
+        let out = smooth(&s, &raw, &p);
+        assert_eq!(out.turns.len(), 1);
+        assert_eq!(out.turns[0].waypoint_idx, 1);
+        assert_eq!(*out.polyline.last().unwrap(), raw[3]);
+        assert!(out.polyline.windows(2).all(|w| w[0] != w[1]));
+    }
+
+    #[test]
+    fn params_validate_and_fall_back() {
+        assert_eq!(SmoothParams::default().validate(), Ok(()));
+        let bad = SmoothParams { sample_spacing_m: 0.0, ..SmoothParams::default() };
+        assert_eq!(bad.validate(), Err(SmoothParamsError::BadSpacing(0.0)));
+        assert_eq!(bad.spacing(), DEFAULT_SAMPLE_SPACING_M);
+        let bad = SmoothParams { min_turn_radius_m: Some(-1.0), ..SmoothParams::default() };
+        assert_eq!(bad.validate(), Err(SmoothParamsError::BadRadius(-1.0)));
+        assert_eq!(bad.radius(), None);
+        assert!(SmoothParams { min_turn_radius_m: Some(f64::NAN), ..SmoothParams::default() }
+            .validate()
+            .is_err());
+    }
+
+    proptest! {
+        #[test]
+        fn symmetric_min_radius_matches_the_formula(phi in 0.01..PI - 0.01, c in 0.1..100.0f64, heading in -PI..PI) {
+            let u = Vector::new(heading.cos(), heading.sin());
+            let v = Vector::new((heading + phi).cos(), (heading + phi).sin());
+            let curve = symmetric(Point::new(3.0, -7.0), u, v, c);
+            let formula = c * (phi / 2.0).cos().powi(2) / (phi / 2.0).sin();
+            prop_assert!((curve.min_radius_m() - formula).abs() <= 1e-9 * formula);
+            prop_assert!((required_cut_m(formula, phi) - c).abs() <= 1e-9 * c);
+        }
+
+        #[test]
+        fn min_radius_matches_circumradius_sampling(
+            p in prop::array::uniform6(-100.0..100.0f64),
+        ) {
+            let curve = QuadBezier { p0: Point::new(p[0], p[1]), p1: Point::new(p[2], p[3]), p2: Point::new(p[4], p[5]) };
+            let (a, b) = (curve.p1 - curve.p0, curve.p2 - curve.p1);
+            prop_assume!(cross(&a, &b).abs() > 0.05 * a.norm() * b.norm() && a.norm() > 1.0 && b.norm() > 1.0);
+            let exact = curve.min_radius_m();
+            // No point of the curve is tighter: circles through three nearby
+            // points (the polynomial extends past [0, 1], so they can
+            // straddle the ends, where a cusp-like curve is tightest).
+            let h = 1e-4;
+            let n = 2000;
+            let sampled = (0..=n)
+                .map(|i| i as f64 / n as f64)
+                .map(|t| circumradius(&curve.eval(t - h), &curve.eval(t), &curve.eval(t + h)))
+                .fold(f64::INFINITY, f64::min);
+            prop_assert!(exact <= sampled * (1.0 + 1e-4), "{} vs {}", exact, sampled);
+            // And the minimum is attained: ternary search of the textbook
+            // curvature |B'|^3 / |B' x B''|, unimodal in t, finds the same.
+            let radius_at = |t: f64| curve.derivative(t).norm().powi(3) / cross(&curve.derivative(t), &curve.second_derivative()).abs();
+            let (mut lo, mut hi) = (0.0, 1.0);
+            for _ in 0..200 {
+                let (m1, m2) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+                if radius_at(m1) <= radius_at(m2) { hi = m2 } else { lo = m1 }
+            }
+            let t_min = 0.5 * (lo + hi);
+            prop_assert!((radius_at(t_min) - exact).abs() <= 1e-9 * exact, "{} vs {}", radius_at(t_min), exact);
+            // Where the tightest point is not a near-cusp, three points
+            // resolve it and confirm the value independently.
+            if exact > 0.05 * (curve.p2 - curve.p0).norm() {
+                let r3 = circumradius(&curve.eval(t_min - h), &curve.eval(t_min), &curve.eval(t_min + h));
+                prop_assert!((r3 - exact).abs() <= 1e-4 * exact, "{} vs {}", r3, exact);
+            }
+        }
+
+        #[test]
+        fn arc_length_sampling_is_even(p in prop::array::uniform6(-100.0..100.0f64), n in 2usize..200) {
+            let curve = QuadBezier { p0: Point::new(p[0], p[1]), p1: Point::new(p[2], p[3]), p2: Point::new(p[4], p[5]) };
+            prop_assume!((curve.p2 - curve.p0).norm() > 1.0);
+            let pts = curve.sample(n);
+            prop_assert_eq!(pts.len(), n + 1);
+            prop_assert_eq!((pts[0], pts[n]), (curve.p0, curve.p2));
+            let len = curve.arc_length_m();
+            // Chords are never longer than the arc, and 4000 of them come
+            // close (they fall short most where the curve turns sharply).
+            let fine: f64 = (0..4000).map(|i| (curve.eval((i + 1) as f64 / 4000.0) - curve.eval(i as f64 / 4000.0)).norm()).sum();
+            prop_assert!(fine <= len * (1.0 + 1e-12) && len - fine <= 1e-4 * len, "{} vs {}", len, fine);
+            let params = curve.arc_length_params(n);
+            let mut worst = 0.0f64;
+            for w in params.windows(2) {
+                let arc = curve.arc_length_between(w[0], w[1]);
+                worst = worst.max((arc * n as f64 / len - 1.0).abs());
+            }
+            prop_assert!(worst < 0.05, "arc between samples off by {}", worst);
+            // Chords are never longer than their arcs.
+            prop_assert!(pts.windows(2).all(|w| (w[1] - w[0]).norm() <= len / n as f64 * 1.05));
+        }
+    }
+
+    /// Candidate legs for random raw paths: to a random point; past the
+    /// tangent point of a random obstacle; or around an obstacle the way a
+    /// tangent planner goes, turning where two of its tangents meet. The last
+    /// is what makes naive smoothing collide.
+    #[derive(Debug, Clone)]
+    enum Step {
+        To(f64, f64),
+        Tangent { obstacle: usize, left: bool, beyond: f64 },
+        Wrap { obstacle: usize, left: bool, sweep_rad: f64, beyond_m: f64 },
+    }
+
+    fn arb_step() -> impl Strategy<Value = Step> {
+        prop_oneof![
+            1 => (0.0..300.0f64, 0.0..300.0f64).prop_map(|(x, y)| Step::To(x, y)),
+            1 => (0usize..100, any::<bool>(), 1.0..1.5f64)
+                .prop_map(|(obstacle, left, beyond)| Step::Tangent { obstacle, left, beyond }),
+            3 => (0usize..100, any::<bool>(), 0.2..1.8f64, 1.0..60.0f64)
+                .prop_map(|(obstacle, left, sweep_rad, beyond_m)| Step::Wrap { obstacle, left, sweep_rad, beyond_m }),
+        ]
+    }
+
+    /// The unit tangent of `e`'s boundary at eccentric angle `phi`, in the
+    /// direction of increasing `phi`.
+    fn boundary_tangent(e: &Ellipse, phi: f64) -> Vector {
+        (e.local_to_world(&Vector::new(-e.a * phi.sin(), e.b * phi.cos())) - e.center).normalize()
+    }
+
+    /// The next waypoints for one step from `p`, before any clearance check.
+    fn step_targets(s: &Scene, p: Point, step: &Step) -> Vec<Point> {
+        match *step {
+            Step::To(x, y) => vec![Point::new(x, y)],
+            Step::Tangent { obstacle, left, beyond } => {
+                let e = s.inflated()[obstacle % s.n_obstacles()].grown(1e-6);
+                let Some(t) = e.tangent_points(&p) else { return vec![] };
+                vec![p + ((if left { t.left } else { t.right }) - p) * beyond]
+            }
+            Step::Wrap { obstacle, left, sweep_rad, beyond_m } => {
+                let e = s.inflated()[obstacle % s.n_obstacles()].grown(1e-6);
+                let Some(t) = e.tangent_points(&p) else { return vec![] };
+                let t1 = if left { t.left } else { t.right };
+                let d1 = (t1 - p).normalize();
+                // Keep going round the way the first tangent travels.
+                let phi1 = e.eccentric_angle(&t1);
+                let sense = if boundary_tangent(&e, phi1).dot(&d1) > 0.0 { 1.0 } else { -1.0 };
+                let phi2 = phi1 + sense * sweep_rad;
+                let t2 = e.boundary_point(phi2);
+                let d2 = boundary_tangent(&e, phi2) * sense;
+                let denom = cross(&d1, &d2);
+                if denom.abs() < 1e-9 {
+                    return vec![];
+                }
+                let corner = p + d1 * (cross(&(t2 - p), &d2) / denom);
+                vec![corner, t2 + d2 * beyond_m]
+            }
+        }
+    }
+
+    /// A raw path whose every leg `scene.is_clear` accepts, built by keeping
+    /// only the candidate legs that are clear and stay in the bounds.
+    fn clear_zigzag(s: &Scene, start: Point, steps: &[Step]) -> Vec<Point> {
+        let mut path = vec![start];
+        let b = s.map().bounds;
+        for step in steps {
+            for q in step_targets(s, *path.last().unwrap(), step) {
+                let p = *path.last().unwrap();
+                if !(b.contains(&q) && q != p && s.is_clear(&p, &q)) {
+                    break;
+                }
+                path.push(q);
+            }
+        }
+        path
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+        #[test]
+        fn smoothed_random_paths_are_clear_and_well_formed(
+            obstacles in prop::collection::vec((20.0..280.0f64, 20.0..280.0f64, 1.0..30.0f64, 1.0..30.0f64, -PI..PI), 5..40),
+            start in (0.0..300.0f64, 0.0..300.0f64),
+            steps in prop::collection::vec(arb_step(), 8..30),
+            radius in prop::option::of(0.0..40.0f64),
+            spacing in 0.5..4.0f64,
+        ) {
+            let s = scene([0.0, 0.0, 300.0, 300.0], 2.0, &obstacles);
+            let start = Point::new(start.0, start.1);
+            prop_assume!(s.containing(&start).is_none());
+            let raw = clear_zigzag(&s, start, &steps);
+            prop_assert_eq!(verify_polyline(&s, &raw), Ok(()));
+            let params = SmoothParams { min_turn_radius_m: radius, sample_spacing_m: spacing };
+            let out = smooth(&s, &raw, &params);
+
+            prop_assert_eq!(verify_polyline(&s, &out.polyline), Ok(()));
+            prop_assert_eq!(out.polyline[0], raw[0]);
+            prop_assert_eq!(*out.polyline.last().unwrap(), *raw.last().unwrap());
+            prop_assert!(out.polyline.windows(2).all(|w| w[0] != w[1]));
+            prop_assert!(out.polyline.windows(2).all(|w| (w[1] - w[0]).norm() <= spacing * 1.01));
+
+            // Pieces join up from start to goal; every curve is clear by an
+            // independent dense sampling and keeps within its legs.
+            let mut cursor = raw[0];
+            for piece in &out.pieces {
+                match piece {
+                    PathPiece::Line { from, to } => {
+                        prop_assert_eq!(*from, cursor);
+                        cursor = *to;
+                    }
+                    PathPiece::Curve(c) => {
+                        prop_assert_eq!(c.p0, cursor);
+                        prop_assert!(!dense_sampling_collides(&s, c, 2000), "curve {:?} collides", c);
+                        cursor = c.p2;
+                    }
+                }
+            }
+            prop_assert_eq!(cursor, *raw.last().unwrap());
+
+            prop_assert_eq!(out.turns.len(), raw.len().saturating_sub(2));
+            for (k, t) in out.turns.iter().enumerate() {
+                prop_assert_eq!(t.waypoint_idx, k + 1);
+                prop_assert!(t.cut_m >= 0.0 && t.cut_m <= t.max_cut_m);
+                prop_assert_eq!(t.meets_min_radius, !out.min_radius_violations.contains(&t.waypoint_idx));
+                match radius {
+                    Some(r) if !t.meets_min_radius => prop_assert!(t.min_radius_m < r),
+                    Some(r) => prop_assert!(t.min_radius_m >= r * (1.0 - 1e-9)),
+                    None => prop_assert!(t.meets_min_radius),
+                }
+            }
+            // Adjacent cuts never overlap on the leg they share.
+            for (k, w) in out.turns.windows(2).enumerate() {
+                let leg = (raw[k + 2] - raw[k + 1]).norm();
+                prop_assert!(w[0].cut_m + w[1].cut_m <= leg);
+            }
+        }
+    }
+}
