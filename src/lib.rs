@@ -16,5 +16,7 @@
 
 pub mod geometry;
 pub mod map;
+pub mod mapgen;
 pub mod scene;
+pub mod svg;
 pub mod verify;
