@@ -1,1 +1,45 @@
-fn main() {}
+//! The `tig` command line: plan on a map file, generate seeded maps, and run
+//! the planner benchmark. All file I/O and process exit codes live here; the
+//! library stays pure.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "tig", version, about = "Tangent Intersection Guidance path planner for delivery UAVs")]
+struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Plan a path on a map file (exit 0: path, 2: no path, 1: invalid map).
+    Plan(cli::plan::PlanArgs),
+    /// Generate a seeded random map like the paper's experiments.
+    Gen(cli::gen::GenArgs),
+    /// Fly a map with D-TIG: pop-ups on a partially known map, or an unknown
+    /// map sensed within range (exit 0: reached, 2: unreachable, 3: collision).
+    Simulate(cli::simulate::SimulateArgs),
+    /// Benchmark S-TIG per map family and over a scaling series.
+    Bench(cli::bench::BenchArgs),
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let result = match args.command {
+        Command::Plan(a) => cli::plan::run(&a),
+        Command::Gen(a) => cli::gen::run(&a),
+        Command::Simulate(a) => cli::simulate::run(&a),
+        Command::Bench(a) => cli::bench::run(&a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("tig: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

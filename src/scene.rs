@@ -6,6 +6,7 @@
 //! A `Scene` is immutable once built; planners, smoothing and the verifier
 //! share it by reference (the service shares it across threads by `Arc`).
 
+use crate::geometry::tolerance::CLEAR_DEPTH_REL;
 use crate::geometry::{Ellipse, Point, SegmentHit};
 use crate::map::{Map, MapError, ObstacleId};
 
@@ -22,6 +23,8 @@ pub struct Hit {
 pub struct Scene {
     map: Map,
     inflated: Vec<Ellipse>,
+    /// Bounding boxes of `inflated`, for a cheap reject before the exact test.
+    boxes: Vec<(Point, Point)>,
     grid: Grid,
 }
 
@@ -42,7 +45,8 @@ impl Scene {
         map.validate()?;
         let inflated = map.inflated_ellipses();
         let grid = Grid::build(&map, &inflated);
-        Ok(Scene { map, inflated, grid })
+        let boxes = inflated.iter().map(Ellipse::bounding_box).collect();
+        Ok(Scene { map, inflated, boxes, grid })
     }
 
     pub fn map(&self) -> &Map {
@@ -82,6 +86,11 @@ impl Scene {
             Some(f64::NEG_INFINITY)
         });
         clear
+    }
+
+    /// Whether every segment of the polyline is clear.
+    pub fn is_polyline_clear(&self, path: &[Point]) -> bool {
+        path.windows(2).all(|w| self.is_clear(&w[0], &w[1]))
     }
 
     /// Every inflated obstacle the segment enters, unordered.
@@ -127,14 +136,26 @@ impl Scene {
     /// roughly increasing `t_in`. `f` returns a cut-off: once every cell up to
     /// that parameter has been searched the walk stops (`None` searches all).
     fn visit(&self, p: &Point, q: &Point, mut f: impl FnMut(usize, f64, f64) -> Option<f64>) {
-        let mut tested: Vec<u32> = Vec::new();
+        let mut tested = SeenSet::default();
+        let (seg_lo, seg_hi) =
+            (Point::new(p.x.min(q.x), p.y.min(q.y)), Point::new(p.x.max(q.x), p.y.max(q.y)));
         let mut test = |idx: u32, f: &mut dyn FnMut(usize, f64, f64) -> Option<f64>| -> Option<f64> {
-            if tested.contains(&idx) {
+            if !tested.insert(idx) {
                 return None;
             }
-            tested.push(idx);
+            let (lo, hi) = self.boxes[idx as usize];
+            if seg_hi.x < lo.x || seg_lo.x > hi.x || seg_hi.y < lo.y || seg_lo.y > hi.y {
+                return None;
+            }
             match self.inflated[idx as usize].segment_hit(p, q) {
-                SegmentHit::Enters { t_in, t_out } => f(idx as usize, t_in, t_out),
+                SegmentHit::Enters { t_in, t_out } => {
+                    let e = &self.inflated[idx as usize];
+                    if e.segment_min_implicit(p, q) < 1.0 - CLEAR_DEPTH_REL {
+                        f(idx as usize, t_in, t_out)
+                    } else {
+                        None
+                    }
+                }
                 SegmentHit::Miss => None,
             }
         };
@@ -159,6 +180,32 @@ impl Scene {
             }
             cutoff > t_exit
         });
+    }
+}
+
+/// The obstacles one query has already tested. Queries see a handful, so a
+/// fixed array scanned linearly beats hashing and never allocates; a spill
+/// vector takes over on crowded maps.
+#[derive(Default)]
+struct SeenSet {
+    inline: [u32; 32],
+    len: usize,
+    spill: Vec<u32>,
+}
+
+impl SeenSet {
+    /// Inserts `idx`; false when it was already there.
+    fn insert(&mut self, idx: u32) -> bool {
+        if self.inline[..self.len].contains(&idx) || self.spill.contains(&idx) {
+            return false;
+        }
+        if self.len < self.inline.len() {
+            self.inline[self.len] = idx;
+            self.len += 1;
+        } else {
+            self.spill.push(idx);
+        }
+        true
     }
 }
 
@@ -311,7 +358,10 @@ mod tests {
             .iter()
             .enumerate()
             .filter_map(|(i, e)| match e.segment_hit(p, q) {
-                SegmentHit::Enters { t_in, .. } => Some((i, t_in)),
+                SegmentHit::Enters { t_in, .. } if e.segment_min_implicit(p, q) < 1.0 - CLEAR_DEPTH_REL => {
+                    Some((i, t_in))
+                }
+                SegmentHit::Enters { .. } => None,
                 SegmentHit::Miss => None,
             })
             .min_by(|a, b| a.1.total_cmp(&b.1))
@@ -332,7 +382,7 @@ mod tests {
                 prop_assert_eq!(s.is_clear(&p, &q), brute.is_none());
                 let mut all = s.all_hits(&p, &q);
                 all.sort_unstable();
-                let mut want: Vec<usize> = s.inflated().iter().enumerate().filter(|(_, e)| e.segment_enters(&p, &q)).map(|(i, _)| i).collect();
+                let mut want: Vec<usize> = s.inflated().iter().enumerate().filter(|(_, e)| e.segment_enters(&p, &q) && e.segment_min_implicit(&p, &q) < 1.0 - CLEAR_DEPTH_REL).map(|(i, _)| i).collect();
                 want.sort_unstable();
                 prop_assert_eq!(all, want);
             }

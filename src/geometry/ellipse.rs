@@ -169,6 +169,16 @@ impl Ellipse {
         }
     }
 
+    /// The smallest value of [`Ellipse::implicit`] along the segment `p`-`q`:
+    /// how deep the segment reaches, in the unit frame (below 1 is inside).
+    pub fn segment_min_implicit(&self, p: &Point, q: &Point) -> f64 {
+        let u0 = self.world_to_unit(p);
+        let d = self.dir_world_to_unit(&(q - p));
+        let aa = d.norm_squared();
+        let t = if aa == 0.0 { 0.0 } else { (-u0.dot(&d) / aa).clamp(0.0, 1.0) };
+        (u0 + d * t).norm_squared()
+    }
+
     /// Whether the segment enters the open interior.
     pub fn segment_enters(&self, p: &Point, q: &Point) -> bool {
         matches!(self.segment_hit(p, q), SegmentHit::Enters { .. })

@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-pub use s_tig::{STig, STigParams, Variant};
+pub use s_tig::{shortcut_polyline, STig, STigParams, Variant};
 
 /// How much work a planner may do before it gives up.
 #[derive(Debug, Clone)]
@@ -75,6 +75,9 @@ pub enum NoPathReason {
     /// the goal; the ids are the obstacles forming the wall.
     #[error("the start and the goal are separated by a closed wall of obstacles {}", join_ids(.wall))]
     Separated { wall: Vec<ObstacleId> },
+    /// An obstacle that appeared or moved covers the goal.
+    #[error("the goal is inside obstacle {obstacle}")]
+    GoalCovered { obstacle: ObstacleId },
     /// The search tried every candidate it generates without reaching the goal.
     #[error("the search exhausted its candidates without reaching the goal")]
     SearchExhausted,

@@ -55,6 +55,13 @@ use std::time::Instant;
 /// `step^2 / 12` of the arc (0.1% at 6 degrees).
 pub const WRAP_STEP_RAD: f64 = 6.0 * PI / 180.0;
 
+/// Tightening stops after this many passes or when a pass gains less than
+/// 1e-7 of the length.
+const TIGHTEN_PASSES: usize = 12;
+
+/// How many earlier nodes on the same wrap a new node is tested against.
+const DOMINANCE_CHECKS: usize = 8;
+
 /// How S-TIG orders its candidates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Variant {
@@ -85,6 +92,10 @@ pub struct STigParams {
     /// Run the tightening passes after the search. Default true.
     pub tighten: bool,
     pub variant: Variant,
+    /// Weight on the cost-to-go in [`Variant::CostSoFar`] (weighted A*): 1 is
+    /// plain A*; larger values expand fewer nodes and may return longer
+    /// paths (at most this factor longer than the best the search can find).
+    pub heuristic_weight: f64,
     /// Expansions after which the connectivity proof is tried once, so an
     /// enclosed goal is answered fast. Default 2,000.
     pub connectivity_after: usize,
@@ -99,6 +110,7 @@ impl Default for STigParams {
             angle_bin_rad: 0.5_f64.to_radians(),
             tighten: true,
             variant: Variant::CostSoFar,
+            heuristic_weight: 1.0,
             connectivity_after: 2_000,
         }
     }
@@ -164,12 +176,19 @@ impl Planner for STig {
 
     fn plan(&self, scene: &Scene, start: Point, goal: Point, budget: &Budget) -> Result<Plan, NoPath> {
         let t0 = Instant::now();
-        let mut search = Search::new(self, scene, goal);
-        let outcome = search.run(start, budget);
+        let (lifted_start, lifted_goal) = (lift(scene, start), lift(scene, goal));
+        let mut search = Search::new(self, scene, lifted_goal);
+        let outcome = search.run(lifted_start, budget);
         let expansions = search.expansions;
         let stats = |t0: Instant| PlanStats { expansions, plan_time: t0.elapsed() };
         match outcome {
             Ok(mut path) => {
+                if lifted_start != start {
+                    path.insert(0, (start, None));
+                }
+                if lifted_goal != goal {
+                    path.push((goal, None));
+                }
                 if self.params.tighten {
                     tighten(scene, &mut path);
                 }
@@ -189,6 +208,8 @@ struct Search<'a> {
     closed: Vec<bool>,
     /// treatedSet: the best node per (wrap, angle bin).
     treated: HashMap<(Wrap, i64), u32>,
+    /// Every node per wrap, for the dominance test.
+    on_wrap: HashMap<Wrap, Vec<u32>>,
     expansions: usize,
     /// Tangent geometry per obstacle: the grown ellipse (for tangents) and
     /// the virtual ellipse (for waypoints), computed on first use.
@@ -205,6 +226,7 @@ impl<'a> Search<'a> {
             open: BinaryHeap::new(),
             closed: Vec::new(),
             treated: HashMap::new(),
+            on_wrap: HashMap::new(),
             expansions: 0,
             shapes: HashMap::new(),
         }
@@ -281,7 +303,7 @@ impl<'a> Search<'a> {
         let p = n.pos;
         let incoming = n.parent.map(|q| p - self.nodes[q as usize].pos);
         for c in self.explore_from(p) {
-            if let Some(dir) = incoming {
+            if let Some(dir) = incoming.filter(|_| self.params.max_turn_rad < PI) {
                 let out = c.pos - p;
                 if cross(&dir, &out).atan2(dir.dot(&out)).abs() > self.params.max_turn_rad {
                     continue;
@@ -291,7 +313,7 @@ impl<'a> Search<'a> {
             let g = n.g + step;
             let h = (self.goal - c.pos).norm() + self.params.alpha * c.depth as f64;
             let key = match self.params.variant {
-                Variant::CostSoFar => g + h,
+                Variant::CostSoFar => g + self.params.heuristic_weight * h,
                 Variant::Paper => step + h,
             };
             let child = Node { pos: c.pos, parent: Some(node), g, wrap: c.wrap };
@@ -302,19 +324,32 @@ impl<'a> Search<'a> {
                 Some(wrap) => {
                     let (_, virt) = self.shapes(wrap.obstacle);
                     let bin = (virt.eccentric_angle(&c.pos) / self.params.angle_bin_rad).floor() as i64;
-                    match self.treated.get(&(wrap, bin)) {
-                        Some(&old) if self.params.variant == Variant::Paper => {
-                            let _ = old;
-                        }
-                        Some(&old) if self.nodes[old as usize].g <= g => {}
-                        _ => {
-                            let idx = self.push(child, key);
-                            self.treated.insert((wrap, bin), idx);
+                    if let Some(&old) = self.treated.get(&(wrap, bin)) {
+                        if self.params.variant == Variant::Paper || self.nodes[old as usize].g <= g {
+                            continue;
                         }
                     }
+                    if self.params.variant == Variant::CostSoFar && self.dominated(wrap, node, &c.pos, g) {
+                        continue;
+                    }
+                    let idx = self.push(child, key);
+                    self.treated.insert((wrap, bin), idx);
+                    self.on_wrap.entry(wrap).or_default().push(idx);
                 }
             }
         }
+    }
+
+    /// Whether a node already wrapping the same obstacle on the same side can
+    /// reach `pos` in a straight clear line for no more than `g`: then every
+    /// continuation from `pos` is at least as cheap from that node.
+    fn dominated(&self, wrap: Wrap, parent: u32, pos: &Point, g: f64) -> bool {
+        let Some(list) = self.on_wrap.get(&wrap) else { return false };
+        list.iter().rev().filter(|&&u| u != parent).take(DOMINANCE_CHECKS).any(|&u| {
+            let u = &self.nodes[u as usize];
+            let d = (u.pos - pos).norm();
+            u.g + d < g * (1.0 - 1e-9) && self.scene.is_clear(&u.pos, pos)
+        })
     }
 
     /// The `to_Explore` recursion (Alg. 1 lines 8-18): every clear candidate
@@ -371,6 +406,30 @@ impl<'a> Search<'a> {
     }
 }
 
+/// `p` moved off any inflated boundary it hugs: a point within the
+/// [`TANGENT_GROWTH`] band of an obstacle has no usable tangents to it (they
+/// degenerate to the point itself), so the search starts from its radial
+/// image just outside the band, a hop of a few 1e-7 of the semi-axes that the
+/// path keeps as its first segment.
+fn lift(scene: &Scene, p: Point) -> Point {
+    let mut q = p;
+    for _ in 0..4 {
+        let hugged: Vec<usize> = scene
+            .near(&q, 0.0)
+            .into_iter()
+            .filter(|&i| scene.inflated()[i].grown(TANGENT_GROWTH).contains(&q))
+            .collect();
+        let Some(&i) = hugged.first() else { return q };
+        let e = scene.inflated()[i];
+        q = e.grown(3.0 * TANGENT_GROWTH).boundary_point(e.eccentric_angle(&q));
+    }
+    if scene.near(&q, 0.0).iter().any(|&i| scene.inflated()[i].grown(TANGENT_GROWTH).contains(&q)) {
+        p
+    } else {
+        q
+    }
+}
+
 /// The parameter along `p -> q` of the point closest to `e` along the line,
 /// i.e. where a tangent from `p` touches: the projection of the ellipse's
 /// nearest line point. Used only to tell "beyond the tangent point".
@@ -412,34 +471,41 @@ fn path_length(path: &[(Point, Option<Wrap>)]) -> f64 {
 /// Pulls the path taut: shortcuts and re-wrapping until neither shortens it.
 fn tighten(scene: &Scene, path: &mut Vec<(Point, Option<Wrap>)>) {
     let mut len = path_length(path);
-    for _ in 0..30 {
-        shortcut(scene, path);
+    for _ in 0..TIGHTEN_PASSES {
+        shortcut(scene, path, |v| v.0);
         rewrap(scene, path);
         let new_len = path_length(path);
-        if new_len > len - 1e-9 * len.max(1.0) {
+        if new_len > len - 1e-7 * len.max(1.0) {
             break;
         }
         len = new_len;
     }
-    shortcut(scene, path);
+    shortcut(scene, path, |v| v.0);
 }
 
-/// Drops every vertex whose neighbours see each other, greedily from the start.
-fn shortcut(scene: &Scene, path: &mut Vec<(Point, Option<Wrap>)>) {
+/// Drops vertices greedily: from each kept vertex, jump to the last vertex of
+/// the longest run ahead that it sees directly.
+fn shortcut<T: Copy>(scene: &Scene, path: &mut Vec<T>, pos: impl Fn(&T) -> Point) {
     if path.len() <= 2 {
         return;
     }
     let mut out = vec![path[0]];
     let mut i = 0;
     while i + 1 < path.len() {
-        let mut j = path.len() - 1;
-        while j > i + 1 && !scene.is_clear(&path[i].0, &path[j].0) {
-            j -= 1;
+        let mut j = i + 1;
+        while j + 1 < path.len() && scene.is_clear(&pos(&path[i]), &pos(&path[j + 1])) {
+            j += 1;
         }
         out.push(path[j]);
         i = j;
     }
     *path = out;
+}
+
+/// [`shortcut`] on a plain polyline: a vertex goes when the kept vertex
+/// before it sees the one after it. The ends stay.
+pub fn shortcut_polyline(scene: &Scene, path: &mut Vec<Point>) {
+    shortcut(scene, path, |p| *p);
 }
 
 /// Replaces each run of vertices wrapping one obstacle on one side by the

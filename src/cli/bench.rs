@@ -1,0 +1,217 @@
+//! `tig bench`: S-TIG plan time per map family and over a scaling series,
+//! with the time to verify each returned path in the same run. Build with
+//! `--release`; the numbers are single-threaded.
+//!
+//! Every timed path is also verified, so the bench cannot report a fast
+//! planner that returns wrong paths.
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+use tig_planner::dynamic::{popups_across_path, simulate, Mode, Outcome, SimParams};
+use tig_planner::geometry::Point;
+use tig_planner::map::MapFile;
+use tig_planner::mapgen::{generate, scaling_map, Family};
+use tig_planner::planner::{Budget, Planner, STig, STigParams, Variant};
+use tig_planner::scene::Scene;
+use tig_planner::smoothing::SmoothParams;
+use tig_planner::verify::verify_polyline;
+
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// static: S-TIG plan time per family and the scaling series; dynamic:
+    /// D-TIG replan time per event and unknown-map flown length.
+    #[arg(value_enum, default_value = "static")]
+    suite: Suite,
+    /// Maps per family (seeds 1..=N).
+    #[arg(long, default_value_t = 50)]
+    maps: u64,
+    /// Timed runs per map; the map's time is their median.
+    #[arg(long, default_value_t = 5)]
+    repeat: usize,
+    /// Planner variant: s-tig or s-tig-paper.
+    #[arg(long, default_value = "s-tig")]
+    planner: String,
+    /// Skip the 100 / 1,000 / 10,000 obstacle scaling series.
+    #[arg(long)]
+    no_scaling: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Suite {
+    Static,
+    Dynamic,
+}
+
+struct Sample {
+    plan: Duration,
+    verify: Duration,
+    length: Option<f64>,
+    expansions: usize,
+}
+
+fn run_map(stig: &STig, file: &MapFile, repeat: usize) -> Sample {
+    let scene = Scene::new(file.map.clone()).expect("generated maps are valid");
+    let mut times = Vec::with_capacity(repeat);
+    let mut last = None;
+    for _ in 0..repeat.max(1) {
+        let t = Instant::now();
+        let r = stig.plan(&scene, file.start, file.goal, &Budget::default());
+        times.push(t.elapsed());
+        last = Some(r);
+    }
+    times.sort();
+    let (verify, length, expansions) = match last.expect("at least one run") {
+        Ok(plan) => {
+            let t = Instant::now();
+            verify_polyline(&scene, &plan.waypoints)
+                .unwrap_or_else(|v| panic!("{}: invalid path: {v}", file.map.name));
+            (t.elapsed(), Some(length(&plan.waypoints)), plan.stats.expansions)
+        }
+        Err(no) => (Duration::ZERO, None, no.stats.expansions),
+    };
+    Sample { plan: times[times.len() / 2], verify, length, expansions }
+}
+
+fn length(path: &[Point]) -> f64 {
+    path.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+}
+
+fn quantile(sorted: &[Duration], q: f64) -> Duration {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+fn us(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e6
+}
+
+fn report(label: &str, samples: &[Sample]) {
+    let mut plan: Vec<_> = samples.iter().map(|s| s.plan).collect();
+    let mut verify: Vec<_> = samples.iter().filter(|s| s.length.is_some()).map(|s| s.verify).collect();
+    let mut exp: Vec<_> = samples.iter().map(|s| s.expansions).collect();
+    plan.sort();
+    verify.sort();
+    exp.sort();
+    let solved = samples.iter().filter(|s| s.length.is_some()).count();
+    let verify_median = if verify.is_empty() { 0.0 } else { us(quantile(&verify, 0.5)) };
+    println!(
+        "{label:<22} {:>5}/{:<5} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9}",
+        solved,
+        samples.len(),
+        us(quantile(&plan, 0.5)),
+        us(quantile(&plan, 0.9)),
+        us(*plan.last().unwrap()),
+        verify_median,
+        exp[exp.len() / 2],
+    );
+}
+
+pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
+    if cfg!(debug_assertions) {
+        println!("warning: debug build; run `cargo run --release -- bench` for real figures");
+    }
+    match args.suite {
+        Suite::Static => run_static(args),
+        Suite::Dynamic => run_dynamic(args),
+    }
+}
+
+fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
+    let variant = match args.planner.as_str() {
+        "s-tig" => Variant::CostSoFar,
+        "s-tig-paper" => Variant::Paper,
+        other => anyhow::bail!("unknown planner {other:?} (s-tig, s-tig-paper)"),
+    };
+    let stig = STig { params: STigParams { variant, ..STigParams::default() } };
+    println!(
+        "planner {} ({} maps per family, median of {} runs per map)",
+        stig.name(),
+        args.maps,
+        args.repeat
+    );
+    println!(
+        "{:<22} {:>11} {:>10} {:>10} {:>10} {:>10} {:>9}",
+        "family", "solved", "p50 us", "p90 us", "max us", "verify us", "p50 exp"
+    );
+    for family in Family::ALL {
+        let samples: Vec<_> =
+            (1..=args.maps).map(|seed| run_map(&stig, &generate(family, seed), args.repeat)).collect();
+        report(&family.to_string(), &samples);
+    }
+    if !args.no_scaling {
+        for n in [100, 1_000, 10_000] {
+            let samples: Vec<_> =
+                (1..=5).map(|seed| run_map(&stig, &scaling_map(n, 10_000.0, seed), args.repeat)).collect();
+            report(&format!("scaling {n} / 10 km"), &samples);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Replan time per event and, for the unknown map, the flown length over the
+/// S-TIG length on the fully known map; every trajectory is checked by the
+/// simulator against every obstacle that existed.
+fn run_dynamic(args: &BenchArgs) -> anyhow::Result<ExitCode> {
+    let mut params = SimParams::default();
+    params.flight.smoothing = Some(SmoothParams::default());
+    println!(
+        "D-TIG, {} maps per family, sensor range {} m, {} m/s, step {} s",
+        args.maps, params.sensor_range_m, params.speed_mps, params.step_s
+    );
+    println!(
+        "{:<8} {:<8} {:>7} {:>10} {:>10} {:>10}   {:>9} {:>9}  outcomes",
+        "family", "mode", "events", "p50 us", "p90 us", "max us", "len p50", "len max"
+    );
+    for family in Family::ALL {
+        for mode in [Mode::Partial, Mode::Unknown] {
+            params.mode = mode;
+            let mut times = Vec::new();
+            let mut ratios = Vec::new();
+            let (mut reached, mut unreachable, mut collisions) = (0, 0, 0);
+            for seed in 1..=args.maps {
+                let file = generate(family, seed);
+                let popups = if mode == Mode::Partial {
+                    popups_across_path(&file, params.sensor_range_m, 3)
+                } else {
+                    Vec::new()
+                };
+                let r = simulate(&file, &popups, &params)
+                    .map_err(|e| anyhow::anyhow!("{family} seed {seed}: {e}"))?;
+                times.extend(r.replans.iter().map(|e| e.replan_time));
+                match r.outcome {
+                    Outcome::Reached => reached += 1,
+                    Outcome::Unreachable { .. } => unreachable += 1,
+                    Outcome::Collision { .. } => collisions += 1,
+                }
+                if mode == Mode::Unknown && r.outcome == Outcome::Reached {
+                    let scene = Scene::new(file.map.clone()).expect("generated maps are valid");
+                    if let Ok(plan) = STig::default().plan(&scene, file.start, file.goal, &Budget::default())
+                    {
+                        ratios.push(r.flown_length_m / length(&plan.waypoints));
+                    }
+                }
+            }
+            times.sort();
+            ratios.sort_by(f64::total_cmp);
+            let t = |q: f64| if times.is_empty() { 0.0 } else { us(quantile(&times, q)) };
+            let ratio = |q: f64| {
+                if ratios.is_empty() {
+                    "-".to_string()
+                } else {
+                    format!("{:.3}", ratios[((ratios.len() - 1) as f64 * q).round() as usize])
+                }
+            };
+            println!(
+                "{:<8} {:<8} {:>7} {:>10.1} {:>10.1} {:>10.1}   {:>9} {:>9}  {reached} reached, {unreachable} unreachable, {collisions} collisions",
+                family.to_string(),
+                if mode == Mode::Partial { "partial" } else { "unknown" },
+                times.len(),
+                t(0.5),
+                t(0.9),
+                t(1.0),
+                ratio(0.5),
+                ratio(1.0),
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,210 @@
+//! `tig plan`: one query on a map file, as JSON or text, with an optional SVG.
+
+use super::points_json;
+use anyhow::Context;
+use serde_json::json;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use tig_planner::map::MapFile;
+use tig_planner::pipeline::{plan_path, PlanFailure, PlannedPath};
+use tig_planner::planner::{Budget, STig, STigParams, Variant};
+use tig_planner::scene::Scene;
+use tig_planner::smoothing::SmoothParams;
+use tig_planner::svg::{Style, Svg};
+
+#[derive(clap::Args)]
+pub struct PlanArgs {
+    /// The map file (JSON map format, see the README).
+    map: PathBuf,
+    /// Return the raw waypoints without Bezier smoothing.
+    #[arg(long)]
+    no_smooth: bool,
+    /// Minimum turning radius for the smoothed turns, metres; turns where it
+    /// cannot be met are reported.
+    #[arg(long, value_name = "R")]
+    min_turn_radius: Option<f64>,
+    /// Spacing of the sampled smoothed polyline, metres.
+    #[arg(long, default_value_t = 1.0)]
+    sample_spacing: f64,
+    /// Planner: s-tig (cost so far + Eq. 3, the default) or s-tig-paper (Eq. 3 as printed).
+    #[arg(long, default_value = "s-tig")]
+    planner: String,
+    /// Weight of the obstacle count P in Eq. 3, metres per obstacle.
+    #[arg(long)]
+    alpha: Option<f64>,
+    /// The virtual ellipse margin d of Eq. 2, metres.
+    #[arg(long)]
+    virtual_margin: Option<f64>,
+    /// Expansion budget of the search.
+    #[arg(long)]
+    max_expansions: Option<usize>,
+    /// Write an SVG picture of the map and the path.
+    #[arg(long, value_name = "OUT.svg")]
+    svg: Option<PathBuf>,
+    /// Print exactly one JSON object on standard output.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
+    let fail = |status: &str, key: &str, message: String, code: u8| {
+        if args.json {
+            println!("{}", json!({ "status": status, key: message }));
+        } else {
+            eprintln!("{status}: {message}");
+        }
+        Ok(ExitCode::from(code))
+    };
+    let text =
+        std::fs::read_to_string(&args.map).with_context(|| format!("reading {}", args.map.display()))?;
+    let file = match MapFile::from_json(&text) {
+        Ok(f) => f,
+        Err(e) => return fail("invalid", "error", e.to_string(), 1),
+    };
+    let Some(stig) = stig_from_args(args) else {
+        return fail(
+            "invalid",
+            "error",
+            format!("unknown planner {:?} (s-tig, s-tig-paper)", args.planner),
+            1,
+        );
+    };
+    if let Some(r) = args.min_turn_radius.filter(|r| !(r.is_finite() && *r > 0.0)) {
+        return fail("invalid", "error", format!("--min-turn-radius must be a positive number, got {r}"), 1);
+    }
+    if !(args.sample_spacing.is_finite() && args.sample_spacing > 0.0) {
+        return fail(
+            "invalid",
+            "error",
+            format!("--sample-spacing must be a positive number, got {}", args.sample_spacing),
+            1,
+        );
+    }
+    let scene = Scene::new(file.map.clone()).expect("validated by from_json");
+    let smoothing = (!args.no_smooth).then_some(SmoothParams {
+        min_turn_radius_m: args.min_turn_radius,
+        sample_spacing_m: args.sample_spacing,
+    });
+    let mut budget = Budget::default();
+    if let Some(m) = args.max_expansions {
+        budget.max_expansions = m;
+    }
+    match plan_path(&scene, &stig, file.start, file.goal, smoothing.as_ref(), &budget) {
+        Ok(path) => {
+            if let Some(out) = &args.svg {
+                std::fs::write(out, picture(&file, &stig.params, Some(&path)))
+                    .with_context(|| format!("writing {}", out.display()))?;
+            }
+            if args.json {
+                println!("{}", ok_json(&path));
+            } else {
+                print_text(&path);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(PlanFailure::NoPath(no)) => {
+            if let Some(out) = &args.svg {
+                std::fs::write(out, picture(&file, &stig.params, None))
+                    .with_context(|| format!("writing {}", out.display()))?;
+            }
+            fail("no_path", "reason", no.reason.to_string(), 2)
+        }
+        Err(e @ PlanFailure::Rejected { .. }) => fail("error", "error", e.to_string(), 1),
+    }
+}
+
+fn stig_from_args(args: &PlanArgs) -> Option<STig> {
+    let variant = match args.planner.as_str() {
+        "s-tig" => Variant::CostSoFar,
+        "s-tig-paper" => Variant::Paper,
+        _ => return None,
+    };
+    let mut params = STigParams { variant, ..STigParams::default() };
+    if let Some(a) = args.alpha {
+        params.alpha = a;
+    }
+    if let Some(d) = args.virtual_margin {
+        params.virtual_margin_m = d;
+    }
+    Some(STig { params })
+}
+
+fn ok_json(path: &PlannedPath) -> serde_json::Value {
+    let smooth_metrics = path.smooth.as_ref().unwrap_or(&path.raw);
+    json!({
+        "status": "ok",
+        "planner": path.planner,
+        "waypoints": points_json(&path.waypoints),
+        "smoothed": points_json(path.flyable()),
+        "metrics": {
+            "length": path.raw.length_m,
+            "turning": path.raw.turning_rad,
+            "turning_paper_eq6": path.raw.turning_paper_rad,
+            "smoothed_length": smooth_metrics.length_m,
+            "smoothed_turning": smooth_metrics.turning_rad,
+            "min_clearance": smooth_metrics.min_clearance_inflated_m,
+            "min_clearance_real": smooth_metrics.min_clearance_real_m,
+            "n_waypoints": path.waypoints.len(),
+            "plan_time_us": path.plan_time.as_secs_f64() * 1e6,
+            "smooth_time_us": path.smooth_time.as_secs_f64() * 1e6,
+            "verify_time_us": path.verify_time.as_secs_f64() * 1e6,
+            "expansions": path.expansions,
+        },
+        "min_turn_radius_violations": path.smoothed.as_ref().map(|s| s.min_radius_violations.clone()).unwrap_or_default(),
+    })
+}
+
+fn print_text(path: &PlannedPath) {
+    let m = path.smooth.as_ref().unwrap_or(&path.raw);
+    println!("planner      {}", path.planner);
+    println!("waypoints    {}", path.waypoints.len());
+    println!("length       {:.2} m (smoothed {:.2} m)", path.raw.length_m, m.length_m);
+    println!("turning      {:.3} rad (smoothed {:.3} rad)", path.raw.turning_rad, m.turning_rad);
+    println!(
+        "clearance    {:.3} m to inflated, {:.3} m to real obstacles",
+        m.min_clearance_inflated_m, m.min_clearance_real_m
+    );
+    println!("plan time    {:.0} us, {} expansions", path.plan_time.as_secs_f64() * 1e6, path.expansions);
+    if let Some(s) = &path.smoothed {
+        if !s.min_radius_violations.is_empty() {
+            println!("min turn radius not met at waypoints {:?}", s.min_radius_violations);
+        }
+    }
+    for p in &path.waypoints {
+        println!("  {:.3} {:.3}", p.x, p.y);
+    }
+}
+
+fn picture(file: &MapFile, params: &STigParams, path: Option<&PlannedPath>) -> String {
+    let mut svg = Svg::new(file.map.bounds);
+    svg.obstacles(&file.map, Some(params.virtual_margin_m));
+    if let Some(path) = path {
+        svg.polyline(&path.waypoints, Style::RAW_PATH, "raw path");
+        svg.waypoints(&path.waypoints, Style::RAW_PATH, "waypoints");
+        if path.smoothed.is_some() {
+            svg.polyline(path.flyable(), Style::SMOOTHED, "smoothed path");
+        }
+        let m = path.smooth.as_ref().unwrap_or(&path.raw);
+        svg.legend_line(&format!(
+            "{}: length {:.1} m, smoothed {:.1} m",
+            path.planner, path.raw.length_m, m.length_m
+        ));
+        svg.legend_line(&format!(
+            "turning {:.2} rad, smoothed {:.2} rad",
+            path.raw.turning_rad, m.turning_rad
+        ));
+        svg.legend_line(&format!(
+            "clearance {:.2} m (real {:.2} m)",
+            m.min_clearance_inflated_m, m.min_clearance_real_m
+        ));
+        svg.legend_line(&format!(
+            "plan time {:.0} us, {} expansions",
+            path.plan_time.as_secs_f64() * 1e6,
+            path.expansions
+        ));
+    } else {
+        svg.legend_line("no path");
+    }
+    svg.endpoints(file.start, file.goal);
+    svg.finish()
+}

@@ -1,0 +1,192 @@
+//! `tig simulate`: fly a map with D-TIG, in partial (pop-ups) or unknown mode.
+
+use super::points_json;
+use anyhow::Context;
+use serde_json::json;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use tig_planner::dynamic::{parse_popups_json, simulate, Mode, Outcome, Popup, SimParams, SimResult};
+use tig_planner::map::{MapFile, Obstacle};
+use tig_planner::smoothing::SmoothParams;
+use tig_planner::svg::{Style, Svg};
+
+#[derive(clap::Args)]
+pub struct SimulateArgs {
+    /// The map file. In unknown mode its obstacles are sensed, not known.
+    map: PathBuf,
+    /// partial: the map is known, pop-ups are not (Algorithm 2); unknown: only
+    /// start and goal are known (Algorithm 3).
+    #[arg(long, value_enum, default_value = "partial")]
+    mode: ModeArg,
+    /// Pop-up obstacles: {"popups": [{"id", "x", "y", "a", "b", "theta",
+    /// "appear_at_s": t} or {..., "appear_within_m": d}]}.
+    #[arg(long, value_name = "POPUPS.json")]
+    popups: Option<PathBuf>,
+    /// Sensor range R, metres.
+    #[arg(long, default_value_t = 60.0)]
+    range: f64,
+    /// Cruise speed, metres per second.
+    #[arg(long, default_value_t = 10.0)]
+    speed: f64,
+    /// Simulation step, seconds.
+    #[arg(long, default_value_t = 0.1)]
+    step: f64,
+    /// Fly the raw waypoints instead of the smoothed path.
+    #[arg(long)]
+    no_smooth: bool,
+    /// Print one JSON object on standard output.
+    #[arg(long)]
+    json: bool,
+    /// Write an SVG of the initial path, corrected paths, pop-ups, sensor
+    /// ranges at each replan and the flown trajectory.
+    #[arg(long, value_name = "OUT.svg")]
+    svg: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ModeArg {
+    Partial,
+    Unknown,
+}
+
+pub fn run(args: &SimulateArgs) -> anyhow::Result<ExitCode> {
+    let invalid = |message: String| {
+        if args.json {
+            println!("{}", json!({ "status": "invalid", "error": message }));
+        } else {
+            eprintln!("invalid: {message}");
+        }
+        Ok(ExitCode::from(1))
+    };
+    let text =
+        std::fs::read_to_string(&args.map).with_context(|| format!("reading {}", args.map.display()))?;
+    let file = match MapFile::from_json(&text) {
+        Ok(f) => f,
+        Err(e) => return invalid(e.to_string()),
+    };
+    let popups = match &args.popups {
+        Some(path) => {
+            let text =
+                std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            match parse_popups_json(&text) {
+                Ok(p) => p,
+                Err(e) => return invalid(e),
+            }
+        }
+        None => Vec::new(),
+    };
+    let mut params = SimParams {
+        mode: match args.mode {
+            ModeArg::Partial => Mode::Partial,
+            ModeArg::Unknown => Mode::Unknown,
+        },
+        sensor_range_m: args.range,
+        speed_mps: args.speed,
+        step_s: args.step,
+        ..SimParams::default()
+    };
+    params.flight.smoothing = (!args.no_smooth).then(SmoothParams::default);
+    let result = match simulate(&file, &popups, &params) {
+        Ok(r) => r,
+        Err(e) => return invalid(e.to_string()),
+    };
+    if let Some(out) = &args.svg {
+        std::fs::write(out, picture(&file, &popups, &params, &result))
+            .with_context(|| format!("writing {}", out.display()))?;
+    }
+    let (outcome, code) = match &result.outcome {
+        Outcome::Reached => ("reached", 0),
+        Outcome::Unreachable { .. } => ("unreachable", 2),
+        Outcome::Collision { .. } => ("collision", 3),
+    };
+    if args.json {
+        println!("{}", result_json(outcome, &result));
+    } else {
+        println!("outcome      {outcome}");
+        match &result.outcome {
+            Outcome::Unreachable { reason } => println!("reason       {reason}"),
+            Outcome::Collision { obstacle, popup_too_close } => {
+                println!(
+                    "obstacle     {obstacle}{}",
+                    if *popup_too_close { " (appeared too close to avoid)" } else { "" }
+                )
+            }
+            Outcome::Reached => {}
+        }
+        println!(
+            "flown        {:.2} m in {:.1} s, turning {:.3} rad",
+            result.flown_length_m, result.time_s, result.turning_rad
+        );
+        for r in &result.replans {
+            println!(
+                "replan       t={:.1}s at ({:.1}, {:.1}) {:?} by {} in {:.0} us",
+                r.time_s,
+                r.position.x,
+                r.position.y,
+                r.kind,
+                r.blocked_by.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(","),
+                r.replan_time.as_secs_f64() * 1e6
+            );
+        }
+    }
+    Ok(ExitCode::from(code))
+}
+
+fn result_json(outcome: &str, r: &SimResult) -> serde_json::Value {
+    let mut v = json!({
+        "status": "ok",
+        "outcome": outcome,
+        "trajectory": points_json(&r.trajectory),
+        "initial_path": points_json(&r.initial_path),
+        "flown_length": r.flown_length_m,
+        "turning": r.turning_rad,
+        "time_s": r.time_s,
+        "appeared": r.appeared,
+        "replans": r.replans.iter().map(|e| json!({
+            "time_s": e.time_s,
+            "position": [e.position.x, e.position.y],
+            "kind": format!("{:?}", e.kind).to_lowercase(),
+            "reason": e.blocked_by,
+            "replaced": {
+                "from_idx": e.replaced.from_idx, "to_idx": e.replaced.to_idx,
+                "from_s_m": e.replaced.from_s_m, "to_s_m": e.replaced.to_s_m,
+            },
+            "replan_time_us": e.replan_time.as_secs_f64() * 1e6,
+        })).collect::<Vec<_>>(),
+    });
+    match &r.outcome {
+        Outcome::Unreachable { reason } => v["reason"] = json!(reason),
+        Outcome::Collision { obstacle, popup_too_close } => {
+            v["collision"] = json!({ "obstacle": obstacle, "popup_too_close": popup_too_close })
+        }
+        Outcome::Reached => {}
+    }
+    v
+}
+
+fn picture(file: &MapFile, popups: &[Popup], params: &SimParams, r: &SimResult) -> String {
+    let mut svg = Svg::new(file.map.bounds);
+    svg.obstacles(&file.map, None);
+    let appeared: Vec<Obstacle> =
+        popups.iter().filter(|p| r.appeared.contains(&p.obstacle.id)).map(|p| p.obstacle.clone()).collect();
+    svg.highlight_obstacles(&appeared, file.map.safety_margin, Style::POPUP, "pop-up obstacle");
+    svg.polyline(&r.initial_path, Style::INITIAL, "initial path");
+    for (i, e) in r.replans.iter().enumerate() {
+        svg.polyline(&e.corrected, Style::CORRECTED, if i == 0 { "corrected path" } else { "" });
+        svg.circle(
+            e.position,
+            params.sensor_range_m,
+            Style::SENSOR,
+            if i == 0 { "sensor range at replan" } else { "" },
+        );
+    }
+    svg.polyline(&r.trajectory, Style::TRAJECTORY, "flown trajectory");
+    svg.endpoints(file.start, file.goal);
+    svg.legend_line(&format!(
+        "flown {:.1} m, turning {:.2} rad, {} replans",
+        r.flown_length_m,
+        r.turning_rad,
+        r.replans.len()
+    ));
+    svg.finish()
+}

@@ -1,0 +1,12 @@
+//! D-TIG, the dynamic planner (paper section 4.2): the incremental replanner
+//! of one flight ([`flight`]) and the flight simulator that drives it through
+//! pop-up obstacles on a partially known map (Algorithm 2) or sensor-range
+//! planning on an unknown map (Algorithm 3) ([`simulate`]).
+
+pub mod flight;
+pub mod popups;
+pub mod simulate;
+
+pub use flight::{Flight, FlightError, FlightParams, ObstacleChange, Replaced, Replan, ReplanKind, Update};
+pub use popups::{parse_popups_json, popups_across_path};
+pub use simulate::{simulate, Mode, Outcome, Popup, ReplanEvent, SimError, SimParams, SimResult, Trigger};

@@ -1,0 +1,94 @@
+//! The one place a query goes from map to flyable path: plan, verify the raw
+//! path, smooth, verify the sampled smoothed path, and measure. The CLI and
+//! the service both call [`plan_path`], so no path reaches a user without
+//! passing the exact check of [`crate::verify`].
+
+use crate::geometry::Point;
+use crate::metrics::{self, PathMetrics};
+use crate::planner::{Budget, NoPath, Planner};
+use crate::scene::Scene;
+use crate::smoothing::{smooth, SmoothParams, SmoothedPath};
+use crate::verify::{verify_polyline, Violation};
+use std::time::{Duration, Instant};
+
+/// A planned, verified and (optionally) smoothed path with its metrics.
+#[derive(Debug, Clone)]
+pub struct PlannedPath {
+    pub planner: &'static str,
+    /// Raw waypoints, start to goal inclusive.
+    pub waypoints: Vec<Point>,
+    /// The smoothed path, when smoothing was asked for.
+    pub smoothed: Option<SmoothedPath>,
+    /// Metrics of the raw path (length, turning, clearances).
+    pub raw: PathMetrics,
+    /// Metrics of the sampled smoothed polyline, when smoothed.
+    pub smooth: Option<PathMetrics>,
+    pub expansions: usize,
+    pub plan_time: Duration,
+    pub smooth_time: Duration,
+    /// Time spent in the exact verification of both polylines.
+    pub verify_time: Duration,
+}
+
+impl PlannedPath {
+    /// The polyline a vehicle flies: the smoothed one, or the raw one.
+    pub fn flyable(&self) -> &[Point] {
+        self.smoothed.as_ref().map_or(&self.waypoints, |s| &s.polyline)
+    }
+}
+
+/// Why [`plan_path`] returned no path.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanFailure {
+    /// The planner's answer: no path, with the reason.
+    #[error("no path: {}", .0.reason)]
+    NoPath(NoPath),
+    /// The planner returned a path that fails the exact check. This is a bug
+    /// in a planner; the path is withheld rather than handed out.
+    #[error("the {planner} path failed verification ({stage}): {violation}")]
+    Rejected { planner: &'static str, stage: &'static str, violation: Violation },
+}
+
+/// Plans from `start` to `goal`, verifies, smooths (when `smoothing` is
+/// given) and measures.
+pub fn plan_path(
+    scene: &Scene,
+    planner: &dyn Planner,
+    start: Point,
+    goal: Point,
+    smoothing: Option<&SmoothParams>,
+    budget: &Budget,
+) -> Result<PlannedPath, PlanFailure> {
+    let plan = planner.plan(scene, start, goal, budget).map_err(PlanFailure::NoPath)?;
+    let name = planner.name();
+    let t = Instant::now();
+    verify_polyline(scene, &plan.waypoints).map_err(|violation| PlanFailure::Rejected {
+        planner: name,
+        stage: "raw waypoints",
+        violation,
+    })?;
+    let mut verify_time = t.elapsed();
+    let t = Instant::now();
+    let smoothed = smoothing.map(|params| smooth(scene, &plan.waypoints, params));
+    let smooth_time = t.elapsed();
+    if let Some(s) = &smoothed {
+        let t = Instant::now();
+        verify_polyline(scene, &s.polyline).map_err(|violation| PlanFailure::Rejected {
+            planner: name,
+            stage: "smoothed polyline",
+            violation,
+        })?;
+        verify_time += t.elapsed();
+    }
+    Ok(PlannedPath {
+        planner: name,
+        raw: metrics::PathMetrics::compute(scene, &plan.waypoints),
+        smooth: smoothed.as_ref().map(|s| metrics::PathMetrics::compute(scene, &s.polyline)),
+        waypoints: plan.waypoints,
+        smoothed,
+        expansions: plan.stats.expansions,
+        plan_time: plan.stats.plan_time,
+        smooth_time,
+        verify_time,
+    })
+}

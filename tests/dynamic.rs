@@ -1,0 +1,118 @@
+//! D-TIG in the simulator: random maps of every family in both modes, pop-ups
+//! dropped onto the planned path, U-traps and walled-off goals. The simulator
+//! verifies every step against every obstacle that exists; these tests assert
+//! the outcomes and check the flown trajectory once more on their own.
+
+use tig_planner::dynamic::{
+    popups_across_path, simulate, Mode, Outcome, Popup, SimParams, SimResult, Trigger,
+};
+use tig_planner::map::{MapFile, Obstacle, ObstacleId};
+use tig_planner::mapgen::{generate, Family};
+use tig_planner::planner::{Budget, Planner, STig};
+use tig_planner::scene::Scene;
+use tig_planner::verify::verify_polyline;
+
+fn reachable(file: &MapFile) -> bool {
+    let scene = Scene::new(file.map.clone()).unwrap();
+    STig::default().plan(&scene, file.start, file.goal, &Budget::default()).is_ok()
+}
+
+/// The trajectory against the map plus the pop-ups that appeared.
+fn check_trajectory(file: &MapFile, popups: &[Popup], r: &SimResult) {
+    let mut world = file.map.clone();
+    world
+        .obstacles
+        .extend(popups.iter().filter(|p| r.appeared.contains(&p.obstacle.id)).map(|p| p.obstacle.clone()));
+    let scene = Scene::new(world).unwrap();
+    verify_polyline(&scene, &r.trajectory).unwrap_or_else(|v| panic!("{}: {v}", file.map.name));
+    assert_eq!(r.trajectory[0], file.start);
+}
+
+#[test]
+fn partial_mode_avoids_popups_on_every_family() {
+    let params = SimParams { mode: Mode::Partial, step_s: 0.2, ..SimParams::default() };
+    for family in Family::ALL {
+        for seed in 1..=6 {
+            let file = generate(family, seed);
+            if !reachable(&file) {
+                continue;
+            }
+            let popups = popups_across_path(&file, params.sensor_range_m, 3);
+            let r = simulate(&file, &popups, &params).unwrap();
+            check_trajectory(&file, &popups, &r);
+            match &r.outcome {
+                Outcome::Reached => assert!(!popups.is_empty() || r.replans.is_empty()),
+                // A pop-up may wall the goal off: then it must say so.
+                Outcome::Unreachable { reason } => assert!(!reason.is_empty()),
+                Outcome::Collision { .. } => panic!("{family} seed {seed}: {:?}", r.outcome),
+            }
+            if !popups.is_empty() && r.outcome == Outcome::Reached {
+                assert!(
+                    !r.replans.is_empty(),
+                    "{family} seed {seed}: pop-ups on the path must cause replans"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn unknown_mode_reaches_every_reachable_goal() {
+    let params = SimParams { mode: Mode::Unknown, step_s: 0.2, ..SimParams::default() };
+    for family in Family::ALL {
+        for seed in 1..=6 {
+            let file = generate(family, seed);
+            let r = simulate(&file, &[], &params).unwrap();
+            check_trajectory(&file, &[], &r);
+            if reachable(&file) {
+                assert_eq!(r.outcome, Outcome::Reached, "{family} seed {seed}");
+                assert_eq!(*r.trajectory.last().unwrap(), file.goal);
+            } else {
+                assert!(
+                    matches!(r.outcome, Outcome::Unreachable { .. }),
+                    "{family} seed {seed}: {:?}",
+                    r.outcome
+                );
+            }
+        }
+    }
+}
+
+fn example(name: &str) -> MapFile {
+    let path = format!("{}/examples/maps/{name}.json", env!("CARGO_MANIFEST_DIR"));
+    MapFile::from_json(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn unknown_mode_escapes_the_u_trap_and_reports_the_walled_goal() {
+    let params = SimParams { mode: Mode::Unknown, ..SimParams::default() };
+    let utrap = example("utrap_a");
+    let r = simulate(&utrap, &[], &params).unwrap();
+    check_trajectory(&utrap, &[], &r);
+    assert_eq!(r.outcome, Outcome::Reached);
+    let walled = example("unreachable_a");
+    let r = simulate(&walled, &[], &params).unwrap();
+    check_trajectory(&walled, &[], &r);
+    assert!(matches!(r.outcome, Outcome::Unreachable { .. }), "{:?}", r.outcome);
+}
+
+#[test]
+fn a_popup_on_top_of_the_vehicle_is_reported_not_hidden() {
+    let file = example("short_a");
+    let popup = Popup {
+        obstacle: Obstacle {
+            id: ObstacleId::Str("drop".into()),
+            x: file.start.x + 1.0,
+            y: file.start.y,
+            a: 4.0,
+            b: 4.0,
+            theta: 0.0,
+        },
+        trigger: Trigger::AtTime(0.0),
+    };
+    let r = simulate(&file, &[popup], &SimParams::default()).unwrap();
+    assert_eq!(
+        r.outcome,
+        Outcome::Collision { obstacle: ObstacleId::Str("drop".into()), popup_too_close: true }
+    );
+}

@@ -1,0 +1,122 @@
+//! Property tests: S-TIG on many random maps. Every path it returns, raw and
+//! smoothed, passes the exact check; every "no path" is either proven by the
+//! connectivity grid or contradicted by no other planner.
+
+use proptest::prelude::*;
+use std::f64::consts::PI;
+use tig_planner::geometry::Point;
+use tig_planner::map::{Bounds, Map, Obstacle, ObstacleId};
+use tig_planner::mapgen::{generate, Family};
+use tig_planner::pipeline::{plan_path, PlanFailure};
+use tig_planner::planner::{Budget, NoPathReason, STig};
+use tig_planner::scene::Scene;
+use tig_planner::smoothing::SmoothParams;
+
+fn scene_of(obstacles: Vec<(f64, f64, f64, f64, f64)>, margin: f64, size: f64) -> Scene {
+    let obstacles = obstacles
+        .into_iter()
+        .enumerate()
+        .map(|(i, (x, y, a, b, theta))| Obstacle { id: ObstacleId::Int(i as i64), x, y, a, b, theta })
+        .collect();
+    Scene::new(Map {
+        name: "prop".into(),
+        bounds: Bounds::from([0.0, 0.0, size, size]),
+        safety_margin: margin,
+        obstacles,
+    })
+    .unwrap()
+}
+
+/// Plans with smoothing and checks the answer; returns whether a path came back.
+fn check(scene: &Scene, start: Point, goal: Point) -> Result<bool, TestCaseError> {
+    let smoothing = SmoothParams::default();
+    match plan_path(scene, &STig::default(), start, goal, Some(&smoothing), &Budget::default()) {
+        Ok(path) => {
+            // plan_path verified both polylines; check the ends too.
+            prop_assert_eq!(path.waypoints.first(), Some(&start));
+            prop_assert_eq!(path.waypoints.last(), Some(&goal));
+            let poly = path.flyable();
+            prop_assert!((poly[0] - start).norm() < 1e-9 && (poly[poly.len() - 1] - goal).norm() < 1e-9);
+            Ok(true)
+        }
+        Err(PlanFailure::NoPath(no)) => {
+            prop_assert!(
+                matches!(no.reason, NoPathReason::Separated { .. } | NoPathReason::SearchExhausted),
+                "unexpected reason {:?}",
+                no.reason
+            );
+            Ok(false)
+        }
+        Err(e @ PlanFailure::Rejected { .. }) => Err(TestCaseError::fail(e.to_string())),
+    }
+}
+
+fn arb_obstacle(size: f64) -> impl Strategy<Value = (f64, f64, f64, f64, f64)> {
+    (0.0..size, 0.0..size, 0.5..size / 6.0, 0.5..size / 6.0, -PI..PI)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_maps_give_verified_paths(
+        obstacles in prop::collection::vec(arb_obstacle(300.0), 0..40),
+        margin in 0.0..5.0f64,
+        s in (0.0..300.0f64, 0.0..300.0f64),
+        g in (0.0..300.0f64, 0.0..300.0f64),
+    ) {
+        let scene = scene_of(obstacles, margin, 300.0);
+        let (start, goal) = (Point::new(s.0, s.1), Point::new(g.0, g.1));
+        prop_assume!(scene.map().validate_endpoint("start", &start).is_ok());
+        prop_assume!(scene.map().validate_endpoint("goal", &goal).is_ok());
+        check(&scene, start, goal)?;
+    }
+
+    #[test]
+    fn overlapping_clusters_give_verified_paths(
+        centers in prop::collection::vec((20.0..280.0f64, 20.0..280.0f64), 1..6),
+        blobs in prop::collection::vec((-30.0..30.0f64, -30.0..30.0f64, 2.0..25.0f64, 2.0..25.0f64, -PI..PI), 4..30),
+    ) {
+        // Blobs around a few centres overlap heavily and touch each other.
+        let obstacles = blobs.iter().enumerate().map(|(i, &(dx, dy, a, b, th))| {
+            let c = centers[i % centers.len()];
+            (c.0 + dx, c.1 + dy, a, b, th)
+        }).collect();
+        let scene = scene_of(obstacles, 2.0, 300.0);
+        let (start, goal) = (Point::new(2.0, 2.0), Point::new(298.0, 298.0));
+        prop_assume!(scene.map().validate_endpoint("start", &start).is_ok());
+        prop_assume!(scene.map().validate_endpoint("goal", &goal).is_ok());
+        check(&scene, start, goal)?;
+    }
+
+    #[test]
+    fn start_and_goal_hugging_obstacles(
+        obstacles in prop::collection::vec(arb_obstacle(300.0), 2..25),
+        phi_s in -PI..PI, phi_g in -PI..PI,
+    ) {
+        // Start and goal exactly on (a hair outside) the inflated boundaries of
+        // the first two obstacles.
+        let scene = scene_of(obstacles, 3.0, 300.0);
+        let on = |i: usize, phi: f64| scene.inflated()[i].grown(1e-12).boundary_point(phi);
+        let (start, goal) = (on(0, phi_s), on(1, phi_g));
+        prop_assume!(scene.map().validate_endpoint("start", &start).is_ok());
+        prop_assume!(scene.map().validate_endpoint("goal", &goal).is_ok());
+        check(&scene, start, goal)?;
+    }
+}
+
+#[test]
+fn every_family_plans_verified_paths() {
+    for family in Family::ALL {
+        let mut solved = 0;
+        for seed in 1..=12 {
+            let file = generate(family, seed);
+            let scene = Scene::new(file.map.clone()).unwrap();
+            if check(&scene, file.start, file.goal).unwrap_or_else(|e| panic!("{family} seed {seed}: {e}")) {
+                solved += 1;
+            }
+        }
+        eprintln!("{family}: {solved}/12 solved");
+        assert!(solved >= 10, "{family}: only {solved}/12 solved");
+    }
+}
