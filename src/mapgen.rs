@@ -82,10 +82,15 @@ pub enum Family {
     Sparse,
     /// 500 x 500 m, more than 60 % coverage with overlapping obstacles, margin 2 m.
     Dense,
+    /// 1000 x 1000 m, more than 60 % coverage with overlapping obstacles, margin
+    /// 2 m: the paper's dense clutter at the large map's size (like
+    /// `examples/maps/dense_b.json`).
+    DenseLarge,
 }
 
 impl Family {
-    pub const ALL: [Family; 4] = [Family::Short, Family::Large, Family::Sparse, Family::Dense];
+    pub const ALL: [Family; 5] =
+        [Family::Short, Family::Large, Family::Sparse, Family::Dense, Family::DenseLarge];
 
     /// The lower-case name used on the command line and in map names.
     pub fn name(self) -> &'static str {
@@ -94,6 +99,7 @@ impl Family {
             Family::Large => "large",
             Family::Sparse => "sparse",
             Family::Dense => "dense",
+            Family::DenseLarge => "dense-large",
         }
     }
 
@@ -113,6 +119,10 @@ impl Family {
                 let amount = Amount::Coverage { lo: 0.61, hi: 0.64, cap: 0.66 };
                 Params::family(500.0, 2.0, (10.0, 500.0 / 12.0), amount, true)
             }
+            Family::DenseLarge => {
+                let amount = Amount::Coverage { lo: 0.61, hi: 0.64, cap: 0.66 };
+                Params::family(1000.0, 2.0, (20.0, 1000.0 / 12.0), amount, true)
+            }
         }
     }
 
@@ -124,6 +134,7 @@ impl Family {
             Family::Large => 2,
             Family::Sparse => 3,
             Family::Dense => 4,
+            Family::DenseLarge => 5,
         }
     }
 }
@@ -1055,6 +1066,7 @@ mod tests {
             (Family::Large, 9173713004646916883),
             (Family::Sparse, 15348309275596092782),
             (Family::Dense, 16295014947821732877),
+            (Family::DenseLarge, 14336084723099081029),
         ];
         assert_eq!(got, want);
     }
@@ -1090,7 +1102,7 @@ mod tests {
             assert!(cov > lo - 0.01 && cov < cap + 0.01, "{name}: coverage {cov}");
             match family {
                 Family::Sparse => assert!((0.08..0.12).contains(&cov), "{name}: {cov}"),
-                Family::Dense => assert!(cov > 0.60, "{name}: {cov}"),
+                Family::Dense | Family::DenseLarge => assert!(cov > 0.60, "{name}: {cov}"),
                 Family::Short | Family::Large => assert!((0.19..0.33).contains(&cov), "{name}: {cov}"),
             }
             let in_square = |q: &Point, (lo, hi): (f64, f64)| {

@@ -93,7 +93,7 @@ fn report(label: &str, samples: &[Sample]) {
     exp.sort();
     let solved = samples.iter().filter(|s| s.length.is_some()).count();
     let verify_median = if verify.is_empty() { 0.0 } else { us(quantile(&verify, 0.5)) };
-    println!(
+    outln!(
         "{label:<22} {:>5}/{:<5} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9}",
         solved,
         samples.len(),
@@ -107,7 +107,7 @@ fn report(label: &str, samples: &[Sample]) {
 
 pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
     if cfg!(debug_assertions) {
-        println!("warning: debug build; run `cargo run --release -- bench` for real figures");
+        outln!("warning: debug build; run `cargo run --release -- bench` for real figures");
     }
     match args.suite {
         Suite::Static => run_static(args),
@@ -122,15 +122,16 @@ fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         other => anyhow::bail!("unknown planner {other:?} (s-tig, s-tig-paper)"),
     };
     let stig = STig { params: STigParams { variant, ..STigParams::default() } };
-    println!(
-        "planner {} ({} maps per family, median of {} runs per map)",
-        stig.name(),
-        args.maps,
-        args.repeat
-    );
-    println!(
+    outln!("planner {} ({} maps per family, median of {} runs per map)", stig.name(), args.maps, args.repeat);
+    outln!(
         "{:<22} {:>11} {:>10} {:>10} {:>10} {:>10} {:>9}",
-        "family", "solved", "p50 us", "p90 us", "max us", "verify us", "p50 exp"
+        "family",
+        "solved",
+        "p50 us",
+        "p90 us",
+        "max us",
+        "verify us",
+        "p50 exp"
     );
     for family in Family::ALL {
         let samples: Vec<_> =
@@ -153,13 +154,23 @@ fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
 fn run_dynamic(args: &BenchArgs) -> anyhow::Result<ExitCode> {
     let mut params = SimParams::default();
     params.flight.smoothing = Some(SmoothParams::default());
-    println!(
+    outln!(
         "D-TIG, {} maps per family, sensor range {} m, {} m/s, step {} s",
-        args.maps, params.sensor_range_m, params.speed_mps, params.step_s
+        args.maps,
+        params.sensor_range_m,
+        params.speed_mps,
+        params.step_s
     );
-    println!(
+    outln!(
         "{:<8} {:<8} {:>7} {:>10} {:>10} {:>10}   {:>9} {:>9}  outcomes",
-        "family", "mode", "events", "p50 us", "p90 us", "max us", "len p50", "len max"
+        "family",
+        "mode",
+        "events",
+        "p50 us",
+        "p90 us",
+        "max us",
+        "len p50",
+        "len max"
     );
     for family in Family::ALL {
         for mode in [Mode::Partial, Mode::Unknown] {
@@ -200,7 +211,7 @@ fn run_dynamic(args: &BenchArgs) -> anyhow::Result<ExitCode> {
                     format!("{:.3}", ratios[((ratios.len() - 1) as f64 * q).round() as usize])
                 }
             };
-            println!(
+            outln!(
                 "{:<8} {:<8} {:>7} {:>10.1} {:>10.1} {:>10.1}   {:>9} {:>9}  {reached} reached, {unreachable} unreachable, {collisions} collisions",
                 family.to_string(),
                 if mode == Mode::Partial { "partial" } else { "unknown" },

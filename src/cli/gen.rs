@@ -23,7 +23,7 @@ pub fn run(args: &GenArgs) -> anyhow::Result<ExitCode> {
         Some(path) => {
             std::fs::write(path, json + "\n").with_context(|| format!("writing {}", path.display()))?
         }
-        None => println!("{json}"),
+        None => outln!("{json}"),
     }
     Ok(ExitCode::SUCCESS)
 }

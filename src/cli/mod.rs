@@ -1,5 +1,14 @@
 //! Subcommands of the `tig` binary.
 
+/// `println!` that ignores a closed standard output, so `tig ... | head`
+/// ends quietly instead of panicking on the broken pipe.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 pub mod bench;
 pub mod gen;
 pub mod plan;

@@ -49,7 +49,7 @@ pub struct PlanArgs {
 pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
     let fail = |status: &str, key: &str, message: String, code: u8| {
         if args.json {
-            println!("{}", json!({ "status": status, key: message }));
+            outln!("{}", json!({ "status": status, key: message }));
         } else {
             eprintln!("{status}: {message}");
         }
@@ -96,7 +96,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
                     .with_context(|| format!("writing {}", out.display()))?;
             }
             if args.json {
-                println!("{}", ok_json(&path));
+                outln!("{}", ok_json(&path));
             } else {
                 print_text(&path);
             }
@@ -156,22 +156,23 @@ fn ok_json(path: &PlannedPath) -> serde_json::Value {
 
 fn print_text(path: &PlannedPath) {
     let m = path.smooth.as_ref().unwrap_or(&path.raw);
-    println!("planner      {}", path.planner);
-    println!("waypoints    {}", path.waypoints.len());
-    println!("length       {:.2} m (smoothed {:.2} m)", path.raw.length_m, m.length_m);
-    println!("turning      {:.3} rad (smoothed {:.3} rad)", path.raw.turning_rad, m.turning_rad);
-    println!(
+    outln!("planner      {}", path.planner);
+    outln!("waypoints    {}", path.waypoints.len());
+    outln!("length       {:.2} m (smoothed {:.2} m)", path.raw.length_m, m.length_m);
+    outln!("turning      {:.3} rad (smoothed {:.3} rad)", path.raw.turning_rad, m.turning_rad);
+    outln!(
         "clearance    {:.3} m to inflated, {:.3} m to real obstacles",
-        m.min_clearance_inflated_m, m.min_clearance_real_m
+        m.min_clearance_inflated_m,
+        m.min_clearance_real_m
     );
-    println!("plan time    {:.0} us, {} expansions", path.plan_time.as_secs_f64() * 1e6, path.expansions);
+    outln!("plan time    {:.0} us, {} expansions", path.plan_time.as_secs_f64() * 1e6, path.expansions);
     if let Some(s) = &path.smoothed {
         if !s.min_radius_violations.is_empty() {
-            println!("min turn radius not met at waypoints {:?}", s.min_radius_violations);
+            outln!("min turn radius not met at waypoints {:?}", s.min_radius_violations);
         }
     }
     for p in &path.waypoints {
-        println!("  {:.3} {:.3}", p.x, p.y);
+        outln!("  {:.3} {:.3}", p.x, p.y);
     }
 }
 

@@ -52,7 +52,7 @@ enum ModeArg {
 pub fn run(args: &SimulateArgs) -> anyhow::Result<ExitCode> {
     let invalid = |message: String| {
         if args.json {
-            println!("{}", json!({ "status": "invalid", "error": message }));
+            outln!("{}", json!({ "status": "invalid", "error": message }));
         } else {
             eprintln!("invalid: {message}");
         }
@@ -100,25 +100,27 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<ExitCode> {
         Outcome::Collision { .. } => ("collision", 3),
     };
     if args.json {
-        println!("{}", result_json(outcome, &result));
+        outln!("{}", result_json(outcome, &result));
     } else {
-        println!("outcome      {outcome}");
+        outln!("outcome      {outcome}");
         match &result.outcome {
-            Outcome::Unreachable { reason } => println!("reason       {reason}"),
+            Outcome::Unreachable { reason } => outln!("reason       {reason}"),
             Outcome::Collision { obstacle, popup_too_close } => {
-                println!(
+                outln!(
                     "obstacle     {obstacle}{}",
                     if *popup_too_close { " (appeared too close to avoid)" } else { "" }
                 )
             }
             Outcome::Reached => {}
         }
-        println!(
+        outln!(
             "flown        {:.2} m in {:.1} s, turning {:.3} rad",
-            result.flown_length_m, result.time_s, result.turning_rad
+            result.flown_length_m,
+            result.time_s,
+            result.turning_rad
         );
         for r in &result.replans {
-            println!(
+            outln!(
                 "replan       t={:.1}s at ({:.1}, {:.1}) {:?} by {} in {:.0} us",
                 r.time_s,
                 r.position.x,

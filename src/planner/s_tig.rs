@@ -178,8 +178,21 @@ impl Planner for STig {
         let t0 = Instant::now();
         let (lifted_start, lifted_goal) = (lift(scene, start), lift(scene, goal));
         let mut search = Search::new(self, scene, lifted_goal);
-        let outcome = search.run(lifted_start, budget);
-        let expansions = search.expansions;
+        let mut outcome = search.run(lifted_start, budget);
+        let mut expansions = search.expansions;
+        if outcome == Err(NoPathReason::SearchExhausted) {
+            // Candidates are generated toward the goal, so what one direction
+            // misses (typically the approach to an endpoint tucked between
+            // obstacles and the bounds) the other often finds.
+            let mut reverse = Search::new(self, scene, lifted_start);
+            let rest =
+                Budget { max_expansions: budget.max_expansions.saturating_sub(expansions), ..budget.clone() };
+            if let Ok(mut path) = reverse.run(lifted_goal, &rest) {
+                path.reverse();
+                outcome = Ok(path);
+            }
+            expansions += reverse.expansions;
+        }
         let stats = |t0: Instant| PlanStats { expansions, plan_time: t0.elapsed() };
         match outcome {
             Ok(mut path) => {
