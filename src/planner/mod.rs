@@ -7,6 +7,7 @@
 
 pub mod connectivity;
 pub mod s_tig;
+pub mod tangent_graph;
 
 use crate::geometry::Point;
 use crate::map::ObstacleId;
@@ -16,6 +17,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 pub use s_tig::{STig, STigParams, Variant};
+pub use tangent_graph::{OptimalPath, TangentGraph, TangentGraphParams};
 
 /// How much work a planner may do before it gives up.
 #[derive(Debug, Clone)]
