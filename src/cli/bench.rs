@@ -11,7 +11,7 @@ use tig_planner::dynamic::{popups_across_path, simulate, Mode, Outcome, SimParam
 use tig_planner::geometry::Point;
 use tig_planner::map::MapFile;
 use tig_planner::mapgen::{generate, scaling_map, Family};
-use tig_planner::planner::{Budget, Planner, STig, STigParams, Variant};
+use tig_planner::planner::{Budget, Planner, STig, STigParams, TangentGraph, Variant};
 use tig_planner::scene::Scene;
 use tig_planner::smoothing::SmoothParams;
 use tig_planner::verify::verify_polyline;
@@ -34,6 +34,13 @@ pub struct BenchArgs {
     /// Skip the 100 / 1,000 / 10,000 obstacle scaling series.
     #[arg(long)]
     no_scaling: bool,
+    /// S-TIG with neighbour tangents (`tig plan --thorough`).
+    #[arg(long)]
+    thorough: bool,
+    /// Also compute the exact optimum (tangent-graph planner) of every family
+    /// map and report S-TIG's length over it (median and worst).
+    #[arg(long)]
+    optimum: bool,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -43,13 +50,15 @@ enum Suite {
 }
 
 struct Sample {
+    /// S-TIG's length over the exact optimum, when asked for and both exist.
+    ratio: Option<f64>,
     plan: Duration,
     verify: Duration,
     length: Option<f64>,
     expansions: usize,
 }
 
-fn run_map(stig: &STig, file: &MapFile, repeat: usize) -> Sample {
+fn run_map(stig: &STig, file: &MapFile, repeat: usize, optimum: bool) -> Sample {
     let scene = Scene::new(file.map.clone()).expect("generated maps are valid");
     let mut times = Vec::with_capacity(repeat);
     let mut last = None;
@@ -69,7 +78,20 @@ fn run_map(stig: &STig, file: &MapFile, repeat: usize) -> Sample {
         }
         Err(no) => (Duration::ZERO, None, no.stats.expansions),
     };
-    Sample { plan: times[times.len() / 2], verify, length, expansions }
+    let ratio = if optimum {
+        let best = TangentGraph::default().optimal_path(&scene, file.start, file.goal, &Budget::default());
+        match (&best, length) {
+            (Ok(best), Some(len)) => Some(len / best.exact_length_m),
+            (Ok(_), None) => {
+                outln!("  {}: S-TIG found no path but the optimum exists", file.map.name);
+                None
+            }
+            _ => None,
+        }
+    } else {
+        None
+    };
+    Sample { ratio, plan: times[times.len() / 2], verify, length, expansions }
 }
 
 fn length(path: &[Point]) -> f64 {
@@ -88,13 +110,19 @@ fn report(label: &str, samples: &[Sample]) {
     let mut plan: Vec<_> = samples.iter().map(|s| s.plan).collect();
     let mut verify: Vec<_> = samples.iter().filter(|s| s.length.is_some()).map(|s| s.verify).collect();
     let mut exp: Vec<_> = samples.iter().map(|s| s.expansions).collect();
+    let mut ratios: Vec<f64> = samples.iter().filter_map(|s| s.ratio).collect();
     plan.sort();
     verify.sort();
     exp.sort();
+    ratios.sort_by(f64::total_cmp);
     let solved = samples.iter().filter(|s| s.length.is_some()).count();
     let verify_median = if verify.is_empty() { 0.0 } else { us(quantile(&verify, 0.5)) };
+    let ratio = |q: f64| match ratios.len() {
+        0 => "-".to_string(),
+        n => format!("{:.4}", ratios[((n - 1) as f64 * q).round() as usize]),
+    };
     outln!(
-        "{label:<22} {:>5}/{:<5} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9}",
+        "{label:<22} {:>5}/{:<5} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9} {:>9} {:>9}",
         solved,
         samples.len(),
         us(quantile(&plan, 0.5)),
@@ -102,6 +130,8 @@ fn report(label: &str, samples: &[Sample]) {
         us(*plan.last().unwrap()),
         verify_median,
         exp[exp.len() / 2],
+        ratio(0.5),
+        ratio(1.0),
     );
 }
 
@@ -121,7 +151,8 @@ fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         "s-tig-paper" => Variant::Paper,
         other => anyhow::bail!("unknown planner {other:?} (s-tig, s-tig-paper)"),
     };
-    let stig = STig { params: STigParams { variant, ..STigParams::default() } };
+    let stig =
+        STig { params: STigParams { variant, neighbour_tangents: args.thorough, ..STigParams::default() } };
     outln!("planner {} ({} maps per family, median of {} runs per map)", stig.name(), args.maps, args.repeat);
     outln!(
         "{:<22} {:>11} {:>10} {:>10} {:>10} {:>10} {:>9}",
@@ -134,14 +165,16 @@ fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         "p50 exp"
     );
     for family in Family::ALL {
-        let samples: Vec<_> =
-            (1..=args.maps).map(|seed| run_map(&stig, &generate(family, seed), args.repeat)).collect();
+        let samples: Vec<_> = (1..=args.maps)
+            .map(|seed| run_map(&stig, &generate(family, seed), args.repeat, args.optimum))
+            .collect();
         report(&family.to_string(), &samples);
     }
     if !args.no_scaling {
         for n in [100, 1_000, 10_000] {
-            let samples: Vec<_> =
-                (1..=5).map(|seed| run_map(&stig, &scaling_map(n, 10_000.0, seed), args.repeat)).collect();
+            let samples: Vec<_> = (1..=5)
+                .map(|seed| run_map(&stig, &scaling_map(n, 10_000.0, seed), args.repeat, false))
+                .collect();
             report(&format!("scaling {n} / 10 km"), &samples);
         }
     }

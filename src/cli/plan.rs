@@ -35,6 +35,11 @@ pub struct PlanArgs {
     /// The virtual ellipse margin d of Eq. 2, metres.
     #[arg(long)]
     virtual_margin: Option<f64>,
+    /// Also wrap the neighbours of every wrapped obstacle: shorter paths on
+    /// dense maps (worst case about 8% -> 3% over the optimum), about ten
+    /// times the plan time there.
+    #[arg(long)]
+    thorough: bool,
     /// Expansion budget of the search.
     #[arg(long)]
     max_expansions: Option<usize>,
@@ -126,6 +131,7 @@ fn stig_from_args(args: &PlanArgs) -> Option<STig> {
     if let Some(d) = args.virtual_margin {
         params.virtual_margin_m = d;
     }
+    params.neighbour_tangents = args.thorough;
     Some(STig { params })
 }
 
