@@ -39,8 +39,10 @@
 //! waypoint touches an inflated boundary to rounding, or when the clear cut is
 //! below `2^-MAX_HALVINGS` of the leg limit.
 
-use crate::geometry::{cross, Ellipse, Point, Vector};
+use crate::geometry::tolerance::CLEAR_DEPTH_REL;
+use crate::geometry::{cross, Ellipse, Point, SegmentHit, Vector};
 use crate::scene::Scene;
+use std::collections::HashMap;
 
 /// Halvings of the cut tried before the turn falls back to its sharp corner;
 /// the smallest cut tried is `2^-30` (about 1e-9) of the leg limit.
@@ -228,26 +230,49 @@ impl QuadBezier {
     /// `n_chords + 1` points from `p0` to `p2` (both exact), about equally
     /// spaced along the arc.
     pub fn sample(&self, n_chords: usize) -> Vec<Point> {
-        self.arc_length_params(n_chords).into_iter().map(|t| self.eval(t)).collect()
+        let mut out = Vec::new();
+        self.sample_into(n_chords, &mut SampleBuffers::default(), &mut out);
+        out
+    }
+
+    /// [`QuadBezier::sample`] into `out` (cleared first), with scratch space
+    /// that the caller keeps across calls so that the hot loop of the cut
+    /// search never allocates. The points are bit for bit those of `sample`.
+    fn sample_into(&self, n_chords: usize, bufs: &mut SampleBuffers, out: &mut Vec<Point>) {
+        self.arc_length_params_into(n_chords, &mut bufs.cumulative, &mut bufs.params);
+        out.clear();
+        out.extend(bufs.params.iter().map(|&t| self.eval(t)));
     }
 
     /// The parameters of [`QuadBezier::sample`]: 0, 1 and `n - 1` between.
+    #[cfg(test)]
     fn arc_length_params(&self, n_chords: usize) -> Vec<f64> {
+        let mut out = Vec::new();
+        self.arc_length_params_into(n_chords, &mut Vec::new(), &mut out);
+        out
+    }
+
+    /// The parameters of [`QuadBezier::sample`] into `out`, using
+    /// `cumulative` as scratch (both cleared first).
+    fn arc_length_params_into(&self, n_chords: usize, cumulative: &mut Vec<f64>, out: &mut Vec<f64>) {
         let n = n_chords.max(1);
         // Invert the arc length through a table of chords four times finer
         // than the output: cheap, and even to a few percent even across a
         // near-cusp, which is all "about the spacing" asks for.
         let m = 4 * n + 16;
-        let mut cumulative = Vec::with_capacity(m + 1);
+        cumulative.clear();
+        cumulative.reserve(m + 1);
         cumulative.push(0.0);
         let mut prev = self.p0;
+        let mut total = 0.0;
         for i in 1..=m {
             let p = self.eval(i as f64 / m as f64);
-            cumulative.push(cumulative[i - 1] + (p - prev).norm());
+            total += (p - prev).norm();
+            cumulative.push(total);
             prev = p;
         }
-        let total = cumulative[m];
-        let mut out = Vec::with_capacity(n + 1);
+        out.clear();
+        out.reserve(n + 1);
         out.push(0.0);
         let mut j = 0;
         for k in 1..n {
@@ -260,8 +285,14 @@ impl QuadBezier {
             out.push((j as f64 + frac) / m as f64);
         }
         out.push(1.0);
-        out
     }
+}
+
+/// Reusable scratch space for [`QuadBezier::sample_into`].
+#[derive(Debug, Default)]
+struct SampleBuffers {
+    cumulative: Vec<f64>,
+    params: Vec<f64>,
 }
 
 /// Five-point Gauss-Legendre quadrature of `f` over `[a, b]`.
@@ -357,102 +388,259 @@ pub struct SmoothedPath {
 /// at its turns.
 ///
 /// The returned polyline passes [`crate::verify::verify_polyline`] whenever the
-/// raw path does. See the module docs for how each cut is chosen. Cost: a few
-/// to a few dozen curve checks per turn (about 45 at worst), each a handful of
-/// grid queries plus one [`Scene::is_clear`] per chord.
+/// raw path does. See the module docs for how each cut is chosen. Cost: one
+/// [`Scene::near`] query and a triangle test per nearby obstacle for every
+/// turn; a turn whose largest control triangle touches no inflated obstacle
+/// is done then. The others search among the obstacles that touch it
+/// (usually one or two): a few to a few dozen candidate cuts (about 45 at
+/// worst), each a triangle test per such obstacle and, where one touches the
+/// candidate, the exact curve check and a chord check against it.
 pub fn smooth(scene: &Scene, waypoints: &[Point], params: &SmoothParams) -> SmoothedPath {
-    let spacing = params.spacing();
-    let radius = params.radius();
+    let raw = RawPath::new(waypoints);
+    let mut scratch = Scratch::default();
+    let mut turns = TurnsBuilder::with_capacity(raw.n_turns());
+    for k in 0..raw.n_turns() {
+        let turn = raw.turn(k, params.radius());
+        let cut = solve_turn(scene, &turn, params.spacing(), &mut scratch);
+        turns.push(&raw, k, &turn, cut, params.radius());
+    }
+    raw.finish(turns, params.spacing(), &mut scratch.candidate.bufs)
+}
 
-    // Repeated consecutive waypoints have no leg between them, hence no turn.
-    let mut pts: Vec<(usize, Point)> = Vec::with_capacity(waypoints.len());
-    for (i, p) in waypoints.iter().enumerate() {
-        if pts.last().is_none_or(|(_, q)| q != p) {
-            pts.push((i, *p));
+/// Smooths `waypoints` again after a replan, reusing what still holds of
+/// `previous`, the result of [`smooth`] (or of `resmooth`) on
+/// `previous_waypoints` with the same `params` in an earlier scene.
+///
+/// A turn of the new path is taken over from `previous` when its waypoint
+/// and both neighbouring waypoints are unchanged (the same points, so the
+/// same legs), its largest and required cuts are the same, and its curve
+/// and the chords sampled from it are still clear in `scene`, checked
+/// exactly as [`smooth`] checks a candidate. Every other turn is searched
+/// afresh. So the result has all the guarantees of [`smooth`]'s, and it is
+/// identical to `smooth(scene, waypoints, params)` whenever the reused
+/// turns would have been computed the same way: always for a turn that
+/// took its largest cut, and whenever the scene changed only away from the
+/// control triangles of the reused turns (a pop-up obstacle that lies
+/// across a reused turn's triangle but misses its curve can make `smooth`
+/// search to a different cut, which `resmooth` does not).
+///
+/// If `previous` does not match `previous_waypoints` (a different number of
+/// turns or other waypoint indices), nothing is reused.
+pub fn resmooth(
+    scene: &Scene,
+    waypoints: &[Point],
+    params: &SmoothParams,
+    previous: &SmoothedPath,
+    previous_waypoints: &[Point],
+) -> SmoothedPath {
+    resmooth_reusing(scene, waypoints, params, previous, previous_waypoints).0
+}
+
+/// [`resmooth`], with whether each turn was reused.
+fn resmooth_reusing(
+    scene: &Scene,
+    waypoints: &[Point],
+    params: &SmoothParams,
+    previous: &SmoothedPath,
+    previous_waypoints: &[Point],
+) -> (SmoothedPath, Vec<bool>) {
+    let (spacing, radius) = (params.spacing(), params.radius());
+    let raw = RawPath::new(waypoints);
+    let old = RawPath::new(previous_waypoints);
+    let consistent = previous.turns.len() == old.n_turns()
+        && previous.turns.iter().enumerate().all(|(k, t)| t.waypoint_idx == old.pts[k + 1].0);
+    let mut by_corner: HashMap<[u64; 6], usize> = HashMap::new();
+    if consistent {
+        for k in 0..old.n_turns() {
+            by_corner.entry(old.corner_key(k)).or_insert(k);
         }
     }
-    let n = pts.len();
-    if n < 2 {
-        let polyline = pts.iter().map(|(_, p)| *p).collect();
-        return SmoothedPath {
-            pieces: Vec::new(),
-            polyline,
-            turns: Vec::new(),
-            min_radius_violations: Vec::new(),
-        };
+    let mut scratch = Scratch::default();
+    let mut turns = TurnsBuilder::with_capacity(raw.n_turns());
+    let mut reused = Vec::with_capacity(raw.n_turns());
+    for k in 0..raw.n_turns() {
+        let turn = raw.turn(k, radius);
+        let kept = by_corner
+            .get(&raw.corner_key(k))
+            .map(|&j| &previous.turns[j])
+            .filter(|prev| {
+                let cut = prev.cut_m;
+                turn.max_cut.is_finite()
+                    && prev.max_cut_m.to_bits() == turn.max_cut.to_bits()
+                    && prev.required_cut_m.map(f64::to_bits) == turn.required_cut.map(f64::to_bits)
+                    && (0.0..=turn.max_cut).contains(&cut)
+                    && (cut == 0.0 || scratch.curve_is_clear(scene, &turn.curve(cut), spacing))
+            })
+            .map(|prev| prev.cut_m);
+        let cut = kept.unwrap_or_else(|| solve_turn(scene, &turn, spacing, &mut scratch));
+        reused.push(kept.is_some());
+        turns.push(&raw, k, &turn, cut, radius);
     }
-    let legs: Vec<Leg> = pts.windows(2).map(|w| Leg::new(w[0].1, w[1].1)).collect();
+    (raw.finish(turns, spacing, &mut scratch.candidate.bufs), reused)
+}
 
-    let mut turns = Vec::with_capacity(n - 2);
-    let mut curves: Vec<Option<QuadBezier>> = Vec::with_capacity(n - 2);
-    for i in 1..n - 1 {
-        let (inc, out) = (&legs[i - 1], &legs[i]);
+/// A raw path with repeated consecutive waypoints merged (they have no leg
+/// between them, hence no turn), and its legs.
+struct RawPath {
+    /// Input index and position of each kept waypoint.
+    pts: Vec<(usize, Point)>,
+    legs: Vec<Leg>,
+}
+
+impl RawPath {
+    fn new(waypoints: &[Point]) -> RawPath {
+        let mut pts: Vec<(usize, Point)> = Vec::with_capacity(waypoints.len());
+        for (i, p) in waypoints.iter().enumerate() {
+            if pts.last().is_none_or(|(_, q)| q != p) {
+                pts.push((i, *p));
+            }
+        }
+        let legs = pts.windows(2).map(|w| Leg::new(w[0].1, w[1].1)).collect();
+        RawPath { pts, legs }
+    }
+
+    fn n_turns(&self) -> usize {
+        self.pts.len().saturating_sub(2)
+    }
+
+    /// Turn `k`, at waypoint `pts[k + 1]`.
+    fn turn(&self, k: usize, radius: Option<f64>) -> Turn {
+        let n = self.pts.len();
+        let i = k + 1;
+        let (inc, out) = (self.legs[i - 1], self.legs[i]);
         // Start and goal are not turns, so the first and last legs belong
         // wholly to their one turn; an interior leg is shared by two turns and
         // each may take half, so curves never overlap.
         let limit_in = if i == 1 { inc.len } else { 0.5 * inc.len };
         let limit_out = if i == n - 2 { out.len } else { 0.5 * out.len };
-        let max_cut = limit_in.min(limit_out);
         let turn_rad = cross(&inc.dir, &out.dir).abs().atan2(inc.dir.dot(&out.dir));
-        let required_cut = radius.map(|r| required_cut_m(r, turn_rad));
-        let cut = search_cut(max_cut, required_cut, |c| {
-            let curve = turn_curve(inc, out, c);
-            curve_is_clear(scene, &curve)
-                && chords_are_clear(scene, &curve.sample(curve_chords(&curve, spacing)))
-        });
-        let curve = (cut > 0.0).then(|| turn_curve(inc, out, cut));
-        let min_radius_m = match curve {
-            Some(c) => c.min_radius_m(),
-            None if turn_rad == 0.0 => f64::INFINITY,
-            None => 0.0,
-        };
-        let meets_min_radius = radius.is_none_or(|r| min_radius_m >= r * (1.0 - RADIUS_REL_TOL));
-        turns.push(TurnReport {
-            waypoint_idx: pts[i].0,
-            cut_m: cut,
-            max_cut_m: max_cut,
-            required_cut_m: required_cut,
+        Turn {
+            inc,
+            out,
+            max_cut: limit_in.min(limit_out),
             turn_rad,
-            min_radius_m,
-            meets_min_radius,
-        });
-        curves.push(curve);
-    }
-
-    let mut pieces = Vec::with_capacity(2 * n);
-    let mut cursor = pts[0].1;
-    for (i, curve) in curves.iter().enumerate() {
-        match curve {
-            Some(c) => {
-                push_line(&mut pieces, cursor, c.p0);
-                pieces.push(PathPiece::Curve(*c));
-                cursor = c.p2;
-            }
-            None => {
-                let corner = pts[i + 1].1;
-                push_line(&mut pieces, cursor, corner);
-                cursor = corner;
-            }
+            required_cut: radius.map(|r| required_cut_m(r, turn_rad)),
         }
     }
-    push_line(&mut pieces, cursor, pts[n - 1].1);
 
-    let mut polyline = vec![pts[0].1];
-    for piece in &pieces {
-        let points = match piece {
-            PathPiece::Line { from, to } => sample_line(from, to, spacing),
-            PathPiece::Curve(c) => c.sample(curve_chords(c, spacing)),
-        };
-        for p in points {
+    /// The exact bits of turn `k`'s waypoint and its two neighbours, which
+    /// fix its legs.
+    fn corner_key(&self, k: usize) -> [u64; 6] {
+        let (a, b, c) = (self.pts[k].1, self.pts[k + 1].1, self.pts[k + 2].1);
+        [a.x, a.y, b.x, b.y, c.x, c.y].map(f64::to_bits)
+    }
+
+    /// The pieces and the sampled polyline of the path with these turns.
+    fn finish(&self, turns: TurnsBuilder, spacing: f64, bufs: &mut SampleBuffers) -> SmoothedPath {
+        let TurnsBuilder { reports: turns, curves } = turns;
+        let n = self.pts.len();
+        if n < 2 {
+            let polyline = self.pts.iter().map(|(_, p)| *p).collect();
+            return SmoothedPath {
+                pieces: Vec::new(),
+                polyline,
+                turns: Vec::new(),
+                min_radius_violations: Vec::new(),
+            };
+        }
+        let mut pieces = Vec::with_capacity(2 * n);
+        let mut cursor = self.pts[0].1;
+        for (i, curve) in curves.iter().enumerate() {
+            match curve {
+                Some(c) => {
+                    push_line(&mut pieces, cursor, c.p0);
+                    pieces.push(PathPiece::Curve(*c));
+                    cursor = c.p2;
+                }
+                None => {
+                    let corner = self.pts[i + 1].1;
+                    push_line(&mut pieces, cursor, corner);
+                    cursor = corner;
+                }
+            }
+        }
+        push_line(&mut pieces, cursor, self.pts[n - 1].1);
+
+        let mut polyline = vec![self.pts[0].1];
+        let mut points = Vec::new();
+        let push = |p: Point, polyline: &mut Vec<Point>| {
             if polyline.last() != Some(&p) {
                 polyline.push(p);
             }
+        };
+        for piece in &pieces {
+            match piece {
+                PathPiece::Line { from, to } => {
+                    let d = to - from;
+                    let n = chord_count(d.norm(), spacing);
+                    for k in 1..n {
+                        push(from + d * (k as f64 / n as f64), &mut polyline);
+                    }
+                    push(*to, &mut polyline);
+                }
+                PathPiece::Curve(c) => {
+                    c.sample_into(curve_chords(c, spacing), bufs, &mut points);
+                    for p in &points {
+                        push(*p, &mut polyline);
+                    }
+                }
+            }
         }
+
+        let min_radius_violations =
+            turns.iter().filter(|t| !t.meets_min_radius).map(|t| t.waypoint_idx).collect();
+        SmoothedPath { pieces, polyline, turns, min_radius_violations }
+    }
+}
+
+/// One turn of a raw path: its legs and what they allow.
+#[derive(Debug, Clone, Copy)]
+struct Turn {
+    inc: Leg,
+    out: Leg,
+    /// The largest cut the legs allow.
+    max_cut: f64,
+    turn_rad: f64,
+    required_cut: Option<f64>,
+}
+
+impl Turn {
+    fn curve(&self, cut: f64) -> QuadBezier {
+        turn_curve(&self.inc, &self.out, cut)
+    }
+}
+
+/// The reports and curves of the turns, in path order.
+struct TurnsBuilder {
+    reports: Vec<TurnReport>,
+    curves: Vec<Option<QuadBezier>>,
+}
+
+impl TurnsBuilder {
+    fn with_capacity(n: usize) -> TurnsBuilder {
+        TurnsBuilder { reports: Vec::with_capacity(n), curves: Vec::with_capacity(n) }
     }
 
-    let min_radius_violations =
-        turns.iter().filter(|t| !t.meets_min_radius).map(|t| t.waypoint_idx).collect();
-    SmoothedPath { pieces, polyline, turns, min_radius_violations }
+    /// Records turn `k` of `raw` flown with `cut` (0 keeps the corner).
+    fn push(&mut self, raw: &RawPath, k: usize, turn: &Turn, cut: f64, radius: Option<f64>) {
+        let curve = (cut > 0.0).then(|| turn.curve(cut));
+        let min_radius_m = match curve {
+            Some(c) => c.min_radius_m(),
+            None if turn.turn_rad == 0.0 => f64::INFINITY,
+            None => 0.0,
+        };
+        let meets_min_radius = radius.is_none_or(|r| min_radius_m >= r * (1.0 - RADIUS_REL_TOL));
+        self.reports.push(TurnReport {
+            waypoint_idx: raw.pts[k + 1].0,
+            cut_m: cut,
+            max_cut_m: turn.max_cut,
+            required_cut_m: turn.required_cut,
+            turn_rad: turn.turn_rad,
+            min_radius_m,
+            meets_min_radius,
+        });
+        self.curves.push(curve);
+    }
 }
 
 fn push_line(pieces: &mut Vec<PathPiece>, from: Point, to: Point) {
@@ -503,6 +691,16 @@ fn turn_curve(inc: &Leg, out: &Leg, cut: f64) -> QuadBezier {
 }
 
 fn curve_chords(c: &QuadBezier, spacing: f64) -> usize {
+    // The arc lies between the chord and the control polygon in length; when
+    // both give the same count (most short curves), the quadrature that
+    // would pin it down is not needed. The slack covers its tolerance.
+    let chord = (c.p2 - c.p0).norm();
+    let polygon = (c.p1 - c.p0).norm() + (c.p2 - c.p1).norm();
+    let slack = 1e-9 * polygon;
+    let fewest = chord_count(chord - slack, spacing);
+    if fewest == chord_count(polygon + slack, spacing) {
+        return fewest.max(2);
+    }
     chord_count(c.arc_length_m(), spacing).max(2)
 }
 
@@ -515,14 +713,17 @@ fn chord_count(len: f64, spacing: f64) -> usize {
     }
 }
 
-/// Points along `from`-`to` after `from`, about `spacing` apart, ending
-/// exactly at `to`.
-fn sample_line(from: &Point, to: &Point, spacing: f64) -> Vec<Point> {
-    let d = to - from;
-    let n = chord_count(d.norm(), spacing);
-    let mut out: Vec<Point> = (1..n).map(|k| from + d * (k as f64 / n as f64)).collect();
-    out.push(*to);
-    out
+/// What one candidate check found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Verdict {
+    /// Whether the candidate's curve and chords are clear: the only thing
+    /// the search decides by.
+    clear: bool,
+    /// When the chords decided, how far the nearest chord stays from the
+    /// clearance limit (positive) or how far the deepest passes it
+    /// (negative), in the ellipse's implicit function: a hint where the limit
+    /// lies, used only to place the next candidate. `None` when unknown.
+    margin: Option<f64>,
 }
 
 /// Finds the cut for one turn: the largest cut `clear` accepts, searched from
@@ -531,41 +732,96 @@ fn sample_line(from: &Point, to: &Point, spacing: f64) -> Vec<Point> {
 /// be monotone: the result is always a cut `clear` accepted (or 0). When a
 /// radius is requested and the search lands below `required_cut`, the
 /// required cut itself is tried before giving up on the radius.
+#[cfg(test)]
 fn search_cut(max_cut: f64, required_cut: Option<f64>, mut clear: impl FnMut(f64) -> bool) -> f64 {
+    search_cut_guided(max_cut, required_cut, 0.0, |c| Verdict { clear: clear(c), margin: None })
+}
+
+/// Extra steps the guided search may take over plain bisection (ITP's `n0`).
+const ITP_EXTRA_STEPS: i32 = 1;
+
+/// ITP's truncation factor, relative to the starting bracket: how far past
+/// the regula falsi point a step leans toward the bisection point.
+const ITP_KAPPA1: f64 = 0.1;
+
+/// [`search_cut`] guided by the candidates' margins. Halving is the same;
+/// the bracket between the largest clear and the smallest colliding cut is
+/// then closed by ITP (Oliveira and Takahashi, 2020): each step goes to the
+/// regula falsi point of the two margins, truncated and projected so that
+/// the bracket never shrinks slower than bisection allows (at most
+/// [`ITP_EXTRA_STEPS`] more steps than bisection in the worst case), and
+/// with the chords' margins, close to linear in the cut, it typically closes
+/// in a few steps. Without margins every step is a bisection. It stops when
+/// the bracket is no wider than `2^-BISECTION_STEPS` of its start or than
+/// `min_tol`. As before only the verdicts decide: the cut returned is one
+/// `check` called clear (or 0).
+fn search_cut_guided(
+    max_cut: f64,
+    required_cut: Option<f64>,
+    min_tol: f64,
+    mut check: impl FnMut(f64) -> Verdict,
+) -> f64 {
     if max_cut.is_nan() || max_cut <= 0.0 {
         return 0.0;
     }
-    if clear(max_cut) {
+    let first = check(max_cut);
+    if first.clear {
         return max_cut;
     }
-    let mut hi = max_cut;
-    let mut lo = 0.0;
+    let (mut hi, mut f_hi) = (max_cut, first.margin);
+    let (mut lo, mut f_lo) = (0.0, None);
     for _ in 0..MAX_HALVINGS {
         let c = 0.5 * hi;
-        if clear(c) {
-            lo = c;
+        let v = check(c);
+        if v.clear {
+            (lo, f_lo) = (c, v.margin);
             break;
         }
-        hi = c;
+        (hi, f_hi) = (c, v.margin);
     }
     if lo > 0.0 {
-        for _ in 0..BISECTION_STEPS {
+        let width0 = hi - lo;
+        let tol = (width0 * 0.5f64.powi(BISECTION_STEPS as i32)).max(min_tol);
+        let eps = 0.5 * tol;
+        let n_max = (width0 / tol).log2().ceil().max(0.0) as i32 + ITP_EXTRA_STEPS;
+        let kappa1 = ITP_KAPPA1 / width0;
+        for j in 0..n_max {
+            let width = hi - lo;
+            if width <= tol {
+                break;
+            }
             let mid = 0.5 * (lo + hi);
-            if clear(mid) {
-                lo = mid;
+            let mut x = mid;
+            if let (Some(a), Some(b)) = (f_lo, f_hi) {
+                if a > 0.0 && b < 0.0 {
+                    let falsi = (hi * a - lo * b) / (a - b);
+                    let sigma = if mid >= falsi { 1.0 } else { -1.0 };
+                    let delta = kappa1 * width * width;
+                    let truncated = if delta <= (mid - falsi).abs() { falsi + sigma * delta } else { mid };
+                    let r = (eps * 2f64.powi(n_max - j) - 0.5 * width).max(0.0);
+                    x = if (truncated - mid).abs() <= r { truncated } else { mid - sigma * r };
+                }
+            }
+            if !(x > lo && x < hi) {
+                x = mid;
+            }
+            let v = check(x);
+            if v.clear {
+                (lo, f_lo) = (x, v.margin);
             } else {
-                hi = mid;
+                (hi, f_hi) = (x, v.margin);
             }
         }
     }
     match required_cut {
-        Some(req) if lo < req && req < max_cut && clear(req) => req,
+        Some(req) if lo < req && req < max_cut && check(req).clear => req,
         _ => lo,
     }
 }
 
-/// Whether the curve stays outside every inflated ellipse (touching allowed).
-/// Sufficient, never sampled: see the module docs.
+/// Whether the curve stays outside every inflated ellipse (touching allowed),
+/// against the whole scene: the reference for [`curve_is_clear_among`].
+#[cfg(test)]
 fn curve_is_clear(scene: &Scene, curve: &QuadBezier) -> bool {
     let ellipses = scene.inflated();
     let mut stack = vec![(*curve, 0u32)];
@@ -626,9 +882,277 @@ fn strictly_inside_triangle(p: &Point, a: &Point, b: &Point, c: &Point) -> bool 
 }
 
 /// The chords of a sampled curve cut inside it, toward the obstacle a raw
-/// path usually wraps, so they are checked on their own.
+/// path usually wraps, so they are checked on their own. Against the whole
+/// scene: the reference for [`CandidateCheck::is_clear`].
+#[cfg(test)]
 fn chords_are_clear(scene: &Scene, points: &[Point]) -> bool {
     points.windows(2).all(|w| scene.is_clear(&w[0], &w[1]))
+}
+
+/// Whether the closed triangle `a b c` meets the open interior of `e`: an
+/// edge enters it, a corner is inside, or (the edges missing it) it lies
+/// wholly inside, which its centre decides. The centre test is closed, so a
+/// flat triangle keeps whatever lies on its line; erring that way only ever
+/// keeps an obstacle that needs no keeping.
+fn triangle_touches(e: &Ellipse, a: &Point, b: &Point, c: &Point) -> bool {
+    e.contains(a)
+        || e.contains(b)
+        || e.contains(c)
+        || e.segment_enters(a, b)
+        || e.segment_enters(b, c)
+        || e.segment_enters(c, a)
+        || {
+            let p = &e.center;
+            let d1 = cross(&(b - a), &(p - a));
+            let d2 = cross(&(c - b), &(p - b));
+            let d3 = cross(&(a - c), &(p - c));
+            (d1 >= 0.0 && d2 >= 0.0 && d3 >= 0.0) || (d1 <= 0.0 && d2 <= 0.0 && d3 <= 0.0)
+        }
+}
+
+/// The cut for one turn: [`search_cut`] over the candidates the turn's legs
+/// allow, each checked against only the inflated obstacles that can touch
+/// the control triangle of the largest cut.
+///
+/// Every candidate curve, every piece its check subdivides it into and every
+/// chord sampled from it lies in its own control triangle, which lies in that
+/// largest triangle (its end control points are nearer the waypoint on the
+/// same legs). An obstacle that stays [`HULL_MARGIN_REL`]-far from the
+/// largest triangle therefore cannot block any of them, in the scene-wide
+/// tests or here: checking only the others gives the very answers a check
+/// against the whole scene gives, at the cost of a few direct ellipse tests.
+/// With none near, the largest cut is clear and the search would take it at
+/// its first call.
+fn solve_turn(scene: &Scene, turn: &Turn, spacing: f64, scratch: &mut Scratch) -> f64 {
+    if !(turn.max_cut > 0.0) {
+        return 0.0;
+    }
+    let Scratch { nearby, candidate } = scratch;
+    collect_nearby(scene, &turn.curve(turn.max_cut), nearby);
+    if nearby.is_empty() {
+        return turn.max_cut;
+    }
+    search_cut_guided(turn.max_cut, turn.required_cut, CUT_TOL_SPACINGS * spacing, |c| {
+        candidate.check(&turn.curve(c), spacing, nearby)
+    })
+}
+
+/// The cut search stops once the remaining bracket is narrower than this
+/// many sample spacings: moving the curve's ends by less changes nothing the
+/// sampled polyline can show.
+const CUT_TOL_SPACINGS: f64 = 1.0 / 1024.0;
+
+/// Margin, relative to the largest coordinate of a turn's triangle, within
+/// which an obstacle counts as touching it. Rounding moves the points of a
+/// candidate (its subdivided pieces, its sample points) off the exact
+/// triangle by some 1e-15 of their coordinates: a margin six orders above
+/// that keeps every obstacle that any check could see, and costs nothing
+/// else (a kept obstacle is only tested exactly).
+const HULL_MARGIN_REL: f64 = 1e-9;
+
+/// Scratch space reused across the turns of one smoothing.
+#[derive(Debug, Default)]
+struct Scratch {
+    /// The obstacles near the current turn's largest triangle.
+    nearby: Vec<Nearby>,
+    candidate: CandidateCheck,
+}
+
+impl Scratch {
+    /// Whether `curve` and its chords at `spacing` are clear in `scene`, by
+    /// the same tests as a candidate of the cut search.
+    fn curve_is_clear(&mut self, scene: &Scene, curve: &QuadBezier, spacing: f64) -> bool {
+        collect_nearby(scene, curve, &mut self.nearby);
+        self.nearby.is_empty() || self.candidate.check(curve, spacing, &self.nearby).clear
+    }
+}
+
+/// An inflated obstacle near a turn, prepared for direct tests.
+#[derive(Debug, Clone, Copy)]
+struct Nearby {
+    /// The inflated ellipse, tested exactly as [`Scene::is_clear`] and the
+    /// curve check test it.
+    e: Ellipse,
+    /// `e.bounding_box()`, exactly as the scene's reject test uses it.
+    lo: Point,
+    hi: Point,
+    /// `e` scaled to contain every point within the turn's margin of it,
+    /// for the conservative "may touch" tests, and its bounding box.
+    grown: Ellipse,
+    grown_lo: Point,
+    grown_hi: Point,
+}
+
+impl Nearby {
+    fn new(e: &Ellipse, margin: f64) -> Nearby {
+        // A convex shape scaled about an inner point by 1 + s contains every
+        // point within s times its inradius (here min(a, b)) of it.
+        let grown = e.grown(margin / e.a.min(e.b));
+        let (lo, hi) = e.bounding_box();
+        let (grown_lo, grown_hi) = grown.bounding_box();
+        Nearby { e: *e, lo, hi, grown, grown_lo, grown_hi }
+    }
+
+    /// Whether the closed triangle of `c` may touch the obstacle: false only
+    /// when it stays at least the margin away.
+    fn may_touch(&self, c: &QuadBezier) -> bool {
+        let (lo, hi) = triangle_box(c);
+        boxes_overlap(lo, hi, self.grown_lo, self.grown_hi)
+            && triangle_touches(&self.grown, &c.p0, &c.p1, &c.p2)
+    }
+
+    /// Whether the segment `p`-`q` is blocked by this obstacle under the
+    /// planner's clearance policy, exactly as in [`Scene::is_clear`] (an
+    /// entry deeper than [`CLEAR_DEPTH_REL`]), with its margin: the
+    /// segment's smallest implicit value less that limit. `None` when the
+    /// scene's box reject skips it (then it is not blocked either).
+    fn segment_check(&self, p: &Point, q: &Point) -> Option<(bool, f64)> {
+        let (seg_lo, seg_hi) =
+            (Point::new(p.x.min(q.x), p.y.min(q.y)), Point::new(p.x.max(q.x), p.y.max(q.y)));
+        if seg_hi.x < self.lo.x || seg_lo.x > self.hi.x || seg_hi.y < self.lo.y || seg_lo.y > self.hi.y {
+            return None;
+        }
+        let depth = self.e.segment_min_implicit(p, q);
+        let blocked =
+            matches!(self.e.segment_hit(p, q), SegmentHit::Enters { .. }) && depth < 1.0 - CLEAR_DEPTH_REL;
+        Some((blocked, depth - (1.0 - CLEAR_DEPTH_REL)))
+    }
+}
+
+/// Collects into `out` the inflated obstacles that may touch the closed
+/// control triangle of `hull`: a [`Scene::near`] query over its box, then a
+/// box and an exact triangle test against each ellipse grown by the margin.
+/// A triangle with a non-finite corner keeps every obstacle.
+fn collect_nearby(scene: &Scene, hull: &QuadBezier, out: &mut Vec<Nearby>) {
+    out.clear();
+    let ellipses = scene.inflated();
+    let (lo, hi) = triangle_box(hull);
+    let corners = [lo.x, lo.y, hi.x, hi.y];
+    if !corners.iter().all(|v| v.is_finite()) {
+        out.extend(ellipses.iter().map(|e| Nearby::new(e, 0.0)));
+        return;
+    }
+    let scale = corners.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let margin = HULL_MARGIN_REL * (1.0 + scale);
+    let centre = Point::from((lo.coords + hi.coords) * 0.5);
+    let radius = 0.5 * (hi.x - lo.x).max(hi.y - lo.y) + margin;
+    for idx in scene.near(&centre, radius) {
+        let near = Nearby::new(&ellipses[idx], margin);
+        if near.may_touch(hull) {
+            out.push(near);
+        }
+    }
+}
+
+/// The checks of one candidate cut, with scratch space kept across calls.
+#[derive(Debug, Default)]
+struct CandidateCheck {
+    /// The nearby obstacles that may touch the candidate's own triangle.
+    touching: Vec<Nearby>,
+    stack: Vec<(QuadBezier, u32)>,
+    points: Vec<Point>,
+    bufs: SampleBuffers,
+}
+
+impl CandidateCheck {
+    /// Whether the curve is clear (exactly, by subdivision) and so is every
+    /// chord of its sampling at `spacing`, given every obstacle that may touch
+    /// its control triangle among `nearby`; with the chords' margin.
+    fn check(&mut self, curve: &QuadBezier, spacing: f64, nearby: &[Nearby]) -> Verdict {
+        self.touching.clear();
+        self.touching.extend(nearby.iter().filter(|n| n.may_touch(curve)));
+        if self.touching.is_empty() {
+            return Verdict { clear: true, margin: None };
+        }
+        let n_chords = curve_chords(curve, spacing);
+        let curve_first = n_chords > CHORDS_FIRST_MAX;
+        if curve_first && !curve_is_clear_among(&self.touching, curve, &mut self.stack) {
+            return Verdict { clear: false, margin: None };
+        }
+        curve.sample_into(n_chords, &mut self.bufs, &mut self.points);
+        let mut clear = true;
+        let mut margin: Option<f64> = None;
+        for w in self.points.windows(2) {
+            for near in &self.touching {
+                if let Some((blocked, m)) = near.segment_check(&w[0], &w[1]) {
+                    clear &= !blocked;
+                    margin = Some(margin.map_or(m, |x| x.min(m)));
+                }
+            }
+        }
+        if !clear || curve_first {
+            return Verdict { clear, margin };
+        }
+        if curve_is_clear_among(&self.touching, curve, &mut self.stack) {
+            Verdict { clear, margin }
+        } else {
+            Verdict { clear: false, margin: None }
+        }
+    }
+}
+
+/// Above this many chords a candidate's curve is checked before its chords
+/// are sampled. Both must pass, so the order changes only the cost: the
+/// chords bind first near the limit (they cut inside the curve, toward the
+/// obstacle), so checking them first saves the curve check there, but a
+/// long curve that swings through an obstacle fails its curve check in a
+/// few subdivisions, far cheaper than sampling it.
+const CHORDS_FIRST_MAX: usize = 16;
+
+
+/// Whether the curve stays outside every ellipse of `obstacles` (touching
+/// allowed). Sufficient, never sampled: see the module docs. A piece is
+/// tested against an obstacle whose grown box its box overlaps, which
+/// includes every obstacle it can touch.
+fn curve_is_clear_among(
+    obstacles: &[Nearby],
+    curve: &QuadBezier,
+    stack: &mut Vec<(QuadBezier, u32)>,
+) -> bool {
+    stack.clear();
+    stack.push((*curve, 0u32));
+    let mut nodes = 0usize;
+    while let Some((c, depth)) = stack.pop() {
+        nodes += 1;
+        if nodes > MAX_SUBDIVISION_NODES {
+            return false;
+        }
+        let (lo, hi) = triangle_box(&c);
+        let mut blocked = false;
+        for near in obstacles.iter().filter(|n| boxes_overlap(lo, hi, n.grown_lo, n.grown_hi)) {
+            let e = &near.e;
+            // The piece's end points lie on the curve: inside means a real
+            // collision, and no amount of subdividing will clear it.
+            if e.contains(&c.p0) || e.contains(&c.p2) {
+                return false;
+            }
+            blocked = blocked || !triangle_is_clear(e, &c.p0, &c.p1, &c.p2);
+        }
+        if blocked {
+            if depth >= MAX_SUBDIVISION_DEPTH {
+                return false;
+            }
+            let (left, right) = c.split(0.5);
+            stack.push((right, depth + 1));
+            stack.push((left, depth + 1));
+        }
+    }
+    true
+}
+
+fn boxes_overlap(lo: Point, hi: Point, other_lo: Point, other_hi: Point) -> bool {
+    !(hi.x < other_lo.x || lo.x > other_hi.x || hi.y < other_lo.y || lo.y > other_hi.y)
+}
+
+/// The cut search against the whole scene, as `smooth` did it before the
+/// obstacles near a turn were collected: the reference the fast search must
+/// agree with.
+#[cfg(test)]
+fn reference_cut(scene: &Scene, turn: &Turn, spacing: f64) -> f64 {
+    search_cut(turn.max_cut, turn.required_cut, |c| {
+        let curve = turn.curve(c);
+        curve_is_clear(scene, &curve) && chords_are_clear(scene, &curve.sample(curve_chords(&curve, spacing)))
+    })
 }
 
 #[cfg(test)]

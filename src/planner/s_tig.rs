@@ -32,6 +32,19 @@
 //!   Eq. 3 exactly as printed (no cost so far), which is greedy and circles
 //!   U-shaped traps.
 //!
+//! # Beyond the paper
+//! * Dominance: a candidate that a node already on the same obstacle side
+//!   reaches in a clear straight line for less is dropped. On dense maps this
+//!   cuts expansions from about 11,000 to 500 (70 ms to 2 ms).
+//! * An endpoint hugging an inflated boundary is lifted off the tangent band
+//!   first (see [`lift`]); the hop stays in the path.
+//! * When the forward search exhausts its candidates without a proof of
+//!   separation, the search runs once more from the goal: candidates are
+//!   generated toward the target, so an endpoint tucked between obstacles and
+//!   the bounds is often found from its own side.
+//! * [`STigParams::neighbour_tangents`] also wraps the obstacles near the one
+//!   being wrapped (`tig plan --thorough`).
+//!
 //! # Tightening
 //! Every vertex of the found path remembers the obstacle and side it wraps.
 //! Passes alternate a shortcut (drop vertices whose neighbours see each other)
