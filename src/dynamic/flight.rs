@@ -18,9 +18,6 @@ use crate::verify::verify_polyline;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// How many rejoin vertices a splice tries after the blocked stretch.
-const SPLICE_REJOINS: usize = 2;
-
 /// How a flight plans and smooths.
 #[derive(Debug, Clone, Default)]
 pub struct FlightParams {
@@ -168,14 +165,20 @@ impl Flight {
         position: Option<Point>,
         changes: &[ObstacleChange],
     ) -> Result<Update, FlightError> {
-        if !changes.is_empty() {
-            self.scene = Arc::new(apply_changes(self.scene.map(), changes)?);
+        // Validate everything before touching anything.
+        let scene =
+            if changes.is_empty() { None } else { Some(Arc::new(apply_changes(self.scene.map(), changes)?)) };
+        if let Some(p) = &position {
+            let map = scene.as_ref().unwrap_or(&self.scene).map();
+            match map.validate_endpoint("position", p) {
+                Ok(()) | Err(MapError::InsideObstacle { .. }) => {}
+                Err(e) => return Err(e.into()),
+            }
+        }
+        if let Some(scene) = scene {
+            self.scene = scene;
         }
         if let Some(p) = position {
-            self.scene.map().validate_endpoint("position", &p).or_else(|e| match e {
-                MapError::InsideObstacle { .. } => Ok(()),
-                other => Err(other),
-            })?;
             self.move_to(p);
         }
         let t0 = Instant::now();
@@ -233,35 +236,25 @@ impl Flight {
         };
         // The vertices next to a pop-up are often poor junctions: the old
         // path threaded a gap the pop-up now fills. So the splice may also
-        // start at the vehicle and rejoin one vertex later; the shortest of
-        // these local repairs wins.
+        // start at the vehicle and rejoin at the next free vertex; the
+        // shortest of these local repairs wins.
+        let next_free = (to + 1..self.raw.len()).find(|&i| self.scene.containing(&self.raw[i]).is_none());
         let froms = if from > 0 { vec![from, 0] } else { vec![0] };
-        let tos: Vec<usize> = std::iter::once(to)
-            .chain((to + 1..self.raw.len()).find(|&i| self.scene.containing(&self.raw[i]).is_none()))
-            .take(SPLICE_REJOINS)
-            .collect();
-        let spliced = froms
+        let tos: Vec<usize> = std::iter::once(to).chain(next_free).collect();
+        let best = froms
             .iter()
             .flat_map(|&f| tos.iter().map(move |&t| (f, t)))
             .filter_map(|(f, t)| splice(f, t).ok())
-            .min_by(|a, b| crate::metrics::length(&a.3).total_cmp(&crate::metrics::length(&b.3)))
-            .ok_or(());
-        let mut from = from;
-        let mut to = to;
-        let spliced = spliced.map(|(f, t, sub, new_raw)| {
-            (from, to) = (f, t);
-            (sub, new_raw)
-        });
-        let (kind, subpath, new_raw) = match spliced {
-            Ok((sub, new_raw)) => (ReplanKind::Splice, sub, new_raw),
-            Err(_) => match stig.plan(&self.scene, self.position(), self.goal, &self.params.budget) {
-                Ok(plan) => (ReplanKind::FromPosition, plan.waypoints.clone(), plan.waypoints),
+            .min_by(|a, b| crate::metrics::length(&a.3).total_cmp(&crate::metrics::length(&b.3)));
+        let (kind, replaced, subpath, new_raw) = match best {
+            Some((from, to, sub, new_raw)) => (ReplanKind::Splice, self.replaced(from, to), sub, new_raw),
+            None => match stig.plan(&self.scene, self.position(), self.goal, &self.params.budget) {
+                Ok(plan) => {
+                    let replaced = self.replaced(0, self.raw.len() - 1);
+                    (ReplanKind::FromPosition, replaced, plan.waypoints.clone(), plan.waypoints)
+                }
                 Err(no) => return Ok(Update::Unreachable { reason: no.reason, blocked_by }),
             },
-        };
-        let replaced = match kind {
-            ReplanKind::FromPosition => self.replaced(0, self.raw.len() - 1),
-            _ => self.replaced(from, to),
         };
         debug_assert!(verify_polyline(&self.scene, &new_raw).is_ok());
         self.raw = new_raw;
@@ -452,6 +445,14 @@ mod tests {
         );
         assert!(matches!(err, Err(FlightError::Map(MapError::NonPositiveAxis { .. }))));
         assert_eq!(f.scene().map(), &before);
+        // A bad position refuses the valid obstacle that came with it too.
+        let err = f.update(
+            Some(Point::new(-5.0, 100.0)),
+            &[ObstacleChange::Upsert(obstacle(2, 100.0, 100.0, 5.0, 5.0))],
+        );
+        assert!(matches!(err, Err(FlightError::Map(MapError::OutsideBounds { which: "position", .. }))));
+        assert_eq!(f.scene().map(), &before);
+        assert_eq!(f.position(), Point::new(10.0, 100.0));
     }
 
     #[test]
