@@ -2,8 +2,8 @@
 //! turning (Eqs. 5 and 6), and the clearance the paper does not tabulate but
 //! a safety case needs.
 //!
-//! Turning comes in two forms. [`turning`] measures each turn as the signed
-//! angle between consecutive directions, `atan2(cross, dot)`, which is right
+//! Turning comes in two forms. [`turning`] measures each turn as the angle
+//! between consecutive directions, `|atan2(cross, dot)|`, which is right
 //! for every direction and every turn up to 180 degrees; it is the one to use.
 //! [`turning_paper_eq6`] evaluates Eq. 6 as printed, from slopes, only so that
 //! our numbers can be compared with the paper's tables: it is undefined on
@@ -47,13 +47,15 @@ pub fn turning(path: &[Point]) -> f64 {
 /// - a turn of more than 90 degrees counts as 180 degrees minus the turn
 ///   (135 degrees gives 45; a reversal gives 0), since a slope does not know
 ///   which way along its line the path goes;
-/// - a vertical segment has no slope: the whole result is then NaN. That is
-///   also what evaluating the formula in IEEE arithmetic gives (inf/inf or
-///   inf * 0), returned explicitly so that it does not depend on that.
+/// - a vertical segment has no slope: if the path has any turn to measure,
+///   the whole result is NaN. That is also what evaluating the formula in
+///   IEEE arithmetic gives (inf/inf or inf * 0), returned explicitly so that
+///   it does not depend on that.
 ///
 /// A right angle between non-vertical segments (`1 + m1 m2 = 0`) is fine:
 /// the quotient is infinite and its arctangent 90 degrees. Repeated
-/// consecutive points are skipped, as in [`turning`].
+/// consecutive points are skipped, as in [`turning`]; fewer than three
+/// distinct points give 0.
 pub fn turning_paper_eq6(path: &[Point]) -> f64 {
     let dirs = directions(path);
     if dirs.iter().any(|d| d.x == 0.0) && dirs.len() >= 2 {
@@ -73,7 +75,7 @@ const INV_PHI: f64 = 0.618_033_988_749_894_8;
 /// A pair's search stops once its best value is within this of the proven
 /// lower bound, metres. Far below anything a clearance is compared with, and
 /// above the rounding of `signed_distance` at map coordinates.
-const CLEARANCE_TOL_M: f64 = 1e-9;
+pub const CLEARANCE_TOL_M: f64 = 1e-9;
 
 /// Golden-section iterations per pair at most; 100 shrink the bracket by
 /// 1e-21, past the precision of the parameter.
@@ -93,7 +95,8 @@ const MAX_GOLDEN_ITERS: usize = 100;
 /// and bounding-circle lower bounds against the best so far, seeded from an
 /// upper bound at the vertices, so the cost follows the pairs that are
 /// actually close. The value returned is the signed distance of a real point
-/// of the path.
+/// of the path (or 0 for a path that enters an ellipse by less than
+/// rounding).
 pub fn min_clearance(path: &[Point], ellipses: &[Ellipse]) -> f64 {
     if path.is_empty() || ellipses.is_empty() {
         return f64::INFINITY;
@@ -501,7 +504,7 @@ mod tests {
             "{}",
             m.min_clearance_real_m
         );
-        // At the tip itself (and along the flat sides) the inflation is exact.
+        // At the ends of the axes, the tip included, the inflation is exact.
         let at_tip = [Point::new(155.0, 80.0), Point::new(155.0, 120.0)];
         let m = PathMetrics::compute(&scene, &at_tip);
         assert!(m.min_clearance_inflated_m.abs() < 1e-9 && (m.min_clearance_real_m - r).abs() < 1e-9);

@@ -6,6 +6,7 @@
 //! A `Scene` is immutable once built; planners, smoothing and the verifier
 //! share it by reference (the service shares it across threads by `Arc`).
 
+use crate::geometry::tolerance::CLEAR_DEPTH_REL;
 use crate::geometry::{Ellipse, Point, SegmentHit};
 use crate::map::{Map, MapError, ObstacleId};
 
@@ -147,7 +148,14 @@ impl Scene {
                 return None;
             }
             match self.inflated[idx as usize].segment_hit(p, q) {
-                SegmentHit::Enters { t_in, t_out } => f(idx as usize, t_in, t_out),
+                SegmentHit::Enters { t_in, t_out } => {
+                    let e = &self.inflated[idx as usize];
+                    if e.segment_min_implicit(p, q) < 1.0 - CLEAR_DEPTH_REL {
+                        f(idx as usize, t_in, t_out)
+                    } else {
+                        None
+                    }
+                }
                 SegmentHit::Miss => None,
             }
         };
@@ -350,7 +358,10 @@ mod tests {
             .iter()
             .enumerate()
             .filter_map(|(i, e)| match e.segment_hit(p, q) {
-                SegmentHit::Enters { t_in, .. } => Some((i, t_in)),
+                SegmentHit::Enters { t_in, .. } if e.segment_min_implicit(p, q) < 1.0 - CLEAR_DEPTH_REL => {
+                    Some((i, t_in))
+                }
+                SegmentHit::Enters { .. } => None,
                 SegmentHit::Miss => None,
             })
             .min_by(|a, b| a.1.total_cmp(&b.1))
@@ -371,7 +382,7 @@ mod tests {
                 prop_assert_eq!(s.is_clear(&p, &q), brute.is_none());
                 let mut all = s.all_hits(&p, &q);
                 all.sort_unstable();
-                let mut want: Vec<usize> = s.inflated().iter().enumerate().filter(|(_, e)| e.segment_enters(&p, &q)).map(|(i, _)| i).collect();
+                let mut want: Vec<usize> = s.inflated().iter().enumerate().filter(|(_, e)| e.segment_enters(&p, &q) && e.segment_min_implicit(&p, &q) < 1.0 - CLEAR_DEPTH_REL).map(|(i, _)| i).collect();
                 want.sort_unstable();
                 prop_assert_eq!(all, want);
             }

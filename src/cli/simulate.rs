@@ -2,12 +2,11 @@
 
 use super::points_json;
 use anyhow::Context;
-use serde::Deserialize;
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use tig_planner::dynamic::{simulate, Mode, Outcome, Popup, SimParams, SimResult, Trigger};
-use tig_planner::map::{MapFile, Obstacle, ObstacleId};
+use tig_planner::dynamic::{parse_popups_json, simulate, Mode, Outcome, Popup, SimParams, SimResult};
+use tig_planner::map::{MapFile, Obstacle};
 use tig_planner::smoothing::SmoothParams;
 use tig_planner::svg::{Style, Svg};
 
@@ -50,56 +49,10 @@ enum ModeArg {
     Unknown,
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct PopupsFile {
-    popups: Vec<PopupEntry>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct PopupEntry {
-    id: ObstacleId,
-    x: f64,
-    y: f64,
-    a: f64,
-    b: f64,
-    theta: f64,
-    appear_at_s: Option<f64>,
-    appear_within_m: Option<f64>,
-}
-
-fn parse_popups(text: &str) -> Result<Vec<Popup>, String> {
-    let file: PopupsFile = serde_json::from_str(text).map_err(|e| format!("malformed pop-ups file: {e}"))?;
-    file.popups
-        .into_iter()
-        .map(|p| {
-            let trigger = match (p.appear_at_s, p.appear_within_m) {
-                (Some(t), None) if t.is_finite() && t >= 0.0 => Trigger::AtTime(t),
-                (None, Some(d)) if d.is_finite() && d >= 0.0 => Trigger::WithinDistance(d),
-                (Some(_), None) => return Err(format!("pop-up {}: appear_at_s must be a number >= 0", p.id)),
-                (None, Some(_)) => {
-                    return Err(format!("pop-up {}: appear_within_m must be a number >= 0", p.id))
-                }
-                _ => {
-                    return Err(format!(
-                        "pop-up {}: give exactly one of appear_at_s and appear_within_m",
-                        p.id
-                    ))
-                }
-            };
-            Ok(Popup {
-                obstacle: Obstacle { id: p.id, x: p.x, y: p.y, a: p.a, b: p.b, theta: p.theta },
-                trigger,
-            })
-        })
-        .collect()
-}
-
 pub fn run(args: &SimulateArgs) -> anyhow::Result<ExitCode> {
     let invalid = |message: String| {
         if args.json {
-            println!("{}", json!({ "status": "invalid", "error": message }));
+            outln!("{}", json!({ "status": "invalid", "error": message }));
         } else {
             eprintln!("invalid: {message}");
         }
@@ -115,7 +68,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<ExitCode> {
         Some(path) => {
             let text =
                 std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            match parse_popups(&text) {
+            match parse_popups_json(&text) {
                 Ok(p) => p,
                 Err(e) => return invalid(e),
             }
@@ -147,25 +100,27 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<ExitCode> {
         Outcome::Collision { .. } => ("collision", 3),
     };
     if args.json {
-        println!("{}", result_json(outcome, &result));
+        outln!("{}", result_json(outcome, &result));
     } else {
-        println!("outcome      {outcome}");
+        outln!("outcome      {outcome}");
         match &result.outcome {
-            Outcome::Unreachable { reason } => println!("reason       {reason}"),
+            Outcome::Unreachable { reason } => outln!("reason       {reason}"),
             Outcome::Collision { obstacle, popup_too_close } => {
-                println!(
+                outln!(
                     "obstacle     {obstacle}{}",
                     if *popup_too_close { " (appeared too close to avoid)" } else { "" }
                 )
             }
             Outcome::Reached => {}
         }
-        println!(
+        outln!(
             "flown        {:.2} m in {:.1} s, turning {:.3} rad",
-            result.flown_length_m, result.time_s, result.turning_rad
+            result.flown_length_m,
+            result.time_s,
+            result.turning_rad
         );
         for r in &result.replans {
-            println!(
+            outln!(
                 "replan       t={:.1}s at ({:.1}, {:.1}) {:?} by {} in {:.0} us",
                 r.time_s,
                 r.position.x,
@@ -216,7 +171,7 @@ fn picture(file: &MapFile, popups: &[Popup], params: &SimParams, r: &SimResult) 
     svg.obstacles(&file.map, None);
     let appeared: Vec<Obstacle> =
         popups.iter().filter(|p| r.appeared.contains(&p.obstacle.id)).map(|p| p.obstacle.clone()).collect();
-    svg.highlight_obstacles(&appeared, file.map.safety_margin, "pop-up obstacle");
+    svg.highlight_obstacles(&appeared, file.map.safety_margin, Style::POPUP, "pop-up obstacle");
     svg.polyline(&r.initial_path, Style::INITIAL, "initial path");
     for (i, e) in r.replans.iter().enumerate() {
         svg.polyline(&e.corrected, Style::CORRECTED, if i == 0 { "corrected path" } else { "" });
@@ -236,22 +191,4 @@ fn picture(file: &MapFile, popups: &[Popup], params: &SimParams, r: &SimResult) 
         r.replans.len()
     ));
     svg.finish()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn popups_need_exactly_one_trigger() {
-        let ok = r#"{"popups": [{"id": "p1", "x": 1, "y": 2, "a": 3, "b": 4, "theta": 0, "appear_at_s": 5},
-                                {"id": 7, "x": 1, "y": 2, "a": 3, "b": 4, "theta": 0, "appear_within_m": 60}]}"#;
-        let p = parse_popups(ok).unwrap();
-        assert_eq!(p[0].trigger, Trigger::AtTime(5.0));
-        assert_eq!(p[1].trigger, Trigger::WithinDistance(60.0));
-        let both = r#"{"popups": [{"id": 1, "x": 1, "y": 2, "a": 3, "b": 4, "theta": 0, "appear_at_s": 5, "appear_within_m": 1}]}"#;
-        assert!(parse_popups(both).unwrap_err().contains("exactly one"));
-        let neg = r#"{"popups": [{"id": 1, "x": 1, "y": 2, "a": 3, "b": 4, "theta": 0, "appear_at_s": -1}]}"#;
-        assert!(parse_popups(neg).unwrap_err().contains("appear_at_s"));
-    }
 }

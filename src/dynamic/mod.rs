@@ -4,7 +4,9 @@
 //! planning on an unknown map (Algorithm 3) ([`simulate`]).
 
 pub mod flight;
+pub mod popups;
 pub mod simulate;
 
 pub use flight::{Flight, FlightError, FlightParams, ObstacleChange, Replaced, Replan, ReplanKind, Update};
+pub use popups::{parse_popups_json, popups_across_path};
 pub use simulate::{simulate, Mode, Outcome, Popup, ReplanEvent, SimError, SimParams, SimResult, Trigger};
