@@ -1099,7 +1099,6 @@ impl CandidateCheck {
 /// few subdivisions, far cheaper than sampling it.
 const CHORDS_FIRST_MAX: usize = 16;
 
-
 /// Whether the curve stays outside every ellipse of `obstacles` (touching
 /// allowed). Sufficient, never sampled: see the module docs. A piece is
 /// tested against an obstacle whose grown box its box overlaps, which

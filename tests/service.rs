@@ -901,11 +901,20 @@ async fn a_slow_watcher_gets_resync_and_blocks_no_one() {
     .unwrap();
     for k in 0..n {
         let f = c.get_flight(pb::GetFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
-        // A point inside the middle segment of the remaining raw path.
-        let mid = f.raw_path.len() / 2;
-        let (a, b) = (&f.raw_path[mid - 1], &f.raw_path[mid]);
-        let s = 0.3 + 0.4 * ((k * 7) % 10) as f64 / 10.0;
-        let (x, y) = (a.x + s * (b.x - a.x), a.y + s * (b.y - a.y));
+        // A point 30 % to 70 % of the way along the remaining raw path.
+        let raw = core_points(&f.raw_path);
+        let total = tig_planner::metrics::length(&raw);
+        let mut s = total * (0.3 + 0.4 * ((k * 7) % 10) as f64 / 10.0);
+        let mut at = raw[0];
+        for w in raw.windows(2) {
+            let len = (w[1] - w[0]).norm();
+            if s <= len {
+                at = w[0] + (w[1] - w[0]) * (s / len);
+                break;
+            }
+            s -= len;
+        }
+        let (x, y) = (at.x, at.y);
         let version =
             change(&mut c, "m", None, vec![update(circle(name("o"), x, y, 3.0))]).await.unwrap().version;
         // Wait for the background sync, so the next move sees the new path.
