@@ -717,6 +717,9 @@ async fn an_obstacle_update_replans_blocked_flights_and_streams_the_subpath() {
     let high = c.get_flight(pb::GetFlightRequest { flight_id: "high".into() }).await.unwrap().into_inner();
     assert_eq!(high.flyable_path, ev.flyable_path);
     assert_eq!(high.vehicle_id, "uav-high");
+    // It skipped version 2 (nothing near its path) but knows it now.
+    assert_eq!((high.map_version, high.n_known_obstacles), (3, 3));
+    verify_polyline(&scene_at(&mut c, "m", 3).await, &core_points(&high.flyable_path)).unwrap();
 
     // A pop-up over the goal blocks the flight; removing it clears it.
     change(&mut c, "m", None, vec![add(circle(name("lid"), 390.0, 30.0, 6.0))]).await.unwrap();
@@ -1019,14 +1022,18 @@ async fn ending_flights_and_deleting_maps_end_their_streams() {
     assert_eq!(r.n_flights_ended, 1);
     assert_eq!(next_event(&mut wb).await.kind, pb::EventKind::Ended as i32);
     assert!(wb.message().await.unwrap().is_none());
-    // The map stream: whatever it still carries, then a clean end.
+    // The map stream: both snapshots, a's and b's ENDED, then a clean end.
+    let mut kinds = Vec::new();
     loop {
         match tokio::time::timeout(Duration::from_secs(10), wm.message()).await.unwrap() {
-            Ok(Some(_)) => continue,
+            Ok(Some(ev)) => kinds.push((ev.flight_id, pb::EventKind::try_from(ev.kind).unwrap())),
             Ok(None) => break,
             Err(e) => panic!("{e}"),
         }
     }
+    let ended: Vec<&str> =
+        kinds.iter().filter(|(_, k)| *k == pb::EventKind::Ended).map(|(f, _)| f.as_str()).collect();
+    assert_eq!(ended, vec!["a", "b"], "{kinds:?}");
     assert!(c.list_flights(pb::ListFlightsRequest::default()).await.unwrap().into_inner().flights.is_empty());
     server.shutdown().await;
 }

@@ -10,7 +10,7 @@ use super::flights::{flight_worker, forget, FlightSession, FlightSpec, Mode};
 use super::pb;
 use super::pb::planner_service_server::PlannerService;
 use super::status::{Limit, ServiceError};
-use super::store::{Change, MapSession, MapVersion, Store};
+use super::store::{Change, MapEvent, MapSession, MapVersion, Store};
 use super::watch::{watch_flight, watch_map, WatchItem, WatcherSlot};
 use crate::pipeline::{plan_path, PlanFailure};
 use crate::planner::{NoPathReason, Planner};
@@ -141,11 +141,13 @@ impl PlannerService for Api {
         let t = Instant::now();
         let r = (|| {
             let req = request.into_inner();
-            let flights = self.store.delete_map(&req.map_id, req.expected_version)?;
+            let (session, flights) = self.store.delete_map(&req.map_id, req.expected_version)?;
             for f in &flights {
                 f.end();
                 forget(&self.store, None, f);
             }
+            // A send fails only when nobody watches.
+            let _ = session.events.send(MapEvent::Deleted);
             Ok(pb::DeleteMapResponse { n_flights_ended: flights.len() as u32 })
         })();
         outcome(t, r)

@@ -61,8 +61,11 @@ struct Inner {
     known: HashMap<ObstacleId, Obstacle>,
     /// The number of the last event.
     seq: u64,
-    /// The map version the flight last synced with.
+    /// The map version the flight's path was last checked against.
     map_version: u64,
+    /// The map version `known` was last brought up to (at most
+    /// `map_version`: changes far from the path are learnt lazily).
+    known_version: u64,
     state: State,
 }
 
@@ -155,6 +158,7 @@ impl FlightSession {
                 flight,
                 seq: 0,
                 map_version: latest.version,
+                known_version: latest.version,
                 state: State::Active,
             }),
             events: broadcast::channel(store.config.watch_buffer.max(1)).0,
@@ -330,13 +334,30 @@ impl FlightSession {
         if let Some(p) = position {
             check_position(&latest, &p)?;
         }
+        // Fast path: when nothing that changed since the flight's knowledge
+        // was last updated comes near its remaining path, the path is still
+        // clear and the knowledge can wait until something does. This keeps
+        // an update's cost proportional to the flights it touches.
+        if position.is_none()
+            && own_sensed.is_empty()
+            && inner.state == State::Active
+            && latest.version > inner.known_version
+        {
+            if let Some(ids) = map.changed_since(inner.known_version) {
+                if !touches_path(inner, &latest, &ids) {
+                    inner.map_version = inner.map_version.max(latest.version);
+                    return Ok(None);
+                }
+            }
+        }
         let at = position.unwrap_or_else(|| inner.flight.position());
-        let mut changes = if latest.version > inner.map_version || position.is_some() {
+        let mut changes = if latest.version > inner.known_version || position.is_some() {
             self.changes(&inner.known, &latest, &at, own_sensed)
         } else {
             Vec::new()
         };
         inner.map_version = inner.map_version.max(latest.version);
+        inner.known_version = inner.known_version.max(latest.version);
         if changes.is_empty() && position.is_none() {
             return Ok(None);
         }
@@ -479,6 +500,26 @@ impl FlightSession {
     pub fn is_ended(&self) -> bool {
         self.lock().state == State::Ended
     }
+}
+
+/// Whether any of the obstacles `ids`, as the flight knows them or as they
+/// are in `map` now, inflated, has a bounding box that meets the bounding
+/// box of the remaining raw and flyable paths (a conservative test: false
+/// means none of them can block the path).
+fn touches_path(inner: &Inner, map: &MapVersion, ids: &[ObstacleId]) -> bool {
+    let mut lo = Point::new(f64::INFINITY, f64::INFINITY);
+    let mut hi = Point::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for q in inner.flight.raw_path().iter().chain(inner.flight.flyable_path()) {
+        lo = Point::new(lo.x.min(q.x), lo.y.min(q.y));
+        hi = Point::new(hi.x.max(q.x), hi.y.max(q.y));
+    }
+    let margin = map.map().safety_margin;
+    ids.iter().any(|id| {
+        [map.obstacle(id), inner.known.get(id)].into_iter().flatten().any(|o| {
+            let (blo, bhi) = o.ellipse().inflated(margin).bounding_box();
+            blo.x <= hi.x && bhi.x >= lo.x && blo.y <= hi.y && bhi.y >= lo.y
+        })
+    })
 }
 
 fn check_position(map: &MapVersion, p: &Point) -> Result<(), ServiceError> {

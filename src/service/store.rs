@@ -13,7 +13,9 @@
 //!   read-modify-write (check `expected_version`, apply, build the scene,
 //!   publish), so a batch is atomic and no update is lost. Readers never take
 //!   it.
-//! - `MapSession::latest` is read-locked only to clone the `Arc`.
+//! - `MapSession::latest` and `MapSession::history` are read-locked only to
+//!   clone `Arc`s or ids out; the writer write-locks them only to swap in a
+//!   version it has already built.
 //! - `MapSession::flights` guards the set of the map's flights and the
 //!   `deleted` flag together, so no flight starts on a deleted map.
 
@@ -38,12 +40,14 @@ pub struct MapVersion {
     pub scene: Arc<Scene>,
     /// Obstacle id -> index into `scene.map().obstacles`.
     pub index: HashMap<ObstacleId, usize>,
+    /// The ids the batch that made this version touched (empty for version 1).
+    pub changed: Vec<ObstacleId>,
 }
 
 impl MapVersion {
-    fn new(map_id: &str, version: u64, scene: Scene) -> MapVersion {
+    fn new(map_id: &str, version: u64, scene: Scene, changed: Vec<ObstacleId>) -> MapVersion {
         let index = scene.map().obstacles.iter().enumerate().map(|(i, o)| (o.id.clone(), i)).collect();
-        MapVersion { map_id: map_id.to_string(), version, scene: Arc::new(scene), index }
+        MapVersion { map_id: map_id.to_string(), version, scene: Arc::new(scene), index, changed }
     }
 
     pub fn map(&self) -> &Map {
@@ -88,9 +92,10 @@ pub struct MapSession {
     pub id: String,
     /// Creation order, for listings.
     created: u64,
-    /// Held by a writer for its whole read-modify-write; guards the retained
-    /// versions, oldest first, the latest last.
-    writer: Mutex<VecDeque<Arc<MapVersion>>>,
+    /// Held by a writer for its whole read-modify-write.
+    writer: Mutex<()>,
+    /// The retained versions, oldest first, the latest last.
+    history: RwLock<VecDeque<Arc<MapVersion>>>,
     latest: RwLock<Arc<MapVersion>>,
     pub flights: Mutex<MapFlights>,
     /// Every event of every flight on the map, for `WatchMap`.
@@ -110,7 +115,7 @@ impl MapSession {
         if version == 0 {
             return Ok(self.latest());
         }
-        let history = self.writer.lock().unwrap_or_else(|e| e.into_inner());
+        let history = self.history.read().unwrap_or_else(|e| e.into_inner());
         history.iter().find(|v| v.version == version).cloned().ok_or_else(|| {
             let (oldest, newest) =
                 (history.front().map_or(0, |v| v.version), history.back().map_or(0, |v| v.version));
@@ -119,6 +124,16 @@ impl MapSession {
                 format!("{version} of map {} (retained: {oldest}..={newest})", self.id),
             )
         })
+    }
+
+    /// The ids changed by the versions after `version`, up to the latest;
+    /// `None` when some of those versions are no longer retained.
+    pub fn changed_since(&self, version: u64) -> Option<Vec<ObstacleId>> {
+        let history = self.history.read().unwrap_or_else(|e| e.into_inner());
+        if history.front().is_none_or(|v| v.version > version + 1) {
+            return None;
+        }
+        Some(history.iter().filter(|v| v.version > version).flat_map(|v| v.changed.iter().cloned()).collect())
     }
 
     pub fn n_flights(&self) -> usize {
@@ -193,11 +208,12 @@ impl Store {
         } else {
             map_id.to_string()
         };
-        let first = Arc::new(MapVersion::new(&id, 1, scene));
+        let first = Arc::new(MapVersion::new(&id, 1, scene, Vec::new()));
         let session = Arc::new(MapSession {
             id: id.clone(),
             created: self.next_created.fetch_add(1, Ordering::Relaxed),
-            writer: Mutex::new(VecDeque::from([first.clone()])),
+            writer: Mutex::new(()),
+            history: RwLock::new(VecDeque::from([first.clone()])),
             latest: RwLock::new(first),
             flights: Mutex::new(MapFlights::default()),
             events: broadcast::channel(self.config.watch_buffer.max(1)).0,
@@ -227,17 +243,18 @@ impl Store {
         all
     }
 
-    /// Removes the map (if still at `expected`) and returns its flights, which
-    /// the caller ends.
+    /// Removes the map (if still at `expected`) and returns it with its
+    /// flights: the caller ends them, then closes the map's watch streams
+    /// with [`MapEvent::Deleted`], so map watchers see every ENDED first.
     pub fn delete_map(
         &self,
         map_id: &str,
         expected: Option<u64>,
-    ) -> Result<Vec<Arc<FlightSession>>, ServiceError> {
+    ) -> Result<(Arc<MapSession>, Vec<Arc<FlightSession>>), ServiceError> {
         let session = self.map(map_id)?;
         // Under the writer lock no update can slip in between the version
         // check and the removal.
-        let _writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
+        let writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
         let actual = session.latest().version;
         if let Some(expected) = expected.filter(|&e| e != actual) {
             return Err(ServiceError::VersionMismatch { map_id: map_id.to_string(), expected, actual });
@@ -246,13 +263,16 @@ impl Store {
             return Err(ServiceError::not_found("map", map_id));
         }
         self.n_maps.fetch_sub(1, Ordering::Relaxed);
+        // Released before the flights lock: `StartFlight` takes the flights
+        // lock and then a flight's, and `ReportProgress` a flight's and then
+        // the writer, so holding both here could close a cycle.
+        drop(writer);
         let flights = {
             let mut f = session.flights.lock().unwrap_or_else(|e| e.into_inner());
             f.deleted = true;
             std::mem::take(&mut f.by_id).into_values().collect()
         };
-        let _ = session.events.send(MapEvent::Deleted);
-        Ok(flights)
+        Ok((session, flights))
     }
 
     /// Applies `changes` in order to the latest version, all or nothing, as
@@ -263,7 +283,7 @@ impl Store {
         expected: Option<u64>,
         changes: &[Change],
     ) -> Result<Arc<MapVersion>, ServiceError> {
-        let mut history = session.writer.lock().unwrap_or_else(|e| e.into_inner());
+        let _writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
         let latest = session.latest();
         if let Some(expected) = expected.filter(|&e| e != latest.version) {
             return Err(ServiceError::VersionMismatch {
@@ -309,10 +329,20 @@ impl Store {
             }
         }
         self.check_obstacles(map.obstacles.len())?;
-        let next = Arc::new(MapVersion::new(&session.id, latest.version + 1, Scene::new(map)?));
-        history.push_back(next.clone());
-        while history.len() > self.config.max_versions.max(1) {
-            history.pop_front();
+        let changed = changes
+            .iter()
+            .map(|c| match c {
+                Change::Add(o) | Change::Update(o) | Change::Upsert(o) => o.id.clone(),
+                Change::Remove(id) => id.clone(),
+            })
+            .collect();
+        let next = Arc::new(MapVersion::new(&session.id, latest.version + 1, Scene::new(map)?, changed));
+        {
+            let mut history = session.history.write().unwrap_or_else(|e| e.into_inner());
+            history.push_back(next.clone());
+            while history.len() > self.config.max_versions.max(1) {
+                history.pop_front();
+            }
         }
         *session.latest.write().unwrap_or_else(|e| e.into_inner()) = next.clone();
         session.changed.send_replace(next.version);
