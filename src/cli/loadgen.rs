@@ -271,7 +271,9 @@ pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
         let uri = endpoint_uri(&args.addr);
         let mut channels = Vec::new();
         for _ in 0..args.connections {
-            channels.push(tonic::transport::Endpoint::from_shared(uri.clone())?.connect().await?);
+            channels.push(
+                tonic::transport::Endpoint::from_shared(uri.clone())?.tcp_nodelay(true).connect().await?,
+            );
         }
         let run_id = format!("loadgen-{}", std::process::id());
         let mut setup = PlannerServiceClient::new(channels[0].clone());
