@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use tig_planner::map::MapFile;
 use tig_planner::pipeline::{plan_path, PlanFailure, PlannedPath};
-use tig_planner::planner::{Budget, STig, STigParams, Variant};
+use tig_planner::planner::{planner_by_name, Budget, Planner, STig, STigParams, Variant, PLANNER_NAMES};
 use tig_planner::scene::Scene;
 use tig_planner::smoothing::SmoothParams;
 use tig_planner::svg::{Style, Svg};
@@ -26,7 +26,10 @@ pub struct PlanArgs {
     /// Spacing of the sampled smoothed polyline, metres.
     #[arg(long, default_value_t = 1.0)]
     sample_spacing: f64,
-    /// Planner: s-tig (cost so far + Eq. 3, the default) or s-tig-paper (Eq. 3 as printed).
+    /// Planner: s-tig (cost so far + Eq. 3, the default), s-tig-paper (Eq. 3
+    /// as printed), or a baseline: astar, prm, prm-shortcut, rrt-star,
+    /// rrt-star-shortcut, tangent-graph, appatt, apf. The S-TIG flags
+    /// (--alpha, --virtual-margin, --thorough) apply to S-TIG only.
     #[arg(long, default_value = "s-tig")]
     planner: String,
     /// Weight of the obstacle count P in Eq. 3, metres per obstacle.
@@ -66,14 +69,20 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
         Ok(f) => f,
         Err(e) => return fail("invalid", "error", e.to_string(), 1),
     };
-    let Some(stig) = stig_from_args(args) else {
-        return fail(
-            "invalid",
-            "error",
-            format!("unknown planner {:?} (s-tig, s-tig-paper)", args.planner),
-            1,
-        );
+    let stig = stig_from_args(args);
+    let planner: Box<dyn Planner> = match (&stig, planner_by_name(&args.planner)) {
+        (Some(stig), _) => Box::new(stig.clone()),
+        (None, Some(p)) => p,
+        (None, None) => {
+            return fail(
+                "invalid",
+                "error",
+                format!("unknown planner {:?} ({})", args.planner, PLANNER_NAMES.join(", ")),
+                1,
+            )
+        }
     };
+    let params = stig.map(|s| s.params).unwrap_or_default();
     if let Some(r) = args.min_turn_radius.filter(|r| !(r.is_finite() && *r > 0.0)) {
         return fail("invalid", "error", format!("--min-turn-radius must be a positive number, got {r}"), 1);
     }
@@ -94,10 +103,10 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
     if let Some(m) = args.max_expansions {
         budget.max_expansions = m;
     }
-    match plan_path(&scene, &stig, file.start, file.goal, smoothing.as_ref(), &budget) {
+    match plan_path(&scene, planner.as_ref(), file.start, file.goal, smoothing.as_ref(), &budget) {
         Ok(path) => {
             if let Some(out) = &args.svg {
-                std::fs::write(out, picture(&file, &stig.params, Some(&path)))
+                std::fs::write(out, picture(&file, &params, Some(&path)))
                     .with_context(|| format!("writing {}", out.display()))?;
             }
             if args.json {
@@ -109,7 +118,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
         }
         Err(PlanFailure::NoPath(no)) => {
             if let Some(out) = &args.svg {
-                std::fs::write(out, picture(&file, &stig.params, None))
+                std::fs::write(out, picture(&file, &params, None))
                     .with_context(|| format!("writing {}", out.display()))?;
             }
             fail("no_path", "reason", no.reason.to_string(), 2)

@@ -5,7 +5,14 @@
 //! the prepared scene, the query and a [`Budget`], and returns a value; it
 //! never blocks on anything but its own computation.
 
+pub mod apf;
+pub mod appatt;
+pub mod astar;
 pub mod connectivity;
+pub mod prm;
+pub mod registry;
+pub mod rng;
+pub mod rrt_star;
 pub mod s_tig;
 pub mod tangent_graph;
 
@@ -18,6 +25,13 @@ use std::time::{Duration, Instant};
 
 pub use s_tig::{shortcut_polyline, STig, STigParams, Variant};
 pub use tangent_graph::{OptimalPath, TangentGraph, TangentGraphParams};
+
+pub use apf::{Apf, ApfParams};
+pub use appatt::Appatt;
+pub use astar::{AStar, AStarParams, GridPlan};
+pub use prm::{Prm, PrmParams};
+pub use registry::{planner_by_name, PLANNER_NAMES};
+pub use rrt_star::{RrtStar, RrtStarParams};
 
 /// How much work a planner may do before it gives up.
 #[derive(Debug, Clone)]
@@ -89,6 +103,20 @@ pub enum NoPathReason {
     DeadlineExceeded,
     #[error("planning was cancelled")]
     Cancelled,
+    /// A grid planner's grid would exceed its cell budget.
+    #[error("the {cells}-cell grid exceeds the budget of {max_cells} cells")]
+    GridTooLarge { cells: usize, max_cells: usize },
+    /// A potential-field planner stopped making progress toward the goal.
+    #[error("the potential field has a local minimum near ({x:.1}, {y:.1})")]
+    LocalMinimum { x: f64, y: f64 },
+    /// A sampling planner's roadmap or tree never connected start and goal
+    /// within its sample budget.
+    #[error("{samples} samples did not connect the start to the goal")]
+    SamplesExhausted { samples: usize },
+    /// A planner met a configuration its construction cannot handle (e.g.
+    /// APPATT's tangent lines that do not intersect, paper Fig. 3).
+    #[error("{0}")]
+    Infeasible(String),
 }
 
 fn join_ids(ids: &[ObstacleId]) -> String {
