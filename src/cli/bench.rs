@@ -19,7 +19,8 @@ use tig_planner::verify::verify_polyline;
 #[derive(clap::Args)]
 pub struct BenchArgs {
     /// static: S-TIG plan time per family and the scaling series; dynamic:
-    /// D-TIG replan time per event and unknown-map flown length.
+    /// D-TIG replan time per event and unknown-map flown length; paper: the
+    /// paper's cases C1-C32 with every planner (tables 2-4).
     #[arg(value_enum, default_value = "static")]
     suite: Suite,
     /// Maps per family (seeds 1..=N).
@@ -41,12 +42,16 @@ pub struct BenchArgs {
     /// map and report S-TIG's length over it (median and worst).
     #[arg(long)]
     optimum: bool,
+    /// Output directory of `tig bench paper` (JSON, CSV, tables, SVGs).
+    #[arg(long, default_value = "bench-results")]
+    out: std::path::PathBuf,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum Suite {
     Static,
     Dynamic,
+    Paper,
 }
 
 struct Sample {
@@ -142,6 +147,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
     match args.suite {
         Suite::Static => run_static(args),
         Suite::Dynamic => run_dynamic(args),
+        Suite::Paper => super::bench_paper::run(&args.out),
     }
 }
 

@@ -10,6 +10,7 @@ macro_rules! outln {
 }
 
 pub mod bench;
+pub mod bench_paper;
 pub mod gen;
 pub mod plan;
 pub mod simulate;

@@ -294,7 +294,7 @@ impl Sim<'_> {
 
 /// Walks `dist` metres along `path` from its start: the point reached and
 /// the vertices passed on the way.
-fn walk(path: &[Point], dist: f64) -> (Point, Vec<Point>) {
+pub(crate) fn walk(path: &[Point], dist: f64) -> (Point, Vec<Point>) {
     let mut left = dist;
     let mut passed = Vec::new();
     for w in path.windows(2) {
