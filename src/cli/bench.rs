@@ -20,12 +20,13 @@ use tig_planner::verify::verify_polyline;
 pub struct BenchArgs {
     /// static: S-TIG plan time per family and the scaling series; dynamic:
     /// D-TIG replan time per event and unknown-map flown length; paper: the
-    /// paper's cases C1-C32 with every planner (tables 2-4).
+    /// paper's cases C1-C32 with every planner (tables 2-4); suite: every
+    /// planner on N maps per family and hard family, against the optimum.
     #[arg(value_enum, default_value = "static")]
     suite: Suite,
-    /// Maps per family (seeds 1..=N).
-    #[arg(long, default_value_t = 50)]
-    maps: u64,
+    /// Maps per family (seeds 1..=N); default 50, 100 for `suite`.
+    #[arg(long)]
+    maps: Option<u64>,
     /// Timed runs per map; the map's time is their median.
     #[arg(long, default_value_t = 5)]
     repeat: usize,
@@ -47,11 +48,20 @@ pub struct BenchArgs {
     out: std::path::PathBuf,
 }
 
+impl BenchArgs {
+    fn maps_or(&self, default: u64) -> u64 {
+        self.maps.unwrap_or(default)
+    }
+}
+
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum Suite {
     Static,
     Dynamic,
     Paper,
+    /// The extended seeded suite (`tig bench suite`).
+    #[value(name = "suite")]
+    Extended,
 }
 
 struct Sample {
@@ -148,6 +158,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         Suite::Static => run_static(args),
         Suite::Dynamic => run_dynamic(args),
         Suite::Paper => super::bench_paper::run(&args.out),
+        Suite::Extended => super::bench_suite::run(args.maps_or(100), &args.out),
     }
 }
 
@@ -159,7 +170,12 @@ fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
     };
     let stig =
         STig { params: STigParams { variant, neighbour_tangents: args.thorough, ..STigParams::default() } };
-    outln!("planner {} ({} maps per family, median of {} runs per map)", stig.name(), args.maps, args.repeat);
+    outln!(
+        "planner {} ({} maps per family, median of {} runs per map)",
+        stig.name(),
+        args.maps_or(50),
+        args.repeat
+    );
     outln!(
         "{:<22} {:>11} {:>10} {:>10} {:>10} {:>10} {:>9}",
         "family",
@@ -171,7 +187,7 @@ fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         "p50 exp"
     );
     for family in Family::ALL {
-        let samples: Vec<_> = (1..=args.maps)
+        let samples: Vec<_> = (1..=args.maps_or(50))
             .map(|seed| run_map(&stig, &generate(family, seed), args.repeat, args.optimum))
             .collect();
         report(&family.to_string(), &samples);
@@ -195,7 +211,7 @@ fn run_dynamic(args: &BenchArgs) -> anyhow::Result<ExitCode> {
     params.flight.smoothing = Some(SmoothParams::default());
     outln!(
         "D-TIG, {} maps per family, sensor range {} m, {} m/s, step {} s",
-        args.maps,
+        args.maps_or(50),
         params.sensor_range_m,
         params.speed_mps,
         params.step_s
@@ -217,7 +233,7 @@ fn run_dynamic(args: &BenchArgs) -> anyhow::Result<ExitCode> {
             let mut times = Vec::new();
             let mut ratios = Vec::new();
             let (mut reached, mut unreachable, mut collisions) = (0, 0, 0);
-            for seed in 1..=args.maps {
+            for seed in 1..=args.maps_or(50) {
                 let file = generate(family, seed);
                 let popups = if mode == Mode::Partial {
                     popups_across_path(&file, params.sensor_range_m, 3)

@@ -11,6 +11,7 @@ macro_rules! outln {
 
 pub mod bench;
 pub mod bench_paper;
+pub mod bench_suite;
 pub mod gen;
 pub mod plan;
 pub mod simulate;
