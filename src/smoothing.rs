@@ -21,9 +21,10 @@
 //! are not turns), so neighbouring curves never overlap.
 //!
 //! The polyline's chords cut inside the curve, toward the obstacle the turn
-//! wraps, so each turn's chords are checked with [`Scene::is_clear`] as well;
-//! straight pieces lie on the raw legs. Hence the polyline passes
-//! [`crate::verify::verify_polyline`] whenever the raw path does.
+//! wraps, so each turn's chords are checked as well, under the clearance
+//! policy of [`Scene::is_clear`]; straight pieces lie on the raw legs. Hence
+//! the polyline passes [`crate::verify::verify_polyline`] whenever the raw
+//! path does.
 //!
 //! The curve check is exact-sufficient, not sampled: a quadratic Bézier lies
 //! in the triangle of its control points, and a triangle misses a convex
@@ -31,6 +32,20 @@
 //! once the edges miss, its centre decides). Triangles that are not clear are
 //! split by de Casteljau until every piece is clear; a depth or work cap
 //! counts as a collision, which only ever makes the cut smaller.
+//!
+//! Cost. Every candidate curve, every piece its check splits it into and
+//! every chord sampled from it lies in the control triangle of the largest
+//! cut, so each turn first collects the few inflated obstacles that can touch
+//! that triangle ([`Scene::near`] on its box, then an exact triangle test with
+//! a margin far above rounding) and checks its candidates against only those,
+//! by the very tests the scene would apply: the verdicts are the scene-wide
+//! ones. A turn that no obstacle touches takes its largest cut at once; the
+//! others usually see one or two obstacles. The search between the largest
+//! clear and the smallest colliding cut is guided by how deep the chords
+//! pass (ITP, never slower than bisection by more than a step), stops once
+//! the bracket is below a thousandth of the sample spacing, and allocates
+//! nothing per candidate. [`resmooth`] reuses the turns of a previous result
+//! that a replan left alone.
 //!
 //! A turn whose every positive cut collides keeps its sharp corner: the raw
 //! legs are clear, so the corner is too. With exact arithmetic that cannot
@@ -48,8 +63,10 @@ use std::collections::HashMap;
 /// the smallest cut tried is `2^-30` (about 1e-9) of the leg limit.
 const MAX_HALVINGS: u32 = 30;
 
-/// Bisection steps between the largest clear and the smallest colliding cut
-/// found by halving: the cut ends within `2^-12` of that bracket.
+/// Resolution of the search between the largest clear and the smallest
+/// colliding cut found by halving: it ends within `2^-12` of that bracket
+/// (or within [`CUT_TOL_SPACINGS`] of the sample spacing, if coarser), in as
+/// many bisection steps at most, plus [`ITP_EXTRA_STEPS`].
 const BISECTION_STEPS: u32 = 12;
 
 /// De Casteljau subdivision depth beyond which a triangle that is still not
@@ -218,11 +235,20 @@ impl QuadBezier {
         let speed = |t: f64| self.derivative(t).norm();
         let tol = 1e-10 * ((self.p1 - self.p0).norm() + (self.p2 - self.p1).norm());
         let t_slow = self.slowest_t().clamp(t0, t1);
+        // Each side is split once more before the error estimate is trusted:
+        // on a sharp curve the speed's complex singularities come close to
+        // the real axis, and one 5-point panel can agree with its two halves
+        // by chance while all three are off by 1e-8 of the length.
         [(t0, t_slow), (t_slow, t1)]
             .into_iter()
             .filter(|(a, b)| b > a)
+            .flat_map(|(a, b)| {
+                let m = 0.5 * (a + b);
+                [(a, m), (m, b)]
+            })
+            .filter(|(a, b)| b > a)
             .map(|(a, b)| {
-                adaptive_gauss_legendre(&speed, a, b, gauss_legendre_5(&speed, a, b), 0.5 * tol, 40)
+                adaptive_gauss_legendre(&speed, a, b, gauss_legendre_5(&speed, a, b), 0.25 * tol, 40)
             })
             .sum()
     }
@@ -252,14 +278,37 @@ impl QuadBezier {
         out
     }
 
+    /// Chords in the table that [`QuadBezier::arc_length_params_into`]
+    /// inverts the arc length through, for `n` output chords.
+    ///
+    /// Interpolating linearly in a table of `m` equal parameter steps places
+    /// a sample at most `h^2 / 8 * max |d|B'|/dt| <= |B''| / (8 m^2)` off in
+    /// arc length, so the arc between two samples is off by at most
+    /// `|B''| / (4 m^2)`, or `n |B''| / (4 m^2 L)` of the `L / n` it should
+    /// span. The table is the smallest that keeps this below
+    /// [`TABLE_EVENNESS`] (with the chord for `L`, which is shorter), and
+    /// never finer than `4n + 16`: that handles a near-cusp, where the
+    /// bound is loose and the table's own chords fall short of the arc, to a
+    /// few percent, which is all "about the spacing" asks for. A gentle turn
+    /// needs about `n` entries; a sharp one gets the full table.
+    fn table_size(&self, n: usize) -> usize {
+        let full = 4 * n + 16;
+        let chord = (self.p2 - self.p0).norm();
+        let need = (n as f64 * self.second_derivative().norm() / (4.0 * TABLE_EVENNESS * chord)).sqrt();
+        if need.is_finite() && chord > 0.0 {
+            // One more than the whole part: at least the bound, without a
+            // call to `ceil`.
+            (need as usize + 1).clamp(n, full)
+        } else {
+            full
+        }
+    }
+
     /// The parameters of [`QuadBezier::sample`] into `out`, using
     /// `cumulative` as scratch (both cleared first).
     fn arc_length_params_into(&self, n_chords: usize, cumulative: &mut Vec<f64>, out: &mut Vec<f64>) {
         let n = n_chords.max(1);
-        // Invert the arc length through a table of chords four times finer
-        // than the output: cheap, and even to a few percent even across a
-        // near-cusp, which is all "about the spacing" asks for.
-        let m = 4 * n + 16;
+        let m = self.table_size(n);
         cumulative.clear();
         cumulative.reserve(m + 1);
         cumulative.push(0.0);
@@ -287,6 +336,11 @@ impl QuadBezier {
         out.push(1.0);
     }
 }
+
+/// The largest relative error in the arc between consecutive samples that
+/// the arc-length table's interpolation may add (see
+/// [`QuadBezier::table_size`]).
+const TABLE_EVENNESS: f64 = 1e-3;
 
 /// Reusable scratch space for [`QuadBezier::sample_into`].
 #[derive(Debug, Default)]
@@ -415,7 +469,8 @@ pub fn smooth(scene: &Scene, waypoints: &[Point], params: &SmoothParams) -> Smoo
 /// and both neighbouring waypoints are unchanged (the same points, so the
 /// same legs), its largest and required cuts are the same, and its curve
 /// and the chords sampled from it are still clear in `scene`, checked
-/// exactly as [`smooth`] checks a candidate. Every other turn is searched
+/// exactly as [`smooth`] checks a candidate (a kept sharp corner needs no
+/// check: its legs are the raw path's). Every other turn is searched
 /// afresh. So the result has all the guarantees of [`smooth`]'s, and it is
 /// identical to `smooth(scene, waypoints, params)` whenever the reused
 /// turns would have been computed the same way: always for a turn that
@@ -726,12 +781,8 @@ struct Verdict {
     margin: Option<f64>,
 }
 
-/// Finds the cut for one turn: the largest cut `clear` accepts, searched from
-/// `max_cut` by halving and then bisection, or 0 (keep the corner) when no
-/// halving down to `2^-MAX_HALVINGS` of `max_cut` is clear. `clear` need not
-/// be monotone: the result is always a cut `clear` accepted (or 0). When a
-/// radius is requested and the search lands below `required_cut`, the
-/// required cut itself is tried before giving up on the radius.
+/// [`search_cut_guided`] with verdicts only, no margins: plain halving and
+/// bisection.
 #[cfg(test)]
 fn search_cut(max_cut: f64, required_cut: Option<f64>, mut clear: impl FnMut(f64) -> bool) -> f64 {
     search_cut_guided(max_cut, required_cut, 0.0, |c| Verdict { clear: clear(c), margin: None })
@@ -744,17 +795,23 @@ const ITP_EXTRA_STEPS: i32 = 1;
 /// the regula falsi point a step leans toward the bisection point.
 const ITP_KAPPA1: f64 = 0.1;
 
-/// [`search_cut`] guided by the candidates' margins. Halving is the same;
-/// the bracket between the largest clear and the smallest colliding cut is
-/// then closed by ITP (Oliveira and Takahashi, 2020): each step goes to the
-/// regula falsi point of the two margins, truncated and projected so that
-/// the bracket never shrinks slower than bisection allows (at most
-/// [`ITP_EXTRA_STEPS`] more steps than bisection in the worst case), and
-/// with the chords' margins, close to linear in the cut, it typically closes
-/// in a few steps. Without margins every step is a bisection. It stops when
-/// the bracket is no wider than `2^-BISECTION_STEPS` of its start or than
-/// `min_tol`. As before only the verdicts decide: the cut returned is one
-/// `check` called clear (or 0).
+/// Finds the cut for one turn: the largest cut `check` calls clear, searched
+/// from `max_cut` by halving and then by closing the bracket between the
+/// largest clear and the smallest colliding cut, or 0 (keep the corner) when
+/// no halving down to `2^-MAX_HALVINGS` of `max_cut` is clear. Clearance
+/// need not be monotone: the result is always a cut `check` called clear (or
+/// 0); the margins only guide where to look. When a radius is requested and
+/// the search lands below `required_cut`, the required cut itself is tried
+/// before giving up on the radius.
+///
+/// The bracket is closed by ITP (Oliveira and Takahashi, 2020): each step
+/// goes to the regula falsi point of the two margins, truncated and
+/// projected so that the bracket never shrinks slower than bisection allows
+/// (at most [`ITP_EXTRA_STEPS`] more steps than bisection in the worst
+/// case); with the chords' margins, close to linear in the cut, it typically
+/// closes in a few steps. Without margins every step is a bisection. It
+/// stops when the bracket is no wider than `2^-BISECTION_STEPS` of its start
+/// or than `min_tol`.
 fn search_cut_guided(
     max_cut: f64,
     required_cut: Option<f64>,
@@ -768,16 +825,16 @@ fn search_cut_guided(
     if first.clear {
         return max_cut;
     }
-    let (mut hi, mut f_hi) = (max_cut, first.margin);
+    let (mut hi, mut f_hi) = (max_cut, first.margin.map(|m| m.min(-f64::MIN_POSITIVE)));
     let (mut lo, mut f_lo) = (0.0, None);
     for _ in 0..MAX_HALVINGS {
         let c = 0.5 * hi;
         let v = check(c);
         if v.clear {
-            (lo, f_lo) = (c, v.margin);
+            (lo, f_lo) = (c, v.margin.map(|m| m.max(f64::MIN_POSITIVE)));
             break;
         }
-        (hi, f_hi) = (c, v.margin);
+        (hi, f_hi) = (c, v.margin.map(|m| m.min(-f64::MIN_POSITIVE)));
     }
     if lo > 0.0 {
         let width0 = hi - lo;
@@ -793,7 +850,7 @@ fn search_cut_guided(
             let mid = 0.5 * (lo + hi);
             let mut x = mid;
             if let (Some(a), Some(b)) = (f_lo, f_hi) {
-                if a > 0.0 && b < 0.0 {
+                if a.is_finite() && b.is_finite() {
                     let falsi = (hi * a - lo * b) / (a - b);
                     let sigma = if mid >= falsi { 1.0 } else { -1.0 };
                     let delta = kappa1 * width * width;
@@ -805,11 +862,13 @@ fn search_cut_guided(
             if !(x > lo && x < hi) {
                 x = mid;
             }
+            // The verdict decides the side; a margin that disagrees with it
+            // (zero at the limit itself, or off by rounding) is clamped.
             let v = check(x);
             if v.clear {
-                (lo, f_lo) = (x, v.margin);
+                (lo, f_lo) = (x, v.margin.map(|m| m.max(f64::MIN_POSITIVE)));
             } else {
-                (hi, f_hi) = (x, v.margin);
+                (hi, f_hi) = (x, v.margin.map(|m| m.min(-f64::MIN_POSITIVE)));
             }
         }
     }
@@ -910,8 +969,8 @@ fn triangle_touches(e: &Ellipse, a: &Point, b: &Point, c: &Point) -> bool {
         }
 }
 
-/// The cut for one turn: [`search_cut`] over the candidates the turn's legs
-/// allow, each checked against only the inflated obstacles that can touch
+/// The cut for one turn: [`search_cut_guided`] over the candidates the turn's
+/// legs allow, each checked against only the inflated obstacles that can touch
 /// the control triangle of the largest cut.
 ///
 /// Every candidate curve, every piece its check subdivides it into and every
@@ -924,7 +983,7 @@ fn triangle_touches(e: &Ellipse, a: &Point, b: &Point, c: &Point) -> bool {
 /// With none near, the largest cut is clear and the search would take it at
 /// its first call.
 fn solve_turn(scene: &Scene, turn: &Turn, spacing: f64, scratch: &mut Scratch) -> f64 {
-    if !(turn.max_cut > 0.0) {
+    if turn.max_cut.is_nan() || turn.max_cut <= 0.0 {
         return 0.0;
     }
     let Scratch { nearby, candidate } = scratch;
@@ -1099,7 +1158,6 @@ impl CandidateCheck {
 /// few subdivisions, far cheaper than sampling it.
 const CHORDS_FIRST_MAX: usize = 16;
 
-
 /// Whether the curve stays outside every ellipse of `obstacles` (touching
 /// allowed). Sufficient, never sampled: see the module docs. A piece is
 /// tested against an obstacle whose grown box its box overlaps, which
@@ -1110,9 +1168,11 @@ fn curve_is_clear_among(
     stack: &mut Vec<(QuadBezier, u32)>,
 ) -> bool {
     stack.clear();
-    stack.push((*curve, 0u32));
+    // Depth first, left to right: a blocked piece's left half is examined at
+    // once and only its right half waits on the stack.
+    let mut next = Some((*curve, 0u32));
     let mut nodes = 0usize;
-    while let Some((c, depth)) = stack.pop() {
+    while let Some((c, depth)) = next.take().or_else(|| stack.pop()) {
         nodes += 1;
         if nodes > MAX_SUBDIVISION_NODES {
             return false;
@@ -1134,7 +1194,7 @@ fn curve_is_clear_among(
             }
             let (left, right) = c.split(0.5);
             stack.push((right, depth + 1));
-            stack.push((left, depth + 1));
+            next = Some((left, depth + 1));
         }
     }
     true
@@ -1144,15 +1204,12 @@ fn boxes_overlap(lo: Point, hi: Point, other_lo: Point, other_hi: Point) -> bool
     !(hi.x < other_lo.x || lo.x > other_hi.x || hi.y < other_lo.y || lo.y > other_hi.y)
 }
 
-/// The cut search against the whole scene, as `smooth` did it before the
-/// obstacles near a turn were collected: the reference the fast search must
-/// agree with.
+/// Whether a candidate curve and its chords are clear, by the scene-wide
+/// tests `smooth` used before the obstacles near a turn were collected: the
+/// reference the direct tests must agree with.
 #[cfg(test)]
-fn reference_cut(scene: &Scene, turn: &Turn, spacing: f64) -> f64 {
-    search_cut(turn.max_cut, turn.required_cut, |c| {
-        let curve = turn.curve(c);
-        curve_is_clear(scene, &curve) && chords_are_clear(scene, &curve.sample(curve_chords(&curve, spacing)))
-    })
+fn reference_is_clear(scene: &Scene, curve: &QuadBezier, spacing: f64) -> bool {
+    curve_is_clear(scene, curve) && chords_are_clear(scene, &curve.sample(curve_chords(curve, spacing)))
 }
 
 #[cfg(test)]
@@ -1246,6 +1303,15 @@ mod tests {
             p2: Point::new(0.0, 0.0),
         };
         assert!((cusp.arc_length_m() - 94.752_526_652_279_4).abs() < 1e-8);
+        // A sharp turn where a single panel per side once agreed with its
+        // halves while 4e-6 short; reference by composite Simpson on 2e6
+        // panels.
+        let sharp = QuadBezier {
+            p0: Point::new(-45.63769698969097, -40.06756021585006),
+            p1: Point::new(50.15201606265652, 71.00181200798242),
+            p2: Point::new(61.57253824948471, -22.36507473359721),
+        };
+        assert!((sharp.arc_length_m() - 157.652_974_950_551_5).abs() < 1e-9, "{}", sharp.arc_length_m());
     }
 
     #[test]
@@ -1656,6 +1722,291 @@ mod tests {
             for (k, w) in out.turns.windows(2).enumerate() {
                 let leg = (raw[k + 2] - raw[k + 1]).norm();
                 prop_assert!(w[0].cut_m + w[1].cut_m <= leg);
+            }
+        }
+    }
+
+    #[test]
+    fn guided_search_closes_in_faster_than_bisection_and_only_on_verdicts() {
+        // Clear iff c <= 3, with a margin that says so: far fewer calls than
+        // the 1 + 1 + 12 of halving and bisection, and as close.
+        let mut calls = 0;
+        let cut = search_cut_guided(8.0, None, 0.0, |c| {
+            calls += 1;
+            Verdict { clear: c <= 3.0, margin: Some(3.0 - c) }
+        });
+        assert!(cut <= 3.0 && cut > 3.0 - 4.0 / 4096.0, "{cut}");
+        assert!(calls <= 8, "{calls} calls");
+        // A curved margin (the chords' depth is not linear in the cut).
+        let mut calls = 0;
+        let cut = search_cut_guided(8.0, None, 0.0, |c| {
+            calls += 1;
+            Verdict { clear: c <= 3.3, margin: Some(3.3f64.powi(2) - c * c) }
+        });
+        assert!(cut <= 3.3 && cut > 3.3 - 4.0 / 4096.0 && calls <= 9, "{cut} after {calls} calls");
+        // Margins that lie (clear where they say blocked and the reverse)
+        // cannot make it return a cut that was not clear, nor run longer
+        // than bisection and one step (after the three calls that bracket).
+        let mut calls = 0;
+        let cut = search_cut_guided(8.0, None, 0.0, |c| {
+            calls += 1;
+            Verdict { clear: c <= 3.0, margin: Some(c - 3.0 + 1e-3) }
+        });
+        assert!(cut <= 3.0 && cut > 3.0 - 4.0 / 4096.0 && calls <= 3 + 13, "{cut} after {calls} calls");
+        // A tolerance ends the search early, still on a clear cut.
+        let mut calls = 0;
+        let cut = search_cut_guided(8.0, None, 0.5, |c| {
+            calls += 1;
+            Verdict { clear: c <= 3.0, margin: None }
+        });
+        assert!((2.5..=3.0).contains(&cut) && calls <= 5, "{cut} after {calls} calls");
+    }
+
+    #[test]
+    fn short_curves_count_chords_without_quadrature_and_agree_with_it() {
+        for (p1, p2) in [((3.0, 0.2), (6.0, 0.0)), ((1.0, 0.0), (1.0, 1.0)), ((50.0, 0.0), (50.0, 50.0))] {
+            let c =
+                QuadBezier { p0: Point::origin(), p1: Point::new(p1.0, p1.1), p2: Point::new(p2.0, p2.1) };
+            for spacing in [0.1, 0.37, 1.0, 2.5] {
+                assert_eq!(curve_chords(&c, spacing), chord_count(c.arc_length_m(), spacing).max(2));
+            }
+        }
+    }
+
+    #[test]
+    fn gentle_curves_use_a_small_table_and_stay_even() {
+        // A 10 degree turn, 4 m of curve at 1 m spacing: the bound needs
+        // about a dozen table entries where 4n + 16 = 32 were used.
+        let u = Vector::x();
+        let v = Vector::new(10f64.to_radians().cos(), 10f64.to_radians().sin());
+        let curve = symmetric(Point::new(5.0, 5.0), u, v, 2.0);
+        let n = curve_chords(&curve, 1.0);
+        assert!(curve.table_size(n) < 4 * n + 16, "{}", curve.table_size(n));
+        let len = curve.arc_length_m();
+        let params = curve.arc_length_params(n);
+        for w in params.windows(2) {
+            let arc = curve.arc_length_between(w[0], w[1]);
+            assert!((arc * n as f64 / len - 1.0).abs() < 2.0 * TABLE_EVENNESS, "{arc}");
+        }
+        // A near-cusp keeps the full table.
+        let cusp =
+            QuadBezier { p0: Point::new(0.0, 0.0), p1: Point::new(10.0, 0.0), p2: Point::new(0.1, 0.5) };
+        assert_eq!(cusp.table_size(12), 4 * 12 + 16);
+    }
+
+    #[test]
+    fn a_turn_clear_of_every_obstacle_takes_its_largest_cut_without_a_search() {
+        let s = scene(
+            [0.0, 0.0, 300.0, 300.0],
+            1.0,
+            &[(250.0, 250.0, 20.0, 10.0, 0.3), (50.0, 200.0, 5.0, 5.0, 0.0)],
+        );
+        let raw = [Point::new(10.0, 10.0), Point::new(110.0, 10.0), Point::new(110.0, 110.0)];
+        let path = RawPath::new(&raw);
+        let turn = path.turn(0, None);
+        let mut scratch = Scratch::default();
+        collect_nearby(&s, &turn.curve(turn.max_cut), &mut scratch.nearby);
+        assert!(scratch.nearby.is_empty());
+        assert_eq!(solve_turn(&s, &turn, 1.0, &mut scratch), turn.max_cut);
+        // An obstacle inside the triangle, touching neither leg nor the curve,
+        // is still collected: the chords or a smaller curve might meet it.
+        let s = scene([0.0, 0.0, 300.0, 300.0], 1.0, &[(100.0, 20.0, 3.0, 3.0, 0.0)]);
+        collect_nearby(&s, &turn.curve(turn.max_cut), &mut scratch.nearby);
+        assert_eq!(scratch.nearby.len(), 1);
+    }
+
+    #[test]
+    fn resmooth_of_an_unchanged_path_reuses_every_turn() {
+        let s = scene([0.0, 0.0, 200.0, 200.0], 1.0, &[(50.0, 50.0, 9.0 - 1e-6, 9.0 - 1e-6, 0.0)]);
+        let raw = [
+            Point::new(0.0, 40.0),
+            Point::new(60.0, 40.0),
+            Point::new(60.0, 120.0),
+            Point::new(150.0, 130.0),
+        ];
+        let params = SmoothParams::default();
+        let previous = smooth(&s, &raw, &params);
+        let (again, reused) = resmooth_reusing(&s, &raw, &params, &previous, &raw);
+        assert_eq!(again, previous);
+        assert_eq!(reused, vec![true, true]);
+
+        // The vehicle has flown half the first leg: the first turn has a
+        // shorter leg and is searched again; the second is kept.
+        let mut flown = raw.to_vec();
+        flown[0] = Point::new(30.0, 40.0);
+        let (out, reused) = resmooth_reusing(&s, &flown, &params, &previous, &raw);
+        assert_eq!(reused, vec![false, true]);
+        assert_eq!(out, smooth(&s, &flown, &params));
+
+        // An obstacle pops up on the second curve (not on the raw legs): that
+        // turn is searched again, the first is kept.
+        let second = previous
+            .pieces
+            .iter()
+            .filter_map(|p| if let PathPiece::Curve(c) = p { Some(*c) } else { None })
+            .nth(1);
+        let on_curve = second.unwrap().eval(0.5);
+        let popped = scene(
+            [0.0, 0.0, 200.0, 200.0],
+            1.0,
+            &[(50.0, 50.0, 9.0 - 1e-6, 9.0 - 1e-6, 0.0), (on_curve.x, on_curve.y, 0.5, 0.5, 0.0)],
+        );
+        assert!(popped.is_polyline_clear(&raw));
+        let (out, reused) = resmooth_reusing(&popped, &raw, &params, &previous, &raw);
+        assert_eq!(reused, vec![true, false]);
+        assert_eq!(out, smooth(&popped, &raw, &params));
+        assert_eq!(verify_polyline(&popped, &out.polyline), Ok(()));
+
+        // A previous result that does not belong to the previous waypoints
+        // is not trusted.
+        let (out, reused) = resmooth_reusing(&s, &raw, &params, &previous, &raw[..3]);
+        assert_eq!(reused, vec![false, false]);
+        assert_eq!(out, previous);
+        // Another radius changes the required cut: nothing is reused.
+        let radius = SmoothParams { min_turn_radius_m: Some(5.0), ..params };
+        let (out, reused) = resmooth_reusing(&s, &raw, &radius, &previous, &raw);
+        assert_eq!(reused, vec![false, false]);
+        assert_eq!(out, smooth(&s, &raw, &radius));
+    }
+
+    fn obstacle_strategy() -> impl Strategy<Value = (f64, f64, f64, f64, f64)> {
+        (20.0..280.0f64, 20.0..280.0f64, 1.0..30.0f64, 1.0..30.0f64, -PI..PI)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        /// The direct tests against the collected obstacles give exactly the
+        /// verdicts of the scene-wide tests, for every candidate the search
+        /// could try, so the search with them finds exactly the cut the
+        /// scene-wide search would.
+        #[test]
+        fn direct_checks_agree_with_scene_wide_checks(
+            obstacles in prop::collection::vec(obstacle_strategy(), 5..40),
+            start in (0.0..300.0f64, 0.0..300.0f64),
+            steps in prop::collection::vec(arb_step(), 8..30),
+            fractions in prop::collection::vec(0.0..1.0f64, 12),
+            spacing in 0.5..4.0f64,
+        ) {
+            let s = scene([0.0, 0.0, 300.0, 300.0], 2.0, &obstacles);
+            let start = Point::new(start.0, start.1);
+            prop_assume!(s.containing(&start).is_none());
+            let raw = clear_zigzag(&s, start, &steps);
+            let path = RawPath::new(&raw);
+            let mut scratch = Scratch::default();
+            for k in 0..path.n_turns() {
+                let turn = path.turn(k, None);
+                let hull = turn.curve(turn.max_cut);
+                collect_nearby(&s, &hull, &mut scratch.nearby);
+                // Every obstacle whose interior meets the hull is collected.
+                for e in s.inflated() {
+                    if triangle_touches(e, &hull.p0, &hull.p1, &hull.p2) {
+                        prop_assert!(scratch.nearby.iter().any(|n| n.e == *e));
+                    }
+                }
+                let mut cuts: Vec<f64> = (0..6).map(|h| turn.max_cut * 0.5f64.powi(h)).collect();
+                cuts.extend(fractions.iter().map(|f| turn.max_cut * f));
+                for c in cuts.into_iter().filter(|c| *c > 0.0) {
+                    let curve = turn.curve(c);
+                    let fast = scratch.nearby.is_empty() || scratch.candidate.check(&curve, spacing, &scratch.nearby).clear;
+                    prop_assert_eq!(fast, reference_is_clear(&s, &curve, spacing), "turn {} cut {}", k, c);
+                }
+                // The search on the direct verdicts equals the search on the
+                // scene-wide ones (the margins only guide; give both the same).
+                let cut = solve_turn(&s, &turn, spacing, &mut scratch);
+                let Scratch { nearby, candidate } = &mut scratch;
+                collect_nearby(&s, &hull, nearby);
+                let reference = search_cut_guided(turn.max_cut, turn.required_cut, CUT_TOL_SPACINGS * spacing, |c| {
+                    let curve = turn.curve(c);
+                    let margin = if nearby.is_empty() { None } else { candidate.check(&curve, spacing, nearby).margin };
+                    Verdict { clear: reference_is_clear(&s, &curve, spacing), margin }
+                });
+                prop_assert_eq!(cut, reference);
+            }
+        }
+
+        /// Random paths are smoothed, then an obstacle pops up and the
+        /// vehicle moves on; `resmooth` of the new path from the old result
+        /// equals `smooth` of it in every turn it recomputes, keeps the old
+        /// turn where it reuses one, equals `smooth` outright whenever the
+        /// reused turns come out the same, and is always clear.
+        #[test]
+        fn resmooth_equals_smooth_where_reuse_changes_nothing(
+            obstacles in prop::collection::vec(obstacle_strategy(), 5..40),
+            popup in obstacle_strategy(),
+            start in (0.0..300.0f64, 0.0..300.0f64),
+            steps in prop::collection::vec(arb_step(), 8..30),
+            change in 0usize..4,
+            flown in 0.0..1.0f64,
+            tail in prop::collection::vec(arb_step(), 0..8),
+            radius in prop::option::of(0.0..40.0f64),
+            spacing in 0.5..4.0f64,
+        ) {
+            let old_scene = scene([0.0, 0.0, 300.0, 300.0], 2.0, &obstacles);
+            let start = Point::new(start.0, start.1);
+            prop_assume!(old_scene.containing(&start).is_none());
+            let raw = clear_zigzag(&old_scene, start, &steps);
+            prop_assume!(raw.len() >= 3);
+            let params = SmoothParams { min_turn_radius_m: radius, sample_spacing_m: spacing };
+            let previous = smooth(&old_scene, &raw, &params);
+
+            let mut all = obstacles.clone();
+            all.push(popup);
+            let new_scene = scene([0.0, 0.0, 300.0, 300.0], 2.0, &all);
+            let mut new_raw = match change {
+                // The same path.
+                0 => raw.clone(),
+                // The vehicle is part way along its first leg.
+                1 => {
+                    let mut r = raw.clone();
+                    r[0] = raw[0] + (raw[1] - raw[0]) * flown;
+                    r
+                }
+                // It has passed some waypoints.
+                2 => raw[((flown * (raw.len() - 1) as f64) as usize).min(raw.len() - 2)..].to_vec(),
+                // A replan changed the tail.
+                _ => {
+                    let keep = 1 + ((flown * (raw.len() - 1) as f64) as usize).min(raw.len() - 1);
+                    let mut r = raw[..keep].to_vec();
+                    let rest = clear_zigzag(&new_scene, *r.last().unwrap(), &tail);
+                    r.extend_from_slice(&rest[1..]);
+                    r
+                }
+            };
+            // Keep the part that is still clear in the new scene.
+            let clear_legs = new_raw.windows(2).take_while(|w| new_scene.is_clear(&w[0], &w[1])).count();
+            new_raw.truncate(clear_legs + 1);
+            prop_assume!(new_raw.len() >= 2 && new_scene.containing(&new_raw[0]).is_none());
+
+            let fresh = smooth(&new_scene, &new_raw, &params);
+            let (out, reused) = resmooth_reusing(&new_scene, &new_raw, &params, &previous, &raw);
+            prop_assert_eq!(verify_polyline(&new_scene, &out.polyline), Ok(()));
+            prop_assert_eq!(out.turns.len(), fresh.turns.len());
+            prop_assert_eq!(reused.len(), fresh.turns.len());
+            let old_path = RawPath::new(&raw);
+            let new_path = RawPath::new(&new_raw);
+            let mut same = true;
+            for (k, (got, want)) in out.turns.iter().zip(&fresh.turns).enumerate() {
+                let turn = new_path.turn(k, params.radius());
+                let old = (0..old_path.n_turns())
+                    .find(|&j| old_path.corner_key(j) == new_path.corner_key(k))
+                    .map(|j| previous.turns[j]);
+                // Reused exactly when allowed: the same corner and cuts, and
+                // the old curve and chords still clear by the scene-wide tests.
+                let allowed = old.is_some_and(|o| {
+                    o.max_cut_m == turn.max_cut
+                        && o.required_cut_m == turn.required_cut
+                        && (o.cut_m == 0.0 || reference_is_clear(&new_scene, &turn.curve(o.cut_m), spacing))
+                });
+                prop_assert_eq!(reused[k], allowed, "turn {}", k);
+                if reused[k] {
+                    prop_assert_eq!(got.cut_m, old.unwrap().cut_m);
+                    same &= got == want;
+                } else {
+                    prop_assert_eq!(got, want, "turn {} was recomputed", k);
+                }
+            }
+            if same {
+                prop_assert_eq!(&out, &fresh);
             }
         }
     }
