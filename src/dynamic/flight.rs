@@ -13,10 +13,13 @@ use crate::geometry::Point;
 use crate::map::{validate_obstacle, Map, MapError, Obstacle, ObstacleId};
 use crate::planner::{shortcut_polyline, Budget, NoPathReason, Planner, STig, STigParams};
 use crate::scene::Scene;
-use crate::smoothing::{smooth, SmoothParams};
+use crate::smoothing::{resmooth, smooth, SmoothParams, SmoothedPath};
 use crate::verify::verify_polyline;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// Expansion budget of one local splice attempt.
+const LOCAL_EXPANSIONS: usize = 5_000;
 
 /// How a flight plans and smooths.
 #[derive(Debug, Clone, Default)]
@@ -116,6 +119,8 @@ pub struct Flight {
     /// for: the raw vertex whose turn it has not finished. This is what keeps
     /// the raw path in step with a vehicle that cuts the corners.
     heads: Vec<usize>,
+    /// The last smoothing and the raw path it smoothed, for reuse.
+    last_smoothing: Option<(SmoothedPath, Vec<Point>)>,
     params: FlightParams,
 }
 
@@ -129,8 +134,15 @@ impl Flight {
         let plan = stig
             .plan(&scene, start, goal, &params.budget)
             .map_err(|e| FlightError::NoInitialPath(e.reason))?;
-        let mut flight =
-            Flight { scene, goal, raw: plan.waypoints, flyable: Vec::new(), heads: Vec::new(), params };
+        let mut flight = Flight {
+            scene,
+            goal,
+            raw: plan.waypoints,
+            flyable: Vec::new(),
+            heads: Vec::new(),
+            last_smoothing: None,
+            params,
+        };
         flight.resmooth();
         Ok(flight)
     }
@@ -222,8 +234,15 @@ impl Flight {
             return Ok(Update::Unreachable { reason: NoPathReason::GoalCovered { obstacle }, blocked_by });
         };
         let stig = STig { params: self.params.stig.clone() };
+        // A local attempt only needs "found or not", and should give up
+        // early: the fallback from the position is there for the hard cases.
+        let local = STig { params: STigParams { prove_no_path: false, ..self.params.stig.clone() } };
+        let local_budget = Budget {
+            max_expansions: self.params.budget.max_expansions.min(LOCAL_EXPANSIONS),
+            ..self.params.budget.clone()
+        };
         let splice = |from: usize, to: usize| {
-            stig.plan(&self.scene, self.raw[from], self.raw[to], &self.params.budget).map(|plan| {
+            local.plan(&self.scene, self.raw[from], self.raw[to], &local_budget).map(|plan| {
                 let mut new_raw = self.raw[..from].to_vec();
                 new_raw.extend_from_slice(&plan.waypoints);
                 new_raw.extend_from_slice(&self.raw[to + 1..]);
@@ -288,7 +307,17 @@ impl Flight {
 
     fn resmooth(&mut self) {
         self.flyable = match &self.params.smoothing {
-            Some(params) => smooth(&self.scene, &self.raw, params).polyline,
+            Some(params) => {
+                // Turns whose corner and neighbours did not change, and whose
+                // curve is still clear, are reused from the last smoothing.
+                let smoothed = match self.last_smoothing.take() {
+                    Some((prev, prev_raw)) => resmooth(&self.scene, &self.raw, params, &prev, &prev_raw),
+                    None => smooth(&self.scene, &self.raw, params),
+                };
+                let polyline = smoothed.polyline.clone();
+                self.last_smoothing = Some((smoothed, self.raw.clone()));
+                polyline
+            }
             None => self.raw.clone(),
         };
         self.heads = heads(&self.raw, &self.flyable);

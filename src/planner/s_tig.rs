@@ -117,6 +117,10 @@ pub struct STigParams {
     /// Expansions after which the connectivity proof is tried once, so an
     /// enclosed goal is answered fast. Default 2,000.
     pub connectivity_after: usize,
+    /// Run the connectivity proof (a few ms on a big map) to explain a failed
+    /// search. Default true; callers that only need "found or not", like the
+    /// replanner's local splice attempts, turn it off.
+    pub prove_no_path: bool,
 }
 
 impl Default for STigParams {
@@ -131,6 +135,7 @@ impl Default for STigParams {
             heuristic_weight: 1.0,
             neighbour_tangents: false,
             connectivity_after: 2_000,
+            prove_no_path: true,
         }
     }
 }
@@ -278,7 +283,10 @@ impl<'a> Search<'a> {
             if let Some(reason) = budget.exhausted(self.expansions) {
                 return Err(self.explain(start, reason));
             }
-            if !checked_connectivity && self.expansions >= self.params.connectivity_after {
+            if self.params.prove_no_path
+                && !checked_connectivity
+                && self.expansions >= self.params.connectivity_after
+            {
                 checked_connectivity = true;
                 if let Some(wall) = connectivity::separating_wall(self.scene, &start, &self.goal) {
                     return Err(NoPathReason::Separated { wall });
@@ -292,6 +300,9 @@ impl<'a> Search<'a> {
 
     /// Prefers the proof of separation, which names the wall, over "gave up".
     fn explain(&self, start: Point, reason: NoPathReason) -> NoPathReason {
+        if !self.params.prove_no_path {
+            return reason;
+        }
         match connectivity::separating_wall(self.scene, &start, &self.goal) {
             Some(wall) => NoPathReason::Separated { wall },
             None => reason,
