@@ -32,6 +32,19 @@
 //!   Eq. 3 exactly as printed (no cost so far), which is greedy and circles
 //!   U-shaped traps.
 //!
+//! # Beyond the paper
+//! * Dominance: a candidate that a node already on the same obstacle side
+//!   reaches in a clear straight line for less is dropped. On dense maps this
+//!   cuts expansions from about 11,000 to 500 (70 ms to 2 ms).
+//! * An endpoint hugging an inflated boundary is lifted off the tangent band
+//!   first (see [`lift`]); the hop stays in the path.
+//! * When the forward search exhausts its candidates without a proof of
+//!   separation, the search runs once more from the goal: candidates are
+//!   generated toward the target, so an endpoint tucked between obstacles and
+//!   the bounds is often found from its own side.
+//! * [`STigParams::neighbour_tangents`] also wraps the obstacles near the one
+//!   being wrapped (`tig plan --thorough`).
+//!
 //! # Tightening
 //! Every vertex of the found path remembers the obstacle and side it wraps.
 //! Passes alternate a shortcut (drop vertices whose neighbours see each other)
@@ -104,6 +117,10 @@ pub struct STigParams {
     /// Expansions after which the connectivity proof is tried once, so an
     /// enclosed goal is answered fast. Default 2,000.
     pub connectivity_after: usize,
+    /// Run the connectivity proof (a few ms on a big map) to explain a failed
+    /// search. Default true; callers that only need "found or not", like the
+    /// replanner's local splice attempts, turn it off.
+    pub prove_no_path: bool,
 }
 
 impl Default for STigParams {
@@ -118,6 +135,7 @@ impl Default for STigParams {
             heuristic_weight: 1.0,
             neighbour_tangents: false,
             connectivity_after: 2_000,
+            prove_no_path: true,
         }
     }
 }
@@ -265,7 +283,10 @@ impl<'a> Search<'a> {
             if let Some(reason) = budget.exhausted(self.expansions) {
                 return Err(self.explain(start, reason));
             }
-            if !checked_connectivity && self.expansions >= self.params.connectivity_after {
+            if self.params.prove_no_path
+                && !checked_connectivity
+                && self.expansions >= self.params.connectivity_after
+            {
                 checked_connectivity = true;
                 if let Some(wall) = connectivity::separating_wall(self.scene, &start, &self.goal) {
                     return Err(NoPathReason::Separated { wall });
@@ -279,6 +300,9 @@ impl<'a> Search<'a> {
 
     /// Prefers the proof of separation, which names the wall, over "gave up".
     fn explain(&self, start: Point, reason: NoPathReason) -> NoPathReason {
+        if !self.params.prove_no_path {
+            return reason;
+        }
         match connectivity::separating_wall(self.scene, &start, &self.goal) {
             Some(wall) => NoPathReason::Separated { wall },
             None => reason,
