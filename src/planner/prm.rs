@@ -165,10 +165,13 @@ mod tests {
     fn same_seed_same_path_and_shortcut_is_never_longer() {
         let file = generate(Family::Short, 3);
         let scene = Scene::new(file.map.clone()).unwrap();
-        let a = Prm::default().plan(&scene, file.start, file.goal, &Budget::default()).unwrap();
-        let b = Prm::default().plan(&scene, file.start, file.goal, &Budget::default()).unwrap();
+        let params = PrmParams { n_samples: 500, ..PrmParams::default() };
+        let plain = Prm { params };
+        let a = plain.plan(&scene, file.start, file.goal, &Budget::default()).unwrap();
+        let b = plain.plan(&scene, file.start, file.goal, &Budget::default()).unwrap();
         assert_eq!(a.waypoints, b.waypoints);
-        let c = Prm::shortcut().plan(&scene, file.start, file.goal, &Budget::default()).unwrap();
+        let short = Prm { params: PrmParams { shortcut: true, ..params } };
+        let c = short.plan(&scene, file.start, file.goal, &Budget::default()).unwrap();
         verify_polyline(&scene, &a.waypoints).unwrap();
         verify_polyline(&scene, &c.waypoints).unwrap();
         assert!(crate::metrics::length(&c.waypoints) <= crate::metrics::length(&a.waypoints) + 1e-9);
