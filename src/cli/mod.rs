@@ -10,6 +10,8 @@ macro_rules! outln {
 }
 
 pub mod bench;
+pub mod bench_paper;
+pub mod bench_suite;
 pub mod gen;
 pub mod health;
 pub mod loadgen;
