@@ -471,6 +471,40 @@ async fn plans_on_stored_and_inline_maps_carry_path_smoothing_and_metrics() {
     assert!(inline.smoothed.is_none());
     verify_polyline(&scene, &core_points(&inline.waypoints)).unwrap();
 
+    // The baselines plan through the same pipeline: verified like S-TIG.
+    for (kind, name) in [(pb::PlannerKind::TangentGraph, "tangent-graph"), (pb::PlannerKind::Astar, "astar")]
+    {
+        let mut req = plan_on("short", 0, pb_point(&file.start), pb_point(&file.goal));
+        req.options = Some(pb::PlanOptions { planner: kind as i32, ..Default::default() });
+        let r = c.plan_path(req).await.unwrap().into_inner();
+        assert_eq!((r.status, r.planner.as_str()), (pb::PlanStatus::Ok as i32, name));
+        verify_polyline(&scene, &core_points(&r.waypoints)).unwrap();
+        if kind == pb::PlannerKind::TangentGraph {
+            // The exact optimum is never longer than S-TIG's path.
+            assert!(r.raw_metrics.unwrap().length_m <= raw.length_m + 1e-6);
+        }
+    }
+    let mut req = plan_on("short", 0, pb_point(&file.start), pb_point(&file.goal));
+    req.options = Some(pb::PlanOptions {
+        planner: pb::PlannerKind::Prm as i32,
+        alpha: Some(1.0),
+        ..Default::default()
+    });
+    let (k, msg) = code(c.plan_path(req).await);
+    assert_eq!((k, msg.as_str()), (Code::InvalidArgument, "options.alpha: applies to S-TIG only"));
+    let (k, msg) = code(
+        c.start_flight(pb::StartFlightRequest {
+            map_id: "short".into(),
+            start: Some(pb_point(&file.start)),
+            goal: Some(pb_point(&file.goal)),
+            options: Some(pb::PlanOptions { planner: pb::PlannerKind::Apf as i32, ..Default::default() }),
+            ..Default::default()
+        })
+        .await,
+    );
+    assert_eq!(k, Code::InvalidArgument);
+    assert!(msg.starts_with("options.planner: flights replan with D-TIG"), "{msg}");
+
     // "No path" is an answer with a reason.
     let walled = example("unreachable_a");
     let none = c

@@ -13,6 +13,7 @@ use super::status::{Limit, ServiceError};
 use super::store::{Change, MapEvent, MapSession, MapVersion, Store};
 use super::watch::{watch_flight, watch_map, WatchItem, WatcherSlot};
 use crate::pipeline::{plan_path, PlanFailure};
+use crate::planner::registry::planner_by_name;
 use crate::planner::{NoPathReason, Planner};
 use crate::scene::Scene;
 use std::sync::Arc;
@@ -207,9 +208,14 @@ impl PlannerService for Api {
             let cancel = CancelOnDrop::new();
             setup.budget.deadline = Some(deadline);
             setup.budget.cancel = Some(cancel.flag());
-            let planner = setup.stig.clone();
+            let planner: Box<dyn Planner + Send + Sync> = match setup.baseline {
+                None => Box::new(setup.stig.clone()),
+                Some(name) => planner_by_name(name)
+                    .ok_or_else(|| ServiceError::Internal(format!("planner {name} is not registered")))?,
+            };
+            let planner_name = planner.name();
             let work = blocking(move || {
-                Ok(plan_path(&scene, &setup.stig, start, goal, setup.smoothing.as_ref(), &setup.budget))
+                Ok(plan_path(&scene, planner.as_ref(), start, goal, setup.smoothing.as_ref(), &setup.budget))
             });
             // The planner checks the deadline itself; this answers on time
             // even when one step of its work overruns it (the guard then
@@ -227,7 +233,7 @@ impl PlannerService for Api {
                     reason => pb::PlanPathResponse {
                         status: pb::PlanStatus::NoPath as i32,
                         no_path: Some(convert::pb_no_path(&reason)),
-                        planner: planner.name().to_string(),
+                        planner: planner_name.to_string(),
                         expansions: no.stats.expansions as u64,
                         plan_time: Some(convert::pb_duration(no.stats.plan_time)),
                         ..Default::default()
@@ -272,6 +278,12 @@ impl PlannerService for Api {
             let goal = convert::point("goal", req.goal.as_ref())?;
             let session = self.store.map(&req.map_id)?;
             let setup = convert::plan_options(req.options.as_ref(), session.latest().map())?;
+            if setup.baseline.is_some() {
+                return Err(ServiceError::invalid(
+                    "options.planner",
+                    "flights replan with D-TIG, which plans with S-TIG: choose S_TIG or S_TIG_PAPER",
+                ));
+            }
             let spec = FlightSpec {
                 flight_id: req.flight_id,
                 vehicle_id: req.vehicle_id,

@@ -106,7 +106,11 @@ pub fn changes(list: &[pb::ObstacleChange]) -> Result<Vec<Change>, ServiceError>
 /// How one plan is made: the planner, the smoothing and the budget.
 #[derive(Debug, Clone)]
 pub struct PlanSetup {
+    /// S-TIG with the requested parameters (flights always use it).
     pub stig: STig,
+    /// The name of another planner of [`crate::planner::registry`] to plan
+    /// with instead, when one was asked for.
+    pub baseline: Option<&'static str>,
     pub smoothing: Option<SmoothParams>,
     pub budget: Budget,
 }
@@ -116,13 +120,30 @@ pub struct PlanSetup {
 pub fn plan_options(o: Option<&pb::PlanOptions>, map: &Map) -> Result<PlanSetup, ServiceError> {
     let default = pb::PlanOptions::default();
     let o = o.unwrap_or(&default);
-    let variant = match pb::PlannerKind::try_from(o.planner) {
-        Ok(pb::PlannerKind::Unspecified | pb::PlannerKind::STig) => Variant::CostSoFar,
-        Ok(pb::PlannerKind::STigPaper) => Variant::Paper,
+    let (variant, baseline) = match pb::PlannerKind::try_from(o.planner) {
+        Ok(pb::PlannerKind::Unspecified | pb::PlannerKind::STig) => (Variant::CostSoFar, None),
+        Ok(pb::PlannerKind::STigPaper) => (Variant::Paper, None),
+        Ok(pb::PlannerKind::Astar) => (Variant::CostSoFar, Some("astar")),
+        Ok(pb::PlannerKind::Prm) => (Variant::CostSoFar, Some("prm")),
+        Ok(pb::PlannerKind::PrmShortcut) => (Variant::CostSoFar, Some("prm-shortcut")),
+        Ok(pb::PlannerKind::RrtStar) => (Variant::CostSoFar, Some("rrt-star")),
+        Ok(pb::PlannerKind::RrtStarShortcut) => (Variant::CostSoFar, Some("rrt-star-shortcut")),
+        Ok(pb::PlannerKind::TangentGraph) => (Variant::CostSoFar, Some("tangent-graph")),
+        Ok(pb::PlannerKind::Appatt) => (Variant::CostSoFar, Some("appatt")),
+        Ok(pb::PlannerKind::Apf) => (Variant::CostSoFar, Some("apf")),
         Err(_) => {
             return Err(ServiceError::invalid("options.planner", format!("unknown planner {}", o.planner)))
         }
     };
+    if baseline.is_some() {
+        let stig_only = [
+            ("options.alpha", o.alpha.is_some()),
+            ("options.virtual_margin_m", o.virtual_margin_m.is_some()),
+        ];
+        if let Some((field, _)) = stig_only.iter().find(|(_, set)| *set) {
+            return Err(ServiceError::invalid(*field, "applies to S-TIG only"));
+        }
+    }
     let non_negative = |field: &str, v: Option<f64>, default: f64| -> Result<f64, ServiceError> {
         match v {
             None => Ok(default),
@@ -170,7 +191,7 @@ pub fn plan_options(o: Option<&pb::PlanOptions>, map: &Map) -> Result<PlanSetup,
         Some(n) => budget.max_expansions = n as usize,
         None => {}
     }
-    Ok(PlanSetup { stig, smoothing, budget })
+    Ok(PlanSetup { stig, baseline, smoothing, budget })
 }
 
 pub fn pb_point(p: &Point) -> pb::Point {
