@@ -337,7 +337,7 @@ mod tests {
         assert!(
             bad(pb::PlanOptions { sample_spacing_m: Some(1e-6), ..Default::default() }).contains("too fine")
         );
-        assert!(bad(pb::PlanOptions { planner: 9, ..Default::default() }).starts_with("options.planner:"));
+        assert!(bad(pb::PlanOptions { planner: 99, ..Default::default() }).starts_with("options.planner:"));
         let ok = plan_options(None, &map).unwrap();
         assert_eq!(ok.smoothing, Some(SmoothParams::default()));
         let raw = plan_options(Some(&pb::PlanOptions { smoothing: Some(false), ..Default::default() }), &map)
