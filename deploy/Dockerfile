@@ -44,7 +44,7 @@ ENV TIG_ADDR=0.0.0.0:50051 \
 EXPOSE 50051
 # The binary probes itself: a scratch image has no shell or curl.
 HEALTHCHECK --interval=5s --timeout=3s --start-period=5s --retries=3 \
-    CMD ["/usr/local/bin/tig", "health"]
+    CMD ["/usr/local/bin/tig", "health", "--service", "tig.v1.PlannerService"]
 # SIGTERM starts the server's graceful shutdown (health NOT_SERVING, streams
 # end, bounded drain).
 STOPSIGNAL SIGTERM

@@ -34,9 +34,10 @@ services:
     ports:
       - "${TIG_HOST_ADDR:-127.0.0.1}:${TIG_PORT:-50051}:50051"
     healthcheck:
-      # The binary answers the probe itself (grpc.health.v1 Check): the image
-      # has no shell.
-      test: ["CMD", "/usr/local/bin/tig", "health", "--addr", "127.0.0.1:50051", "--timeout-ms", "2000"]
+      # The binary answers the probe itself (grpc.health.v1 Check of the
+      # planner service, which turns NOT_SERVING when shutdown starts): the
+      # image has no shell.
+      test: ["CMD", "/usr/local/bin/tig", "health", "--addr", "127.0.0.1:50051", "--service", "tig.v1.PlannerService", "--timeout-ms", "2000"]
       interval: 5s
       timeout: 3s
       retries: 3
