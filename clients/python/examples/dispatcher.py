@@ -39,9 +39,9 @@ POPUP = Obstacle(id="popup-1", x=625.0, y=400.0, a=15.0, b=200.0, theta=0.0)
 
 
 def city() -> MapSpec:
-    """Buildings on a 150 m grid, each rotated a little differently (deterministic)."""
+    """35 buildings on a 150 m grid west of x = 1060, each rotated a little differently (deterministic)."""
     buildings = []
-    for i in range(8):
+    for i in range(7):
         for j in range(5):
             k = i * 5 + j
             buildings.append(
@@ -169,4 +169,8 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except TigError as e:  # the server refused a call or is unreachable
+        print(f"dispatcher: {e}", file=sys.stderr)
+        sys.exit(1)

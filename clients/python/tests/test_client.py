@@ -17,6 +17,7 @@ from tig_client import (
     Line,
     MapSpec,
     NoPathCode,
+    NotFound,
     Obstacle,
     PlannerKind,
     PlanOptions,
@@ -172,9 +173,10 @@ def test_flights_start_get_list_report_end(client, unique_id):
     assert "seen" in {o.id for o in client.get_map(map_id).spec.obstacles}
 
     client.end_flight(other.flight_id)
-    assert client.get_flight(other.flight_id).state == FlightState.ENDED or other.flight_id not in {
-        f.flight_id for f in client.list_flights(map_id)
-    }
+    # An ended flight is gone: not listed, NOT_FOUND when asked for.
+    assert [f.flight_id for f in client.list_flights(map_id)] == [flight.flight_id]
+    with pytest.raises(NotFound):
+        client.get_flight(other.flight_id)
     assert client.delete_map(map_id) == 1  # the remaining active flight ends with the map
 
 

@@ -113,13 +113,18 @@ def test_watch_unknown_flight_raises_not_found(client):
         next(iter(client.watch_flight("no-such-flight")))
 
 
-def test_deleting_the_map_ends_the_map_stream(client, unique_id):
+def test_deleting_the_map_ends_flight_and_map_streams(client, unique_id):
     map_id = _open_map(client, unique_id)
     flight = client.start_flight(map_id, (10, 50), (290, 50))
-    col = Collector(client.watch_map(map_id))
-    assert col.next().kind == EventKind.SNAPSHOT
-    client.delete_map(map_id)
-    ended = col.until(lambda e: e.kind == EventKind.ENDED)
-    assert ended is not None and ended.flight_id == flight.flight_id
-    assert col.until(lambda e: False) is None  # the stream closes
-    assert col.error == []
+    map_col = Collector(client.watch_map(map_id))
+    flight_col = Collector(client.watch_flight(flight.flight_id))
+    assert map_col.next().kind == EventKind.SNAPSHOT
+    assert flight_col.next().kind == EventKind.SNAPSHOT
+    assert client.delete_map(map_id) == 1
+    # The flight's watcher gets ENDED, then its stream closes.
+    ended = flight_col.next()
+    assert ended is not None and ended.kind == EventKind.ENDED and ended.flight_id == flight.flight_id
+    assert flight_col.next() is None
+    # The map's stream closes (the server sends no per-flight ENDED on it); no error either way.
+    assert map_col.until(lambda e: False) is None
+    assert map_col.error == [] and flight_col.error == []

@@ -1,0 +1,67 @@
+"""Python client for the tig-planner gRPC service (``tig serve``).
+
+Layout:
+
+- :mod:`tig_client.types`: the values methods take and return (dataclasses, enums, ``Point``).
+- :mod:`tig_client.client`: :class:`PlannerClient`, synchronous, one method per RPC;
+  watch streams are iterators (:class:`EventStream`).
+- :mod:`tig_client.aio`: :class:`AsyncPlannerClient`, the same on ``grpc.aio``.
+- :mod:`tig_client.options`: :class:`ConnectionOptions` (address, TLS, deadline, retries).
+- :mod:`tig_client.errors`: :class:`TigError` and one subclass per family of status codes.
+- ``tig_client._gen``: the stubs generated from ``proto/`` (``tools/gen_stubs.py``).
+"""
+
+from .aio import AsyncEventStream, AsyncPlannerClient
+from .client import DEFAULT, EventStream, PlannerClient
+from .errors import (
+    Aborted,
+    AlreadyExists,
+    Cancelled,
+    DeadlineExceeded,
+    FailedPrecondition,
+    InvalidArgument,
+    NotFound,
+    OutOfRange,
+    ResourceExhausted,
+    ServerError,
+    TigError,
+    Unauthenticated,
+    Unavailable,
+)
+from .options import ConnectionOptions, RetryPolicy, TlsConfig
+from .types import (
+    AddObstacle,
+    Bounds,
+    Curve,
+    EventKind,
+    Flight,
+    FlightEvent,
+    FlightMode,
+    FlightState,
+    Line,
+    Map,
+    MapSpec,
+    MapSummary,
+    NoPath,
+    NoPathCode,
+    Obstacle,
+    ObstacleChange,
+    ObstacleId,
+    PathMetrics,
+    PlannerKind,
+    PlanOptions,
+    PlanResult,
+    PlanStatus,
+    Point,
+    ProgressResult,
+    RemoveObstacle,
+    Replaced,
+    ReplanKind,
+    SmoothedPath,
+    UpdateObstacle,
+    UpdateResult,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [name for name in dir() if not name.startswith("_")]

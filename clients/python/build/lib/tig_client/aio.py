@@ -1,0 +1,235 @@
+"""The asyncio client (``grpc.aio``): the same methods as :class:`~tig_client.PlannerClient`,
+as coroutines, and watch streams as async iterators."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import AsyncIterator, Iterable, Sequence
+from typing import Any
+
+import grpc
+from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+from . import _convert as cv
+from ._gen import planner_pb2 as pb
+from ._gen import planner_pb2_grpc as pb_grpc
+from .client import DEFAULT, resolve_options
+from .errors import TigError, from_rpc_error
+from .options import NO_RETRY, ConnectionOptions
+from .types import (
+    Flight,
+    FlightEvent,
+    FlightMode,
+    Map,
+    MapSpec,
+    MapSummary,
+    Obstacle,
+    ObstacleChange,
+    PlanOptions,
+    PlanResult,
+    PointLike,
+    ProgressResult,
+    UpdateResult,
+)
+
+
+class AsyncEventStream(AsyncIterator[FlightEvent]):
+    """The events of a watch stream, as an async iterator (``async for event in stream``).
+    Ends when the server closes the stream or after :meth:`cancel`; failures raise
+    :class:`~tig_client.TigError`. ``async with`` cancels on exit."""
+
+    def __init__(self, call: Any, method: str) -> None:
+        self._call = call
+        self._method = method
+        self._cancelled = False
+
+    def __aiter__(self) -> AsyncEventStream:
+        return self
+
+    async def __anext__(self) -> FlightEvent:
+        try:
+            msg = await self._call.read()
+        except asyncio.CancelledError:
+            if self._cancelled:
+                raise StopAsyncIteration from None
+            raise
+        except grpc.aio.AioRpcError as e:
+            if self._cancelled and e.code() == grpc.StatusCode.CANCELLED:
+                raise StopAsyncIteration from None
+            raise from_rpc_error(e, self._method) from e
+        if msg is grpc.aio.EOF:
+            raise StopAsyncIteration
+        return cv.read_event(msg)
+
+    def cancel(self) -> None:
+        self._cancelled = True
+        self._call.cancel()
+
+    async def __aenter__(self) -> AsyncEventStream:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        self.cancel()
+
+
+class AsyncPlannerClient:
+    """The asyncio twin of :class:`~tig_client.PlannerClient` (same arguments and options).
+
+    >>> async with AsyncPlannerClient("127.0.0.1:50051") as client:   # doctest: +SKIP
+    ...     async for event in client.watch_map("city"):
+    ...         print(event.kind.name, event.flight_id)
+
+    Create it inside the running event loop that will use it.
+    """
+
+    def __init__(
+        self, address: str | None = None, *, options: ConnectionOptions | None = None, **overrides: Any
+    ) -> None:
+        self.options = resolve_options(address, options, overrides)
+        self._channel = self.options.aio_channel()
+        self._stub = pb_grpc.PlannerServiceStub(self._channel)
+        self._health = health_pb2_grpc.HealthStub(self._channel)
+
+    async def close(self) -> None:
+        await self._channel.close()
+
+    async def __aenter__(self) -> AsyncPlannerClient:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.close()
+
+    def _timeout(self, timeout: Any) -> float | None:
+        return self.options.timeout_s if timeout is DEFAULT else timeout
+
+    async def _call(self, stub: Any, name: str, request: Any, *, idempotent: bool, timeout: Any) -> Any:
+        rpc = getattr(stub, name)
+        deadline = self._timeout(timeout)
+        policy = self.options.retry if idempotent else NO_RETRY
+        attempt = 1
+        while True:
+            try:
+                return await rpc(request, timeout=deadline, metadata=self.options.metadata or None)
+            except grpc.aio.AioRpcError as e:
+                err = from_rpc_error(e, name)
+                if not policy.should_retry(err, attempt):
+                    raise err from e
+            await asyncio.sleep(policy.backoff_s(attempt))
+            attempt += 1
+
+    async def _unary(self, name: str, request: Any, *, idempotent: bool, timeout: Any) -> Any:
+        return await self._call(self._stub, name, request, idempotent=idempotent, timeout=timeout)
+
+    async def health(self, service: str = "", *, timeout: Any = DEFAULT) -> str:
+        resp = await self._call(
+            self._health, "Check", health_pb2.HealthCheckRequest(service=service), idempotent=True, timeout=timeout
+        )
+        return health_pb2.HealthCheckResponse.ServingStatus.Name(resp.status)
+
+    async def wait_until_serving(self, timeout_s: float = 10.0, poll_s: float = 0.05) -> None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                if await self.health(timeout=max(0.05, min(1.0, deadline - time.monotonic()))) == "SERVING":
+                    return
+                last: TigError | None = None
+            except TigError as e:
+                last = e
+            if time.monotonic() >= deadline:
+                if last is not None:
+                    raise last
+                raise TimeoutError(f"{self.options.address} not SERVING after {timeout_s} s")
+            await asyncio.sleep(poll_s)
+
+    async def create_map(self, spec: MapSpec, map_id: str = "", *, timeout: Any = DEFAULT) -> Map:
+        resp = await self._unary("CreateMap", cv.create_map_request(spec, map_id), idempotent=False, timeout=timeout)
+        return cv.read_map(resp)
+
+    async def get_map(self, map_id: str, version: int = 0, *, timeout: Any = DEFAULT) -> Map:
+        req = pb.GetMapRequest(map_id=map_id, version=version)
+        return cv.read_map(await self._unary("GetMap", req, idempotent=True, timeout=timeout))
+
+    async def list_maps(self, *, timeout: Any = DEFAULT) -> list[MapSummary]:
+        resp = await self._unary("ListMaps", pb.ListMapsRequest(), idempotent=True, timeout=timeout)
+        return [cv.read_map_summary(m) for m in resp.maps]
+
+    async def delete_map(self, map_id: str, expected_version: int | None = None, *, timeout: Any = DEFAULT) -> int:
+        req = cv.delete_map_request(map_id, expected_version)
+        return (await self._unary("DeleteMap", req, idempotent=False, timeout=timeout)).n_flights_ended
+
+    async def update_obstacles(
+        self,
+        map_id: str,
+        changes: Iterable[ObstacleChange],
+        expected_version: int | None = None,
+        *,
+        timeout: Any = DEFAULT,
+    ) -> UpdateResult:
+        req = cv.update_obstacles_request(map_id, changes, expected_version)
+        return cv.read_update(await self._unary("UpdateObstacles", req, idempotent=False, timeout=timeout))
+
+    async def plan_path(
+        self,
+        start: PointLike,
+        goal: PointLike,
+        *,
+        map_id: str | None = None,
+        inline_map: MapSpec | None = None,
+        version: int = 0,
+        options: PlanOptions | None = None,
+        timeout: Any = DEFAULT,
+    ) -> PlanResult:
+        req = cv.plan_path_request(start, goal, map_id, inline_map, version, options)
+        return cv.read_plan(await self._unary("PlanPath", req, idempotent=True, timeout=timeout))
+
+    async def start_flight(
+        self,
+        map_id: str,
+        start: PointLike,
+        goal: PointLike,
+        *,
+        flight_id: str = "",
+        vehicle_id: str = "",
+        mode: FlightMode = FlightMode.KNOWN,
+        sensor_range_m: float = 0.0,
+        options: PlanOptions | None = None,
+        timeout: Any = DEFAULT,
+    ) -> Flight:
+        req = cv.start_flight_request(map_id, start, goal, flight_id, vehicle_id, mode, sensor_range_m, options)
+        return cv.read_flight(await self._unary("StartFlight", req, idempotent=False, timeout=timeout))
+
+    async def get_flight(self, flight_id: str, *, timeout: Any = DEFAULT) -> Flight:
+        req = pb.GetFlightRequest(flight_id=flight_id)
+        return cv.read_flight(await self._unary("GetFlight", req, idempotent=True, timeout=timeout))
+
+    async def list_flights(self, map_id: str = "", *, timeout: Any = DEFAULT) -> list[Flight]:
+        req = pb.ListFlightsRequest(map_id=map_id)
+        resp = await self._unary("ListFlights", req, idempotent=True, timeout=timeout)
+        return [cv.read_flight(f) for f in resp.flights]
+
+    async def report_progress(
+        self,
+        flight_id: str,
+        position: PointLike | None = None,
+        sensed: Sequence[Obstacle] = (),
+        *,
+        timeout: Any = DEFAULT,
+    ) -> ProgressResult:
+        req = cv.report_progress_request(flight_id, position, sensed)
+        return cv.read_progress(await self._unary("ReportProgress", req, idempotent=False, timeout=timeout))
+
+    async def end_flight(self, flight_id: str, *, timeout: Any = DEFAULT) -> None:
+        await self._unary("EndFlight", pb.EndFlightRequest(flight_id=flight_id), idempotent=False, timeout=timeout)
+
+    def watch_flight(self, flight_id: str, *, timeout: float | None = None) -> AsyncEventStream:
+        call = self._stub.WatchFlight(
+            pb.WatchFlightRequest(flight_id=flight_id), timeout=timeout, metadata=self.options.metadata or None
+        )
+        return AsyncEventStream(call, "WatchFlight")
+
+    def watch_map(self, map_id: str, *, timeout: float | None = None) -> AsyncEventStream:
+        call = self._stub.WatchMap(
+            pb.WatchMapRequest(map_id=map_id), timeout=timeout, metadata=self.options.metadata or None
+        )
+        return AsyncEventStream(call, "WatchMap")

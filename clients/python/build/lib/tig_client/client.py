@@ -1,0 +1,276 @@
+"""The synchronous client: one method per RPC of ``tig.v1.PlannerService``."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Iterable, Iterator, Sequence
+from typing import Any
+
+import grpc
+from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+from . import _convert as cv
+from ._gen import planner_pb2 as pb
+from ._gen import planner_pb2_grpc as pb_grpc
+from .errors import TigError, from_rpc_error
+from .options import NO_RETRY, ConnectionOptions
+from .types import (
+    Flight,
+    FlightEvent,
+    FlightMode,
+    Map,
+    MapSpec,
+    MapSummary,
+    Obstacle,
+    ObstacleChange,
+    PlanOptions,
+    PlanResult,
+    PointLike,
+    ProgressResult,
+    UpdateResult,
+)
+
+
+class _Default:
+    def __repr__(self) -> str:
+        return "DEFAULT"
+
+
+DEFAULT: Any = _Default()
+"""``timeout=DEFAULT`` (the default) uses :attr:`ConnectionOptions.timeout_s`; ``None`` means no deadline."""
+
+
+def resolve_options(address: str | None, options: ConnectionOptions | None, overrides: dict) -> ConnectionOptions:
+    opts = options or ConnectionOptions()
+    if address is not None:
+        overrides = {"address": address, **overrides}
+    return dataclasses.replace(opts, **overrides) if overrides else opts
+
+
+class EventStream(Iterator[FlightEvent]):
+    """The events of a watch stream, as an iterator. Iteration ends when the server closes the
+    stream (the flight or map ended) or after :meth:`cancel`; a failure raises a
+    :class:`~tig_client.TigError`. Use it as a context manager to cancel on exit."""
+
+    def __init__(self, call: Any, method: str) -> None:
+        self._call = call
+        self._method = method
+        self._cancelled = False
+
+    def __iter__(self) -> EventStream:
+        return self
+
+    def __next__(self) -> FlightEvent:
+        try:
+            msg = next(self._call)
+        except grpc.RpcError as e:
+            if self._cancelled and e.code() == grpc.StatusCode.CANCELLED:
+                raise StopIteration from None
+            raise from_rpc_error(e, self._method) from e
+        return cv.read_event(msg)
+
+    def cancel(self) -> None:
+        """Closes the stream; a blocked ``next`` in another thread ends the iteration."""
+        self._cancelled = True
+        self._call.cancel()
+
+    def __enter__(self) -> EventStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.cancel()
+
+
+class PlannerClient:
+    """A connection to a ``tig serve`` server.
+
+    >>> with PlannerClient("127.0.0.1:50051", timeout_s=5) as client:   # doctest: +SKIP
+    ...     m = client.create_map(MapSpec(Bounds(0, 0, 100, 100), safety_margin=2))
+    ...     plan = client.plan_path((5, 5), (95, 95), map_id=m.map_id)
+
+    ``address`` and keyword ``overrides`` (any :class:`ConnectionOptions` field: ``tls``,
+    ``timeout_s``, ``retry``, ``metadata``, ...) replace the fields of ``options``. Every method
+    takes ``timeout=`` (seconds, or ``None`` for no deadline) to override the default deadline.
+    Reads and ``plan_path`` are retried per the options' :class:`RetryPolicy`; calls that
+    change state never are. Failures raise :class:`~tig_client.TigError` subclasses.
+    """
+
+    def __init__(
+        self, address: str | None = None, *, options: ConnectionOptions | None = None, **overrides: Any
+    ) -> None:
+        self.options = resolve_options(address, options, overrides)
+        self._channel = self.options.sync_channel()
+        self._stub = pb_grpc.PlannerServiceStub(self._channel)
+        self._health = health_pb2_grpc.HealthStub(self._channel)
+
+    # ---- plumbing ---------------------------------------------------------
+
+    def close(self) -> None:
+        self._channel.close()
+
+    def __enter__(self) -> PlannerClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _timeout(self, timeout: Any) -> float | None:
+        return self.options.timeout_s if timeout is DEFAULT else timeout
+
+    def _call(self, stub: Any, name: str, request: Any, *, idempotent: bool, timeout: Any) -> Any:
+        rpc = getattr(stub, name)
+        deadline = self._timeout(timeout)
+        policy = self.options.retry if idempotent else NO_RETRY
+        attempt = 1
+        while True:
+            try:
+                return rpc(request, timeout=deadline, metadata=self.options.metadata or None)
+            except grpc.RpcError as e:
+                err = from_rpc_error(e, name)
+                if not policy.should_retry(err, attempt):
+                    raise err from e
+            time.sleep(policy.backoff_s(attempt))
+            attempt += 1
+
+    def _unary(self, name: str, request: Any, *, idempotent: bool, timeout: Any) -> Any:
+        return self._call(self._stub, name, request, idempotent=idempotent, timeout=timeout)
+
+    # ---- health -----------------------------------------------------------
+
+    def health(self, service: str = "", *, timeout: Any = DEFAULT) -> str:
+        """The ``grpc.health.v1`` status name of the server (``""``) or one service: ``"SERVING"``,
+        ``"NOT_SERVING"``, ... Retried like a read."""
+        resp = self._call(
+            self._health, "Check", health_pb2.HealthCheckRequest(service=service), idempotent=True, timeout=timeout
+        )
+        return health_pb2.HealthCheckResponse.ServingStatus.Name(resp.status)
+
+    def wait_until_serving(self, timeout_s: float = 10.0, poll_s: float = 0.05) -> None:
+        """Blocks until the server answers SERVING; raises the last error after ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                if self.health(timeout=max(0.05, min(1.0, deadline - time.monotonic()))) == "SERVING":
+                    return
+                last: TigError | None = None
+            except TigError as e:
+                last = e
+            if time.monotonic() >= deadline:
+                if last is not None:
+                    raise last
+                raise TimeoutError(f"{self.options.address} not SERVING after {timeout_s} s")
+            time.sleep(poll_s)
+
+    # ---- maps -------------------------------------------------------------
+
+    def create_map(self, spec: MapSpec, map_id: str = "", *, timeout: Any = DEFAULT) -> Map:
+        """Stores a new map at version 1. Empty ``map_id``: the server picks ``map-N``."""
+        resp = self._unary("CreateMap", cv.create_map_request(spec, map_id), idempotent=False, timeout=timeout)
+        return cv.read_map(resp)
+
+    def get_map(self, map_id: str, version: int = 0, *, timeout: Any = DEFAULT) -> Map:
+        """The map at its latest version (``version=0``) or at a retained older one."""
+        resp = self._unary("GetMap", pb.GetMapRequest(map_id=map_id, version=version), idempotent=True, timeout=timeout)
+        return cv.read_map(resp)
+
+    def list_maps(self, *, timeout: Any = DEFAULT) -> list[MapSummary]:
+        resp = self._unary("ListMaps", pb.ListMapsRequest(), idempotent=True, timeout=timeout)
+        return [cv.read_map_summary(m) for m in resp.maps]
+
+    def delete_map(self, map_id: str, expected_version: int | None = None, *, timeout: Any = DEFAULT) -> int:
+        """Deletes a map (only at ``expected_version`` if given); returns how many flights ended."""
+        req = cv.delete_map_request(map_id, expected_version)
+        return self._unary("DeleteMap", req, idempotent=False, timeout=timeout).n_flights_ended
+
+    def update_obstacles(
+        self,
+        map_id: str,
+        changes: Iterable[ObstacleChange],
+        expected_version: int | None = None,
+        *,
+        timeout: Any = DEFAULT,
+    ) -> UpdateResult:
+        """Applies :class:`AddObstacle` / :class:`UpdateObstacle` / :class:`RemoveObstacle` changes
+        atomically as one new version; :class:`~tig_client.Aborted` if ``expected_version`` is stale."""
+        req = cv.update_obstacles_request(map_id, changes, expected_version)
+        return cv.read_update(self._unary("UpdateObstacles", req, idempotent=False, timeout=timeout))
+
+    # ---- planning ---------------------------------------------------------
+
+    def plan_path(
+        self,
+        start: PointLike,
+        goal: PointLike,
+        *,
+        map_id: str | None = None,
+        inline_map: MapSpec | None = None,
+        version: int = 0,
+        options: PlanOptions | None = None,
+        timeout: Any = DEFAULT,
+    ) -> PlanResult:
+        """Plans on a stored map (``map_id``, at ``version`` or the latest) or on ``inline_map``.
+        The server plans within the call's deadline. "No path" is a result, not an exception."""
+        req = cv.plan_path_request(start, goal, map_id, inline_map, version, options)
+        return cv.read_plan(self._unary("PlanPath", req, idempotent=True, timeout=timeout))
+
+    # ---- flights ----------------------------------------------------------
+
+    def start_flight(
+        self,
+        map_id: str,
+        start: PointLike,
+        goal: PointLike,
+        *,
+        flight_id: str = "",
+        vehicle_id: str = "",
+        mode: FlightMode = FlightMode.KNOWN,
+        sensor_range_m: float = 0.0,
+        options: PlanOptions | None = None,
+        timeout: Any = DEFAULT,
+    ) -> Flight:
+        """Starts a flight and plans its initial path; ``sensor_range_m`` is required for
+        PARTIAL and UNKNOWN modes."""
+        req = cv.start_flight_request(map_id, start, goal, flight_id, vehicle_id, mode, sensor_range_m, options)
+        return cv.read_flight(self._unary("StartFlight", req, idempotent=False, timeout=timeout))
+
+    def get_flight(self, flight_id: str, *, timeout: Any = DEFAULT) -> Flight:
+        req = pb.GetFlightRequest(flight_id=flight_id)
+        return cv.read_flight(self._unary("GetFlight", req, idempotent=True, timeout=timeout))
+
+    def list_flights(self, map_id: str = "", *, timeout: Any = DEFAULT) -> list[Flight]:
+        """Every flight, or those of ``map_id``."""
+        resp = self._unary("ListFlights", pb.ListFlightsRequest(map_id=map_id), idempotent=True, timeout=timeout)
+        return [cv.read_flight(f) for f in resp.flights]
+
+    def report_progress(
+        self,
+        flight_id: str,
+        position: PointLike | None = None,
+        sensed: Sequence[Obstacle] = (),
+        *,
+        timeout: Any = DEFAULT,
+    ) -> ProgressResult:
+        """Reports where the vehicle is and what it sensed (added to the map for every flight)."""
+        req = cv.report_progress_request(flight_id, position, sensed)
+        return cv.read_progress(self._unary("ReportProgress", req, idempotent=False, timeout=timeout))
+
+    def end_flight(self, flight_id: str, *, timeout: Any = DEFAULT) -> None:
+        self._unary("EndFlight", pb.EndFlightRequest(flight_id=flight_id), idempotent=False, timeout=timeout)
+
+    # ---- streams ----------------------------------------------------------
+
+    def watch_flight(self, flight_id: str, *, timeout: float | None = None) -> EventStream:
+        """Streams one flight: a SNAPSHOT, then every event until it ends."""
+        call = self._stub.WatchFlight(
+            pb.WatchFlightRequest(flight_id=flight_id), timeout=timeout, metadata=self.options.metadata or None
+        )
+        return EventStream(call, "WatchFlight")
+
+    def watch_map(self, map_id: str, *, timeout: float | None = None) -> EventStream:
+        """Streams every flight of a map: a SNAPSHOT per flight, then every event (new flights
+        arrive as STARTED)."""
+        call = self._stub.WatchMap(
+            pb.WatchMapRequest(map_id=map_id), timeout=timeout, metadata=self.options.metadata or None
+        )
+        return EventStream(call, "WatchMap")

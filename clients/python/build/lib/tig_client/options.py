@@ -1,0 +1,124 @@
+"""Connection options: address, TLS, deadlines, retries, metadata."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import grpc
+
+from .errors import TigError
+
+
+@dataclass(frozen=True, slots=True)
+class TlsConfig:
+    """TLS to the server. All fields optional: with none, the system roots verify the server.
+
+    ``root_certificates``: PEM of the CA(s) to trust instead of the system roots.
+    ``private_key`` / ``certificate_chain``: PEM of a client certificate (mutual TLS).
+    ``server_name``: the name to verify the certificate against, when it differs from the
+    address's host (sets ``grpc.ssl_target_name_override``; for tests and IP addresses).
+    """
+
+    root_certificates: bytes | None = None
+    private_key: bytes | None = None
+    certificate_chain: bytes | None = None
+    server_name: str | None = None
+
+    def credentials(self) -> grpc.ChannelCredentials:
+        return grpc.ssl_channel_credentials(
+            root_certificates=self.root_certificates,
+            private_key=self.private_key,
+            certificate_chain=self.certificate_chain,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class RetryPolicy:
+    """Retries of idempotent calls (reads and PlanPath) only; a call that changes state is never
+    retried, since the first attempt may have been applied before the connection broke.
+
+    ``max_attempts`` counts the first try (1 disables retries). Waits grow from
+    ``initial_backoff_s`` by ``multiplier`` up to ``max_backoff_s``. Only the codes in
+    ``retry_on`` are retried: by default UNAVAILABLE (no connection, server restarting) and
+    RESOURCE_EXHAUSTED (load shedding rejects a call before it runs). Every attempt gets the
+    call's full deadline.
+    """
+
+    max_attempts: int = 4
+    initial_backoff_s: float = 0.1
+    max_backoff_s: float = 2.0
+    multiplier: float = 2.0
+    retry_on: frozenset[grpc.StatusCode] = frozenset(
+        {grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.RESOURCE_EXHAUSTED}
+    )
+
+    def __post_init__(self) -> None:
+        if self.max_attempts < 1:
+            raise ValueError("max_attempts must be >= 1")
+
+    def backoff_s(self, attempt: int) -> float:
+        """The wait after failed attempt number ``attempt`` (1-based)."""
+        return min(self.max_backoff_s, self.initial_backoff_s * self.multiplier ** (attempt - 1))
+
+    def should_retry(self, err: TigError, attempt: int) -> bool:
+        return attempt < self.max_attempts and err.code in self.retry_on
+
+
+NO_RETRY = RetryPolicy(max_attempts=1)
+
+
+@dataclass(frozen=True, slots=True)
+class ConnectionOptions:
+    """How a client reaches the server.
+
+    ``address``: ``HOST:PORT`` (default ``127.0.0.1:50051``, the server's default).
+    ``tls``: ``None`` for plaintext (the server's default), or a :class:`TlsConfig`.
+    ``timeout_s``: default deadline of each unary call, seconds (``None``: no deadline). Every
+    method also takes ``timeout=`` to override it per call. Watch streams have no default
+    deadline: they are meant to stay open.
+    ``retry``: the :class:`RetryPolicy` of idempotent calls.
+    ``metadata``: sent with every call (e.g. ``(("authorization", "Bearer ..."),)``).
+    ``channel_options``: extra ``grpc`` channel arguments.
+    ``interceptors``: client interceptors (sync ``grpc`` or ``grpc.aio`` ones, to match the client).
+    """
+
+    address: str = "127.0.0.1:50051"
+    tls: TlsConfig | None = None
+    timeout_s: float | None = 30.0
+    retry: RetryPolicy = field(default_factory=RetryPolicy)
+    metadata: tuple[tuple[str, str], ...] = ()
+    channel_options: tuple[tuple[str, object], ...] = ()
+    interceptors: Sequence[object] = ()
+
+    def _channel_args(self) -> list[tuple[str, object]]:
+        args: list[tuple[str, object]] = [
+            # Streams stay open for a long time; keepalives notice a dead peer.
+            ("grpc.keepalive_time_ms", 30_000),
+            ("grpc.max_receive_message_length", 64 * 1024 * 1024),
+            # Our own retry loop decides what is retried.
+            ("grpc.enable_retries", 0),
+        ]
+        if self.tls is not None and self.tls.server_name:
+            args.append(("grpc.ssl_target_name_override", self.tls.server_name))
+        args.extend(self.channel_options)
+        return args
+
+    def sync_channel(self) -> grpc.Channel:
+        args = self._channel_args()
+        if self.tls is None:
+            channel = grpc.insecure_channel(self.address, options=args)
+        else:
+            channel = grpc.secure_channel(self.address, self.tls.credentials(), options=args)
+        if self.interceptors:
+            channel = grpc.intercept_channel(channel, *self.interceptors)
+        return channel
+
+    def aio_channel(self) -> grpc.aio.Channel:
+        args = self._channel_args()
+        interceptors = list(self.interceptors) or None
+        if self.tls is None:
+            return grpc.aio.insecure_channel(self.address, options=args, interceptors=interceptors)
+        return grpc.aio.secure_channel(
+            self.address, self.tls.credentials(), options=args, interceptors=interceptors
+        )
