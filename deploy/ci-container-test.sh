@@ -146,7 +146,11 @@ with PlannerClient(sys.argv[1], timeout_s=5) as c:
 EOF
 
 step "restart the planner container: healthy again"
+started_before="$(docker inspect -f '{{.State.StartedAt}}' "$(container_id)")"
 "${compose[@]}" restart planner
+started_after="$(docker inspect -f '{{.State.StartedAt}}' "$(container_id)")"
+echo "started at $started_before, after the restart at $started_after"
+[ "$started_after" != "$started_before" ]
 wait_healthy
 grpcurl -plaintext -d '{"service": ""}' "$addr" grpc.health.v1.Health/Check | grep -q SERVING
 "$py" - "$addr" <<'EOF'
