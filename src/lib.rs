@@ -16,6 +16,9 @@
 //! - [`dynamic`]: D-TIG (section 4.2): the incremental replanner and the flight simulator.
 //! - [`mapgen`]: seeded random maps of the paper's families.
 //! - [`svg`]: pictures of maps and paths.
+//! - [`service`]: the gRPC service (`tig serve`): versioned map sessions,
+//!   planning, flights replanned by D-TIG and their event streams. The only
+//!   module that knows of tokio and tonic; it calls the core above.
 
 pub mod dynamic;
 pub mod geometry;
@@ -25,7 +28,7 @@ pub mod metrics;
 pub mod pipeline;
 pub mod planner;
 pub mod scene;
+pub mod service;
 pub mod smoothing;
 pub mod svg;
 pub mod verify;
-pub mod service;

@@ -3,8 +3,9 @@
 //! verifies every step against every obstacle that exists; these tests assert
 //! the outcomes and check the flown trajectory once more on their own.
 
-use tig_planner::dynamic::{simulate, Mode, Outcome, Popup, SimParams, SimResult, Trigger};
-use tig_planner::geometry::Point;
+use tig_planner::dynamic::{
+    popups_across_path, simulate, Mode, Outcome, Popup, SimParams, SimResult, Trigger,
+};
 use tig_planner::map::{MapFile, Obstacle, ObstacleId};
 use tig_planner::mapgen::{generate, Family};
 use tig_planner::planner::{Budget, Planner, STig};
@@ -25,45 +26,6 @@ fn check_trajectory(file: &MapFile, popups: &[Popup], r: &SimResult) {
     let scene = Scene::new(world).unwrap();
     verify_polyline(&scene, &r.trajectory).unwrap_or_else(|v| panic!("{}: {v}", file.map.name));
     assert_eq!(r.trajectory[0], file.start);
-}
-
-/// Pop-ups placed across the planned path, away from start and goal, that
-/// appear when the vehicle is `range` metres from them.
-fn popups_across_path(file: &MapFile, range: f64, n: usize) -> Vec<Popup> {
-    let scene = Scene::new(file.map.clone()).unwrap();
-    let plan = STig::default().plan(&scene, file.start, file.goal, &Budget::default()).unwrap();
-    let total = tig_planner::metrics::length(&plan.waypoints);
-    let mut out = Vec::new();
-    for k in 1..=n {
-        let s = total * k as f64 / (n + 1) as f64;
-        let (p, dir) = point_at(&plan.waypoints, s);
-        let o = Obstacle {
-            id: ObstacleId::Str(format!("popup-{k}")),
-            x: p.x,
-            y: p.y,
-            a: 12.0,
-            b: 6.0,
-            theta: dir.y.atan2(dir.x) + 1.2,
-        };
-        let inflated = o.ellipse().inflated(file.map.safety_margin);
-        if inflated.signed_distance(&file.start) > range + 5.0 && inflated.signed_distance(&file.goal) > 5.0 {
-            out.push(Popup { obstacle: o, trigger: Trigger::WithinDistance(range) });
-        }
-    }
-    out
-}
-
-fn point_at(path: &[Point], s: f64) -> (Point, tig_planner::geometry::Vector) {
-    let mut left = s;
-    for w in path.windows(2) {
-        let d = w[1] - w[0];
-        let len = d.norm();
-        if len >= left {
-            return (w[0] + d * (left / len), d / len);
-        }
-        left -= len;
-    }
-    (*path.last().unwrap(), path[path.len() - 1] - path[path.len() - 2])
 }
 
 #[test]

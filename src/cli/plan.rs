@@ -35,6 +35,11 @@ pub struct PlanArgs {
     /// The virtual ellipse margin d of Eq. 2, metres.
     #[arg(long)]
     virtual_margin: Option<f64>,
+    /// Also wrap the neighbours of every wrapped obstacle: shorter paths on
+    /// dense maps (worst case about 8% -> 3% over the optimum), about ten
+    /// times the plan time there.
+    #[arg(long)]
+    thorough: bool,
     /// Expansion budget of the search.
     #[arg(long)]
     max_expansions: Option<usize>,
@@ -49,7 +54,7 @@ pub struct PlanArgs {
 pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
     let fail = |status: &str, key: &str, message: String, code: u8| {
         if args.json {
-            println!("{}", json!({ "status": status, key: message }));
+            outln!("{}", json!({ "status": status, key: message }));
         } else {
             eprintln!("{status}: {message}");
         }
@@ -81,7 +86,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
         );
     }
     let scene = Scene::new(file.map.clone()).expect("validated by from_json");
-    let smoothing = (!args.no_smooth).then(|| SmoothParams {
+    let smoothing = (!args.no_smooth).then_some(SmoothParams {
         min_turn_radius_m: args.min_turn_radius,
         sample_spacing_m: args.sample_spacing,
     });
@@ -96,7 +101,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
                     .with_context(|| format!("writing {}", out.display()))?;
             }
             if args.json {
-                println!("{}", ok_json(&path));
+                outln!("{}", ok_json(&path));
             } else {
                 print_text(&path);
             }
@@ -126,6 +131,7 @@ fn stig_from_args(args: &PlanArgs) -> Option<STig> {
     if let Some(d) = args.virtual_margin {
         params.virtual_margin_m = d;
     }
+    params.neighbour_tangents = args.thorough;
     Some(STig { params })
 }
 
@@ -156,22 +162,23 @@ fn ok_json(path: &PlannedPath) -> serde_json::Value {
 
 fn print_text(path: &PlannedPath) {
     let m = path.smooth.as_ref().unwrap_or(&path.raw);
-    println!("planner      {}", path.planner);
-    println!("waypoints    {}", path.waypoints.len());
-    println!("length       {:.2} m (smoothed {:.2} m)", path.raw.length_m, m.length_m);
-    println!("turning      {:.3} rad (smoothed {:.3} rad)", path.raw.turning_rad, m.turning_rad);
-    println!(
+    outln!("planner      {}", path.planner);
+    outln!("waypoints    {}", path.waypoints.len());
+    outln!("length       {:.2} m (smoothed {:.2} m)", path.raw.length_m, m.length_m);
+    outln!("turning      {:.3} rad (smoothed {:.3} rad)", path.raw.turning_rad, m.turning_rad);
+    outln!(
         "clearance    {:.3} m to inflated, {:.3} m to real obstacles",
-        m.min_clearance_inflated_m, m.min_clearance_real_m
+        m.min_clearance_inflated_m,
+        m.min_clearance_real_m
     );
-    println!("plan time    {:.0} us, {} expansions", path.plan_time.as_secs_f64() * 1e6, path.expansions);
+    outln!("plan time    {:.0} us, {} expansions", path.plan_time.as_secs_f64() * 1e6, path.expansions);
     if let Some(s) = &path.smoothed {
         if !s.min_radius_violations.is_empty() {
-            println!("min turn radius not met at waypoints {:?}", s.min_radius_violations);
+            outln!("min turn radius not met at waypoints {:?}", s.min_radius_violations);
         }
     }
     for p in &path.waypoints {
-        println!("  {:.3} {:.3}", p.x, p.y);
+        outln!("  {:.3} {:.3}", p.x, p.y);
     }
 }
 
@@ -180,7 +187,7 @@ fn picture(file: &MapFile, params: &STigParams, path: Option<&PlannedPath>) -> S
     svg.obstacles(&file.map, Some(params.virtual_margin_m));
     if let Some(path) = path {
         svg.polyline(&path.waypoints, Style::RAW_PATH, "raw path");
-        svg.waypoints(&path.waypoints);
+        svg.waypoints(&path.waypoints, Style::RAW_PATH, "waypoints");
         if path.smoothed.is_some() {
             svg.polyline(path.flyable(), Style::SMOOTHED, "smoothed path");
         }

@@ -18,9 +18,6 @@ use crate::verify::verify_polyline;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// A junction turning more than this (radians) is a hairpin.
-const HAIRPIN_RAD: f64 = 2.0;
-
 /// How a flight plans and smooths.
 #[derive(Debug, Clone, Default)]
 pub struct FlightParams {
@@ -115,6 +112,10 @@ pub struct Flight {
     /// Remaining flyable polyline (smoothed, or the raw path); starts at the
     /// position too.
     flyable: Vec<Point>,
+    /// For each flyable point, the index into `raw` of the corner it heads
+    /// for: the raw vertex whose turn it has not finished. This is what keeps
+    /// the raw path in step with a vehicle that cuts the corners.
+    heads: Vec<usize>,
     params: FlightParams,
 }
 
@@ -128,7 +129,8 @@ impl Flight {
         let plan = stig
             .plan(&scene, start, goal, &params.budget)
             .map_err(|e| FlightError::NoInitialPath(e.reason))?;
-        let mut flight = Flight { scene, goal, raw: plan.waypoints, flyable: Vec::new(), params };
+        let mut flight =
+            Flight { scene, goal, raw: plan.waypoints, flyable: Vec::new(), heads: Vec::new(), params };
         flight.resmooth();
         Ok(flight)
     }
@@ -163,14 +165,20 @@ impl Flight {
         position: Option<Point>,
         changes: &[ObstacleChange],
     ) -> Result<Update, FlightError> {
-        if !changes.is_empty() {
-            self.scene = Arc::new(apply_changes(self.scene.map(), changes)?);
+        // Validate everything before touching anything.
+        let scene =
+            if changes.is_empty() { None } else { Some(Arc::new(apply_changes(self.scene.map(), changes)?)) };
+        if let Some(p) = &position {
+            let map = scene.as_ref().unwrap_or(&self.scene).map();
+            match map.validate_endpoint("position", p) {
+                Ok(()) | Err(MapError::InsideObstacle { .. }) => {}
+                Err(e) => return Err(e.into()),
+            }
+        }
+        if let Some(scene) = scene {
+            self.scene = scene;
         }
         if let Some(p) = position {
-            self.scene.map().validate_endpoint("position", &p).or_else(|e| match e {
-                MapError::InsideObstacle { .. } => Ok(()),
-                other => Err(other),
-            })?;
             self.move_to(p);
         }
         let t0 = Instant::now();
@@ -214,8 +222,7 @@ impl Flight {
             return Ok(Update::Unreachable { reason: NoPathReason::GoalCovered { obstacle }, blocked_by });
         };
         let stig = STig { params: self.params.stig.clone() };
-        let mut from = from;
-        let splice = |from: usize| {
+        let splice = |from: usize, to: usize| {
             stig.plan(&self.scene, self.raw[from], self.raw[to], &self.params.budget).map(|plan| {
                 let mut new_raw = self.raw[..from].to_vec();
                 new_raw.extend_from_slice(&plan.waypoints);
@@ -224,36 +231,30 @@ impl Flight {
                 // detour can pass beyond them and double back): drop them
                 // where their neighbours see each other.
                 shortcut_polyline(&self.scene, &mut new_raw);
-                (plan.waypoints, new_raw)
+                (from, to, plan.waypoints, new_raw)
             })
         };
-        let mut spliced = splice(from);
-        // A detour that heads back past the kept prefix makes a hairpin at
-        // the junction: then the detour from the vehicle itself is the one
-        // to weigh against it.
-        if let Ok((sub, _)) = &spliced {
-            if from > 0
-                && sub.len() > 1
-                && turn_at(&self.raw[from - 1], &self.raw[from], &sub[1]) > HAIRPIN_RAD
-            {
-                if let Ok(alt) = splice(0) {
-                    if crate::metrics::length(&alt.1) < crate::metrics::length(&spliced.as_ref().unwrap().1) {
-                        spliced = Ok(alt);
-                        from = 0;
-                    }
+        // The vertices next to a pop-up are often poor junctions: the old
+        // path threaded a gap the pop-up now fills. So the splice may also
+        // start at the vehicle and rejoin at the next free vertex; the
+        // shortest of these local repairs wins.
+        let next_free = (to + 1..self.raw.len()).find(|&i| self.scene.containing(&self.raw[i]).is_none());
+        let froms = if from > 0 { vec![from, 0] } else { vec![0] };
+        let tos: Vec<usize> = std::iter::once(to).chain(next_free).collect();
+        let best = froms
+            .iter()
+            .flat_map(|&f| tos.iter().map(move |&t| (f, t)))
+            .filter_map(|(f, t)| splice(f, t).ok())
+            .min_by(|a, b| crate::metrics::length(&a.3).total_cmp(&crate::metrics::length(&b.3)));
+        let (kind, replaced, subpath, new_raw) = match best {
+            Some((from, to, sub, new_raw)) => (ReplanKind::Splice, self.replaced(from, to), sub, new_raw),
+            None => match stig.plan(&self.scene, self.position(), self.goal, &self.params.budget) {
+                Ok(plan) => {
+                    let replaced = self.replaced(0, self.raw.len() - 1);
+                    (ReplanKind::FromPosition, replaced, plan.waypoints.clone(), plan.waypoints)
                 }
-            }
-        }
-        let (kind, subpath, new_raw) = match spliced {
-            Ok((sub, new_raw)) => (ReplanKind::Splice, sub, new_raw),
-            Err(_) => match stig.plan(&self.scene, self.position(), self.goal, &self.params.budget) {
-                Ok(plan) => (ReplanKind::FromPosition, plan.waypoints.clone(), plan.waypoints),
                 Err(no) => return Ok(Update::Unreachable { reason: no.reason, blocked_by }),
             },
-        };
-        let replaced = match kind {
-            ReplanKind::FromPosition => self.replaced(0, self.raw.len() - 1),
-            _ => self.replaced(from, to),
         };
         debug_assert!(verify_polyline(&self.scene, &new_raw).is_ok());
         self.raw = new_raw;
@@ -264,8 +265,25 @@ impl Flight {
     /// Moves the vehicle to `p`: drops the parts of both remaining paths it
     /// has passed and starts them at `p`.
     fn move_to(&mut self, p: Point) {
-        self.raw = advance(&self.raw, p);
-        self.flyable = advance(&self.flyable, p);
+        let k = locate(&self.flyable, &p);
+        let mut head = self.heads[k];
+        while head + 1 < self.raw.len() && on_segment(&p, &self.raw[head], &self.raw[head + 1]) {
+            head += 1;
+        }
+        let mut next = k + 1;
+        while next + 1 < self.flyable.len() && self.flyable[next] == p {
+            next += 1;
+        }
+        let mut raw = Vec::with_capacity(self.raw.len() - head + 1);
+        raw.push(p);
+        raw.extend_from_slice(&self.raw[head..]);
+        let mut flyable = Vec::with_capacity(self.flyable.len() - next + 1);
+        flyable.push(p);
+        flyable.extend_from_slice(&self.flyable[next..]);
+        let mut heads = Vec::with_capacity(flyable.len());
+        heads.push(1);
+        heads.extend(self.heads[next..].iter().map(|h| (h + 1).saturating_sub(head).max(1)));
+        (self.raw, self.flyable, self.heads) = (raw, flyable, heads);
     }
 
     fn resmooth(&mut self) {
@@ -273,6 +291,7 @@ impl Flight {
             Some(params) => smooth(&self.scene, &self.raw, params).polyline,
             None => self.raw.clone(),
         };
+        self.heads = heads(&self.raw, &self.flyable);
     }
 
     fn replaced(&self, from_idx: usize, to_idx: usize) -> Replaced {
@@ -327,32 +346,36 @@ fn blocked_segments(scene: &Scene, path: &[Point]) -> Vec<usize> {
     path.windows(2).enumerate().filter(|(_, w)| !scene.is_clear(&w[0], &w[1])).map(|(i, _)| i).collect()
 }
 
-/// `path` from `p` on. A vehicle that flies the path reports points on it:
-/// the first segment (from the front) that `p` lies on is where it is, so a
-/// path that passes near itself never sends it back. An off-path report is
-/// projected on the nearest segment.
-fn advance(path: &[Point], p: Point) -> Vec<Point> {
+/// The segment of `path` a vehicle at `p` is on: the first one (from the
+/// front) that `p` lies on, so a path that passes near itself never sends
+/// the vehicle back; for an off-path report, the nearest one.
+fn locate(path: &[Point], p: &Point) -> usize {
     if path.len() < 2 {
-        return vec![p];
+        return 0;
     }
-    let on_path_tol = 1e-9 * (1.0 + p.coords.norm());
-    let dist = |w: &[Point]| crate::geometry::point_segment_distance(&p, &w[0], &w[1]);
-    let at = path.windows(2).position(|w| dist(w) <= on_path_tol).unwrap_or_else(|| {
+    let dist = |w: &[Point]| crate::geometry::point_segment_distance(p, &w[0], &w[1]);
+    path.windows(2).position(|w| on_segment(p, &w[0], &w[1])).unwrap_or_else(|| {
         path.windows(2).enumerate().min_by(|a, b| dist(a.1).total_cmp(&dist(b.1))).map_or(0, |(i, _)| i)
-    });
-    let mut out = Vec::with_capacity(path.len() - at);
-    out.push(p);
-    out.extend(path[at + 1..].iter().copied().filter(|q| (*q - p).norm() > 1e-12));
-    if out.len() == 1 {
-        out.push(*path.last().unwrap());
-    }
-    out
+    })
 }
 
-/// The turn at `b` from `a -> b` to `b -> c`, radians in `[0, pi]`.
-fn turn_at(a: &Point, b: &Point, c: &Point) -> f64 {
-    let (u, v) = (b - a, c - b);
-    crate::geometry::cross(&u, &v).atan2(u.dot(&v)).abs()
+fn on_segment(p: &Point, a: &Point, b: &Point) -> bool {
+    crate::geometry::point_segment_distance(p, a, b) <= 1e-9 * (1.0 + p.coords.norm())
+}
+
+/// [`Flight::heads`] for a flyable polyline smoothed from `raw`: a point
+/// heads for corner `h` until it lies on the leg leaving that corner.
+fn heads(raw: &[Point], flyable: &[Point]) -> Vec<usize> {
+    let mut head = 1.min(raw.len() - 1);
+    flyable
+        .iter()
+        .map(|p| {
+            while head + 1 < raw.len() && on_segment(p, &raw[head], &raw[head + 1]) {
+                head += 1;
+            }
+            head
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -422,6 +445,14 @@ mod tests {
         );
         assert!(matches!(err, Err(FlightError::Map(MapError::NonPositiveAxis { .. }))));
         assert_eq!(f.scene().map(), &before);
+        // A bad position refuses the valid obstacle that came with it too.
+        let err = f.update(
+            Some(Point::new(-5.0, 100.0)),
+            &[ObstacleChange::Upsert(obstacle(2, 100.0, 100.0, 5.0, 5.0))],
+        );
+        assert!(matches!(err, Err(FlightError::Map(MapError::OutsideBounds { which: "position", .. }))));
+        assert_eq!(f.scene().map(), &before);
+        assert_eq!(f.position(), Point::new(10.0, 100.0));
     }
 
     #[test]

@@ -32,6 +32,19 @@
 //!   Eq. 3 exactly as printed (no cost so far), which is greedy and circles
 //!   U-shaped traps.
 //!
+//! # Beyond the paper
+//! * Dominance: a candidate that a node already on the same obstacle side
+//!   reaches in a clear straight line for less is dropped. On dense maps this
+//!   cuts expansions from about 11,000 to 500 (70 ms to 2 ms).
+//! * An endpoint hugging an inflated boundary is lifted off the tangent band
+//!   first (see [`lift`]); the hop stays in the path.
+//! * When the forward search exhausts its candidates without a proof of
+//!   separation, the search runs once more from the goal: candidates are
+//!   generated toward the target, so an endpoint tucked between obstacles and
+//!   the bounds is often found from its own side.
+//! * [`STigParams::neighbour_tangents`] also wraps the obstacles near the one
+//!   being wrapped (`tig plan --thorough`).
+//!
 //! # Tightening
 //! Every vertex of the found path remembers the obstacle and side it wraps.
 //! Passes alternate a shortcut (drop vertices whose neighbours see each other)
@@ -96,6 +109,11 @@ pub struct STigParams {
     /// plain A*; larger values expand fewer nodes and may return longer
     /// paths (at most this factor longer than the best the search can find).
     pub heuristic_weight: f64,
+    /// Also wrap the obstacles near each expanded waypoint's own obstacle,
+    /// not only those met toward the goal. Default false. On dense maps it
+    /// cuts the worst length over the optimum from about 8% to 2-4% (median
+    /// 0.7% -> 0.2%) for about ten times the plan time.
+    pub neighbour_tangents: bool,
     /// Expansions after which the connectivity proof is tried once, so an
     /// enclosed goal is answered fast. Default 2,000.
     pub connectivity_after: usize,
@@ -111,6 +129,7 @@ impl Default for STigParams {
             tighten: true,
             variant: Variant::CostSoFar,
             heuristic_weight: 1.0,
+            neighbour_tangents: false,
             connectivity_after: 2_000,
         }
     }
@@ -176,12 +195,32 @@ impl Planner for STig {
 
     fn plan(&self, scene: &Scene, start: Point, goal: Point, budget: &Budget) -> Result<Plan, NoPath> {
         let t0 = Instant::now();
-        let mut search = Search::new(self, scene, goal);
-        let outcome = search.run(start, budget);
-        let expansions = search.expansions;
+        let (lifted_start, lifted_goal) = (lift(scene, start), lift(scene, goal));
+        let mut search = Search::new(self, scene, lifted_goal);
+        let mut outcome = search.run(lifted_start, budget);
+        let mut expansions = search.expansions;
+        if outcome == Err(NoPathReason::SearchExhausted) {
+            // Candidates are generated toward the goal, so what one direction
+            // misses (typically the approach to an endpoint tucked between
+            // obstacles and the bounds) the other often finds.
+            let mut reverse = Search::new(self, scene, lifted_start);
+            let rest =
+                Budget { max_expansions: budget.max_expansions.saturating_sub(expansions), ..budget.clone() };
+            if let Ok(mut path) = reverse.run(lifted_goal, &rest) {
+                path.reverse();
+                outcome = Ok(path);
+            }
+            expansions += reverse.expansions;
+        }
         let stats = |t0: Instant| PlanStats { expansions, plan_time: t0.elapsed() };
         match outcome {
             Ok(mut path) => {
+                if lifted_start != start {
+                    path.insert(0, (start, None));
+                }
+                if lifted_goal != goal {
+                    path.push((goal, None));
+                }
                 if self.params.tighten {
                     tighten(scene, &mut path);
                 }
@@ -295,7 +334,7 @@ impl<'a> Search<'a> {
         let n = self.nodes[node as usize].clone();
         let p = n.pos;
         let incoming = n.parent.map(|q| p - self.nodes[q as usize].pos);
-        for c in self.explore_from(p) {
+        for c in self.explore_from(p, n.wrap) {
             if let Some(dir) = incoming.filter(|_| self.params.max_turn_rad < PI) {
                 let out = c.pos - p;
                 if cross(&dir, &out).atan2(dir.dot(&out)).abs() > self.params.max_turn_rad {
@@ -347,12 +386,24 @@ impl<'a> Search<'a> {
 
     /// The `to_Explore` recursion (Alg. 1 lines 8-18): every clear candidate
     /// waypoint reachable from `p` by wrapping first-hit obstacles.
-    fn explore_from(&mut self, p: Point) -> Vec<Candidate> {
-        let bounds = self.scene.map().bounds;
+    fn explore_from(&mut self, p: Point, wrapped: Option<Wrap>) -> Vec<Candidate> {
         let mut out = Vec::new();
         // Temporary targets: (point, its wrap, recursion depth).
         let mut to_explore: Vec<(Point, Option<Wrap>, u32)> = vec![(self.goal, None, 0)];
         let mut explored_obstacles: Vec<u32> = Vec::new();
+        if let (Some(w), true) = (wrapped, self.params.neighbour_tangents) {
+            // Tangents only toward the goal miss corridors that start by
+            // leaving the goal's direction; the neighbours of the obstacle
+            // being wrapped are where such corridors begin.
+            let e = self.scene.inflated()[w.obstacle as usize];
+            for m in self.scene.near(&p, e.a.max(e.b)) {
+                let m = m as u32;
+                if m != w.obstacle && !explored_obstacles.contains(&m) {
+                    explored_obstacles.push(m);
+                    self.push_tangent_targets(&p, m, 1, &mut to_explore);
+                }
+            }
+        }
         while let Some((target, wrap, depth)) = to_explore.pop() {
             let Some(hit) = self.scene.first_hit(&p, &target) else {
                 out.push(Candidate { pos: target, wrap, depth });
@@ -374,28 +425,63 @@ impl<'a> Search<'a> {
                 continue;
             }
             explored_obstacles.push(blocker);
-            let (grown, virt) = self.shapes(blocker);
-            let Some(tangents) = grown
-                .tangent_points(&p)
-                .or_else(|| self.scene.inflated()[blocker as usize].tangent_points(&p))
-            else {
-                continue;
-            };
-            // Left tangent point: the obstacle is on the right of the path.
-            for (tp, side) in [(tangents.left, -1i8), (tangents.right, 1i8)] {
-                let dir = tp - p;
-                let LineIntersection::Secant(_, t_far) = virt.line_intersections(&p, &dir) else {
-                    continue;
-                };
-                let t = clip_to_bounds(&bounds, &p, &dir, t_far);
-                if t <= 1.0 {
-                    continue;
-                }
-                let w = p + dir * t;
-                to_explore.push((w, Some(Wrap { obstacle: blocker, side }), depth + 1));
-            }
+            self.push_tangent_targets(&p, blocker, depth + 1, &mut to_explore);
         }
         out
+    }
+
+    /// The two virtual waypoints (Eq. 2) on the tangents from `p` to
+    /// `obstacle`, as temporary targets for the `to_Explore` recursion.
+    fn push_tangent_targets(
+        &mut self,
+        p: &Point,
+        obstacle: u32,
+        depth: u32,
+        to_explore: &mut Vec<(Point, Option<Wrap>, u32)>,
+    ) {
+        let bounds = self.scene.map().bounds;
+        let (grown, virt) = self.shapes(obstacle);
+        let Some(tangents) =
+            grown.tangent_points(p).or_else(|| self.scene.inflated()[obstacle as usize].tangent_points(p))
+        else {
+            return;
+        };
+        // Left tangent point: the obstacle is on the right of the path.
+        for (tp, side) in [(tangents.left, -1i8), (tangents.right, 1i8)] {
+            let dir = tp - p;
+            let LineIntersection::Secant(_, t_far) = virt.line_intersections(p, &dir) else {
+                continue;
+            };
+            let t = clip_to_bounds(&bounds, p, &dir, t_far);
+            if t <= 1.0 {
+                continue;
+            }
+            to_explore.push((p + dir * t, Some(Wrap { obstacle, side }), depth));
+        }
+    }
+}
+
+/// `p` moved off any inflated boundary it hugs: a point within the
+/// [`TANGENT_GROWTH`] band of an obstacle has no usable tangents to it (they
+/// degenerate to the point itself), so the search starts from its radial
+/// image just outside the band, a hop of a few 1e-7 of the semi-axes that the
+/// path keeps as its first segment.
+fn lift(scene: &Scene, p: Point) -> Point {
+    let mut q = p;
+    for _ in 0..4 {
+        let hugged: Vec<usize> = scene
+            .near(&q, 0.0)
+            .into_iter()
+            .filter(|&i| scene.inflated()[i].grown(TANGENT_GROWTH).contains(&q))
+            .collect();
+        let Some(&i) = hugged.first() else { return q };
+        let e = scene.inflated()[i];
+        q = e.grown(3.0 * TANGENT_GROWTH).boundary_point(e.eccentric_angle(&q));
+    }
+    if scene.near(&q, 0.0).iter().any(|&i| scene.inflated()[i].grown(TANGENT_GROWTH).contains(&q)) {
+        p
+    } else {
+        q
     }
 }
 
