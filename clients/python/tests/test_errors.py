@@ -138,3 +138,13 @@ def _no_retry():
     from tig_client import RetryPolicy
 
     return RetryPolicy(max_attempts=1)
+
+
+def test_tls_channel_against_the_plaintext_server_fails_cleanly(server):
+    """`tig serve` speaks plaintext only, so this checks that TlsConfig really makes a TLS
+    channel (the handshake fails) and that the failure is a TigError, not a hang."""
+    from tig_client import TlsConfig
+
+    with PlannerClient(server.address, tls=TlsConfig(server_name="localhost"), timeout_s=3, retry=_no_retry()) as c:
+        with pytest.raises(Unavailable):
+            c.list_maps()
