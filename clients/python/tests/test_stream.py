@@ -125,6 +125,8 @@ def test_deleting_the_map_ends_flight_and_map_streams(client, unique_id):
     ended = flight_col.next()
     assert ended is not None and ended.kind == EventKind.ENDED and ended.flight_id == flight.flight_id
     assert flight_col.next() is None
-    # The map's stream closes (the server sends no per-flight ENDED on it); no error either way.
-    assert map_col.until(lambda e: False) is None
+    # The map's watcher gets the flight's ENDED too, then its stream closes.
+    map_ended = map_col.next()
+    assert map_ended is not None and map_ended.kind == EventKind.ENDED and map_ended.flight_id == flight.flight_id
+    assert map_col.next() is None
     assert map_col.error == [] and flight_col.error == []
