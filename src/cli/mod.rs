@@ -13,7 +13,10 @@ pub mod bench;
 pub mod bench_paper;
 pub mod bench_suite;
 pub mod gen;
+pub mod health;
+pub mod loadgen;
 pub mod plan;
+pub mod serve;
 pub mod simulate;
 
 use tig_planner::geometry::Point;
