@@ -271,6 +271,10 @@ pub fn pb_no_path(reason: &NoPathReason) -> pb::NoPath {
         NoPathReason::GoalCovered { obstacle } => (pb::NoPathCode::GoalCovered, vec![obstacle.clone()]),
         NoPathReason::SearchExhausted => (pb::NoPathCode::SearchExhausted, vec![]),
         NoPathReason::ExpansionLimit { .. } => (pb::NoPathCode::ExpansionLimit, vec![]),
+        NoPathReason::GridTooLarge { .. } => (pb::NoPathCode::GridTooLarge, vec![]),
+        NoPathReason::LocalMinimum { .. } => (pb::NoPathCode::LocalMinimum, vec![]),
+        NoPathReason::SamplesExhausted { .. } => (pb::NoPathCode::SamplesExhausted, vec![]),
+        NoPathReason::Infeasible(_) => (pb::NoPathCode::Infeasible, vec![]),
         NoPathReason::DeadlineExceeded | NoPathReason::Cancelled => (pb::NoPathCode::Unspecified, vec![]),
     };
     pb::NoPath {

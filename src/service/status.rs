@@ -152,7 +152,11 @@ fn no_path_code(reason: &NoPathReason) -> Code {
         NoPathReason::Separated { .. }
         | NoPathReason::GoalCovered { .. }
         | NoPathReason::SearchExhausted
-        | NoPathReason::ExpansionLimit { .. } => Code::FailedPrecondition,
+        | NoPathReason::ExpansionLimit { .. }
+        | NoPathReason::GridTooLarge { .. }
+        | NoPathReason::LocalMinimum { .. }
+        | NoPathReason::SamplesExhausted { .. }
+        | NoPathReason::Infeasible(_) => Code::FailedPrecondition,
         NoPathReason::DeadlineExceeded => Code::DeadlineExceeded,
         NoPathReason::Cancelled => Code::Cancelled,
     }
