@@ -35,6 +35,17 @@ class PlannerKind(enum.IntEnum):
     S_TIG = 1
     #: S-TIG ranked by Eq. 3 exactly as printed in the paper.
     S_TIG_PAPER = 2
+    #: The baselines, with their default parameters (``alpha`` and
+    #: ``virtual_margin_m`` apply to S-TIG only; flights always use S-TIG).
+    ASTAR = 3
+    PRM = 4
+    PRM_SHORTCUT = 5
+    RRT_STAR = 6
+    RRT_STAR_SHORTCUT = 7
+    #: The exact shortest path among the inflated ellipses.
+    TANGENT_GRAPH = 8
+    APPATT = 9
+    APF = 10
 
 
 class PlanStatus(enum.IntEnum):
@@ -50,6 +61,11 @@ class NoPathCode(enum.IntEnum):
     SEARCH_EXHAUSTED = 3
     EXPANSION_LIMIT = 4
     VEHICLE_INSIDE = 5
+    #: From the baseline planners.
+    GRID_TOO_LARGE = 6
+    LOCAL_MINIMUM = 7
+    SAMPLES_EXHAUSTED = 8
+    INFEASIBLE = 9
 
 
 class FlightMode(enum.IntEnum):

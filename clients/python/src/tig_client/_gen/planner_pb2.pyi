@@ -15,6 +15,14 @@ class PlannerKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     PLANNER_KIND_UNSPECIFIED: _ClassVar[PlannerKind]
     PLANNER_KIND_S_TIG: _ClassVar[PlannerKind]
     PLANNER_KIND_S_TIG_PAPER: _ClassVar[PlannerKind]
+    PLANNER_KIND_ASTAR: _ClassVar[PlannerKind]
+    PLANNER_KIND_PRM: _ClassVar[PlannerKind]
+    PLANNER_KIND_PRM_SHORTCUT: _ClassVar[PlannerKind]
+    PLANNER_KIND_RRT_STAR: _ClassVar[PlannerKind]
+    PLANNER_KIND_RRT_STAR_SHORTCUT: _ClassVar[PlannerKind]
+    PLANNER_KIND_TANGENT_GRAPH: _ClassVar[PlannerKind]
+    PLANNER_KIND_APPATT: _ClassVar[PlannerKind]
+    PLANNER_KIND_APF: _ClassVar[PlannerKind]
 
 class PlanStatus(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -30,6 +38,10 @@ class NoPathCode(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     NO_PATH_CODE_SEARCH_EXHAUSTED: _ClassVar[NoPathCode]
     NO_PATH_CODE_EXPANSION_LIMIT: _ClassVar[NoPathCode]
     NO_PATH_CODE_VEHICLE_INSIDE: _ClassVar[NoPathCode]
+    NO_PATH_CODE_GRID_TOO_LARGE: _ClassVar[NoPathCode]
+    NO_PATH_CODE_LOCAL_MINIMUM: _ClassVar[NoPathCode]
+    NO_PATH_CODE_SAMPLES_EXHAUSTED: _ClassVar[NoPathCode]
+    NO_PATH_CODE_INFEASIBLE: _ClassVar[NoPathCode]
 
 class FlightMode(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -65,6 +77,14 @@ class ReplanKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
 PLANNER_KIND_UNSPECIFIED: PlannerKind
 PLANNER_KIND_S_TIG: PlannerKind
 PLANNER_KIND_S_TIG_PAPER: PlannerKind
+PLANNER_KIND_ASTAR: PlannerKind
+PLANNER_KIND_PRM: PlannerKind
+PLANNER_KIND_PRM_SHORTCUT: PlannerKind
+PLANNER_KIND_RRT_STAR: PlannerKind
+PLANNER_KIND_RRT_STAR_SHORTCUT: PlannerKind
+PLANNER_KIND_TANGENT_GRAPH: PlannerKind
+PLANNER_KIND_APPATT: PlannerKind
+PLANNER_KIND_APF: PlannerKind
 PLAN_STATUS_UNSPECIFIED: PlanStatus
 PLAN_STATUS_OK: PlanStatus
 PLAN_STATUS_NO_PATH: PlanStatus
@@ -74,6 +94,10 @@ NO_PATH_CODE_GOAL_COVERED: NoPathCode
 NO_PATH_CODE_SEARCH_EXHAUSTED: NoPathCode
 NO_PATH_CODE_EXPANSION_LIMIT: NoPathCode
 NO_PATH_CODE_VEHICLE_INSIDE: NoPathCode
+NO_PATH_CODE_GRID_TOO_LARGE: NoPathCode
+NO_PATH_CODE_LOCAL_MINIMUM: NoPathCode
+NO_PATH_CODE_SAMPLES_EXHAUSTED: NoPathCode
+NO_PATH_CODE_INFEASIBLE: NoPathCode
 FLIGHT_MODE_UNSPECIFIED: FlightMode
 FLIGHT_MODE_KNOWN: FlightMode
 FLIGHT_MODE_PARTIAL: FlightMode
