@@ -129,28 +129,11 @@ impl Planner for Appatt {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::{Bounds, Map, Obstacle, ObstacleId};
+
     use crate::verify::verify_polyline;
 
     fn scene(obstacles: &[(f64, f64, f64, f64, f64)]) -> Scene {
-        Scene::new(Map {
-            name: "t".into(),
-            bounds: Bounds::from([0.0, 0.0, 200.0, 200.0]),
-            safety_margin: 0.0,
-            obstacles: obstacles
-                .iter()
-                .enumerate()
-                .map(|(i, &(x, y, a, b, theta))| Obstacle {
-                    id: ObstacleId::Int(i as i64),
-                    x,
-                    y,
-                    a,
-                    b,
-                    theta,
-                })
-                .collect(),
-        })
-        .unwrap()
+        crate::scene::test_scene(200.0, 0.0, obstacles)
     }
 
     #[test]
