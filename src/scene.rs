@@ -213,19 +213,20 @@ impl SeenSet {
 /// `(x, y, a, b, theta)` with ids 0..n: the fixture the unit tests share.
 #[cfg(test)]
 pub(crate) fn test_scene(size: f64, margin: f64, obstacles: &[(f64, f64, f64, f64, f64)]) -> Scene {
+    test_scene_in([0.0, 0.0, size, size], margin, obstacles)
+}
+
+/// [`test_scene`] with any bounds `[xmin, ymin, xmax, ymax]`.
+#[cfg(test)]
+pub(crate) fn test_scene_in(bounds: [f64; 4], margin: f64, obstacles: &[(f64, f64, f64, f64, f64)]) -> Scene {
     use crate::map::{Bounds, Obstacle};
     let obstacles = obstacles
         .iter()
         .enumerate()
         .map(|(i, &(x, y, a, b, theta))| Obstacle { id: ObstacleId::Int(i as i64), x, y, a, b, theta })
         .collect();
-    Scene::new(Map {
-        name: "test".into(),
-        bounds: Bounds::from([0.0, 0.0, size, size]),
-        safety_margin: margin,
-        obstacles,
-    })
-    .expect("a valid test scene")
+    Scene::new(Map { name: "test".into(), bounds: Bounds::from(bounds), safety_margin: margin, obstacles })
+        .expect("a valid test scene")
 }
 
 impl Grid {

@@ -1215,25 +1215,13 @@ fn reference_is_clear(scene: &Scene, curve: &QuadBezier, spacing: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::{Bounds, Map, Obstacle, ObstacleId};
     use crate::verify::verify_polyline;
     use proptest::prelude::*;
     use std::f64::consts::{FRAC_PI_2, PI};
 
     /// A scene from `(x, y, a, b, theta)` obstacles (real, uninflated).
     fn scene(bounds: [f64; 4], margin: f64, obstacles: &[(f64, f64, f64, f64, f64)]) -> Scene {
-        let obstacles = obstacles
-            .iter()
-            .enumerate()
-            .map(|(i, &(x, y, a, b, theta))| Obstacle { id: ObstacleId::Int(i as i64), x, y, a, b, theta })
-            .collect();
-        Scene::new(Map {
-            name: String::new(),
-            bounds: Bounds::from(bounds),
-            safety_margin: margin,
-            obstacles,
-        })
-        .unwrap()
+        crate::scene::test_scene_in(bounds, margin, obstacles)
     }
 
     /// Independent of the triangle test: whether any of `n + 1` evenly spaced

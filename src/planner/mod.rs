@@ -33,6 +33,28 @@ pub use prm::{Prm, PrmParams};
 pub use registry::{planner_by_name, PLANNER_NAMES};
 pub use rrt_star::{RrtStar, RrtStarParams};
 
+/// An entry of a best-first search's open set: `BinaryHeap` is a max-heap,
+/// so the order is reversed on the key; ties go to the newer node.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Open {
+    pub key: f64,
+    pub node: u32,
+}
+
+impl Eq for Open {}
+
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        other.key.total_cmp(&self.key).then(self.node.cmp(&other.node))
+    }
+}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
 /// How much work a planner may do before it gives up.
 #[derive(Debug, Clone)]
 pub struct Budget {

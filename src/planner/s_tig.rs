@@ -54,11 +54,10 @@
 //! turn. Each change is kept only if it is clear and shorter, so the result is
 //! never worse than the search's path.
 
-use super::{connectivity, Budget, NoPath, NoPathReason, Plan, PlanStats, Planner};
+use super::{connectivity, Budget, NoPath, NoPathReason, Open, Plan, PlanStats, Planner};
 use crate::geometry::tolerance::TANGENT_GROWTH;
 use crate::geometry::{cross, Ellipse, LineIntersection, Point, Vector};
 use crate::scene::Scene;
-use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 use std::f64::consts::PI;
 use std::time::Instant;
@@ -160,27 +159,6 @@ struct Node {
     parent: Option<u32>,
     g: f64,
     wrap: Option<Wrap>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Open {
-    key: f64,
-    node: u32,
-}
-
-impl Eq for Open {}
-
-impl Ord for Open {
-    fn cmp(&self, other: &Self) -> Ordering {
-        // Min-heap on the key; ties go to the newer node (deeper search).
-        other.key.total_cmp(&self.key).then(self.node.cmp(&other.node))
-    }
-}
-
-impl PartialOrd for Open {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
 }
 
 /// A candidate produced by one `to_Explore` recursion.

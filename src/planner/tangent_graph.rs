@@ -71,12 +71,11 @@
 //! `4 n^2 + 2` nodes (8 per pair, 4 per obstacle for the start and goal, and
 //! the start and goal themselves).
 
-use super::{connectivity, Budget, NoPath, NoPathReason, Plan, PlanStats, Planner};
+use super::{connectivity, Budget, NoPath, NoPathReason, Open, Plan, PlanStats, Planner};
 use crate::geometry::tolerance::TANGENT_GROWTH;
 use crate::geometry::{Ellipse, Point, Vector};
 use crate::map::Bounds;
 use crate::scene::Scene;
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::f64::consts::{PI, TAU};
 use std::time::Instant;
@@ -834,32 +833,11 @@ struct Route {
     length_m: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Open {
-    key: f64,
-    node: u32,
-}
-
-impl Eq for Open {}
-
-impl Ord for Open {
-    fn cmp(&self, other: &Self) -> Ordering {
-        // Min-heap on the key.
-        other.key.total_cmp(&self.key).then(self.node.cmp(&other.node))
-    }
-}
-
-impl PartialOrd for Open {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::geometry::cross;
-    use crate::map::{Map, MapFile, Obstacle, ObstacleId};
+    use crate::map::MapFile;
     use crate::planner::STig;
     use crate::verify::verify_polyline;
     use proptest::prelude::*;
@@ -869,18 +847,7 @@ mod tests {
     type Spec = (f64, f64, f64, f64, f64);
 
     fn scene_in(obstacles: &[Spec], bounds: [f64; 4], margin: f64) -> Scene {
-        let obstacles = obstacles
-            .iter()
-            .enumerate()
-            .map(|(i, &(x, y, a, b, theta))| Obstacle { id: ObstacleId::Int(i as i64), x, y, a, b, theta })
-            .collect();
-        Scene::new(Map {
-            name: String::new(),
-            bounds: Bounds::from(bounds),
-            safety_margin: margin,
-            obstacles,
-        })
-        .unwrap()
+        crate::scene::test_scene_in(bounds, margin, obstacles)
     }
 
     fn scene(obstacles: &[Spec]) -> Scene {
