@@ -17,6 +17,7 @@
 //! sharper than the true offset curve, so a path that touches the inflated
 //! boundary there passes closer than `r` to the real obstacle.
 
+use crate::geometry::boxes::{segment_runs, Aabb, BoxSweep};
 use crate::geometry::{cross, Ellipse, Point, SegmentHit, Vector};
 use crate::scene::Scene;
 
@@ -87,14 +88,17 @@ const MAX_GOLDEN_ITERS: usize = 100;
 /// enters one. `+inf` for an empty path or no ellipses; a single point is
 /// measured as a point.
 ///
-/// Exact to [`CLEARANCE_TOL_M`] and rounding, not sampled: the signed distance
-/// to a convex set is a convex function of position, hence of the parameter
-/// along a segment, so golden-section search with the secant lower bounds of
-/// a convex function finds each segment's minimum and proves when a segment
-/// cannot beat the best found so far. Pairs are first pruned by bounding-box
-/// and bounding-circle lower bounds against the best so far, seeded from an
-/// upper bound at the vertices, so the cost follows the pairs that are
-/// actually close. The value returned is the signed distance of a real point
+/// Exact to [`CLEARANCE_TOL_M`] and rounding, not sampled. A segment that
+/// stays outside an ellipse is measured in closed form
+/// ([`Ellipse::segment_distance_within`], which also stops at the first
+/// bound proving the pair cannot beat the best so far). One that enters is
+/// searched: the signed distance to a convex set is a convex function of
+/// position, hence of the parameter along a segment, so golden-section search
+/// with the secant lower bounds of a convex function finds its minimum and
+/// proves when it cannot beat the best found so far. Pairs are first pruned
+/// by bounding-box and bounding-circle lower bounds against the best so far
+/// (seeded from the first vertex), per run of segments and then per segment,
+/// so the cost follows the pairs that are actually close. The value returned is the signed distance of a real point
 /// of the path (or 0 for a path that enters an ellipse by less than
 /// rounding).
 pub fn min_clearance(path: &[Point], ellipses: &[Ellipse]) -> f64 {
@@ -106,45 +110,41 @@ pub fn min_clearance(path: &[Point], ellipses: &[Ellipse]) -> f64 {
     }
     let cands = Candidates::new(ellipses);
 
-    // Seed with an achieved value at the vertex that looks closest: each
-    // ellipse contains its longer axis, so the distance to that axis bounds
-    // the signed distance from above and is cheap.
-    let mut seed = (f64::INFINITY, 0, 0);
-    for (vi, v) in path.iter().enumerate() {
-        let (x, y) = (v.x, v.y);
-        for &ei in cands.window(x, x, seed.0) {
-            let it = &cands.items[ei];
-            if it.bx.distance(&Aabb { min_x: x, min_y: y, max_x: x, max_y: y }) > seed.0 {
-                continue;
-            }
-            let [x0, y0, x1, y1] = it.long_axis;
-            let ub = plain_point_segment_distance(x, y, x0, y0, x1, y1);
-            if ub < seed.0 {
-                seed = (ub, vi, ei);
+    // Seed with an achieved value: the first vertex against the ellipse
+    // whose box is nearest to it.
+    let p0 = Aabb::of_points(&path[..1]);
+    let nearest = (0..ellipses.len())
+        .min_by(|&i, &j| p0.distance(cands.sweep.get(i)).total_cmp(&p0.distance(cands.sweep.get(j))))
+        .expect("ellipses is not empty");
+    let mut best = ellipses[nearest].signed_distance(&path[0]);
+
+    let mut near = Vec::new();
+    for (_, points, run_box) in segment_runs(path) {
+        near.clear();
+        // Boxes that overlap the run's matter whatever the sign of best.
+        for &ei in cands.sweep.window(run_box.min_x, run_box.max_x, best.max(0.0)) {
+            if cands.lower_bound(ei, &run_box) <= best {
+                near.push(ei);
             }
         }
-    }
-    let mut best = ellipses[seed.2].signed_distance(&path[seed.1]);
-
-    for w in path.windows(2) {
-        let (ax, ay, bx, by) = (w[0].x, w[0].y, w[1].x, w[1].y);
-        let seg_box = Aabb { min_x: ax.min(bx), min_y: ay.min(by), max_x: ax.max(bx), max_y: ay.max(by) };
-        // Boxes that overlap the segment's matter whatever the sign of best.
-        for &ei in cands.window(seg_box.min_x, seg_box.max_x, best.max(0.0)) {
-            let it = &cands.items[ei];
-            // Lower bounds on the pair's minimum. Apart from the ellipse's
-            // box, the segment is at least that far outside; overlapping it,
-            // it can at worst reach the centre, `min(a, b)` deep.
-            let gap = seg_box.distance(&it.bx);
-            let box_bound = if gap > 0.0 { gap } else { -it.min_axis };
-            if box_bound > best {
-                continue;
+        for w in points.windows(2) {
+            let (ax, ay, bx, by) = (w[0].x, w[0].y, w[1].x, w[1].y);
+            let seg_box = Aabb::of_segment(ax, ay, bx, by);
+            for &ei in &near {
+                if cands.lower_bound(ei, &seg_box) > best {
+                    continue;
+                }
+                // The ellipse lies in the disc of its longer semi-axis.
+                let it = &cands.items[ei];
+                if plain_point_segment_distance(it.cx, it.cy, ax, ay, bx, by) - it.max_axis > best {
+                    continue;
+                }
+                let e = &ellipses[ei];
+                let d = e
+                    .segment_distance_within(&w[0], &w[1], best)
+                    .unwrap_or_else(|| golden_min(e, &w[0], &w[1], best));
+                best = best.min(d);
             }
-            // The ellipse lies in the disc of its longer semi-axis.
-            if plain_point_segment_distance(it.cx, it.cy, ax, ay, bx, by) - it.max_axis > best {
-                continue;
-            }
-            best = best.min(segment_min_signed_distance(&ellipses[ei], &w[0], &w[1], best));
         }
     }
     best
@@ -152,23 +152,15 @@ pub fn min_clearance(path: &[Point], ellipses: &[Ellipse]) -> f64 {
 
 /// The ellipses in plain numbers for the pruning loops, which run for every
 /// (segment, ellipse) pair near the path and so must cost a few flops each
-/// (nalgebra's operators are far from free in a debug build), plus an index
-/// by the left edge of their boxes so a segment only looks at the ellipses
-/// whose boxes come within the best distance so far in x.
+/// (nalgebra's operators are far from free in a debug build), plus the sweep
+/// over their boxes so a run of segments only looks at the ellipses whose
+/// boxes come within the best distance so far in x.
 struct Candidates {
     items: Vec<Candidate>,
-    /// Ellipse indices in increasing `bx.min_x`, and those `min_x` values.
-    order: Vec<usize>,
-    sorted_min_x: Vec<f64>,
-    /// The widest box: a box reaching `lo` in x starts no further left than
-    /// `lo - max_width`.
-    max_width: f64,
+    sweep: BoxSweep,
 }
 
 struct Candidate {
-    bx: Aabb,
-    /// End points `[x0, y0, x1, y1]` of the longer axis.
-    long_axis: [f64; 4],
     cx: f64,
     cy: f64,
     max_axis: f64,
@@ -177,34 +169,28 @@ struct Candidate {
 
 impl Candidates {
     fn new(ellipses: &[Ellipse]) -> Candidates {
-        let items: Vec<Candidate> = ellipses
+        let items = ellipses
             .iter()
-            .map(|e| {
-                let half = if e.a >= e.b { Vector::new(e.a, 0.0) } else { Vector::new(0.0, e.b) };
-                let (end0, end1) = (e.local_to_world(&half), e.local_to_world(&-half));
-                Candidate {
-                    bx: Aabb::of_ellipse(e),
-                    long_axis: [end0.x, end0.y, end1.x, end1.y],
-                    cx: e.center.x,
-                    cy: e.center.y,
-                    max_axis: e.a.max(e.b),
-                    min_axis: e.a.min(e.b),
-                }
+            .map(|e| Candidate {
+                cx: e.center.x,
+                cy: e.center.y,
+                max_axis: e.a.max(e.b),
+                min_axis: e.a.min(e.b),
             })
             .collect();
-        let mut order: Vec<usize> = (0..items.len()).collect();
-        order.sort_by(|&i, &j| items[i].bx.min_x.total_cmp(&items[j].bx.min_x));
-        let sorted_min_x = order.iter().map(|&i| items[i].bx.min_x).collect();
-        let max_width = items.iter().map(|it| it.bx.max_x - it.bx.min_x).fold(0.0, f64::max);
-        Candidates { items, order, sorted_min_x, max_width }
+        Candidates { items, sweep: BoxSweep::of_ellipses(ellipses) }
     }
 
-    /// The ellipses whose boxes may come within `margin` of the x-range
-    /// `[lo, hi]` (a superset; `margin` may be infinite).
-    fn window(&self, lo: f64, hi: f64, margin: f64) -> &[usize] {
-        let start = self.sorted_min_x.partition_point(|&x| x < lo - margin - self.max_width);
-        let end = self.sorted_min_x.partition_point(|&x| x <= hi + margin);
-        &self.order[start..end.max(start)]
+    /// A lower bound on the signed distance from anything in `b` to ellipse
+    /// `ei`. Apart from the ellipse's box, `b` is at least that far outside;
+    /// overlapping it, it can at worst reach the centre, `min(a, b)` deep.
+    fn lower_bound(&self, ei: usize, b: &Aabb) -> f64 {
+        let gap = b.distance(self.sweep.get(ei));
+        if gap > 0.0 {
+            gap
+        } else {
+            -self.items[ei].min_axis
+        }
     }
 }
 
@@ -213,14 +199,16 @@ fn plain_point_segment_distance(px: f64, py: f64, ax: f64, ay: f64, bx: f64, by:
     let (dx, dy) = (bx - ax, by - ay);
     let len2 = dx * dx + dy * dy;
     let t = if len2 > 0.0 { (((px - ax) * dx + (py - ay) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
-    (px - ax - t * dx).hypot(py - ay - t * dy)
+    let (ex, ey) = (px - ax - t * dx, py - ay - t * dy);
+    (ex * ex + ey * ey).sqrt()
 }
 
 /// The smallest signed distance from the segment `p`-`q` to `e`, exact to
 /// [`CLEARANCE_TOL_M`] when it is at most `cutoff`; otherwise some value above
 /// `cutoff` (the search stops as soon as it proves the pair cannot matter).
-/// Always the signed distance of a point of the segment.
-fn segment_min_signed_distance(e: &Ellipse, p: &Point, q: &Point, cutoff: f64) -> f64 {
+/// Always the signed distance of a point of the segment. Used for segments
+/// that enter `e`, where no closed form applies; correct for any segment.
+fn golden_min(e: &Ellipse, p: &Point, q: &Point, cutoff: f64) -> f64 {
     let d = q - p;
     let f = |t: f64| e.signed_distance(&(p + d * t));
     let (mut a, mut b) = (0.0, 1.0);
@@ -276,30 +264,6 @@ fn convex_lower_bound(t: [f64; 4], f: [f64; 4]) -> f64 {
     let middle = chord(0, 1, t[2]).min(f[1]).max(chord(2, 3, t[1]).min(f[2]));
     let last = chord(1, 2, t[3]).min(f[2]);
     first.min(middle).min(last)
-}
-
-/// An axis-aligned box in plain numbers.
-#[derive(Debug, Clone, Copy)]
-struct Aabb {
-    min_x: f64,
-    min_y: f64,
-    max_x: f64,
-    max_y: f64,
-}
-
-impl Aabb {
-    fn of_ellipse(e: &Ellipse) -> Aabb {
-        let (lo, hi) = e.bounding_box();
-        Aabb { min_x: lo.x, min_y: lo.y, max_x: hi.x, max_y: hi.y }
-    }
-
-    /// Distance between the boxes (0 when they overlap): a lower bound on the
-    /// distance between anything inside them.
-    fn distance(&self, o: &Aabb) -> f64 {
-        let dx = (o.min_x - self.max_x).max(self.min_x - o.max_x).max(0.0);
-        let dy = (o.min_y - self.max_y).max(self.min_y - o.max_y).max(0.0);
-        dx.hypot(dy)
-    }
 }
 
 /// The section 5.2 measures of one path, plus its clearance.
@@ -457,12 +421,11 @@ mod tests {
 
     #[test]
     fn pruning_never_loses_the_minimum() {
-        // Every pair searched in full, with no cut-off and no pruning.
+        // Every pair searched in full by golden section, with no cut-off, no
+        // pruning and no closed form.
         let unpruned = |path: &[Point], ellipses: &[Ellipse]| {
             path.windows(2)
-                .flat_map(|w| {
-                    ellipses.iter().map(|e| segment_min_signed_distance(e, &w[0], &w[1], f64::INFINITY))
-                })
+                .flat_map(|w| ellipses.iter().map(|e| golden_min(e, &w[0], &w[1], f64::INFINITY)))
                 .fold(f64::INFINITY, f64::min)
         };
         let mut rng = Rng(0x9e37_79b9_7f4a_7c15);

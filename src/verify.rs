@@ -2,9 +2,12 @@
 //! valid when it stays inside the bounds and never enters an inflated
 //! obstacle by more than [`COLLISION_DEPTH_M`].
 //!
-//! It deliberately tests every obstacle by brute force instead of using the
-//! scene's grid, so that it also catches a bug in the index the planners use.
+//! It deliberately does not use the scene's grid, so that it also catches a
+//! bug in the index the planners use: every obstacle whose bounding box meets
+//! a segment's box is tested exactly, the boxes found by a sorted sweep
+//! ([`crate::geometry::boxes`]) simple enough to check against brute force.
 
+use crate::geometry::boxes::{segment_runs, Aabb, BoxSweep};
 use crate::geometry::tolerance::COLLISION_DEPTH_M;
 use crate::geometry::{Point, SegmentHit};
 use crate::scene::Scene;
@@ -37,16 +40,33 @@ pub fn verify_polyline(scene: &Scene, path: &[Point]) -> Result<(), Violation> {
     // entering the inflated one by more than the depth.
     let shrunk: Vec<_> =
         scene.inflated().iter().map(|e| e.inflated(-COLLISION_DEPTH_M.min(0.5 * e.a.min(e.b)))).collect();
-    for (segment, w) in path.windows(2).enumerate() {
-        for (obstacle_idx, e) in shrunk.iter().enumerate() {
-            if let SegmentHit::Enters { t_in, t_out } = e.segment_hit(&w[0], &w[1]) {
-                return Err(Violation::Collision {
-                    segment,
-                    obstacle_idx,
-                    obstacle_id: scene.obstacle_id(obstacle_idx).to_string(),
-                    t_in,
-                    t_out,
-                });
+    // A segment can only enter an ellipse whose box its own box overlaps; the
+    // sweep finds those without the scene's grid, which this check must not
+    // trust.
+    let sweep = BoxSweep::of_ellipses(&shrunk);
+    let (mut near, mut hits) = (Vec::new(), Vec::new());
+    for (first, points, run_box) in segment_runs(path) {
+        near.clear();
+        near.extend(sweep.overlapping(&run_box));
+        for (k, w) in points.windows(2).enumerate() {
+            let segment = first + k;
+            let seg_box = Aabb::of_segment(w[0].x, w[0].y, w[1].x, w[1].y);
+            // Lowest index first, so the obstacle named is the one a plain
+            // scan over all of them would name.
+            hits.clear();
+            hits.extend(near.iter().copied().filter(|&i| sweep.get(i).overlaps(&seg_box)));
+            hits.sort_unstable();
+            for &obstacle_idx in &hits {
+                let e = &shrunk[obstacle_idx];
+                if let SegmentHit::Enters { t_in, t_out } = e.segment_hit(&w[0], &w[1]) {
+                    return Err(Violation::Collision {
+                        segment,
+                        obstacle_idx,
+                        obstacle_id: scene.obstacle_id(obstacle_idx).to_string(),
+                        t_in,
+                        t_out,
+                    });
+                }
             }
         }
     }
@@ -78,6 +98,30 @@ mod tests {
         assert_eq!(verify_polyline(&s, &shallow), Ok(()));
         let cut = [Point::new(0.0, 60.0 - 2e-6), Point::new(100.0, 60.0 - 2e-6)];
         assert!(matches!(verify_polyline(&s, &cut), Err(Violation::Collision { obstacle_idx: 0, .. })));
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_box_sweep_names_what_a_scan_of_every_obstacle_names(
+            obstacles in proptest::collection::vec(
+                (0.0..100.0f64, 0.0..100.0f64, 0.5..15.0f64, 0.5..15.0f64, -3.2..3.2f64), 0..12),
+            path in proptest::collection::vec((0.0..100.0f64, 0.0..100.0f64), 2..8),
+        ) {
+            let s = crate::scene::test_scene(100.0, 1.0, &obstacles);
+            let path: Vec<Point> = path.into_iter().map(|(x, y)| Point::new(x, y)).collect();
+            let scan = path.windows(2).enumerate().find_map(|(segment, w)| {
+                s.inflated().iter().enumerate().find_map(|(i, e)| {
+                    let e = e.inflated(-COLLISION_DEPTH_M.min(0.5 * e.a.min(e.b)));
+                    e.segment_enters(&w[0], &w[1]).then_some((segment, i))
+                })
+            });
+            let got = match verify_polyline(&s, &path) {
+                Ok(()) => None,
+                Err(Violation::Collision { segment, obstacle_idx, .. }) => Some((segment, obstacle_idx)),
+                Err(other) => panic!("unexpected {other}"),
+            };
+            proptest::prop_assert_eq!(got, scan);
+        }
     }
 
     #[test]

@@ -558,7 +558,12 @@ async fn the_client_deadline_bounds_planning() {
     let mut c = server.client().await;
     create(&mut c, "lattice", lattice(60)).await;
     let side = 20.0 * 61.0;
-    let mut req = tonic::Request::new(plan_on("lattice", 0, p(5.0, 5.0), p(side - 5.0, side - 5.0)));
+    // The exact optimum among 3,600 obstacles takes far longer than the
+    // deadline in any build; S-TIG is now fast enough to finish within it.
+    let mut plan = plan_on("lattice", 0, p(5.0, 5.0), p(side - 5.0, side - 5.0));
+    plan.options =
+        Some(pb::PlanOptions { planner: pb::PlannerKind::TangentGraph as i32, ..Default::default() });
+    let mut req = tonic::Request::new(plan);
     req.set_timeout(Duration::from_millis(500));
     let t = Instant::now();
     let (k, msg) = code(c.plan_path(req).await);

@@ -179,6 +179,80 @@ impl Ellipse {
         (u0 + d * t).norm_squared()
     }
 
+    /// The Euclidean distance from the segment `p`-`q` to the ellipse when the
+    /// segment stays out of the open interior (0 when it touches), `None`
+    /// when it enters.
+    ///
+    /// Closed form, no iteration beyond at most one [`Ellipse::signed_distance`]:
+    /// the distance to a convex set is convex along the line, so its minimum
+    /// over the segment is at the clamp of the line's own minimiser. A line
+    /// that misses is closest at the foot of the support point facing it, at
+    /// the support-function gap; a line that crosses is closest on its chord,
+    /// so an outside segment is closest at the end nearer the chord.
+    pub fn segment_distance(&self, p: &Point, q: &Point) -> Option<f64> {
+        self.segment_distance_within(p, q, f64::INFINITY)
+    }
+
+    /// [`Ellipse::segment_distance`] when it is at most `cutoff`; otherwise
+    /// some lower bound on it above `cutoff`, found without the iterative
+    /// point distance where a cheap bound already proves it.
+    pub fn segment_distance_within(&self, p: &Point, q: &Point, cutoff: f64) -> Option<f64> {
+        let d = q - p;
+        let len2 = d.norm_squared();
+        if len2 == 0.0 {
+            return (!self.contains(p)).then(|| self.outside_distance_within(p, cutoff));
+        }
+        match self.line_intersections(p, &d) {
+            LineIntersection::Secant(t1, t2) => {
+                if t2 <= 0.0 {
+                    Some(self.outside_distance_within(p, cutoff))
+                } else if t1 >= 1.0 {
+                    Some(self.outside_distance_within(q, cutoff))
+                } else {
+                    None
+                }
+            }
+            LineIntersection::Tangent(_) | LineIntersection::Miss => {
+                let n = Vector::new(-d.y, d.x) / len2.sqrt();
+                let n = if n.dot(&(p - self.center)) < 0.0 { -n } else { n };
+                let nl = self.dir_world_to_local(&n);
+                let (sx, sy) = (self.a * nl.x, self.b * nl.y);
+                let h = (sx * sx + sy * sy).sqrt();
+                // The line's gap bounds every point of it from below.
+                let gap = (n.dot(&(p - self.center)) - h).max(0.0);
+                if gap > cutoff {
+                    return Some(gap);
+                }
+                let support = self.local_to_world(&Vector::new(self.a * sx / h, self.b * sy / h));
+                let t = (support - p).dot(&d) / len2;
+                if t <= 0.0 {
+                    Some(self.outside_distance_within(p, cutoff))
+                } else if t >= 1.0 {
+                    Some(self.outside_distance_within(q, cutoff))
+                } else {
+                    Some(gap)
+                }
+            }
+        }
+    }
+
+    /// The distance from a point outside (or on) the boundary, exact when at
+    /// most `cutoff`. Before any bisection it tries the support-line bound:
+    /// with `u` the point in the unit frame, the tangent line at the boundary
+    /// point `u / |u|` separates the point from the ellipse by
+    /// `|u| (|u| - 1) / |(u_x / a, u_y / b)|`, which is exact at the axis ends
+    /// and tight near the boundary, where clearance is decided.
+    fn outside_distance_within(&self, p: &Point, cutoff: f64) -> f64 {
+        let u = self.world_to_unit(p);
+        let r = u.norm();
+        let lower = r * (r - 1.0) / (u.x / self.a).hypot(u.y / self.b);
+        if lower > cutoff {
+            lower
+        } else {
+            self.signed_distance(p).max(0.0)
+        }
+    }
+
     /// Whether the segment enters the open interior.
     pub fn segment_enters(&self, p: &Point, q: &Point) -> bool {
         matches!(self.segment_hit(p, q), SegmentHit::Enters { .. })
@@ -257,7 +331,11 @@ fn closest_first_quadrant(e0: f64, e1: f64, y0: f64, y1: f64) -> (f64, f64) {
                 let r0 = (e0 / e1).powi(2);
                 // r0 - 1 without the cancellation of nearly equal axes.
                 let r0m1 = (e0 - e1) * (e0 + e1) / (e1 * e1);
-                let u = bisect_root(r0, r0m1, z0, z1, g);
+                let u = if g > 0.0 {
+                    newton_root_outside(r0, r0m1, z0, z1)
+                } else {
+                    bisect_root(r0, r0m1, z0, z1, g)
+                };
                 (r0 * y0 / (u + r0m1), y1 / u)
             } else {
                 (y0, y1)
@@ -275,6 +353,32 @@ fn closest_first_quadrant(e0: f64, e1: f64, y0: f64, y1: f64) -> (f64, f64) {
             (e0, 0.0)
         }
     }
+}
+
+/// The root of [`bisect_root`]'s function for a point outside (`g > 0`), by
+/// Newton's method from `u = 1`, where the function equals `g > 0`. The
+/// function is convex and decreasing in `u > 0`, so every Newton step lands
+/// left of the root and the iterates climb to it monotonically: no bracket
+/// to keep, a few steps instead of bisection's fifty or more. A step that no
+/// longer moves `u` (or, by rounding, would pass the root) ends it.
+fn newton_root_outside(r0: f64, r0m1: f64, z0: f64, z1: f64) -> f64 {
+    let n0 = r0 * z0;
+    let mut u = 1.0f64;
+    for _ in 0..200 {
+        let (d0, d1) = (u + r0m1, u);
+        let (ratio0, ratio1) = (n0 / d0, z1 / d1);
+        let g = ratio0 * ratio0 + ratio1 * ratio1 - 1.0;
+        if g <= 0.0 {
+            break;
+        }
+        let slope = -2.0 * (ratio0 * ratio0 / d0 + ratio1 * ratio1 / d1);
+        let next = u - g / slope;
+        if next.partial_cmp(&u) != Some(std::cmp::Ordering::Greater) || next.is_infinite() {
+            break;
+        }
+        u = next;
+    }
+    u
 }
 
 /// The root `u = s + 1` of Eberly's `G(s) = (r0 z0 / (s + r0))^2 + (z1 / (s + 1))^2 - 1`,
@@ -367,6 +471,27 @@ mod tests {
     }
 
     #[test]
+    fn segment_distance_known_answers() {
+        let e = Ellipse::new(Point::new(1.0, 2.0), 3.0, 1.0, 0.0);
+        let d =
+            |p: (f64, f64), q: (f64, f64)| e.segment_distance(&Point::new(p.0, p.1), &Point::new(q.0, q.1));
+        // Foot of the support point inside the segment: the line's gap.
+        assert!((d((-9.0, 5.0), (9.0, 5.0)).unwrap() - 2.0).abs() < 1e-12);
+        // The line misses, but the foot lies beyond the segment's end.
+        assert!(
+            (d((6.0, 2.5), (9.0, 2.5)).unwrap() - e.signed_distance(&Point::new(6.0, 2.5))).abs() < 1e-12
+        );
+        // The line crosses, the segment stops short: the nearer end counts.
+        assert!((d((9.0, 2.0), (6.0, 2.0)).unwrap() - 2.0).abs() < 1e-12);
+        // Touching is distance 0; crossing or starting inside is None.
+        assert!(d((-9.0, 3.0), (9.0, 3.0)).unwrap().abs() < 1e-12);
+        assert_eq!(d((-9.0, 2.0), (9.0, 2.0)), None);
+        assert_eq!(d((1.0, 2.0), (9.0, 9.0)), None);
+        assert!((d((6.0, 2.0), (6.0, 2.0)).unwrap() - 2.0).abs() < 1e-12);
+        assert_eq!(d((1.0, 2.0), (1.0, 2.0)), None);
+    }
+
+    #[test]
     fn interior_points_next_to_the_major_axis() {
         // Inside the evolute (|x| < (a^2 - b^2) / a) the nearest boundary
         // points of (x, 0) are at x' = a^2 x / (a^2 - b^2), at distance
@@ -447,6 +572,68 @@ mod tests {
                 }
                 SegmentHit::Miss => prop_assert!(!sampled_inside),
             }
+        }
+
+        #[test]
+        fn segment_distance_matches_sampling((e, p) in arb_ellipse().prop_flat_map(arb_point_near),
+                                             (dx, dy) in (-200.0..200.0f64, -200.0..200.0f64)) {
+            let q = p + Vector::new(dx, dy);
+            let n = 2000;
+            let sampled = (0..=n)
+                .map(|i| e.signed_distance(&(p + (q - p) * (i as f64 / n as f64))))
+                .fold(f64::INFINITY, f64::min);
+            match e.segment_distance(&p, &q) {
+                Some(got) => {
+                    prop_assert!(!e.segment_enters(&p, &q));
+                    // Exact minimum <= every sample; signed distance is
+                    // 1-Lipschitz, so the nearest sample is within half a step.
+                    prop_assert!(got >= 0.0 && got <= sampled.max(0.0) + 1e-9, "{} vs {}", got, sampled);
+                    prop_assert!(sampled - got <= 0.5 * (q - p).norm() / n as f64 + 1e-9, "{} vs {}", got, sampled);
+                }
+                None => prop_assert!(e.segment_enters(&p, &q)),
+            }
+        }
+
+        #[test]
+        fn segment_distance_within_is_exact_below_the_cutoff_and_a_bound_above(
+            (e, p) in arb_ellipse().prop_flat_map(arb_point_near),
+            (dx, dy) in (-200.0..200.0f64, -200.0..200.0f64),
+            cutoff in 0.0..100.0f64,
+        ) {
+            let q = p + Vector::new(dx, dy);
+            let exact = e.segment_distance(&p, &q);
+            let within = e.segment_distance_within(&p, &q, cutoff);
+            prop_assert_eq!(exact.is_some(), within.is_some());
+            if let (Some(exact), Some(within)) = (exact, within) {
+                if exact <= cutoff {
+                    prop_assert_eq!(within, exact);
+                } else {
+                    prop_assert!(within > cutoff && within <= exact + 1e-9, "{} vs {}", within, exact);
+                }
+            }
+        }
+
+        #[test]
+        fn newton_outside_matches_bisection(
+            e1 in 1e-2..1e2f64,
+            ratio in 1.0..1e3f64,
+            (y0, y1) in (0.0..1.0f64, 0.0..1.0f64),
+            far in 1e-9..1e3f64,
+        ) {
+            // A first-quadrant point outside the ellipse, from just off the
+            // boundary to a thousand axes away, for axis ratios up to 1000.
+            let e0 = e1 * ratio;
+            let dir = (y0 / e0).hypot(y1 / e1);
+            prop_assume!(y0 > 0.0 && y1 > 0.0 && dir > 0.0);
+            let (y0, y1) = (y0 / dir * (1.0 + far), y1 / dir * (1.0 + far));
+            let (z0, z1) = (y0 / e0, y1 / e1);
+            let g = z0 * z0 + z1 * z1 - 1.0;
+            prop_assume!(g > 0.0);
+            let r0 = (e0 / e1).powi(2);
+            let r0m1 = (e0 - e1) * (e0 + e1) / (e1 * e1);
+            let newton = newton_root_outside(r0, r0m1, z0, z1);
+            let bisect = bisect_root(r0, r0m1, z0, z1, g);
+            prop_assert!((newton - bisect).abs() <= 1e-12 * bisect, "{} vs {}", newton, bisect);
         }
 
         #[test]

@@ -5,6 +5,7 @@
 //! frame (or the unit-circle frame it scales to) and the world-frame entry
 //! point transforms in and out, in the manner of parry's shape queries.
 
+pub mod boxes;
 pub mod ellipse;
 pub mod tolerance;
 
