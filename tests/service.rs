@@ -1177,3 +1177,52 @@ async fn shutdown_turns_health_not_serving_and_ends_streams_cleanly() {
     let refused = tonic::transport::Endpoint::from_shared(addr).unwrap().connect().await;
     assert!(refused.is_err(), "the listener is closed");
 }
+
+#[tokio::test]
+async fn repeated_plans_come_from_the_cache_until_the_map_changes() {
+    let server = Server::start(config()).await;
+    let mut c = server.client().await;
+    create(&mut c, "depot", corridor()).await;
+    let query = || plan_on("depot", 0, p(10.0, 100.0), p(390.0, 100.0));
+    let first = c.plan_path(query()).await.unwrap().into_inner();
+    let again = c.plan_path(query()).await.unwrap().into_inner();
+    assert!(!first.cached && again.cached);
+    assert_eq!(pb::PlanPathResponse { cached: false, ..again.clone() }, first, "the same answer, marked");
+    // Pinning the version it was planned on is the same query.
+    let pinned =
+        c.plan_path(plan_on("depot", 1, p(10.0, 100.0), p(390.0, 100.0))).await.unwrap().into_inner();
+    assert!(pinned.cached);
+    // Other options are another query.
+    let mut raw = query();
+    raw.options = Some(pb::PlanOptions { smoothing: Some(false), ..Default::default() });
+    let raw = c.plan_path(raw).await.unwrap().into_inner();
+    assert!(!raw.cached && raw.smoothed.is_none());
+
+    // A new version is planned afresh, around the new obstacle.
+    change(&mut c, "depot", None, vec![add(circle(num(2), 300.0, 100.0, 40.0))]).await.unwrap();
+    let moved = c.plan_path(query()).await.unwrap().into_inner();
+    assert!(!moved.cached && moved.map_version == 2);
+    let scene = scene_at(&mut c, "depot", 2).await;
+    verify_polyline(&scene, &core_points(&moved.waypoints)).unwrap();
+    assert!(verify_polyline(&scene, &core_points(&first.waypoints)).is_err(), "the old path is blocked");
+
+    // A map deleted and created again under the same id is not the old one.
+    c.delete_map(pb::DeleteMapRequest { map_id: "depot".into(), expected_version: None }).await.unwrap();
+    let mut walled = corridor();
+    walled.obstacles.push(circle(num(3), 100.0, 100.0, 30.0));
+    create(&mut c, "depot", walled).await;
+    let fresh = c.plan_path(query()).await.unwrap().into_inner();
+    assert!(!fresh.cached && fresh.map_version == 1);
+    verify_polyline(&scene_at(&mut c, "depot", 1).await, &core_points(&fresh.waypoints)).unwrap();
+    assert_ne!(fresh.waypoints, first.waypoints);
+    server.shutdown().await;
+
+    // Turned off, nothing is cached.
+    let server = Server::start(ServiceConfig { plan_cache_bytes: 0, ..config() }).await;
+    let mut c = server.client().await;
+    create(&mut c, "depot", corridor()).await;
+    for _ in 0..2 {
+        assert!(!c.plan_path(query()).await.unwrap().into_inner().cached);
+    }
+    server.shutdown().await;
+}

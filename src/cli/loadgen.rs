@@ -1,21 +1,27 @@
 //! `tig loadgen`: load for a running `tig serve`. N concurrent clients send
 //! back-to-back requests for a fixed time per phase: the health check (the
-//! baseline), PlanPath on a short map, PlanPath on a dense map; then a fleet
-//! phase measures how long an obstacle update takes to reach a map watcher
-//! as a replanned subpath, with many flights active on one map.
+//! baseline), then PlanPath on a short and on a dense map, each twice: the
+//! same query over and over (after the first answer, the server's plan cache
+//! answers it) and distinct queries (start and goal moved by up to 25 m for
+//! every request, so each one is planned). A fleet phase then measures how
+//! long an obstacle update takes to reach a map watcher as a replanned
+//! subpath, with many flights active on one map.
 //!
 //! Every answer is checked (a plan must be OK and run from the start to the
-//! goal; each replan must be the blocked flight's, on the new version), so a
-//! server that answers fast but wrong fails the run instead of looking good.
+//! goal asked for, or be a NO_PATH answer for a moved query; each replan
+//! must be the blocked flight's, on the new version), so a server that
+//! answers fast but wrong fails the run instead of looking good.
 //! Loops are bounded in time and count; point it only at your own server.
 
 use super::health::endpoint_uri;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use tig_planner::geometry::Point;
 use tig_planner::map::MapFile;
 use tig_planner::mapgen::{generate, Family};
+use tig_planner::planner::rng::SplitMix64;
 use tig_planner::service::convert::{pb_map_spec, pb_point};
 use tig_planner::service::pb;
 use tig_planner::service::pb::planner_service_client::PlannerServiceClient;
@@ -53,11 +59,17 @@ struct Phase {
     name: &'static str,
     ok: usize,
     errors: usize,
+    /// Answers the server marked as served from its plan cache.
+    cached: usize,
     elapsed: Duration,
     latencies: Vec<Duration>,
 }
 
 impl Phase {
+    fn named(name: &'static str) -> Phase {
+        Phase { name, ok: 0, errors: 0, cached: 0, elapsed: Duration::ZERO, latencies: Vec::new() }
+    }
+
     fn percentile(&self, p: f64) -> Duration {
         if self.latencies.is_empty() {
             return Duration::ZERO;
@@ -72,7 +84,7 @@ impl Phase {
 
     fn json(&self) -> serde_json::Value {
         serde_json::json!({
-            "phase": self.name, "ok": self.ok, "errors": self.errors,
+            "phase": self.name, "ok": self.ok, "errors": self.errors, "cached": self.cached,
             "throughput_per_s": self.throughput(),
             "p50_us": self.percentile(0.5).as_micros() as u64,
             "p99_us": self.percentile(0.99).as_micros() as u64,
@@ -81,12 +93,12 @@ impl Phase {
     }
 }
 
-/// Runs `clients` loops of `call` for `duration`; `call` returns whether the
-/// answer was right.
+/// Runs `clients` loops of `call` for `duration`; `call` returns `None` for
+/// a wrong answer or an error, else whether the answer came from a cache.
 async fn closed_loop<F, Fut>(name: &'static str, clients: usize, duration: Duration, call: F) -> Phase
 where
     F: Fn(usize) -> Fut + Send + Sync + 'static,
-    Fut: std::future::Future<Output = bool> + Send,
+    Fut: std::future::Future<Output = Option<bool>> + Send,
 {
     let call = Arc::new(call);
     let stop = Arc::new(AtomicBool::new(false));
@@ -95,25 +107,28 @@ where
     for c in 0..clients {
         let (call, stop) = (call.clone(), stop.clone());
         tasks.push(tokio::spawn(async move {
-            let (mut lat, mut errors) = (Vec::new(), 0usize);
+            let (mut lat, mut errors, mut cached) = (Vec::new(), 0usize, 0usize);
             while !stop.load(Ordering::Relaxed) {
                 let t = Instant::now();
-                if call(c).await {
-                    lat.push(t.elapsed());
-                } else {
-                    errors += 1;
+                match call(c).await {
+                    Some(hit) => {
+                        lat.push(t.elapsed());
+                        cached += usize::from(hit);
+                    }
+                    None => errors += 1,
                 }
             }
-            (lat, errors)
+            (lat, errors, cached)
         }));
     }
     tokio::time::sleep(duration).await;
     stop.store(true, Ordering::Relaxed);
-    let mut phase = Phase { name, ok: 0, errors: 0, elapsed: Duration::ZERO, latencies: Vec::new() };
+    let mut phase = Phase::named(name);
     for t in tasks {
-        if let Ok((lat, errors)) = t.await {
+        if let Ok((lat, errors, cached)) = t.await {
             phase.latencies.extend(lat);
             phase.errors += errors;
+            phase.cached += cached;
         }
     }
     phase.elapsed = started.elapsed();
@@ -122,22 +137,44 @@ where
     phase
 }
 
-fn plan_request(map_id: &str, file: &MapFile) -> pb::PlanPathRequest {
+fn plan_request(map_id: &str, start: &Point, goal: &Point) -> pb::PlanPathRequest {
     pb::PlanPathRequest {
         target: Some(pb::plan_path_request::Target::MapId(map_id.to_string())),
-        start: Some(pb_point(&file.start)),
-        goal: Some(pb_point(&file.goal)),
+        start: Some(pb_point(start)),
+        goal: Some(pb_point(goal)),
         ..Default::default()
     }
 }
 
-/// A right answer: OK, from the start to the goal.
-fn plan_is_right(r: &pb::PlanPathResponse, file: &MapFile) -> bool {
+/// A right answer: OK, from `start` to `goal`; or, when `may_be_unreachable`,
+/// NO_PATH with its reason.
+fn plan_is_right(r: &pb::PlanPathResponse, start: &Point, goal: &Point, may_be_unreachable: bool) -> bool {
     let ends = |pts: &[pb::Point]| {
-        pts.first().is_some_and(|p| p.x == file.start.x && p.y == file.start.y)
-            && pts.last().is_some_and(|p| p.x == file.goal.x && p.y == file.goal.y)
+        pts.first().is_some_and(|p| p.x == start.x && p.y == start.y)
+            && pts.last().is_some_and(|p| p.x == goal.x && p.y == goal.y)
     };
-    r.status == pb::PlanStatus::Ok as i32 && ends(&r.waypoints)
+    (r.status == pb::PlanStatus::Ok as i32 && ends(&r.waypoints))
+        || (may_be_unreachable && r.status == pb::PlanStatus::NoPath as i32 && r.no_path.is_some())
+}
+
+/// Radius of the square the distinct queries move start and goal within,
+/// metres: routes as long as the map's own query, never the same twice.
+const MOVE_M: f64 = 25.0;
+
+/// The `i`-th distinct query on `file`: its start and goal moved by up to
+/// [`MOVE_M`] in x and y, redrawn until both are valid endpoints.
+fn moved_query(file: &MapFile, i: u64) -> (Point, Point) {
+    let mut rng = SplitMix64::new(i.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ 0x7f4a_7c15);
+    let mut moved = |p: &Point, which: &'static str| {
+        for _ in 0..100 {
+            let q = Point::new(p.x + rng.range(-MOVE_M, MOVE_M), p.y + rng.range(-MOVE_M, MOVE_M));
+            if file.map.validate_endpoint(which, &q).is_ok() {
+                return q;
+            }
+        }
+        *p
+    };
+    (moved(&file.start, "start"), moved(&file.goal, "goal"))
 }
 
 /// A generated map of `family` whose query has a path (seeds tried in order).
@@ -152,8 +189,8 @@ async fn solvable_map(
         client
             .create_map(pb::CreateMapRequest { map_id: map_id.clone(), spec: Some(pb_map_spec(&file.map)) })
             .await?;
-        let r = client.plan_path(plan_request(&map_id, &file)).await?.into_inner();
-        if plan_is_right(&r, &file) {
+        let r = client.plan_path(plan_request(&map_id, &file.start, &file.goal)).await?.into_inner();
+        if plan_is_right(&r, &file.start, &file.goal, false) {
             let mut file = file;
             file.map.name = map_id;
             return Ok(file);
@@ -207,15 +244,8 @@ async fn fleet_phase(
     for _ in 0..n {
         stream.message().await?;
     }
-    let mut rpc =
-        Phase { name: "UpdateObstacles rpc", ok: 0, errors: 0, elapsed: Duration::ZERO, latencies: vec![] };
-    let mut replan = Phase {
-        name: "update -> watcher replan",
-        ok: 0,
-        errors: 0,
-        elapsed: Duration::ZERO,
-        latencies: vec![],
-    };
+    let mut rpc = Phase::named("UpdateObstacles rpc");
+    let mut replan = Phase::named("update -> watcher replan");
     let started = Instant::now();
     for k in 0..updates {
         let lane = (k * 37) % n;
@@ -287,25 +317,34 @@ pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
             closed_loop("health Check", args.clients, duration, move |c| {
                 let mut client = HealthClient::new(ch[c % ch.len()].clone());
                 async move {
-                    client
-                        .check(HealthCheckRequest { service: String::new() })
-                        .await
-                        .is_ok_and(|r| r.into_inner().status == 1)
+                    let r = client.check(HealthCheckRequest { service: String::new() }).await;
+                    r.is_ok_and(|r| r.into_inner().status == 1).then_some(false)
                 }
             })
             .await,
         );
-        for (name, file) in [("PlanPath short", short.clone()), ("PlanPath dense", dense.clone())] {
+        let plans = [
+            ("PlanPath short, repeated", short.clone(), false),
+            ("PlanPath short, distinct", short.clone(), true),
+            ("PlanPath dense, repeated", dense.clone(), false),
+            ("PlanPath dense, distinct", dense.clone(), true),
+        ];
+        for (name, file, distinct) in plans {
             let ch = channels.clone();
+            let next = Arc::new(AtomicU64::new(0));
             phases.push(
                 closed_loop(name, args.clients, duration, move |c| {
                     let mut client = PlannerServiceClient::new(ch[c % ch.len()].clone());
                     let file = file.clone();
+                    let (start, goal) = if distinct {
+                        moved_query(&file, next.fetch_add(1, Ordering::Relaxed))
+                    } else {
+                        (file.start, file.goal)
+                    };
                     async move {
-                        match client.plan_path(plan_request(&file.map.name, &file)).await {
-                            Ok(r) => plan_is_right(&r.into_inner(), &file),
-                            Err(_) => false,
-                        }
+                        let r = client.plan_path(plan_request(&file.map.name, &start, &goal)).await.ok()?;
+                        let r = r.into_inner();
+                        plan_is_right(&r, &start, &goal, distinct).then_some(r.cached)
                     }
                 })
                 .await,
@@ -331,15 +370,16 @@ pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
                 args.clients, args.connections, args.duration_s, args.flights, args.updates
             );
             println!(
-                "{:<26} {:>9} {:>7} {:>12} {:>10} {:>10}",
-                "phase", "ok", "errors", "per second", "p50 ms", "p99 ms"
+                "{:<26} {:>9} {:>7} {:>9} {:>12} {:>10} {:>10}",
+                "phase", "ok", "errors", "cached", "per second", "p50 ms", "p99 ms"
             );
             for p in &phases {
                 println!(
-                    "{:<26} {:>9} {:>7} {:>12.0} {:>10.3} {:>10.3}",
+                    "{:<26} {:>9} {:>7} {:>9} {:>12.0} {:>10.3} {:>10.3}",
                     p.name,
                     p.ok,
                     p.errors,
+                    p.cached,
                     p.throughput(),
                     p.percentile(0.5).as_secs_f64() * 1e3,
                     p.percentile(0.99).as_secs_f64() * 1e3

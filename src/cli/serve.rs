@@ -49,6 +49,9 @@ pub struct ServeArgs {
     /// How long shutdown waits for requests and streams, milliseconds.
     #[arg(long, env = "TIG_DRAIN_TIMEOUT_MS", default_value_t = 10_000)]
     drain_timeout_ms: u64,
+    /// Memory for PlanPath answers kept for repeated queries, MiB (0: no plan cache).
+    #[arg(long, env = "TIG_PLAN_CACHE_MB", default_value_t = 64)]
+    plan_cache_mb: usize,
 }
 
 impl ServeArgs {
@@ -65,6 +68,7 @@ impl ServeArgs {
             concurrency_limit: self.concurrency_limit,
             flight_max_expansions: self.flight_max_expansions,
             drain_timeout: Duration::from_millis(self.drain_timeout_ms),
+            plan_cache_bytes: self.plan_cache_mb.saturating_mul(1024 * 1024),
         }
     }
 }

@@ -9,6 +9,7 @@ use super::deadline::{request_deadline, CancelOnDrop};
 use super::flights::{flight_worker, forget, FlightSession, FlightSpec, Mode};
 use super::pb;
 use super::pb::planner_service_server::PlannerService;
+use super::plan_cache::PlanCache;
 use super::status::{Limit, ServiceError};
 use super::store::{Change, MapEvent, MapSession, MapVersion, Store};
 use super::watch::{watch_flight, watch_map, WatchItem, WatcherSlot};
@@ -185,11 +186,18 @@ impl PlannerService for Api {
         let deadline = request_deadline(request.metadata(), t, self.store.config.request_timeout);
         let r = async {
             let req = request.into_inner();
-            let (map_id, version, scene) = match &req.target {
+            let (map_id, version, scene, cache_key) = match &req.target {
                 None => return Err(ServiceError::invalid("target", "set map_id or inline_map")),
                 Some(pb::plan_path_request::Target::MapId(id)) => {
-                    let v = self.store.map(id)?.version(req.version)?;
-                    (v.map_id.clone(), v.version, v.scene.clone())
+                    let session = self.store.map(id)?;
+                    let v = session.version(req.version)?;
+                    // Only complete answers are stored, so a hit is the
+                    // answer this same request got before, checks included.
+                    let key = PlanCache::key(session.created, v.version, &req);
+                    if let Some(hit) = self.store.plan_cache.get(&key) {
+                        return Ok(pb::PlanPathResponse { cached: true, ..(*hit).clone() });
+                    }
+                    (v.map_id.clone(), v.version, v.scene.clone(), Some(key))
                 }
                 Some(pb::plan_path_request::Target::InlineMap(spec)) => {
                     if req.version != 0 {
@@ -197,7 +205,7 @@ impl PlannerService for Api {
                     }
                     let map = convert::map_spec("inline_map", Some(spec))?;
                     self.store.check_obstacles(map.obstacles.len())?;
-                    (String::new(), 0, Arc::new(blocking(move || Ok(Scene::new(map)?)).await?))
+                    (String::new(), 0, Arc::new(blocking(move || Ok(Scene::new(map)?)).await?), None)
                 }
             };
             let start = convert::point("start", req.start.as_ref())?;
@@ -243,6 +251,9 @@ impl PlannerService for Api {
             };
             response.map_id = map_id;
             response.map_version = version;
+            if let Some(key) = cache_key.filter(|_| self.store.plan_cache.is_enabled()) {
+                self.store.plan_cache.insert(key, Arc::new(response.clone()));
+            }
             Ok(response)
         }
         .await;

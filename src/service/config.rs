@@ -31,6 +31,9 @@ pub struct ServiceConfig {
     pub flight_max_expansions: usize,
     /// How long shutdown waits for requests and streams to finish.
     pub drain_timeout: Duration,
+    /// Memory for PlanPath answers kept for repeated queries, bytes; 0 turns
+    /// the plan cache off.
+    pub plan_cache_bytes: usize,
 }
 
 impl Default for ServiceConfig {
@@ -47,6 +50,7 @@ impl Default for ServiceConfig {
             concurrency_limit: 256,
             flight_max_expansions: 50_000,
             drain_timeout: Duration::from_secs(10),
+            plan_cache_bytes: 64 * 1024 * 1024,
         }
     }
 }

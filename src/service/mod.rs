@@ -12,6 +12,8 @@
 //! - [`flights`]: flights on a map, their knowledge by mode, incremental
 //!   replans, the per-map background worker.
 //! - [`watch`]: stream fan-out with bounded buffers and resync.
+//! - [`plan_cache`]: PlanPath answers kept per map version for repeated
+//!   queries, under one byte budget.
 //! - [`convert`]: proto <-> core.
 //! - [`status`]: the service's errors and the one mapping to gRPC codes.
 //! - [`deadline`]: `grpc-timeout` and client cancellation as planner budget.
@@ -22,6 +24,7 @@ pub mod config;
 pub mod convert;
 pub mod deadline;
 pub mod flights;
+pub mod plan_cache;
 pub mod server;
 pub mod status;
 pub mod store;

@@ -22,6 +22,7 @@
 use super::config::ServiceConfig;
 use super::flights::FlightSession;
 use super::pb;
+use super::plan_cache::PlanCache;
 use super::status::{Limit, ServiceError};
 use crate::map::{validate_obstacle, Map, Obstacle, ObstacleId};
 use crate::scene::Scene;
@@ -90,8 +91,9 @@ pub struct MapFlights {
 /// One map session.
 pub struct MapSession {
     pub id: String,
-    /// Creation order, for listings.
-    created: u64,
+    /// Creation order, for listings; no other session of this server has
+    /// the same number, so it also tells a re-created map from the old one.
+    pub created: u64,
     /// Held by a writer for its whole read-modify-write.
     writer: Mutex<()>,
     /// The retained versions, oldest first, the latest last.
@@ -160,6 +162,7 @@ pub struct Store {
     pub next_flight: AtomicU64,
     /// Open watch streams.
     pub n_watchers: AtomicUsize,
+    pub plan_cache: PlanCache,
 }
 
 /// Checks a client-chosen id: 1 to 64 characters of `[A-Za-z0-9_.-]`.
@@ -177,6 +180,7 @@ pub fn validate_id(field: &str, id: &str) -> Result<(), ServiceError> {
 impl Store {
     pub fn new(config: ServiceConfig) -> Store {
         Store {
+            plan_cache: PlanCache::new(config.plan_cache_bytes),
             config,
             maps: DashMap::new(),
             n_maps: AtomicUsize::new(0),

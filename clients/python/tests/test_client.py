@@ -108,6 +108,10 @@ def test_plan_on_stored_map(client, unique_id):
     assert plan.smoothed.polyline[0] == Point(5, 50)
     assert plan.smoothed_metrics is not None
     assert isinstance(plan.total_time, datetime.timedelta) and plan.total_time >= plan.plan_time
+    # The same query again is answered from the server's plan cache.
+    assert not plan.cached
+    again = client.plan_path((5, 50), (195, 50), map_id=map_id)
+    assert again.cached and again.waypoints == plan.waypoints
 
 
 def test_plan_inline_with_options(client):

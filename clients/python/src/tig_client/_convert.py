@@ -280,6 +280,7 @@ def read_plan(r: pb.PlanPathResponse) -> PlanResult:
         expansions=r.expansions,
         plan_time=read_duration(r.plan_time),
         total_time=read_duration(r.total_time),
+        cached=r.cached,
     )
 
 

@@ -274,6 +274,9 @@ class PlanResult:
     expansions: int
     plan_time: datetime.timedelta
     total_time: datetime.timedelta
+    #: Served from the server's plan cache: the same map version, start, goal and options were
+    #: planned before; the times and expansions are those of that computation.
+    cached: bool = False
 
     @property
     def ok(self) -> bool:

@@ -367,7 +367,7 @@ class PathMetrics(_message.Message):
     def __init__(self, length_m: _Optional[float] = ..., turning_rad: _Optional[float] = ..., min_clearance_inflated_m: _Optional[float] = ..., min_clearance_real_m: _Optional[float] = ..., n_points: _Optional[int] = ...) -> None: ...
 
 class PlanPathResponse(_message.Message):
-    __slots__ = ("status", "no_path", "map_id", "map_version", "planner", "waypoints", "smoothed", "raw_metrics", "smoothed_metrics", "expansions", "plan_time", "total_time")
+    __slots__ = ("status", "no_path", "map_id", "map_version", "planner", "waypoints", "smoothed", "raw_metrics", "smoothed_metrics", "expansions", "plan_time", "total_time", "cached")
     STATUS_FIELD_NUMBER: _ClassVar[int]
     NO_PATH_FIELD_NUMBER: _ClassVar[int]
     MAP_ID_FIELD_NUMBER: _ClassVar[int]
@@ -380,6 +380,7 @@ class PlanPathResponse(_message.Message):
     EXPANSIONS_FIELD_NUMBER: _ClassVar[int]
     PLAN_TIME_FIELD_NUMBER: _ClassVar[int]
     TOTAL_TIME_FIELD_NUMBER: _ClassVar[int]
+    CACHED_FIELD_NUMBER: _ClassVar[int]
     status: PlanStatus
     no_path: NoPath
     map_id: str
@@ -392,7 +393,8 @@ class PlanPathResponse(_message.Message):
     expansions: int
     plan_time: _duration_pb2.Duration
     total_time: _duration_pb2.Duration
-    def __init__(self, status: _Optional[_Union[PlanStatus, str]] = ..., no_path: _Optional[_Union[NoPath, _Mapping]] = ..., map_id: _Optional[str] = ..., map_version: _Optional[int] = ..., planner: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Point, _Mapping]]] = ..., smoothed: _Optional[_Union[SmoothedPath, _Mapping]] = ..., raw_metrics: _Optional[_Union[PathMetrics, _Mapping]] = ..., smoothed_metrics: _Optional[_Union[PathMetrics, _Mapping]] = ..., expansions: _Optional[int] = ..., plan_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ..., total_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ...) -> None: ...
+    cached: bool
+    def __init__(self, status: _Optional[_Union[PlanStatus, str]] = ..., no_path: _Optional[_Union[NoPath, _Mapping]] = ..., map_id: _Optional[str] = ..., map_version: _Optional[int] = ..., planner: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Point, _Mapping]]] = ..., smoothed: _Optional[_Union[SmoothedPath, _Mapping]] = ..., raw_metrics: _Optional[_Union[PathMetrics, _Mapping]] = ..., smoothed_metrics: _Optional[_Union[PathMetrics, _Mapping]] = ..., expansions: _Optional[int] = ..., plan_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ..., total_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ..., cached: _Optional[bool] = ...) -> None: ...
 
 class StartFlightRequest(_message.Message):
     __slots__ = ("map_id", "flight_id", "vehicle_id", "start", "goal", "mode", "sensor_range_m", "options")
