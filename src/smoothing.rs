@@ -97,16 +97,26 @@ pub struct SmoothParams {
     /// if it met `r`. Sane range: 0 to a few hundred metres. `Some(0.0)` is
     /// met by every turn; negative or NaN values are treated as `None`.
     pub min_turn_radius_m: Option<f64>,
-    /// Target distance between consecutive points of the output polyline,
-    /// along straight parts and curves, metres. Default 1.0; sane range 0.1 to
-    /// 10. Every curve gets at least two chords. Zero, negative or non-finite
-    /// values are replaced by the default.
+    /// Target distance between consecutive points of the output polyline
+    /// along curves (and along straight parts with `sample_lines`), metres.
+    /// Default 1.0; sane range 0.1 to 10. Every curve gets at least two
+    /// chords. Zero, negative or non-finite values are replaced by the
+    /// default.
     pub sample_spacing_m: f64,
+    /// Also sample straight pieces every `sample_spacing_m`. Off by default:
+    /// a straight piece is one segment of the polyline, which is exact, and
+    /// intermediate points on it only cost every consumer (the wire, the
+    /// clearance and verification passes, a vehicle's waypoint list).
+    pub sample_lines: bool,
 }
 
 impl Default for SmoothParams {
     fn default() -> Self {
-        SmoothParams { min_turn_radius_m: None, sample_spacing_m: DEFAULT_SAMPLE_SPACING_M }
+        SmoothParams {
+            min_turn_radius_m: None,
+            sample_spacing_m: DEFAULT_SAMPLE_SPACING_M,
+            sample_lines: false,
+        }
     }
 }
 
@@ -458,7 +468,7 @@ pub fn smooth(scene: &Scene, waypoints: &[Point], params: &SmoothParams) -> Smoo
         let cut = solve_turn(scene, &turn, params.spacing(), &mut scratch);
         turns.push(&raw, k, &turn, cut, params.radius());
     }
-    raw.finish(turns, params.spacing(), &mut scratch.candidate.bufs)
+    raw.finish(turns, params.spacing(), params.sample_lines, &mut scratch.candidate.bufs)
 }
 
 /// Smooths `waypoints` again after a replan, reusing what still holds of
@@ -531,7 +541,7 @@ fn resmooth_reusing(
         reused.push(kept.is_some());
         turns.push(&raw, k, &turn, cut, radius);
     }
-    (raw.finish(turns, spacing, &mut scratch.candidate.bufs), reused)
+    (raw.finish(turns, spacing, params.sample_lines, &mut scratch.candidate.bufs), reused)
 }
 
 /// A raw path with repeated consecutive waypoints merged (they have no leg
@@ -586,7 +596,13 @@ impl RawPath {
     }
 
     /// The pieces and the sampled polyline of the path with these turns.
-    fn finish(&self, turns: TurnsBuilder, spacing: f64, bufs: &mut SampleBuffers) -> SmoothedPath {
+    fn finish(
+        &self,
+        turns: TurnsBuilder,
+        spacing: f64,
+        sample_lines: bool,
+        bufs: &mut SampleBuffers,
+    ) -> SmoothedPath {
         let TurnsBuilder { reports: turns, curves } = turns;
         let n = self.pts.len();
         if n < 2 {
@@ -626,10 +642,12 @@ impl RawPath {
         for piece in &pieces {
             match piece {
                 PathPiece::Line { from, to } => {
-                    let d = to - from;
-                    let n = chord_count(d.norm(), spacing);
-                    for k in 1..n {
-                        push(from + d * (k as f64 / n as f64), &mut polyline);
+                    if sample_lines {
+                        let d = to - from;
+                        let n = chord_count(d.norm(), spacing);
+                        for k in 1..n {
+                            push(from + d * (k as f64 / n as f64), &mut polyline);
+                        }
                     }
                     push(*to, &mut polyline);
                 }
@@ -1662,20 +1680,31 @@ mod tests {
             steps in prop::collection::vec(arb_step(), 8..30),
             radius in prop::option::of(0.0..40.0f64),
             spacing in 0.5..4.0f64,
+            sample_lines in any::<bool>(),
         ) {
             let s = scene([0.0, 0.0, 300.0, 300.0], 2.0, &obstacles);
             let start = Point::new(start.0, start.1);
             prop_assume!(s.containing(&start).is_none());
             let raw = clear_zigzag(&s, start, &steps);
             prop_assert_eq!(verify_polyline(&s, &raw), Ok(()));
-            let params = SmoothParams { min_turn_radius_m: radius, sample_spacing_m: spacing };
+            let params = SmoothParams { min_turn_radius_m: radius, sample_spacing_m: spacing, sample_lines };
             let out = smooth(&s, &raw, &params);
 
             prop_assert_eq!(verify_polyline(&s, &out.polyline), Ok(()));
             prop_assert_eq!(out.polyline[0], raw[0]);
             prop_assert_eq!(*out.polyline.last().unwrap(), *raw.last().unwrap());
             prop_assert!(out.polyline.windows(2).all(|w| w[0] != w[1]));
-            prop_assert!(out.polyline.windows(2).all(|w| (w[1] - w[0]).norm() <= spacing * 1.01));
+            // Curves are sampled at the spacing; a longer step is a whole
+            // straight piece, and only when lines are not sampled.
+            for w in out.polyline.windows(2) {
+                if (w[1] - w[0]).norm() > spacing * 1.01 {
+                    prop_assert!(!sample_lines);
+                    let whole_line = out.pieces.iter().any(|piece| {
+                        matches!(piece, PathPiece::Line { from, to } if *from == w[0] && *to == w[1])
+                    });
+                    prop_assert!(whole_line, "a long step {:?} that is no straight piece", w);
+                }
+            }
 
             // Pieces join up from start to goal; every curve is clear by an
             // independent dense sampling and keeps within its legs.
@@ -1934,7 +1963,7 @@ mod tests {
             prop_assume!(old_scene.containing(&start).is_none());
             let raw = clear_zigzag(&old_scene, start, &steps);
             prop_assume!(raw.len() >= 3);
-            let params = SmoothParams { min_turn_radius_m: radius, sample_spacing_m: spacing };
+            let params = SmoothParams { min_turn_radius_m: radius, sample_spacing_m: spacing, sample_lines: false };
             let previous = smooth(&old_scene, &raw, &params);
 
             let mut all = obstacles.clone();

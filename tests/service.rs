@@ -451,6 +451,18 @@ async fn plans_on_stored_and_inline_maps_carry_path_smoothing_and_metrics() {
     assert!(r.smoothed_metrics.unwrap().length_m <= raw.length_m + 1e-6, "smoothing cuts corners");
     assert!(r.expansions > 0 && r.plan_time.is_some());
 
+    // Straight pieces are one polyline segment each unless sample_lines asks
+    // for points along them too; the path is the same either way.
+    let mut sampled = plan_on("short", 0, pb_point(&file.start), pb_point(&file.goal));
+    sampled.options = Some(pb::PlanOptions { sample_lines: Some(true), ..Default::default() });
+    let sampled = c.plan_path(sampled).await.unwrap().into_inner();
+    let dense = core_points(&sampled.smoothed.as_ref().unwrap().polyline);
+    verify_polyline(&scene, &dense).unwrap();
+    assert!(dense.windows(2).all(|w| (w[1] - w[0]).norm() <= 1.01));
+    let sparse = core_points(&smoothed.polyline);
+    assert!(sparse.len() < dense.len() && sparse.iter().all(|p| dense.contains(p)));
+    assert_eq!(sampled.smoothed.as_ref().unwrap().pieces, smoothed.pieces);
+
     // Inline, without smoothing, with the paper's variant.
     let inline = c
         .plan_path(pb::PlanPathRequest {
@@ -909,7 +921,13 @@ async fn a_slow_watcher_gets_resync_and_blocks_no_one() {
         flight_id: "f".into(),
         start: Some(p(10.0, 100.0)),
         goal: Some(p(390.0, 100.0)),
-        options: Some(pb::PlanOptions { sample_spacing_m: Some(0.05), ..Default::default() }),
+        // Big events (a point every 5 cm) fill the stalled stream's HTTP/2
+        // window quickly.
+        options: Some(pb::PlanOptions {
+            sample_spacing_m: Some(0.05),
+            sample_lines: Some(true),
+            ..Default::default()
+        }),
         ..Default::default()
     })
     .await

@@ -23,9 +23,13 @@ pub struct PlanArgs {
     /// cannot be met are reported.
     #[arg(long, value_name = "R")]
     min_turn_radius: Option<f64>,
-    /// Spacing of the sampled smoothed polyline, metres.
+    /// Spacing of the sampled smoothed polyline along curves, metres.
     #[arg(long, default_value_t = 1.0)]
     sample_spacing: f64,
+    /// Also sample straight pieces at --sample-spacing (by default a straight
+    /// piece is one segment of the polyline).
+    #[arg(long)]
+    sample_lines: bool,
     /// Planner: s-tig (cost so far + Eq. 3, the default), s-tig-paper (Eq. 3
     /// as printed), or a baseline: astar, prm, prm-shortcut, rrt-star,
     /// rrt-star-shortcut, tangent-graph, appatt, apf. The S-TIG flags
@@ -98,6 +102,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
     let smoothing = (!args.no_smooth).then_some(SmoothParams {
         min_turn_radius_m: args.min_turn_radius,
         sample_spacing_m: args.sample_spacing,
+        sample_lines: args.sample_lines,
     });
     let mut budget = Budget::default();
     if let Some(m) = args.max_expansions {

@@ -183,8 +183,11 @@ pub fn plan_options(o: Option<&pb::PlanOptions>, map: &Map) -> Result<PlanSetup,
             format!("{sample_spacing_m} m is too fine for this map: at least {floor:.3e} m"),
         ));
     }
-    let smoothing =
-        (o.smoothing != Some(false)).then_some(SmoothParams { min_turn_radius_m, sample_spacing_m });
+    let smoothing = (o.smoothing != Some(false)).then_some(SmoothParams {
+        min_turn_radius_m,
+        sample_spacing_m,
+        sample_lines: o.sample_lines.unwrap_or(false),
+    });
     let mut budget = Budget::default();
     match o.max_expansions {
         Some(0) => return Err(ServiceError::invalid("options.max_expansions", "must be >= 1")),

@@ -106,6 +106,7 @@ def plan_options_pb(options: PlanOptions | None) -> pb.PlanOptions | None:
         "alpha",
         "virtual_margin_m",
         "max_expansions",
+        "sample_lines",
     ):
         value = getattr(options, name)
         if value is not None:

@@ -212,6 +212,8 @@ class PlanOptions:
     alpha: float | None = None
     virtual_margin_m: float | None = None
     max_expansions: int | None = None
+    #: Also sample straight pieces every ``sample_spacing_m`` (default: one polyline segment each).
+    sample_lines: bool | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -274,7 +274,7 @@ class UpdateObstaclesResponse(_message.Message):
     def __init__(self, map_id: _Optional[str] = ..., version: _Optional[int] = ..., n_obstacles: _Optional[int] = ..., n_flights: _Optional[int] = ...) -> None: ...
 
 class PlanOptions(_message.Message):
-    __slots__ = ("planner", "smoothing", "min_turn_radius_m", "sample_spacing_m", "alpha", "virtual_margin_m", "max_expansions")
+    __slots__ = ("planner", "smoothing", "min_turn_radius_m", "sample_spacing_m", "alpha", "virtual_margin_m", "max_expansions", "sample_lines")
     PLANNER_FIELD_NUMBER: _ClassVar[int]
     SMOOTHING_FIELD_NUMBER: _ClassVar[int]
     MIN_TURN_RADIUS_M_FIELD_NUMBER: _ClassVar[int]
@@ -282,6 +282,7 @@ class PlanOptions(_message.Message):
     ALPHA_FIELD_NUMBER: _ClassVar[int]
     VIRTUAL_MARGIN_M_FIELD_NUMBER: _ClassVar[int]
     MAX_EXPANSIONS_FIELD_NUMBER: _ClassVar[int]
+    SAMPLE_LINES_FIELD_NUMBER: _ClassVar[int]
     planner: PlannerKind
     smoothing: bool
     min_turn_radius_m: float
@@ -289,7 +290,8 @@ class PlanOptions(_message.Message):
     alpha: float
     virtual_margin_m: float
     max_expansions: int
-    def __init__(self, planner: _Optional[_Union[PlannerKind, str]] = ..., smoothing: _Optional[bool] = ..., min_turn_radius_m: _Optional[float] = ..., sample_spacing_m: _Optional[float] = ..., alpha: _Optional[float] = ..., virtual_margin_m: _Optional[float] = ..., max_expansions: _Optional[int] = ...) -> None: ...
+    sample_lines: bool
+    def __init__(self, planner: _Optional[_Union[PlannerKind, str]] = ..., smoothing: _Optional[bool] = ..., min_turn_radius_m: _Optional[float] = ..., sample_spacing_m: _Optional[float] = ..., alpha: _Optional[float] = ..., virtual_margin_m: _Optional[float] = ..., max_expansions: _Optional[int] = ..., sample_lines: _Optional[bool] = ...) -> None: ...
 
 class PlanPathRequest(_message.Message):
     __slots__ = ("map_id", "inline_map", "version", "start", "goal", "options")
