@@ -1154,17 +1154,27 @@ async fn shutdown_turns_health_not_serving_and_ends_streams_cleanly() {
     next_event(&mut wm).await;
     let channel =
         tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
-    let mut health = HealthClient::new(channel)
-        .watch(HealthCheckRequest { service: service::SERVICE_NAME.into() })
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(health.message().await.unwrap().unwrap().status, 1);
+    // The whole server ("") and the planner service: a load balancer may
+    // watch either.
+    let mut health = Vec::new();
+    for s in ["", service::SERVICE_NAME] {
+        let mut watch = HealthClient::new(channel.clone())
+            .watch(HealthCheckRequest { service: s.into() })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(watch.message().await.unwrap().unwrap().status, 1, "{s:?} is SERVING");
+        health.push((s, watch));
+    }
     let addr = server.addr.clone();
 
     let took = server.shutdown().await;
     assert!(took < Duration::from_secs(5), "bounded drain, took {took:?}");
-    assert_eq!(health.message().await.unwrap().map(|r| r.status), Some(2), "NOT_SERVING before the end");
+    for (s, watch) in &mut health {
+        let next = tokio::time::timeout(Duration::from_secs(5), watch.message()).await;
+        let status = next.expect("a status within 5 s").unwrap().map(|r| r.status);
+        assert_eq!(status, Some(2), "{s:?} turned NOT_SERVING before the end");
+    }
     for w in [&mut wf, &mut wm] {
         let end = tokio::time::timeout(Duration::from_secs(5), w.message()).await.unwrap();
         assert!(matches!(end, Ok(None)), "the stream ends with OK: {end:?}");
