@@ -1182,3 +1182,49 @@ async fn shutdown_turns_health_not_serving_and_ends_streams_cleanly() {
     let refused = tonic::transport::Endpoint::from_shared(addr).unwrap().connect().await;
     assert!(refused.is_err(), "the listener is closed");
 }
+
+#[tokio::test]
+async fn open_streams_do_not_hold_shutdown_to_the_drain_timeout() {
+    use tonic_health::pb::health_client::HealthClient;
+    use tonic_health::pb::HealthCheckRequest;
+
+    // A drain timeout far beyond the bound below: the server must stop
+    // because its streams ended, not because the drain gave up.
+    let server = Server::start(ServiceConfig { drain_timeout: Duration::from_secs(30), ..config() }).await;
+    let mut c = server.client().await;
+    create(&mut c, "m", corridor()).await;
+    c.start_flight(pb::StartFlightRequest {
+        map_id: "m".into(),
+        flight_id: "f".into(),
+        start: Some(p(10.0, 20.0)),
+        goal: Some(p(390.0, 20.0)),
+        ..Default::default()
+    })
+    .await
+    .unwrap();
+    let mut wm = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
+    next_event(&mut wm).await;
+    // The health watch on a connection of its own, as a load balancer's.
+    let channel =
+        tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
+    let mut health = HealthClient::new(channel)
+        .watch(HealthCheckRequest { service: String::new() })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(health.message().await.unwrap().unwrap().status, 1);
+
+    let took = server.shutdown().await;
+    assert!(took < Duration::from_secs(10), "shutdown waited for open streams: {took:?}");
+    let mut statuses = Vec::new();
+    loop {
+        match tokio::time::timeout(Duration::from_secs(5), health.message()).await.unwrap() {
+            Ok(Some(r)) => statuses.push(r.status),
+            Ok(None) => break,
+            Err(e) => panic!("the health watch ends with OK: {e}"),
+        }
+    }
+    assert_eq!(statuses, vec![2], "NOT_SERVING, then the end");
+    let end = tokio::time::timeout(Duration::from_secs(5), wm.message()).await.unwrap();
+    assert!(matches!(end, Ok(None)), "the map watch ends with OK: {end:?}");
+}

@@ -6,6 +6,7 @@
 //! # Layout
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
 //!   tower layers, graceful shutdown.
+//! - [`health`]: `grpc.health.v1` whose Watch streams end at shutdown.
 //! - [`api`]: the handlers: validate, convert, call the domain, map the
 //!   error, convert back.
 //! - [`store`]: map sessions as chains of immutable `Arc` versions.
@@ -22,6 +23,7 @@ pub mod config;
 pub mod convert;
 pub mod deadline;
 pub mod flights;
+pub mod health;
 pub mod server;
 pub mod status;
 pub mod store;

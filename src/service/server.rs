@@ -4,12 +4,14 @@
 //! per-request timeout and a tracing span per RPC.
 //!
 //! Shutdown ([`run`]'s `shutdown` future resolving): health turns
-//! NOT_SERVING, the listener stops accepting, every watch stream ends cleanly
-//! (status OK after its last event), background replans are cancelled, and
-//! in-flight requests get at most `drain_timeout` to finish.
+//! NOT_SERVING, the listener stops accepting, every watch stream (health
+//! Watch included) ends cleanly (status OK after its last event), background
+//! replans are cancelled, and in-flight requests get at most `drain_timeout`
+//! to finish.
 
 use super::api::Api;
 use super::config::ServiceConfig;
+use super::health::health_server;
 use super::pb;
 use super::pb::planner_service_server::PlannerServiceServer;
 use super::store::Store;
@@ -43,14 +45,15 @@ pub async fn run(
 ) -> Result<(), ServeError> {
     let store = Arc::new(Store::new(config.clone()));
     let (stop_tx, stop_rx) = watch::channel(false);
-    let planner = PlannerServiceServer::new(Api::new(store.clone(), stop_rx))
+    let planner = PlannerServiceServer::new(Api::new(store.clone(), stop_rx.clone()))
         // Over-size requests are answered RESOURCE_EXHAUSTED (see
         // `oversize_is_exhausted`).
         .max_decoding_message_size(config.max_message_bytes)
         .max_encoding_message_size(usize::MAX);
 
-    let (health, health_service) = tonic_health::server::health_reporter();
+    let health = tonic_health::server::HealthReporter::new();
     health.set_serving::<PlannerServiceServer<Api>>().await;
+    let health_service = health_server(&health, stop_rx);
 
     let reflection_v1 = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
