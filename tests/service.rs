@@ -226,9 +226,10 @@ async fn map_sessions_create_get_list_delete() {
     assert_eq!(k, Code::InvalidArgument);
     assert!(msg.starts_with("map_id:"), "{msg}");
 
-    let (k, _) =
+    let (k, msg) =
         code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: Some(7) }).await);
-    assert_eq!(k, Code::Aborted);
+    assert_eq!(k, Code::FailedPrecondition);
+    assert!(msg.starts_with("expected_version: map yard is at version 1, not the expected 7"), "{msg}");
     c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: Some(1) }).await.unwrap();
     let (k, msg) = code(c.get_map(pb::GetMapRequest { map_id: "yard".into(), version: 0 }).await);
     assert_eq!((k, msg.as_str()), (Code::NotFound, "map yard not found"));
@@ -392,9 +393,13 @@ async fn obstacle_batches_are_atomic_versioned_and_optimistic() {
     .await
     .unwrap();
     assert_eq!((r.version, r.n_obstacles), (2, 1));
-    let (k, msg) = code(change(&mut c, "m", Some(1), vec![remove(num(1))]).await);
-    assert_eq!(k, Code::Aborted);
-    assert_eq!(msg, "map m is at version 2, not the expected 1: re-read the map and retry");
+    let stale = change(&mut c, "m", Some(1), vec![remove(num(1))]).await.expect_err("stale");
+    assert_eq!(stale.code(), Code::FailedPrecondition);
+    assert_eq!(
+        stale.message(),
+        "expected_version: map m is at version 2, not the expected 1: re-read the map and retry"
+    );
+    assert_eq!(stale.metadata().get("tig-error-reason").unwrap(), "VERSION_MISMATCH");
     let v2 = scene_at(&mut c, "m", 2).await;
     assert_eq!(v2.map().obstacles[0].y, 60.0);
     let v1 = scene_at(&mut c, "m", 1).await;
@@ -655,7 +660,13 @@ async fn concurrent_writers_lose_no_update_and_plans_see_whole_versions() {
                         vec![add(circle(num(id), x, y, 2.0)), add(circle(num(-id), x + 10.0, y, 2.0))];
                     match change(&mut c, "m", Some(v), batch).await {
                         Ok(_) => break,
-                        Err(e) if e.code() == Code::Aborted => retries += 1,
+                        Err(e)
+                            if e.metadata()
+                                .get("tig-error-reason")
+                                .is_some_and(|r| r == "VERSION_MISMATCH") =>
+                        {
+                            retries += 1
+                        }
                         Err(e) => panic!("{e}"),
                     }
                 }

@@ -6,9 +6,13 @@
 //! its code. The codes follow the `tonic::Status` constructor docs:
 //! INVALID_ARGUMENT for input that is wrong whatever the state, NOT_FOUND for
 //! a missing resource, FAILED_PRECONDITION for input the current state
-//! rejects (a start inside an obstacle), ABORTED for a failed test-and-set (a
-//! stale `expected_version`: re-read and retry), RESOURCE_EXHAUSTED for a
+//! rejects (a start inside an obstacle, a stale `expected_version`: the API's
+//! spec names that one; re-read and retry), RESOURCE_EXHAUSTED for a
 //! configured limit.
+//!
+//! A stale `expected_version` also carries the trailer
+//! `tig-error-reason: VERSION_MISMATCH` ([`REASON_KEY`]), so a client can
+//! tell it from the other FAILED_PRECONDITIONs without parsing the message.
 
 use crate::dynamic::FlightError;
 use crate::map::MapError;
@@ -68,7 +72,10 @@ pub enum ServiceError {
     #[error("{kind} {id} already exists")]
     AlreadyExists { kind: &'static str, id: String },
     /// `expected_version` is stale.
-    #[error("map {map_id} is at version {actual}, not the expected {expected}: re-read the map and retry")]
+    #[error(
+        "expected_version: map {map_id} is at version {actual}, not the expected {expected}: \
+         re-read the map and retry"
+    )]
     VersionMismatch { map_id: String, expected: u64, actual: u64 },
     /// The request is valid but the resource's state rejects it.
     #[error("{0}")]
@@ -115,7 +122,7 @@ impl ServiceError {
             },
             ServiceError::NotFound { .. } => Code::NotFound,
             ServiceError::AlreadyExists { .. } => Code::AlreadyExists,
-            ServiceError::VersionMismatch { .. } => Code::Aborted,
+            ServiceError::VersionMismatch { .. } => Code::FailedPrecondition,
             ServiceError::FailedPrecondition(_) => Code::FailedPrecondition,
             ServiceError::LimitReached { .. } => Code::ResourceExhausted,
             ServiceError::Plan(e) => match e {
@@ -162,9 +169,22 @@ fn no_path_code(reason: &NoPathReason) -> Code {
     }
 }
 
+/// The trailer naming the reason of an error whose code alone is ambiguous.
+pub const REASON_KEY: &str = "tig-error-reason";
+
+/// [`REASON_KEY`]'s value for a stale `expected_version`.
+pub const VERSION_MISMATCH: &str = "VERSION_MISMATCH";
+
 /// The status a client sees for `e`.
 pub fn to_status(e: ServiceError) -> Status {
-    Status::new(e.code(), e.to_string())
+    let stale = matches!(e, ServiceError::VersionMismatch { .. });
+    let mut status = Status::new(e.code(), e.to_string());
+    if stale {
+        status
+            .metadata_mut()
+            .insert(REASON_KEY, tonic::metadata::MetadataValue::from_static(VERSION_MISMATCH));
+    }
+    status
 }
 
 impl From<ServiceError> for Status {
@@ -185,8 +205,15 @@ mod tests {
         assert_eq!(ServiceError::Flight(FlightError::Map(inside)).code(), Code::FailedPrecondition);
         assert_eq!(ServiceError::Map(MapError::EmptyBounds).code(), Code::InvalidArgument);
         let stale = ServiceError::VersionMismatch { map_id: "m".into(), expected: 1, actual: 2 };
-        assert_eq!(stale.code(), Code::Aborted);
-        assert!(stale.to_string().contains("version 2, not the expected 1"));
+        assert_eq!(stale.code(), Code::FailedPrecondition);
+        let status = to_status(stale);
+        assert_eq!(
+            status.message(),
+            "expected_version: map m is at version 2, not the expected 1: re-read the map and retry"
+        );
+        assert_eq!(status.metadata().get(REASON_KEY).unwrap(), VERSION_MISMATCH);
+        let other = to_status(ServiceError::FailedPrecondition("no initial path".into()));
+        assert!(other.metadata().get(REASON_KEY).is_none(), "only the ambiguous code gets a reason");
         let limit = ServiceError::LimitReached { limit: Limit::Maps, max: 3 };
         assert_eq!(to_status(limit).message(), "limit of 3 maps reached (raise it with --max-maps)");
     }

@@ -18,6 +18,7 @@ from tig_client import (
     RemoveObstacle,
     RetryPolicy,
     Unavailable,
+    VersionMismatch,
 )
 
 pytestmark = pytest.mark.asyncio
@@ -33,6 +34,8 @@ async def test_async_every_unary_method(server, unique_id):
         assert map_id in {s.map_id for s in await client.list_maps()}
         upd = await client.update_obstacles(map_id, [AddObstacle(Obstacle("x", 20, 20, 3, 3))], expected_version=1)
         assert upd.version == 2
+        with pytest.raises(VersionMismatch):
+            await client.update_obstacles(map_id, [RemoveObstacle("x")], expected_version=1)
         plan = await client.plan_path((5, 50), (195, 50), map_id=map_id)
         assert plan.ok and plan.map_version == 2
         flight = await client.start_flight(map_id, (5, 50), (195, 50), vehicle_id="uav-a")

@@ -21,6 +21,7 @@ from tig_client import (
     RemoveObstacle,
     ResourceExhausted,
     TigError,
+    VersionMismatch,
 )
 from tig_client.errors import OutOfRange, ServerError, Unavailable, error_class
 
@@ -72,17 +73,25 @@ def test_failed_precondition_start_inside_obstacle(client, unique_id):
     map_id = unique_id()
     client.create_map(corridor_map(), map_id=map_id)
     inside = corridor_map().obstacles[0]
-    with pytest.raises(FailedPrecondition):
+    with pytest.raises(FailedPrecondition) as info:
         client.plan_path((inside.x, inside.y), (195, 50), map_id=map_id)
+    assert not isinstance(info.value, VersionMismatch), "only the server's reason makes a version mismatch"
 
 
-def test_stale_expected_version_is_aborted_and_changes_nothing(client, unique_id):
+def test_stale_expected_version_is_a_version_mismatch_and_changes_nothing(client, unique_id):
     map_id = unique_id()
     client.create_map(corridor_map(), map_id=map_id)
     client.update_obstacles(map_id, [AddObstacle(Obstacle("a", 10, 10, 2, 2))], expected_version=1)
-    with pytest.raises(Aborted):
+    with pytest.raises(VersionMismatch) as info:
         client.update_obstacles(map_id, [AddObstacle(Obstacle("b", 20, 10, 2, 2))], expected_version=1)
-    with pytest.raises(Aborted):
+    err = info.value
+    assert err.code == grpc.StatusCode.FAILED_PRECONDITION
+    assert err.message == (
+        f"expected_version: map {map_id} is at version 2, not the expected 1: re-read the map and retry"
+    )
+    # Code written for FAILED_PRECONDITION, or for the ABORTED of older servers, still catches it.
+    assert isinstance(err, FailedPrecondition) and isinstance(err, Aborted)
+    with pytest.raises(VersionMismatch):
         client.delete_map(map_id, expected_version=1)
     m = client.get_map(map_id)
     assert m.version == 2
@@ -132,6 +141,11 @@ def test_every_status_code_maps_to_a_class():
     assert error_class(grpc.StatusCode.OUT_OF_RANGE) is OutOfRange
     assert issubclass(OutOfRange, InvalidArgument)
     assert error_class(grpc.StatusCode.INTERNAL) is ServerError
+    assert error_class(grpc.StatusCode.FAILED_PRECONDITION, "VERSION_MISMATCH") is VersionMismatch
+    assert error_class(grpc.StatusCode.FAILED_PRECONDITION) is FailedPrecondition
+    assert error_class(grpc.StatusCode.ABORTED) is Aborted
+    # A reason under another code is not trusted to mean the same.
+    assert error_class(grpc.StatusCode.INTERNAL, "VERSION_MISMATCH") is ServerError
 
 
 def _no_retry():

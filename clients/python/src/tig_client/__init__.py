@@ -27,6 +27,7 @@ from .errors import (
     TigError,
     Unauthenticated,
     Unavailable,
+    VersionMismatch,
 )
 from .options import ConnectionOptions, RetryPolicy, TlsConfig
 from .types import (

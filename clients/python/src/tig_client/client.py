@@ -192,7 +192,7 @@ class PlannerClient:
         timeout: Any = DEFAULT,
     ) -> UpdateResult:
         """Applies :class:`AddObstacle` / :class:`UpdateObstacle` / :class:`RemoveObstacle` changes
-        atomically as one new version; :class:`~tig_client.Aborted` if ``expected_version`` is stale."""
+        atomically as one new version; :class:`~tig_client.VersionMismatch` if ``expected_version`` is stale."""
         req = cv.update_obstacles_request(map_id, changes, expected_version)
         return cv.read_update(self._unary("UpdateObstacles", req, idempotent=False, timeout=timeout))
 

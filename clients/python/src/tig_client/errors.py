@@ -6,6 +6,10 @@ carrying the gRPC status :attr:`~TigError.code` and the server's
 fault). Catch the subclass for the failures you handle, ``TigError`` for the
 rest. "No path" is not an error: it is a normal :class:`~tig_client.PlanResult`.
 
+:class:`VersionMismatch` is both a :class:`FailedPrecondition` (its code) and an
+:class:`Aborted` (what older servers sent for it), so code written against either keeps
+catching it.
+
 ===================== ==============================================================
 exception             status codes (what the server means by it)
 ===================== ==============================================================
@@ -14,7 +18,9 @@ OutOfRange            OUT_OF_RANGE (e.g. a request over the size limit)
 NotFound              NOT_FOUND (unknown map, flight, version or obstacle)
 AlreadyExists         ALREADY_EXISTS (a taken map, flight or obstacle id)
 FailedPrecondition    FAILED_PRECONDITION (start, goal or position inside an obstacle)
-Aborted               ABORTED (stale ``expected_version``: re-read and retry)
+VersionMismatch       FAILED_PRECONDITION with trailer ``tig-error-reason: VERSION_MISMATCH``
+                      (stale ``expected_version``: re-read and retry)
+Aborted               ABORTED (older servers sent this for a stale ``expected_version``)
 ResourceExhausted     RESOURCE_EXHAUSTED (a configured limit, or load shedding)
 DeadlineExceeded      DEADLINE_EXCEEDED (the call's deadline passed)
 Cancelled             CANCELLED
@@ -61,7 +67,13 @@ class FailedPrecondition(TigError):
 
 
 class Aborted(TigError):
-    """A stale ``expected_version``: another writer changed the map first."""
+    """ABORTED: a concurrency conflict. Older servers sent it for a stale
+    ``expected_version``; newer ones raise :class:`VersionMismatch` instead."""
+
+
+class VersionMismatch(FailedPrecondition, Aborted):
+    """A stale ``expected_version``: another writer changed the map first. Re-read the map
+    and retry; the message names the expected and the current version."""
 
 
 class ResourceExhausted(TigError):
@@ -108,8 +120,29 @@ _BY_CODE: dict[grpc.StatusCode, type[TigError]] = {
 }
 
 
-def error_class(code: grpc.StatusCode) -> type[TigError]:
-    return _BY_CODE.get(code, TigError)
+#: The trailer in which the server names the reason of an ambiguous status code.
+REASON_KEY = "tig-error-reason"
+
+_BY_REASON: dict[tuple[grpc.StatusCode, str], type[TigError]] = {
+    (grpc.StatusCode.FAILED_PRECONDITION, "VERSION_MISMATCH"): VersionMismatch,
+}
+
+
+def error_class(code: grpc.StatusCode, reason: str = "") -> type[TigError]:
+    """The exception class for ``code`` and the server's ``tig-error-reason`` trailer."""
+    return _BY_REASON.get((code, reason)) or _BY_CODE.get(code, TigError)
+
+
+def _reason(err: grpc.RpcError) -> str:
+    trailing = getattr(err, "trailing_metadata", None)
+    try:
+        metadata = trailing() if callable(trailing) else None
+    except Exception:  # a call object without metadata (e.g. a test double)
+        metadata = None
+    for key, value in metadata or ():
+        if key == REASON_KEY:
+            return value.decode() if isinstance(value, bytes) else str(value)
+    return ""
 
 
 def from_rpc_error(err: grpc.RpcError, method: str = "") -> TigError:
@@ -118,4 +151,4 @@ def from_rpc_error(err: grpc.RpcError, method: str = "") -> TigError:
     details = err.details() if hasattr(err, "details") else str(err)
     if code is None:
         code = grpc.StatusCode.UNKNOWN
-    return error_class(code)(code, details or "", method)
+    return error_class(code, _reason(err))(code, details or "", method)
