@@ -57,6 +57,17 @@ g -d '{"map_id": "yard", "spec": {"name": "yard", "bounds": {"xmin": 0, "ymin": 
     "$addr" tig.v1.PlannerService/CreateMap >"$work/create.json" || fail "CreateMap"
 grep -q '"version": "1"' "$work/create.json" && ok "CreateMap -d JSON" || fail "CreateMap -d JSON"
 
+# Pagination: a second map, then ListMaps one map per page.
+g -d '{"map_id": "yard-b", "spec": {"bounds": {"xmax": 100, "ymax": 100}}}' "$addr" tig.v1.PlannerService/CreateMap >/dev/null \
+    || fail "CreateMap yard-b"
+g -d '{"page_size": 1}' "$addr" tig.v1.PlannerService/ListMaps >"$work/page1.json" || fail "ListMaps page 1"
+token="$(grep -o '"nextPageToken": "[0-9a-f]*"' "$work/page1.json" | cut -d'"' -f4 || true)"
+grep -q '"mapId": "yard"' "$work/page1.json" && [ -n "$token" ] && ok "ListMaps page_size 1: yard and a nextPageToken" \
+    || fail "ListMaps page 1: $(cat "$work/page1.json")"
+g -d "{\"page_size\": 1, \"page_token\": \"$token\"}" "$addr" tig.v1.PlannerService/ListMaps >"$work/page2.json" || fail "ListMaps page 2"
+grep -q '"mapId": "yard-b"' "$work/page2.json" && ! grep -q nextPageToken "$work/page2.json" \
+    && ok "ListMaps page 2: yard-b and no token (the last page)" || fail "ListMaps page 2: $(cat "$work/page2.json")"
+
 g -d '{"map_id": "yard", "start": {"x": 10, "y": 100}, "goal": {"x": 390, "y": 100},
       "options": {"min_turn_radius_m": 5, "sample_spacing_m": 2}}' \
     "$addr" tig.v1.PlannerService/PlanPath >"$work/plan.json" || fail "PlanPath"

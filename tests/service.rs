@@ -213,7 +213,7 @@ async fn map_sessions_create_get_list_delete() {
 
     let got = c.get_map(pb::GetMapRequest { map_id: "yard".into(), version: 0 }).await.unwrap().into_inner();
     assert_eq!(got, named);
-    let list = c.list_maps(pb::ListMapsRequest {}).await.unwrap().into_inner().maps;
+    let list = c.list_maps(pb::ListMapsRequest::default()).await.unwrap().into_inner().maps;
     let ids: Vec<&str> = list.iter().map(|m| m.map_id.as_str()).collect();
     assert_eq!(ids, vec!["yard", auto.map_id.as_str()]);
     assert_eq!(list[0].n_obstacles, 1);
@@ -236,7 +236,7 @@ async fn map_sessions_create_get_list_delete() {
     let (k, _) =
         code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: None }).await);
     assert_eq!(k, Code::NotFound);
-    assert_eq!(c.list_maps(pb::ListMapsRequest {}).await.unwrap().into_inner().maps.len(), 1);
+    assert_eq!(c.list_maps(pb::ListMapsRequest::default()).await.unwrap().into_inner().maps.len(), 1);
     server.shutdown().await;
 }
 
@@ -289,7 +289,7 @@ async fn invalid_input_is_refused_with_the_field_named_and_changes_nothing() {
         assert_eq!((k, msg.as_str()), (want_code, want_msg));
     }
     assert!(
-        c.list_maps(pb::ListMapsRequest {}).await.unwrap().into_inner().maps.is_empty(),
+        c.list_maps(pb::ListMapsRequest::default()).await.unwrap().into_inner().maps.is_empty(),
         "nothing was stored"
     );
 
@@ -775,8 +775,12 @@ async fn an_obstacle_update_replans_blocked_flights_and_streams_the_subpath() {
     let ev = wait_for(&mut low_watch, "low", pb::EventKind::Cleared).await;
     assert_eq!(ev.state, pb::FlightState::Active as i32);
 
-    let listed =
-        c.list_flights(pb::ListFlightsRequest { map_id: "m".into() }).await.unwrap().into_inner().flights;
+    let listed = c
+        .list_flights(pb::ListFlightsRequest { map_id: "m".into(), ..Default::default() })
+        .await
+        .unwrap()
+        .into_inner()
+        .flights;
     assert_eq!(listed.iter().map(|f| f.flight_id.as_str()).collect::<Vec<_>>(), vec!["high", "low"]);
     server.shutdown().await;
 }
@@ -1238,4 +1242,118 @@ async fn open_streams_do_not_hold_shutdown_to_the_drain_timeout() {
     assert_eq!(statuses, vec![2], "NOT_SERVING, then the end");
     let end = tokio::time::timeout(Duration::from_secs(5), wm.message()).await.unwrap();
     assert!(matches!(end, Ok(None)), "the map watch ends with OK: {end:?}");
+}
+
+#[tokio::test]
+async fn list_maps_and_flights_page_by_token() {
+    let server = Server::start(config()).await;
+    let mut c = server.client().await;
+    let mut spec = corridor();
+    spec.obstacles.clear();
+    // Created out of id order: maps list in creation order.
+    let map_ids = ["m5", "m1", "m4", "m2", "m3"];
+    for id in map_ids {
+        create(&mut c, id, spec.clone()).await;
+    }
+    for (i, id) in ["f3", "f1", "f5", "f2", "f4"].iter().enumerate() {
+        c.start_flight(pb::StartFlightRequest {
+            map_id: "m1".into(),
+            flight_id: id.to_string(),
+            start: Some(p(10.0, 20.0 + 30.0 * i as f64)),
+            goal: Some(p(390.0, 20.0 + 30.0 * i as f64)),
+            ..Default::default()
+        })
+        .await
+        .unwrap();
+    }
+    c.start_flight(pb::StartFlightRequest {
+        map_id: "m2".into(),
+        flight_id: "g1".into(),
+        start: Some(p(10.0, 20.0)),
+        goal: Some(p(390.0, 20.0)),
+        ..Default::default()
+    })
+    .await
+    .unwrap();
+
+    let lister = c.clone();
+    let list_maps = |size: i32, token: String| {
+        let mut c = lister.clone();
+        async move {
+            c.list_maps(pb::ListMapsRequest { page_size: size, page_token: token })
+                .await
+                .map(|r| r.into_inner())
+        }
+    };
+    let mut pages = Vec::new();
+    let mut token = String::new();
+    loop {
+        let page = list_maps(2, token).await.unwrap();
+        pages.push(page.maps.iter().map(|m| m.map_id.clone()).collect::<Vec<_>>());
+        if page.next_page_token.is_empty() {
+            break;
+        }
+        token = page.next_page_token;
+    }
+    assert_eq!(pages, vec![vec!["m5", "m1"], vec!["m4", "m2"], vec!["m3"]]);
+    // Size 0 is the default (100): one page, and no token after it.
+    let all = list_maps(0, String::new()).await.unwrap();
+    assert_eq!((all.maps.len(), all.next_page_token.as_str()), (5, ""));
+    // A page that ends exactly at the last map has no token either.
+    let first = list_maps(3, String::new()).await.unwrap();
+    let exact = list_maps(2, first.next_page_token.clone()).await.unwrap();
+    assert_eq!((exact.maps.len(), exact.next_page_token.as_str()), (2, ""));
+    // The token is a cursor: deleting the last map returned does not shift
+    // the next page.
+    c.delete_map(pb::DeleteMapRequest { map_id: "m4".into(), expected_version: None }).await.unwrap();
+    let after = list_maps(10, first.next_page_token.clone()).await.unwrap();
+    assert_eq!(after.maps.iter().map(|m| m.map_id.as_str()).collect::<Vec<_>>(), vec!["m2", "m3"]);
+
+    let list_flights = |map_id: &str, size: i32, token: String| {
+        let mut c = lister.clone();
+        let req = pb::ListFlightsRequest { map_id: map_id.into(), page_size: size, page_token: token };
+        async move { c.list_flights(req).await.map(|r| r.into_inner()) }
+    };
+    let mut ids = Vec::new();
+    let mut token = String::new();
+    let mut n_pages = 0;
+    loop {
+        let page = list_flights("m1", 2, token).await.unwrap();
+        n_pages += 1;
+        ids.extend(page.flights.into_iter().map(|f| f.flight_id));
+        if page.next_page_token.is_empty() {
+            break;
+        }
+        token = page.next_page_token;
+    }
+    assert_eq!(
+        (ids, n_pages),
+        (vec!["f1", "f2", "f3", "f4", "f5"].into_iter().map(String::from).collect(), 3)
+    );
+    let every = list_flights("", 4, String::new()).await.unwrap();
+    let ids: Vec<&str> = every.flights.iter().map(|f| f.flight_id.as_str()).collect();
+    assert_eq!(ids, vec!["f1", "f2", "f3", "f4"], "all maps' flights, by id");
+    let rest = list_flights("", 4, every.next_page_token.clone()).await.unwrap();
+    let ids: Vec<&str> = rest.flights.iter().map(|f| f.flight_id.as_str()).collect();
+    assert_eq!((ids, rest.next_page_token.as_str()), (vec!["f5", "g1"], ""));
+
+    // Bad sizes and tokens name the field; a token belongs to one listing.
+    let (k, msg) = code(list_maps(-1, String::new()).await);
+    assert_eq!(k, Code::InvalidArgument);
+    assert!(msg.starts_with("page_size: must be >= 0"), "{msg}");
+    let (k, msg) = code(list_flights("m1", -5, String::new()).await);
+    assert_eq!(k, Code::InvalidArgument);
+    assert!(msg.starts_with("page_size:"), "{msg}");
+    for garbage in ["not-a-token", "abc", "00ff00"] {
+        let (k, msg) = code(list_maps(2, garbage.into()).await);
+        assert_eq!(k, Code::InvalidArgument);
+        assert!(msg.starts_with("page_token: is not a next_page_token"), "{garbage}: {msg}");
+    }
+    let (k, msg) = code(list_flights("m1", 2, first.next_page_token.clone()).await);
+    assert_eq!(k, Code::InvalidArgument, "a ListMaps token in ListFlights");
+    assert!(msg.starts_with("page_token: was issued for another request"), "{msg}");
+    let (k, msg) = code(list_flights("m2", 2, every.next_page_token.clone()).await);
+    assert_eq!(k, Code::InvalidArgument, "a token of another filter");
+    assert!(msg.starts_with("page_token: was issued for another request"), "{msg}");
+    server.shutdown().await;
 }

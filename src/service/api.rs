@@ -7,6 +7,7 @@
 use super::convert;
 use super::deadline::{request_deadline, CancelOnDrop};
 use super::flights::{flight_worker, forget, FlightSession, FlightSpec, Mode};
+use super::page::{page_request, page_token};
 use super::pb;
 use super::pb::planner_service_server::PlannerService;
 use super::status::{Limit, ServiceError};
@@ -114,25 +115,31 @@ impl PlannerService for Api {
 
     async fn list_maps(
         &self,
-        _: Request<pb::ListMapsRequest>,
+        request: Request<pb::ListMapsRequest>,
     ) -> Result<Response<pb::ListMapsResponse>, Status> {
         let t = Instant::now();
-        let maps = self
-            .store
-            .list_maps()
-            .iter()
-            .map(|s| {
-                let v = s.latest();
-                pb::MapSummary {
-                    map_id: s.id.clone(),
-                    version: v.version,
-                    name: v.map().name.clone(),
-                    n_obstacles: v.map().obstacles.len() as u32,
-                    n_flights: s.n_flights() as u32,
-                }
-            })
-            .collect();
-        outcome(t, Ok(pb::ListMapsResponse { maps }))
+        let r = (|| {
+            let req = request.into_inner();
+            const SCOPE: &str = "ListMaps";
+            let page = page_request(req.page_size, &req.page_token, SCOPE, |k| k.parse::<u64>().ok())?;
+            let (sessions, next) = page.select(self.store.list_maps(), |s| s.created);
+            let maps = sessions
+                .iter()
+                .map(|s| {
+                    let v = s.latest();
+                    pb::MapSummary {
+                        map_id: s.id.clone(),
+                        version: v.version,
+                        name: v.map().name.clone(),
+                        n_obstacles: v.map().obstacles.len() as u32,
+                        n_flights: s.n_flights() as u32,
+                    }
+                })
+                .collect();
+            let next_page_token = next.map(|k| page_token(SCOPE, &k.to_string())).unwrap_or_default();
+            Ok(pb::ListMapsResponse { maps, next_page_token })
+        })();
+        outcome(t, r)
     }
 
     async fn delete_map(
@@ -317,13 +324,20 @@ impl PlannerService for Api {
         let t = Instant::now();
         let r = (|| {
             let req = request.into_inner();
+            // The filter is part of the scope: a token walks one listing.
+            let scope = format!("ListFlights map={}", req.map_id);
+            let page = page_request(req.page_size, &req.page_token, &scope, |k| Some(k.to_string()))?;
             let mut flights: Vec<Arc<FlightSession>> = if req.map_id.is_empty() {
                 self.store.flights.iter().map(|f| f.value().clone()).collect()
             } else {
                 self.store.map(&req.map_id)?.flight_list()
             };
             flights.sort_by(|a, b| a.id.cmp(&b.id));
-            Ok(pb::ListFlightsResponse { flights: flights.iter().map(|f| f.snapshot()).collect() })
+            let (flights, next) = page.select(flights, |f| f.id.clone());
+            Ok(pb::ListFlightsResponse {
+                flights: flights.iter().map(|f| f.snapshot()).collect(),
+                next_page_token: next.map(|k| page_token(&scope, &k)).unwrap_or_default(),
+            })
         })();
         outcome(t, r)
     }

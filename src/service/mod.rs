@@ -14,6 +14,7 @@
 //!   replans, the per-map background worker.
 //! - [`watch`]: stream fan-out with bounded buffers and resync.
 //! - [`convert`]: proto <-> core.
+//! - [`page`]: pagination of the List RPCs (page size, page tokens).
 //! - [`status`]: the service's errors and the one mapping to gRPC codes.
 //! - [`deadline`]: `grpc-timeout` and client cancellation as planner budget.
 //! - [`config`]: limits and tunables.
@@ -24,6 +25,7 @@ pub mod convert;
 pub mod deadline;
 pub mod flights;
 pub mod health;
+pub mod page;
 pub mod server;
 pub mod status;
 pub mod store;

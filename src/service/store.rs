@@ -90,8 +90,8 @@ pub struct MapFlights {
 /// One map session.
 pub struct MapSession {
     pub id: String,
-    /// Creation order, for listings.
-    created: u64,
+    /// Creation order, for listings (and their page tokens).
+    pub created: u64,
     /// Held by a writer for its whole read-modify-write.
     writer: Mutex<()>,
     /// The retained versions, oldest first, the latest last.

@@ -48,6 +48,7 @@ from .types import (
     Obstacle,
     ObstacleChange,
     ObstacleId,
+    Page,
     PathMetrics,
     PlannerKind,
     PlanOptions,

@@ -24,6 +24,7 @@ from .types import (
     MapSummary,
     Obstacle,
     ObstacleChange,
+    Page,
     PlanOptions,
     PlanResult,
     PointLike,
@@ -174,9 +175,26 @@ class PlannerClient:
         resp = self._unary("GetMap", pb.GetMapRequest(map_id=map_id, version=version), idempotent=True, timeout=timeout)
         return cv.read_map(resp)
 
-    def list_maps(self, *, timeout: Any = DEFAULT) -> list[MapSummary]:
-        resp = self._unary("ListMaps", pb.ListMapsRequest(), idempotent=True, timeout=timeout)
-        return [cv.read_map_summary(m) for m in resp.maps]
+    def list_maps(self, *, page_size: int = 0, timeout: Any = DEFAULT) -> list[MapSummary]:
+        """Every map, in creation order, fetched ``page_size`` at a time (0: the server's default,
+        100); ``timeout`` applies to each page."""
+        maps: list[MapSummary] = []
+        token = ""
+        while True:
+            page = self.list_maps_page(page_size, token, timeout=timeout)
+            maps.extend(page.items)
+            if not page.next_page_token:
+                return maps
+            token = page.next_page_token
+
+    def list_maps_page(
+        self, page_size: int = 0, page_token: str = "", *, timeout: Any = DEFAULT
+    ) -> Page[MapSummary]:
+        """One page of maps: at most ``page_size`` (0: 100; the server caps it at 1000), after
+        ``page_token`` (a previous page's ``next_page_token``; empty for the first page)."""
+        req = pb.ListMapsRequest(page_size=page_size, page_token=page_token)
+        resp = self._unary("ListMaps", req, idempotent=True, timeout=timeout)
+        return Page(tuple(cv.read_map_summary(m) for m in resp.maps), resp.next_page_token)
 
     def delete_map(self, map_id: str, expected_version: int | None = None, *, timeout: Any = DEFAULT) -> int:
         """Deletes a map (only at ``expected_version`` if given); returns how many flights ended."""
@@ -238,10 +256,26 @@ class PlannerClient:
         req = pb.GetFlightRequest(flight_id=flight_id)
         return cv.read_flight(self._unary("GetFlight", req, idempotent=True, timeout=timeout))
 
-    def list_flights(self, map_id: str = "", *, timeout: Any = DEFAULT) -> list[Flight]:
-        """Every flight, or those of ``map_id``."""
-        resp = self._unary("ListFlights", pb.ListFlightsRequest(map_id=map_id), idempotent=True, timeout=timeout)
-        return [cv.read_flight(f) for f in resp.flights]
+    def list_flights(self, map_id: str = "", *, page_size: int = 0, timeout: Any = DEFAULT) -> list[Flight]:
+        """Every flight, or those of ``map_id``, by id, fetched ``page_size`` at a time (0: the
+        server's default, 100); ``timeout`` applies to each page."""
+        flights: list[Flight] = []
+        token = ""
+        while True:
+            page = self.list_flights_page(map_id, page_size, token, timeout=timeout)
+            flights.extend(page.items)
+            if not page.next_page_token:
+                return flights
+            token = page.next_page_token
+
+    def list_flights_page(
+        self, map_id: str = "", page_size: int = 0, page_token: str = "", *, timeout: Any = DEFAULT
+    ) -> Page[Flight]:
+        """One page of flights (of ``map_id``, or of every map), by id: at most ``page_size``
+        after ``page_token``; a token is valid only with the ``map_id`` it was issued for."""
+        req = pb.ListFlightsRequest(map_id=map_id, page_size=page_size, page_token=page_token)
+        resp = self._unary("ListFlights", req, idempotent=True, timeout=timeout)
+        return Page(tuple(cv.read_flight(f) for f in resp.flights), resp.next_page_token)
 
     def report_progress(
         self,

@@ -13,7 +13,9 @@ from __future__ import annotations
 import datetime
 import enum
 from dataclasses import dataclass, field
-from typing import NamedTuple, Union
+from typing import Generic, NamedTuple, TypeVar, Union
+
+T = TypeVar("T")
 
 ObstacleId = Union[int, str]
 """An obstacle id: an ``int`` or a non-empty ``str`` of at most 128 bytes."""
@@ -165,6 +167,16 @@ class MapSummary:
     name: str
     n_obstacles: int
     n_flights: int
+
+
+@dataclass(frozen=True, slots=True)
+class Page(Generic[T]):
+    """One page of a listing (:meth:`PlannerClient.list_maps_page`, ``list_flights_page``)."""
+
+    items: tuple[T, ...]
+    #: Pass it as ``page_token`` (with the same other arguments) for the next page; empty on
+    #: the last page.
+    next_page_token: str
 
 
 @dataclass(frozen=True, slots=True)

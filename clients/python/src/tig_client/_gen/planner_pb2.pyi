@@ -218,14 +218,20 @@ class GetMapRequest(_message.Message):
     def __init__(self, map_id: _Optional[str] = ..., version: _Optional[int] = ...) -> None: ...
 
 class ListMapsRequest(_message.Message):
-    __slots__ = ()
-    def __init__(self) -> None: ...
+    __slots__ = ("page_size", "page_token")
+    PAGE_SIZE_FIELD_NUMBER: _ClassVar[int]
+    PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
+    page_size: int
+    page_token: str
+    def __init__(self, page_size: _Optional[int] = ..., page_token: _Optional[str] = ...) -> None: ...
 
 class ListMapsResponse(_message.Message):
-    __slots__ = ("maps",)
+    __slots__ = ("maps", "next_page_token")
     MAPS_FIELD_NUMBER: _ClassVar[int]
+    NEXT_PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
     maps: _containers.RepeatedCompositeFieldContainer[MapSummary]
-    def __init__(self, maps: _Optional[_Iterable[_Union[MapSummary, _Mapping]]] = ...) -> None: ...
+    next_page_token: str
+    def __init__(self, maps: _Optional[_Iterable[_Union[MapSummary, _Mapping]]] = ..., next_page_token: _Optional[str] = ...) -> None: ...
 
 class DeleteMapRequest(_message.Message):
     __slots__ = ("map_id", "expected_version")
@@ -451,16 +457,22 @@ class GetFlightRequest(_message.Message):
     def __init__(self, flight_id: _Optional[str] = ...) -> None: ...
 
 class ListFlightsRequest(_message.Message):
-    __slots__ = ("map_id",)
+    __slots__ = ("map_id", "page_size", "page_token")
     MAP_ID_FIELD_NUMBER: _ClassVar[int]
+    PAGE_SIZE_FIELD_NUMBER: _ClassVar[int]
+    PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
     map_id: str
-    def __init__(self, map_id: _Optional[str] = ...) -> None: ...
+    page_size: int
+    page_token: str
+    def __init__(self, map_id: _Optional[str] = ..., page_size: _Optional[int] = ..., page_token: _Optional[str] = ...) -> None: ...
 
 class ListFlightsResponse(_message.Message):
-    __slots__ = ("flights",)
+    __slots__ = ("flights", "next_page_token")
     FLIGHTS_FIELD_NUMBER: _ClassVar[int]
+    NEXT_PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
     flights: _containers.RepeatedCompositeFieldContainer[Flight]
-    def __init__(self, flights: _Optional[_Iterable[_Union[Flight, _Mapping]]] = ...) -> None: ...
+    next_page_token: str
+    def __init__(self, flights: _Optional[_Iterable[_Union[Flight, _Mapping]]] = ..., next_page_token: _Optional[str] = ...) -> None: ...
 
 class ReportProgressRequest(_message.Message):
     __slots__ = ("flight_id", "position", "sensed")

@@ -121,7 +121,8 @@ class PlannerServiceServicer:
         raise NotImplementedError('Method not implemented!')
 
     def ListMaps(self, request, context):
-        """Lists the maps (summaries, without obstacles), in creation order.
+        """Lists the maps (summaries, without obstacles), in creation order, a page
+        at a time.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -165,7 +166,7 @@ class PlannerServiceServicer:
         raise NotImplementedError('Method not implemented!')
 
     def ListFlights(self, request, context):
-        """Lists the flights, optionally of one map.
+        """Lists the flights, optionally of one map, ordered by id, a page at a time.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
