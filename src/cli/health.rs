@@ -1,6 +1,7 @@
 //! `tig health`: asks a server's `grpc.health.v1.Health/Check`; exits 0 when
 //! SERVING, 1 otherwise. Small enough to be a container's health check.
 
+use super::connect::{endpoint, ClientTlsArgs};
 use std::process::ExitCode;
 use std::time::Duration;
 use tonic_health::pb::health_check_response::ServingStatus;
@@ -9,7 +10,7 @@ use tonic_health::pb::HealthCheckRequest;
 
 #[derive(clap::Args)]
 pub struct HealthArgs {
-    /// The server, HOST:PORT (or a full http:// URI).
+    /// The server, HOST:PORT (or a full http:// or https:// URI).
     #[arg(long, env = "TIG_HEALTH_ADDR", default_value = "127.0.0.1:50051")]
     addr: String,
     /// The service to ask about; empty means the whole server.
@@ -18,26 +19,19 @@ pub struct HealthArgs {
     /// Give up after this many milliseconds.
     #[arg(long, default_value_t = 2_000)]
     timeout_ms: u64,
-}
-
-/// `HOST:PORT` as an `http://` URI.
-pub fn endpoint_uri(addr: &str) -> String {
-    if addr.contains("://") {
-        addr.to_string()
-    } else {
-        format!("http://{addr}")
-    }
+    #[command(flatten)]
+    tls: ClientTlsArgs,
 }
 
 pub fn run(args: &HealthArgs) -> anyhow::Result<ExitCode> {
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let timeout = Duration::from_millis(args.timeout_ms);
+    // Bad flags or files are a usage error (exit 1 with the message), not
+    // UNREACHABLE.
+    let endpoint = endpoint(&args.addr, &args.tls)?;
     let status = runtime.block_on(async {
         let check = async {
-            let channel = tonic::transport::Endpoint::from_shared(endpoint_uri(&args.addr))?
-                .connect_timeout(timeout)
-                .connect()
-                .await?;
+            let channel = endpoint.connect_timeout(timeout).connect().await?;
             let response = HealthClient::new(channel)
                 .check(HealthCheckRequest { service: args.service.clone() })
                 .await?;

@@ -9,7 +9,7 @@
 //! server that answers fast but wrong fails the run instead of looking good.
 //! Loops are bounded in time and count; point it only at your own server.
 
-use super::health::endpoint_uri;
+use super::connect::{endpoint, ClientTlsArgs};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -46,6 +46,8 @@ pub struct LoadgenArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    tls: ClientTlsArgs,
 }
 
 /// Latencies of one phase.
@@ -268,12 +270,10 @@ pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
     let duration = Duration::from_secs_f64(args.duration_s);
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(async {
-        let uri = endpoint_uri(&args.addr);
+        let endpoint = endpoint(&args.addr, &args.tls)?.tcp_nodelay(true);
         let mut channels = Vec::new();
         for _ in 0..args.connections {
-            channels.push(
-                tonic::transport::Endpoint::from_shared(uri.clone())?.tcp_nodelay(true).connect().await?,
-            );
+            channels.push(endpoint.clone().connect().await?);
         }
         let run_id = format!("loadgen-{}", std::process::id());
         let mut setup = PlannerServiceClient::new(channels[0].clone());

@@ -12,6 +12,7 @@ macro_rules! outln {
 pub mod bench;
 pub mod bench_paper;
 pub mod bench_suite;
+pub mod connect;
 pub mod gen;
 pub mod health;
 pub mod loadgen;

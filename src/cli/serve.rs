@@ -1,8 +1,11 @@
 //! `tig serve`: the gRPC server with its in-memory store. Every flag has an
 //! environment variable (`TIG_*`), for containers.
 
+use super::connect::read_pem;
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
+use tig_planner::service::tls::TlsPem;
 use tig_planner::service::{self, ServiceConfig};
 
 #[derive(clap::Args)]
@@ -49,11 +52,20 @@ pub struct ServeArgs {
     /// How long shutdown waits for requests and streams, milliseconds.
     #[arg(long, env = "TIG_DRAIN_TIMEOUT_MS", default_value_t = 10_000)]
     drain_timeout_ms: u64,
+    /// Serve TLS with this certificate chain (PEM: the server's certificate first); needs --tls-key.
+    #[arg(long, env = "TIG_TLS_CERT")]
+    tls_cert: Option<PathBuf>,
+    /// The private key of --tls-cert (PEM).
+    #[arg(long, env = "TIG_TLS_KEY")]
+    tls_key: Option<PathBuf>,
+    /// Mutual TLS: accept only clients whose certificate this CA (PEM) signed; needs --tls-cert.
+    #[arg(long, env = "TIG_TLS_CLIENT_CA")]
+    tls_client_ca: Option<PathBuf>,
 }
 
 impl ServeArgs {
-    fn config(&self) -> ServiceConfig {
-        ServiceConfig {
+    fn config(&self) -> anyhow::Result<ServiceConfig> {
+        Ok(ServiceConfig {
             max_maps: self.max_maps,
             max_obstacles: self.max_obstacles,
             max_flights: self.max_flights,
@@ -65,7 +77,36 @@ impl ServeArgs {
             concurrency_limit: self.concurrency_limit,
             flight_max_expansions: self.flight_max_expansions,
             drain_timeout: Duration::from_millis(self.drain_timeout_ms),
-        }
+            tls: self.tls()?,
+        })
+    }
+
+    /// The TLS files, read and checked: a missing half or a bad file stops
+    /// the server before it listens.
+    fn tls(&self) -> anyhow::Result<Option<TlsPem>> {
+        let (cert, key) = match (&self.tls_cert, &self.tls_key) {
+            (None, None) => {
+                anyhow::ensure!(
+                    self.tls_client_ca.is_none(),
+                    "--tls-client-ca needs --tls-cert and --tls-key (mutual TLS is TLS first)"
+                );
+                return Ok(None);
+            }
+            (Some(cert), Some(key)) => (cert, key),
+            (Some(_), None) => {
+                anyhow::bail!("--tls-cert needs --tls-key (TIG_TLS_KEY): the certificate's private key")
+            }
+            (None, Some(_)) => {
+                anyhow::bail!("--tls-key needs --tls-cert (TIG_TLS_CERT): the certificate it belongs to")
+            }
+        };
+        let pem = TlsPem {
+            cert: read_pem("--tls-cert", cert)?,
+            key: read_pem("--tls-key", key)?,
+            client_ca: self.tls_client_ca.as_deref().map(|ca| read_pem("--tls-client-ca", ca)).transpose()?,
+        };
+        pem.check()?;
+        Ok(Some(pem))
     }
 }
 
@@ -102,7 +143,7 @@ async fn shutdown_signal() {
 
 pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     init_logging(&args.log_format, &args.log)?;
-    let config = args.config();
+    let config = args.config()?;
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(async {
         let listener = tokio::net::TcpListener::bind(&args.addr)

@@ -1,6 +1,7 @@
 //! The service's limits and tunables. `tig serve` fills them from flags and
 //! environment variables; tests build them directly.
 
+use super::tls::TlsPem;
 use std::time::Duration;
 
 /// Limits and tunables of one server. Every limit, when reached, answers
@@ -31,6 +32,8 @@ pub struct ServiceConfig {
     pub flight_max_expansions: usize,
     /// How long shutdown waits for requests and streams to finish.
     pub drain_timeout: Duration,
+    /// Serve TLS (mutual with a client CA) instead of plaintext.
+    pub tls: Option<TlsPem>,
 }
 
 impl Default for ServiceConfig {
@@ -47,6 +50,7 @@ impl Default for ServiceConfig {
             concurrency_limit: 256,
             flight_max_expansions: 50_000,
             drain_timeout: Duration::from_secs(10),
+            tls: None,
         }
     }
 }

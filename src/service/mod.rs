@@ -18,6 +18,7 @@
 //! - [`status`]: the service's errors and the one mapping to gRPC codes.
 //! - [`deadline`]: `grpc-timeout` and client cancellation as planner budget.
 //! - [`config`]: limits and tunables.
+//! - [`tls`]: TLS and mutual TLS from PEM files, checked at startup.
 
 pub mod api;
 pub mod config;
@@ -29,6 +30,7 @@ pub mod page;
 pub mod server;
 pub mod status;
 pub mod store;
+pub mod tls;
 pub mod watch;
 
 pub use config::ServiceConfig;

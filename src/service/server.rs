@@ -15,6 +15,7 @@ use super::health::health_server;
 use super::pb;
 use super::pb::planner_service_server::PlannerServiceServer;
 use super::store::Store;
+use super::tls::TlsError;
 use std::future::Future;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -32,6 +33,8 @@ pub enum ServeError {
     Reflection(#[from] tonic_reflection::server::Error),
     #[error("transport: {0}")]
     Transport(#[from] tonic::transport::Error),
+    #[error(transparent)]
+    Tls(#[from] TlsError),
 }
 
 /// The planner service's full name, as health checks and reflection list it.
@@ -85,9 +88,20 @@ pub async fn run(
         }
     };
 
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = &config.tls {
+        builder =
+            // `server_config` has built this once already: not expected to fail.
+            builder.tls_config(tls.server_config()?).map_err(|e| TlsError::Rejected(e.to_string()))?;
+    }
     let addr = listener.local_addr().ok();
-    tracing::info!(?addr, "serving tig.v1.PlannerService");
-    let serve = tonic::transport::Server::builder()
+    let tls = match &config.tls {
+        None => "off",
+        Some(t) if t.mutual() => "mutual",
+        Some(_) => "on",
+    };
+    tracing::info!(?addr, tls, "serving tig.v1.PlannerService");
+    let serve = builder
         .timeout(config.request_timeout)
         .trace_fn(|req| tracing::info_span!("rpc", method = %req.uri().path()))
         .layer(layers)

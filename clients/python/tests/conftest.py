@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from tig_client import Bounds, MapSpec, Obstacle, PlannerClient
+from tig_client import Bounds, MapSpec, Obstacle, PlannerClient, TlsConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 
@@ -72,7 +72,8 @@ def _listening_addr(line: str) -> str | None:
     return None
 
 
-def start_server(binary: Path, *extra_args: str, timeout_s: float = 30.0) -> Server:
+def start_server(binary: Path, *extra_args: str, timeout_s: float = 30.0, tls: TlsConfig | None = None) -> Server:
+    """Starts ``tig serve EXTRA_ARGS``; ``tls`` is how to reach it when the arguments turn TLS on."""
     proc = subprocess.Popen(
         [str(binary), "serve", "--addr", "127.0.0.1:0", "--log-format", "json", *extra_args],
         stdout=subprocess.DEVNULL,
@@ -98,7 +99,7 @@ def start_server(binary: Path, *extra_args: str, timeout_s: float = 30.0) -> Ser
         proc.kill()
         raise RuntimeError("tig serve did not log its address:\n" + "\n".join(log))
     server = Server(address[0], proc, log)
-    with PlannerClient(server.address) as client:
+    with PlannerClient(server.address, tls=tls) as client:
         client.wait_until_serving(timeout_s)
     return server
 
@@ -121,8 +122,8 @@ def server_factory(tig_binary: Path) -> Iterator:
     """Starts servers with extra ``tig serve`` flags; stops them after the test."""
     started: list[Server] = []
 
-    def factory(*args: str) -> Server:
-        srv = start_server(tig_binary, *args)
+    def factory(*args: str, tls: TlsConfig | None = None) -> Server:
+        srv = start_server(tig_binary, *args, tls=tls)
         started.append(srv)
         return srv
 

@@ -155,8 +155,9 @@ def _no_retry():
 
 
 def test_tls_channel_against_the_plaintext_server_fails_cleanly(server):
-    """`tig serve` speaks plaintext only, so this checks that TlsConfig really makes a TLS
-    channel (the handshake fails) and that the failure is a TigError, not a hang."""
+    """The shared server speaks plaintext, so this checks that TlsConfig really makes a TLS
+    channel (the handshake fails) and that the failure is a TigError, not a hang (TLS that
+    works: test_tls.py)."""
     from tig_client import TlsConfig
 
     with PlannerClient(server.address, tls=TlsConfig(server_name="localhost"), timeout_s=3, retry=_no_retry()) as c:
