@@ -213,7 +213,7 @@ async fn map_sessions_create_get_list_delete() {
 
     let got = c.get_map(pb::GetMapRequest { map_id: "yard".into(), version: 0 }).await.unwrap().into_inner();
     assert_eq!(got, named);
-    let list = c.list_maps(pb::ListMapsRequest {}).await.unwrap().into_inner().maps;
+    let list = c.list_maps(pb::ListMapsRequest::default()).await.unwrap().into_inner().maps;
     let ids: Vec<&str> = list.iter().map(|m| m.map_id.as_str()).collect();
     assert_eq!(ids, vec!["yard", auto.map_id.as_str()]);
     assert_eq!(list[0].n_obstacles, 1);
@@ -226,16 +226,17 @@ async fn map_sessions_create_get_list_delete() {
     assert_eq!(k, Code::InvalidArgument);
     assert!(msg.starts_with("map_id:"), "{msg}");
 
-    let (k, _) =
+    let (k, msg) =
         code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: Some(7) }).await);
-    assert_eq!(k, Code::Aborted);
+    assert_eq!(k, Code::FailedPrecondition);
+    assert!(msg.starts_with("expected_version: map yard is at version 1, not the expected 7"), "{msg}");
     c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: Some(1) }).await.unwrap();
     let (k, msg) = code(c.get_map(pb::GetMapRequest { map_id: "yard".into(), version: 0 }).await);
     assert_eq!((k, msg.as_str()), (Code::NotFound, "map yard not found"));
     let (k, _) =
         code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: None }).await);
     assert_eq!(k, Code::NotFound);
-    assert_eq!(c.list_maps(pb::ListMapsRequest {}).await.unwrap().into_inner().maps.len(), 1);
+    assert_eq!(c.list_maps(pb::ListMapsRequest::default()).await.unwrap().into_inner().maps.len(), 1);
     server.shutdown().await;
 }
 
@@ -288,7 +289,7 @@ async fn invalid_input_is_refused_with_the_field_named_and_changes_nothing() {
         assert_eq!((k, msg.as_str()), (want_code, want_msg));
     }
     assert!(
-        c.list_maps(pb::ListMapsRequest {}).await.unwrap().into_inner().maps.is_empty(),
+        c.list_maps(pb::ListMapsRequest::default()).await.unwrap().into_inner().maps.is_empty(),
         "nothing was stored"
     );
 
@@ -392,9 +393,13 @@ async fn obstacle_batches_are_atomic_versioned_and_optimistic() {
     .await
     .unwrap();
     assert_eq!((r.version, r.n_obstacles), (2, 1));
-    let (k, msg) = code(change(&mut c, "m", Some(1), vec![remove(num(1))]).await);
-    assert_eq!(k, Code::Aborted);
-    assert_eq!(msg, "map m is at version 2, not the expected 1: re-read the map and retry");
+    let stale = change(&mut c, "m", Some(1), vec![remove(num(1))]).await.expect_err("stale");
+    assert_eq!(stale.code(), Code::FailedPrecondition);
+    assert_eq!(
+        stale.message(),
+        "expected_version: map m is at version 2, not the expected 1: re-read the map and retry"
+    );
+    assert_eq!(stale.metadata().get("tig-error-reason").unwrap(), "VERSION_MISMATCH");
     let v2 = scene_at(&mut c, "m", 2).await;
     assert_eq!(v2.map().obstacles[0].y, 60.0);
     let v1 = scene_at(&mut c, "m", 1).await;
@@ -672,7 +677,13 @@ async fn concurrent_writers_lose_no_update_and_plans_see_whole_versions() {
                         vec![add(circle(num(id), x, y, 2.0)), add(circle(num(-id), x + 10.0, y, 2.0))];
                     match change(&mut c, "m", Some(v), batch).await {
                         Ok(_) => break,
-                        Err(e) if e.code() == Code::Aborted => retries += 1,
+                        Err(e)
+                            if e.metadata()
+                                .get("tig-error-reason")
+                                .is_some_and(|r| r == "VERSION_MISMATCH") =>
+                        {
+                            retries += 1
+                        }
                         Err(e) => panic!("{e}"),
                     }
                 }
@@ -781,8 +792,12 @@ async fn an_obstacle_update_replans_blocked_flights_and_streams_the_subpath() {
     let ev = wait_for(&mut low_watch, "low", pb::EventKind::Cleared).await;
     assert_eq!(ev.state, pb::FlightState::Active as i32);
 
-    let listed =
-        c.list_flights(pb::ListFlightsRequest { map_id: "m".into() }).await.unwrap().into_inner().flights;
+    let listed = c
+        .list_flights(pb::ListFlightsRequest { map_id: "m".into(), ..Default::default() })
+        .await
+        .unwrap()
+        .into_inner()
+        .flights;
     assert_eq!(listed.iter().map(|f| f.flight_id.as_str()).collect::<Vec<_>>(), vec!["high", "low"]);
     server.shutdown().await;
 }
@@ -1177,17 +1192,27 @@ async fn shutdown_turns_health_not_serving_and_ends_streams_cleanly() {
     next_event(&mut wm).await;
     let channel =
         tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
-    let mut health = HealthClient::new(channel)
-        .watch(HealthCheckRequest { service: service::SERVICE_NAME.into() })
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(health.message().await.unwrap().unwrap().status, 1);
+    // The whole server ("") and the planner service: a load balancer may
+    // watch either.
+    let mut health = Vec::new();
+    for s in ["", service::SERVICE_NAME] {
+        let mut watch = HealthClient::new(channel.clone())
+            .watch(HealthCheckRequest { service: s.into() })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(watch.message().await.unwrap().unwrap().status, 1, "{s:?} is SERVING");
+        health.push((s, watch));
+    }
     let addr = server.addr.clone();
 
     let took = server.shutdown().await;
     assert!(took < Duration::from_secs(5), "bounded drain, took {took:?}");
-    assert_eq!(health.message().await.unwrap().map(|r| r.status), Some(2), "NOT_SERVING before the end");
+    for (s, watch) in &mut health {
+        let next = tokio::time::timeout(Duration::from_secs(5), watch.message()).await;
+        let status = next.expect("a status within 5 s").unwrap().map(|r| r.status);
+        assert_eq!(status, Some(2), "{s:?} turned NOT_SERVING before the end");
+    }
     for w in [&mut wf, &mut wm] {
         let end = tokio::time::timeout(Duration::from_secs(5), w.message()).await.unwrap();
         assert!(matches!(end, Ok(None)), "the stream ends with OK: {end:?}");
@@ -1243,4 +1268,379 @@ async fn repeated_plans_come_from_the_cache_until_the_map_changes() {
         assert!(!c.plan_path(query()).await.unwrap().into_inner().cached);
     }
     server.shutdown().await;
+}
+
+#[tokio::test]
+async fn open_streams_do_not_hold_shutdown_to_the_drain_timeout() {
+    use tonic_health::pb::health_client::HealthClient;
+    use tonic_health::pb::HealthCheckRequest;
+
+    // A drain timeout far beyond the bound below: the server must stop
+    // because its streams ended, not because the drain gave up.
+    let server = Server::start(ServiceConfig { drain_timeout: Duration::from_secs(30), ..config() }).await;
+    let mut c = server.client().await;
+    create(&mut c, "m", corridor()).await;
+    c.start_flight(pb::StartFlightRequest {
+        map_id: "m".into(),
+        flight_id: "f".into(),
+        start: Some(p(10.0, 20.0)),
+        goal: Some(p(390.0, 20.0)),
+        ..Default::default()
+    })
+    .await
+    .unwrap();
+    let mut wm = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
+    next_event(&mut wm).await;
+    // The health watch on a connection of its own, as a load balancer's.
+    let channel =
+        tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
+    let mut health = HealthClient::new(channel)
+        .watch(HealthCheckRequest { service: String::new() })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(health.message().await.unwrap().unwrap().status, 1);
+
+    let took = server.shutdown().await;
+    assert!(took < Duration::from_secs(10), "shutdown waited for open streams: {took:?}");
+    let mut statuses = Vec::new();
+    loop {
+        match tokio::time::timeout(Duration::from_secs(5), health.message()).await.unwrap() {
+            Ok(Some(r)) => statuses.push(r.status),
+            Ok(None) => break,
+            Err(e) => panic!("the health watch ends with OK: {e}"),
+        }
+    }
+    assert_eq!(statuses, vec![2], "NOT_SERVING, then the end");
+    let end = tokio::time::timeout(Duration::from_secs(5), wm.message()).await.unwrap();
+    assert!(matches!(end, Ok(None)), "the map watch ends with OK: {end:?}");
+}
+
+#[tokio::test]
+async fn list_maps_and_flights_page_by_token() {
+    let server = Server::start(config()).await;
+    let mut c = server.client().await;
+    let mut spec = corridor();
+    spec.obstacles.clear();
+    // Created out of id order: maps list in creation order.
+    let map_ids = ["m5", "m1", "m4", "m2", "m3"];
+    for id in map_ids {
+        create(&mut c, id, spec.clone()).await;
+    }
+    for (i, id) in ["f3", "f1", "f5", "f2", "f4"].iter().enumerate() {
+        c.start_flight(pb::StartFlightRequest {
+            map_id: "m1".into(),
+            flight_id: id.to_string(),
+            start: Some(p(10.0, 20.0 + 30.0 * i as f64)),
+            goal: Some(p(390.0, 20.0 + 30.0 * i as f64)),
+            ..Default::default()
+        })
+        .await
+        .unwrap();
+    }
+    c.start_flight(pb::StartFlightRequest {
+        map_id: "m2".into(),
+        flight_id: "g1".into(),
+        start: Some(p(10.0, 20.0)),
+        goal: Some(p(390.0, 20.0)),
+        ..Default::default()
+    })
+    .await
+    .unwrap();
+
+    let lister = c.clone();
+    let list_maps = |size: i32, token: String| {
+        let mut c = lister.clone();
+        async move {
+            c.list_maps(pb::ListMapsRequest { page_size: size, page_token: token })
+                .await
+                .map(|r| r.into_inner())
+        }
+    };
+    let mut pages = Vec::new();
+    let mut token = String::new();
+    loop {
+        let page = list_maps(2, token).await.unwrap();
+        pages.push(page.maps.iter().map(|m| m.map_id.clone()).collect::<Vec<_>>());
+        if page.next_page_token.is_empty() {
+            break;
+        }
+        token = page.next_page_token;
+    }
+    assert_eq!(pages, vec![vec!["m5", "m1"], vec!["m4", "m2"], vec!["m3"]]);
+    // Size 0 is the default (100): one page, and no token after it.
+    let all = list_maps(0, String::new()).await.unwrap();
+    assert_eq!((all.maps.len(), all.next_page_token.as_str()), (5, ""));
+    // A page that ends exactly at the last map has no token either.
+    let first = list_maps(3, String::new()).await.unwrap();
+    let exact = list_maps(2, first.next_page_token.clone()).await.unwrap();
+    assert_eq!((exact.maps.len(), exact.next_page_token.as_str()), (2, ""));
+    // The token is a cursor: deleting the last map returned does not shift
+    // the next page.
+    c.delete_map(pb::DeleteMapRequest { map_id: "m4".into(), expected_version: None }).await.unwrap();
+    let after = list_maps(10, first.next_page_token.clone()).await.unwrap();
+    assert_eq!(after.maps.iter().map(|m| m.map_id.as_str()).collect::<Vec<_>>(), vec!["m2", "m3"]);
+
+    let list_flights = |map_id: &str, size: i32, token: String| {
+        let mut c = lister.clone();
+        let req = pb::ListFlightsRequest { map_id: map_id.into(), page_size: size, page_token: token };
+        async move { c.list_flights(req).await.map(|r| r.into_inner()) }
+    };
+    let mut ids = Vec::new();
+    let mut token = String::new();
+    let mut n_pages = 0;
+    loop {
+        let page = list_flights("m1", 2, token).await.unwrap();
+        n_pages += 1;
+        ids.extend(page.flights.into_iter().map(|f| f.flight_id));
+        if page.next_page_token.is_empty() {
+            break;
+        }
+        token = page.next_page_token;
+    }
+    assert_eq!(
+        (ids, n_pages),
+        (vec!["f1", "f2", "f3", "f4", "f5"].into_iter().map(String::from).collect(), 3)
+    );
+    let every = list_flights("", 4, String::new()).await.unwrap();
+    let ids: Vec<&str> = every.flights.iter().map(|f| f.flight_id.as_str()).collect();
+    assert_eq!(ids, vec!["f1", "f2", "f3", "f4"], "all maps' flights, by id");
+    let rest = list_flights("", 4, every.next_page_token.clone()).await.unwrap();
+    let ids: Vec<&str> = rest.flights.iter().map(|f| f.flight_id.as_str()).collect();
+    assert_eq!((ids, rest.next_page_token.as_str()), (vec!["f5", "g1"], ""));
+
+    // Bad sizes and tokens name the field; a token belongs to one listing.
+    let (k, msg) = code(list_maps(-1, String::new()).await);
+    assert_eq!(k, Code::InvalidArgument);
+    assert!(msg.starts_with("page_size: must be >= 0"), "{msg}");
+    let (k, msg) = code(list_flights("m1", -5, String::new()).await);
+    assert_eq!(k, Code::InvalidArgument);
+    assert!(msg.starts_with("page_size:"), "{msg}");
+    for garbage in ["not-a-token", "abc", "00ff00"] {
+        let (k, msg) = code(list_maps(2, garbage.into()).await);
+        assert_eq!(k, Code::InvalidArgument);
+        assert!(msg.starts_with("page_token: is not a next_page_token"), "{garbage}: {msg}");
+    }
+    let (k, msg) = code(list_flights("m1", 2, first.next_page_token.clone()).await);
+    assert_eq!(k, Code::InvalidArgument, "a ListMaps token in ListFlights");
+    assert!(msg.starts_with("page_token: was issued for another request"), "{msg}");
+    let (k, msg) = code(list_flights("m2", 2, every.next_page_token.clone()).await);
+    assert_eq!(k, Code::InvalidArgument, "a token of another filter");
+    assert!(msg.starts_with("page_token: was issued for another request"), "{msg}");
+    server.shutdown().await;
+}
+
+/// A throwaway CA, a server certificate for "localhost" and a client
+/// certificate, all signed by the CA, as PEM.
+struct TestPki {
+    ca: String,
+    server_cert: String,
+    server_key: String,
+    client_cert: String,
+    client_key: String,
+}
+
+fn test_pki() -> TestPki {
+    use rcgen::{BasicConstraints, CertificateParams, CertifiedIssuer, DnType, IsCa, KeyPair};
+    let mut params = CertificateParams::new(Vec::<String>::new()).unwrap();
+    params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    params.distinguished_name.push(DnType::CommonName, "tig test CA");
+    let ca = CertifiedIssuer::self_signed(params, KeyPair::generate().unwrap()).unwrap();
+    let leaf = |name: &str| {
+        let key = KeyPair::generate().unwrap();
+        let cert = CertificateParams::new(vec![name.to_string()]).unwrap().signed_by(&key, &ca).unwrap();
+        (cert.pem(), key.serialize_pem())
+    };
+    let (server_cert, server_key) = leaf("localhost");
+    let (client_cert, client_key) = leaf("uav-dispatcher");
+    TestPki { ca: ca.pem(), server_cert, server_key, client_cert, client_key }
+}
+
+fn tls_config(pki: &TestPki, mutual: bool) -> ServiceConfig {
+    ServiceConfig {
+        tls: Some(service::tls::TlsPem {
+            cert: pki.server_cert.clone().into_bytes(),
+            key: pki.server_key.clone().into_bytes(),
+            client_ca: mutual.then(|| pki.ca.clone().into_bytes()),
+        }),
+        ..config()
+    }
+}
+
+/// A client over TLS trusting `ca`, with a client certificate if given.
+async fn tls_client(server: &Server, ca: &str, identity: Option<(&str, &str)>) -> Result<Client, String> {
+    use tonic::transport::{Certificate, ClientTlsConfig, Identity};
+    let mut tls = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(ca)).domain_name("localhost");
+    if let Some((cert, key)) = identity {
+        tls = tls.identity(Identity::from_pem(cert, key));
+    }
+    let uri = server.addr.replace("http://", "https://");
+    let channel = tonic::transport::Endpoint::from_shared(uri)
+        .unwrap()
+        .tls_config(tls)
+        .unwrap()
+        .connect()
+        .await
+        .map_err(|e| format!("{e:?}"))?;
+    Ok(PlannerServiceClient::new(channel))
+}
+
+/// Whether a client can list maps: connecting or the call may fail.
+async fn can_list(client: Result<Client, String>) -> bool {
+    match client {
+        Ok(mut c) => c.list_maps(pb::ListMapsRequest::default()).await.is_ok(),
+        Err(_) => false,
+    }
+}
+
+/// Runs `tig ARGS` off the async threads (the server under test shares
+/// them), giving up after 20 s; returns the exit code and stdout + stderr.
+async fn tig(args: Vec<String>) -> (Option<i32>, String) {
+    tokio::task::spawn_blocking(move || {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_tig"))
+            .args(&args)
+            .env_remove("TIG_TLS_CERT")
+            .env_remove("TIG_TLS_KEY")
+            .env_remove("TIG_TLS_CLIENT_CA")
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let t = Instant::now();
+        while child.try_wait().unwrap().is_none() {
+            if t.elapsed() > Duration::from_secs(20) {
+                let _ = child.kill();
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let out = child.wait_with_output().unwrap();
+        let text =
+            format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        (out.status.code(), text)
+    })
+    .await
+    .unwrap()
+}
+
+/// A directory of its own for one test's files.
+fn scratch_dir(test: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("tig-service-{test}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn write(dir: &std::path::Path, name: &str, text: &str) -> String {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+#[tokio::test]
+async fn tls_serves_clients_that_trust_its_ca_and_refuses_plaintext() {
+    let pki = test_pki();
+    let server = Server::start(tls_config(&pki, false)).await;
+    let mut c = tls_client(&server, &pki.ca, None).await.unwrap();
+    create(&mut c, "m", corridor()).await;
+    let maps = c.list_maps(pb::ListMapsRequest::default()).await.unwrap().into_inner().maps;
+    assert_eq!(maps.len(), 1);
+    assert!(!can_list(server.try_client().await.map_err(|e| e.to_string())).await, "plaintext is refused");
+    let stranger = test_pki();
+    assert!(!can_list(tls_client(&server, &stranger.ca, None).await).await, "another CA is not trusted");
+
+    // `tig health` over TLS.
+    let dir = scratch_dir("tls");
+    let ca = write(&dir, "ca.pem", &pki.ca);
+    let addr = server.addr.trim_start_matches("http://").to_string();
+    let health = |extra: &[&str]| {
+        let mut args = vec!["health".to_string(), "--addr".into(), addr.clone()];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        tig(args)
+    };
+    let (code, out) = health(&["--tls-ca", &ca, "--tls-domain", "localhost"]).await;
+    assert_eq!((code, out.trim()), (Some(0), "SERVING"));
+    let (code, out) = health(&[]).await;
+    assert_eq!(code, Some(1), "plaintext health check of a TLS server: {out}");
+    assert!(out.starts_with("UNREACHABLE"), "{out}");
+    let key = write(&dir, "server.key", &pki.server_key);
+    let (code, out) = health(&["--tls-ca", &key]).await;
+    assert_eq!(code, Some(1));
+    assert!(out.contains("--tls-ca: no PEM certificate"), "a key is not a CA: {out}");
+    std::fs::remove_dir_all(dir).unwrap();
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn mutual_tls_requires_a_client_certificate_signed_by_the_client_ca() {
+    let pki = test_pki();
+    let server = Server::start(tls_config(&pki, true)).await;
+    let identity = Some((pki.client_cert.as_str(), pki.client_key.as_str()));
+    assert!(can_list(tls_client(&server, &pki.ca, identity).await).await);
+    assert!(!can_list(tls_client(&server, &pki.ca, None).await).await, "no client certificate");
+    let stranger = test_pki();
+    let foreign = Some((stranger.client_cert.as_str(), stranger.client_key.as_str()));
+    assert!(!can_list(tls_client(&server, &pki.ca, foreign).await).await, "a certificate of another CA");
+
+    let dir = scratch_dir("mtls");
+    let ca = write(&dir, "ca.pem", &pki.ca);
+    let cert = write(&dir, "client.pem", &pki.client_cert);
+    let key = write(&dir, "client.key", &pki.client_key);
+    let addr = server.addr.trim_start_matches("http://").to_string();
+    let args = |extra: &[&str]| {
+        let mut args: Vec<String> = ["health", "--addr", &addr, "--tls-ca", &ca, "--tls-domain", "localhost"]
+            .map(String::from)
+            .into();
+        args.extend(extra.iter().map(|s| s.to_string()));
+        args
+    };
+    let (code, out) = tig(args(&["--tls-client-cert", &cert, "--tls-client-key", &key])).await;
+    assert_eq!((code, out.trim()), (Some(0), "SERVING"));
+    let (code, out) = tig(args(&[])).await;
+    assert_eq!(code, Some(1), "{out}");
+    let (code, out) = tig(args(&["--tls-client-cert", &cert])).await;
+    assert_eq!(code, Some(1));
+    assert!(out.contains("--tls-client-cert needs --tls-client-key"), "{out}");
+    let (code, out) = tig(args(&["--tls-client-cert", &key, "--tls-client-key", &key])).await;
+    assert_eq!(code, Some(1));
+    assert!(out.contains("--tls-client-cert: no PEM certificate"), "{out}");
+    std::fs::remove_dir_all(dir).unwrap();
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn tls_flags_and_files_are_checked_before_the_server_listens() {
+    let pki = test_pki();
+    let dir = scratch_dir("tls-flags");
+    let cert = write(&dir, "server.pem", &pki.server_cert);
+    let key = write(&dir, "server.key", &pki.server_key);
+    let garbage = write(&dir, "garbage.pem", "not a certificate\n");
+    let missing = dir.join("missing.pem").to_string_lossy().into_owned();
+    let serve = |extra: &[&str]| {
+        let mut args: Vec<String> = ["serve", "--addr", "127.0.0.1:0"].map(String::from).into();
+        args.extend(extra.iter().map(|s| s.to_string()));
+        tig(args)
+    };
+    let cases: Vec<(Vec<&str>, String)> = vec![
+        (vec!["--tls-cert", &cert], "--tls-cert needs --tls-key".into()),
+        (vec!["--tls-key", &key], "--tls-key needs --tls-cert".into()),
+        (vec!["--tls-client-ca", &cert], "--tls-client-ca needs --tls-cert and --tls-key".into()),
+        (vec!["--tls-cert", &missing, "--tls-key", &key], format!("--tls-cert {missing}: cannot read")),
+        (vec!["--tls-cert", &garbage, "--tls-key", &key], "--tls-cert: no PEM certificate".into()),
+        (vec!["--tls-cert", &cert, "--tls-key", &cert], "--tls-key: no PEM private key".into()),
+        (
+            vec!["--tls-cert", &cert, "--tls-key", &key, "--tls-client-ca", &garbage],
+            "--tls-client-ca: no PEM certificate".into(),
+        ),
+    ];
+    for (extra, want) in cases {
+        let (code, out) = serve(&extra).await;
+        assert_eq!(code, Some(1), "{extra:?}: {out}");
+        assert!(out.contains(&want), "{extra:?}: wanted {want:?} in {out}");
+    }
+    // A key of another certificate: each file parses, rustls refuses the pair.
+    let other_key = write(&dir, "other.key", &pki.client_key);
+    let (code, out) = serve(&["--tls-cert", &cert, "--tls-key", &other_key]).await;
+    assert_eq!(code, Some(1), "{out}");
+    assert!(out.contains("--tls-cert and --tls-key:"), "{out}");
+    std::fs::remove_dir_all(dir).unwrap();
 }

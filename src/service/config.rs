@@ -1,6 +1,7 @@
 //! The service's limits and tunables. `tig serve` fills them from flags and
 //! environment variables; tests build them directly.
 
+use super::tls::TlsPem;
 use std::time::Duration;
 
 /// Limits and tunables of one server. Every limit, when reached, answers
@@ -34,6 +35,8 @@ pub struct ServiceConfig {
     /// Memory for PlanPath answers kept for repeated queries, bytes; 0 turns
     /// the plan cache off.
     pub plan_cache_bytes: usize,
+    /// Serve TLS (mutual with a client CA) instead of plaintext.
+    pub tls: Option<TlsPem>,
 }
 
 impl Default for ServiceConfig {
@@ -51,6 +54,7 @@ impl Default for ServiceConfig {
             flight_max_expansions: 50_000,
             drain_timeout: Duration::from_secs(10),
             plan_cache_bytes: 64 * 1024 * 1024,
+            tls: None,
         }
     }
 }

@@ -6,6 +6,7 @@
 //! # Layout
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
 //!   tower layers, graceful shutdown.
+//! - [`health`]: `grpc.health.v1` whose Watch streams end at shutdown.
 //! - [`api`]: the handlers: validate, convert, call the domain, map the
 //!   error, convert back.
 //! - [`store`]: map sessions as chains of immutable `Arc` versions.
@@ -15,19 +16,24 @@
 //! - [`plan_cache`]: PlanPath answers kept per map version for repeated
 //!   queries, under one byte budget.
 //! - [`convert`]: proto <-> core.
+//! - [`page`]: pagination of the List RPCs (page size, page tokens).
 //! - [`status`]: the service's errors and the one mapping to gRPC codes.
 //! - [`deadline`]: `grpc-timeout` and client cancellation as planner budget.
 //! - [`config`]: limits and tunables.
+//! - [`tls`]: TLS and mutual TLS from PEM files, checked at startup.
 
 pub mod api;
 pub mod config;
 pub mod convert;
 pub mod deadline;
 pub mod flights;
+pub mod health;
+pub mod page;
 pub mod plan_cache;
 pub mod server;
 pub mod status;
 pub mod store;
+pub mod tls;
 pub mod watch;
 
 pub use config::ServiceConfig;

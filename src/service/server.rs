@@ -4,15 +4,18 @@
 //! per-request timeout and a tracing span per RPC.
 //!
 //! Shutdown ([`run`]'s `shutdown` future resolving): health turns
-//! NOT_SERVING, the listener stops accepting, every watch stream ends cleanly
-//! (status OK after its last event), background replans are cancelled, and
-//! in-flight requests get at most `drain_timeout` to finish.
+//! NOT_SERVING, the listener stops accepting, every watch stream (health
+//! Watch included) ends cleanly (status OK after its last event), background
+//! replans are cancelled, and in-flight requests get at most `drain_timeout`
+//! to finish.
 
 use super::api::Api;
 use super::config::ServiceConfig;
+use super::health::health_server;
 use super::pb;
 use super::pb::planner_service_server::PlannerServiceServer;
 use super::store::Store;
+use super::tls::TlsError;
 use std::future::Future;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -30,6 +33,8 @@ pub enum ServeError {
     Reflection(#[from] tonic_reflection::server::Error),
     #[error("transport: {0}")]
     Transport(#[from] tonic::transport::Error),
+    #[error(transparent)]
+    Tls(#[from] TlsError),
 }
 
 /// The planner service's full name, as health checks and reflection list it.
@@ -43,14 +48,15 @@ pub async fn run(
 ) -> Result<(), ServeError> {
     let store = Arc::new(Store::new(config.clone()));
     let (stop_tx, stop_rx) = watch::channel(false);
-    let planner = PlannerServiceServer::new(Api::new(store.clone(), stop_rx))
+    let planner = PlannerServiceServer::new(Api::new(store.clone(), stop_rx.clone()))
         // Over-size requests are answered RESOURCE_EXHAUSTED (see
         // `oversize_is_exhausted`).
         .max_decoding_message_size(config.max_message_bytes)
         .max_encoding_message_size(usize::MAX);
 
-    let (health, health_service) = tonic_health::server::health_reporter();
+    let health = tonic_health::server::HealthReporter::new();
     health.set_serving::<PlannerServiceServer<Api>>().await;
+    let health_service = health_server(&health, stop_rx);
 
     let reflection_v1 = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
@@ -82,9 +88,20 @@ pub async fn run(
         }
     };
 
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = &config.tls {
+        builder =
+            // `server_config` has built this once already: not expected to fail.
+            builder.tls_config(tls.server_config()?).map_err(|e| TlsError::Rejected(e.to_string()))?;
+    }
     let addr = listener.local_addr().ok();
-    tracing::info!(?addr, "serving tig.v1.PlannerService");
-    let serve = tonic::transport::Server::builder()
+    let tls = match &config.tls {
+        None => "off",
+        Some(t) if t.mutual() => "mutual",
+        Some(_) => "on",
+    };
+    tracing::info!(?addr, tls, "serving tig.v1.PlannerService");
+    let serve = builder
         .timeout(config.request_timeout)
         .trace_fn(|req| tracing::info_span!("rpc", method = %req.uri().path()))
         .layer(layers)

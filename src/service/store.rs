@@ -91,8 +91,9 @@ pub struct MapFlights {
 /// One map session.
 pub struct MapSession {
     pub id: String,
-    /// Creation order, for listings; no other session of this server has
-    /// the same number, so it also tells a re-created map from the old one.
+    /// Creation order, for listings (and their page tokens); no other
+    /// session of this server has the same number, so it also tells a
+    /// re-created map from the old one.
     pub created: u64,
     /// Held by a writer for its whole read-modify-write.
     writer: Mutex<()>,

@@ -27,6 +27,7 @@ from .errors import (
     TigError,
     Unauthenticated,
     Unavailable,
+    VersionMismatch,
 )
 from .options import ConnectionOptions, RetryPolicy, TlsConfig
 from .types import (
@@ -47,6 +48,7 @@ from .types import (
     Obstacle,
     ObstacleChange,
     ObstacleId,
+    Page,
     PathMetrics,
     PlannerKind,
     PlanOptions,
