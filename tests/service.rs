@@ -1644,3 +1644,37 @@ async fn tls_flags_and_files_are_checked_before_the_server_listens() {
     assert!(out.contains("--tls-cert and --tls-key:"), "{out}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[tokio::test]
+async fn plans_waiting_for_a_planning_slot_keep_their_deadline() {
+    let server = Server::start(ServiceConfig { plan_workers: 1, ..config() }).await;
+    let mut c = server.client().await;
+    create(&mut c, "lattice", lattice(60)).await;
+    create(&mut c, "corridor", corridor()).await;
+    // The only slot is busy with an exact optimum among 3,600 obstacles.
+    let side = 20.0 * 61.0;
+    let mut long = plan_on("lattice", 0, p(5.0, 5.0), p(side - 5.0, side - 5.0));
+    long.options =
+        Some(pb::PlanOptions { planner: pb::PlannerKind::TangentGraph as i32, ..Default::default() });
+    let mut long = tonic::Request::new(long);
+    long.set_timeout(Duration::from_secs(3));
+    let mut c2 = c.clone();
+    let long = tokio::spawn(async move { c2.plan_path(long).await });
+    tokio::time::sleep(Duration::from_millis(300)).await;
+
+    let mut queued = tonic::Request::new(plan_on("corridor", 0, p(10.0, 100.0), p(390.0, 100.0)));
+    queued.set_timeout(Duration::from_millis(400));
+    let t = Instant::now();
+    let (k, _) = code(c.plan_path(queued).await);
+    assert_eq!(k, Code::DeadlineExceeded, "a plan queued behind the busy slot keeps its deadline");
+    assert!(t.elapsed() < Duration::from_secs(2), "took {:?}", t.elapsed());
+
+    // Finished or out of time, it gives the slot back.
+    match long.await.unwrap() {
+        Ok(r) => assert_eq!(r.into_inner().status, pb::PlanStatus::Ok as i32),
+        Err(e) => assert_eq!(e.code(), Code::DeadlineExceeded),
+    }
+    let ok = c.plan_path(plan_on("corridor", 0, p(10.0, 100.0), p(390.0, 100.0))).await.unwrap().into_inner();
+    assert_eq!(ok.status, pb::PlanStatus::Ok as i32);
+    server.shutdown().await;
+}

@@ -150,13 +150,48 @@ fn plan_request(map_id: &str, start: &Point, goal: &Point) -> pb::PlanPathReques
 
 /// A right answer: OK, from `start` to `goal`; or, when `may_be_unreachable`,
 /// NO_PATH with its reason.
-fn plan_is_right(r: &pb::PlanPathResponse, start: &Point, goal: &Point, may_be_unreachable: bool) -> bool {
-    let ends = |pts: &[pb::Point]| {
-        pts.first().is_some_and(|p| p.x == start.x && p.y == start.y)
-            && pts.last().is_some_and(|p| p.x == goal.x && p.y == goal.y)
-    };
-    (r.status == pb::PlanStatus::Ok as i32 && ends(&r.waypoints))
-        || (may_be_unreachable && r.status == pb::PlanStatus::NoPath as i32 && r.no_path.is_some())
+fn plan_is_right(
+    (status, has_reason, waypoints): (i32, bool, &[pb::Point]),
+    start: &Point,
+    goal: &Point,
+    may_be_unreachable: bool,
+) -> bool {
+    let is = |p: Option<&pb::Point>, q: &Point| p.is_some_and(|p| p.x == q.x && p.y == q.y);
+    (status == pb::PlanStatus::Ok as i32 && is(waypoints.first(), start) && is(waypoints.last(), goal))
+        || (may_be_unreachable && status == pb::PlanStatus::NoPath as i32 && has_reason)
+}
+
+/// The fields of a PlanPath answer that the load phases check. Decoding
+/// into this skips the smoothed path and the metrics in one step each, so
+/// the load generator, which shares the machine with the server, spends its
+/// CPU on requests rather than on decoding answers it does not look at.
+#[derive(Clone, PartialEq, prost::Message)]
+struct PlanCheck {
+    #[prost(enumeration = "pb::PlanStatus", tag = "1")]
+    status: i32,
+    #[prost(message, optional, tag = "2")]
+    no_path: Option<pb::NoPath>,
+    #[prost(message, repeated, tag = "6")]
+    waypoints: Vec<pb::Point>,
+    #[prost(bool, tag = "13")]
+    cached: bool,
+}
+
+impl PlanCheck {
+    fn is_right(&self, start: &Point, goal: &Point, may_be_unreachable: bool) -> bool {
+        plan_is_right((self.status, self.no_path.is_some(), &self.waypoints), start, goal, may_be_unreachable)
+    }
+}
+
+/// PlanPath, decoding the answer as a [`PlanCheck`].
+async fn plan_checked(
+    grpc: &mut tonic::client::Grpc<Channel>,
+    request: pb::PlanPathRequest,
+) -> Result<PlanCheck, tonic::Status> {
+    grpc.ready().await.map_err(|e| tonic::Status::unavailable(e.to_string()))?;
+    let codec = tonic_prost::ProstCodec::<pb::PlanPathRequest, PlanCheck>::default();
+    let path = tonic::codegen::http::uri::PathAndQuery::from_static("/tig.v1.PlannerService/PlanPath");
+    Ok(grpc.unary(tonic::Request::new(request), path, codec).await?.into_inner())
 }
 
 /// Radius of the square the distinct queries move start and goal within,
@@ -192,7 +227,7 @@ async fn solvable_map(
             .create_map(pb::CreateMapRequest { map_id: map_id.clone(), spec: Some(pb_map_spec(&file.map)) })
             .await?;
         let r = client.plan_path(plan_request(&map_id, &file.start, &file.goal)).await?.into_inner();
-        if plan_is_right(&r, &file.start, &file.goal, false) {
+        if plan_is_right((r.status, r.no_path.is_some(), &r.waypoints), &file.start, &file.goal, false) {
             let mut file = file;
             file.map.name = map_id;
             return Ok(file);
@@ -334,7 +369,7 @@ pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
             let next = Arc::new(AtomicU64::new(0));
             phases.push(
                 closed_loop(name, args.clients, duration, move |c| {
-                    let mut client = PlannerServiceClient::new(ch[c % ch.len()].clone());
+                    let mut client = tonic::client::Grpc::new(ch[c % ch.len()].clone());
                     let file = file.clone();
                     let (start, goal) = if distinct {
                         moved_query(&file, next.fetch_add(1, Ordering::Relaxed))
@@ -342,9 +377,10 @@ pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
                         (file.start, file.goal)
                     };
                     async move {
-                        let r = client.plan_path(plan_request(&file.map.name, &start, &goal)).await.ok()?;
-                        let r = r.into_inner();
-                        plan_is_right(&r, &start, &goal, distinct).then_some(r.cached)
+                        let r = plan_checked(&mut client, plan_request(&file.map.name, &start, &goal))
+                            .await
+                            .ok()?;
+                        r.is_right(&start, &goal, distinct).then_some(r.cached)
                     }
                 })
                 .await,

@@ -55,6 +55,9 @@ pub struct ServeArgs {
     /// Memory for PlanPath answers kept for repeated queries, MiB (0: no plan cache).
     #[arg(long, env = "TIG_PLAN_CACHE_MB", default_value_t = 64)]
     plan_cache_mb: usize,
+    /// PlanPath computations at once (default: two per core); more wait, within their deadline.
+    #[arg(long, env = "TIG_PLAN_WORKERS", default_value_t = tig_planner::service::config::default_plan_workers())]
+    plan_workers: usize,
     /// Serve TLS with this certificate chain (PEM: the server's certificate first); needs --tls-key.
     #[arg(long, env = "TIG_TLS_CERT")]
     tls_cert: Option<PathBuf>,
@@ -81,6 +84,7 @@ impl ServeArgs {
             flight_max_expansions: self.flight_max_expansions,
             drain_timeout: Duration::from_millis(self.drain_timeout_ms),
             plan_cache_bytes: self.plan_cache_mb.saturating_mul(1024 * 1024),
+            plan_workers: self.plan_workers.max(1),
             tls: self.tls()?,
         })
     }

@@ -229,9 +229,24 @@ impl PlannerService for Api {
                     .ok_or_else(|| ServiceError::Internal(format!("planner {name} is not registered")))?,
             };
             let planner_name = planner.name();
-            let work = blocking(move || {
-                Ok(plan_path(&scene, planner.as_ref(), start, goal, setup.smoothing.as_ref(), &setup.budget))
-            });
+            let slots = self.store.plan_slots.clone();
+            let work = async move {
+                // A slot first, so queued plans wait here, cheaply, instead
+                // of as blocking threads that the OS keeps switching between.
+                let slot = slots.acquire_owned().await.map_err(|_| ServiceError::ShuttingDown)?;
+                blocking(move || {
+                    let _slot = slot;
+                    Ok(plan_path(
+                        &scene,
+                        planner.as_ref(),
+                        start,
+                        goal,
+                        setup.smoothing.as_ref(),
+                        &setup.budget,
+                    ))
+                })
+                .await
+            };
             // The planner checks the deadline itself; this answers on time
             // even when one step of its work overruns it (the guard then
             // cancels the abandoned plan).

@@ -35,6 +35,11 @@ pub struct ServiceConfig {
     /// Memory for PlanPath answers kept for repeated queries, bytes; 0 turns
     /// the plan cache off.
     pub plan_cache_bytes: usize,
+    /// PlanPath computations running at once; more wait for a slot (within
+    /// their deadline). A few per core: enough that one long plan does not
+    /// hold up short ones, few enough that the OS is not switching between
+    /// dozens of planning threads.
+    pub plan_workers: usize,
     /// Serve TLS (mutual with a client CA) instead of plaintext.
     pub tls: Option<TlsPem>,
 }
@@ -54,7 +59,13 @@ impl Default for ServiceConfig {
             flight_max_expansions: 50_000,
             drain_timeout: Duration::from_secs(10),
             plan_cache_bytes: 64 * 1024 * 1024,
+            plan_workers: default_plan_workers(),
             tls: None,
         }
     }
+}
+
+/// Two PlanPath computations per core.
+pub fn default_plan_workers() -> usize {
+    2 * std::thread::available_parallelism().map_or(1, |n| n.get())
 }

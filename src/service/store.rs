@@ -164,6 +164,8 @@ pub struct Store {
     /// Open watch streams.
     pub n_watchers: AtomicUsize,
     pub plan_cache: PlanCache,
+    /// PlanPath computations running at once (`ServiceConfig::plan_workers`).
+    pub plan_slots: Arc<tokio::sync::Semaphore>,
 }
 
 /// Checks a client-chosen id: 1 to 64 characters of `[A-Za-z0-9_.-]`.
@@ -182,6 +184,7 @@ impl Store {
     pub fn new(config: ServiceConfig) -> Store {
         Store {
             plan_cache: PlanCache::new(config.plan_cache_bytes),
+            plan_slots: Arc::new(tokio::sync::Semaphore::new(config.plan_workers.max(1))),
             config,
             maps: DashMap::new(),
             n_maps: AtomicUsize::new(0),
