@@ -17,7 +17,9 @@ from tig_client import (
     MapSpec,
     NotFound,
     Obstacle,
+    PlanOptions,
     PlannerClient,
+    PlannerKind,
     RemoveObstacle,
     ResourceExhausted,
     TigError,
@@ -116,12 +118,17 @@ def test_resource_exhausted_names_the_limit(server_factory):
     assert "max-maps" in info.value.message
 
 
-def test_deadline_exceeded(client):
-    # A dense inline map and a 1 ms deadline: the call cannot finish in time.
+def test_deadline_exceeded(client, unique_id):
+    # The exact optimum among 1,600 obstacles takes seconds; the deadline is
+    # 300 ms, long enough that the server's planner (not a transport timer
+    # racing a 1 ms deadline) is what answers.
     obstacles = tuple(Obstacle(i, 10 + (i % 40) * 24.5, 10 + (i // 40) * 24.5, 6, 4, i * 0.1) for i in range(1600))
     spec = MapSpec(bounds=Bounds(0, 0, 1000, 1000), safety_margin=1, obstacles=obstacles)
+    map_id = unique_id()
+    client.create_map(spec, map_id=map_id)
+    exact = PlanOptions(planner=PlannerKind.TANGENT_GRAPH)
     with pytest.raises(DeadlineExceeded) as info:
-        client.plan_path((0.5, 0.5), (999.5, 999.5), inline_map=spec, timeout=0.001)
+        client.plan_path((0.5, 0.5), (999.5, 999.5), map_id=map_id, options=exact, timeout=0.3)
     assert info.value.code == grpc.StatusCode.DEADLINE_EXCEEDED
 
 
