@@ -177,14 +177,16 @@ fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         args.repeat
     );
     outln!(
-        "{:<22} {:>11} {:>10} {:>10} {:>10} {:>10} {:>9}",
+        "{:<22} {:>11} {:>10} {:>10} {:>10} {:>10} {:>9} {:>9} {:>9}",
         "family",
         "solved",
         "p50 us",
         "p90 us",
         "max us",
         "verify us",
-        "p50 exp"
+        "p50 exp",
+        "/opt p50",
+        "/opt max"
     );
     for family in Family::ALL {
         let samples: Vec<_> = (1..=args.maps_or(50))
