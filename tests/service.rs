@@ -129,6 +129,21 @@ async fn change(
         .map(|r| r.into_inner())
 }
 
+/// Starts flight `flight_id` along the low lane (y = 20) of a [`corridor`]
+/// map, clear of its obstacle.
+async fn low_lane_flight(client: &mut Client, map_id: &str, flight_id: &str) {
+    client
+        .start_flight(pb::StartFlightRequest {
+            map_id: map_id.into(),
+            flight_id: flight_id.into(),
+            start: Some(p(10.0, 20.0)),
+            goal: Some(p(390.0, 20.0)),
+            ..Default::default()
+        })
+        .await
+        .unwrap();
+}
+
 fn plan_on(map_id: &str, version: u64, start: pb::Point, goal: pb::Point) -> pb::PlanPathRequest {
     pb::PlanPathRequest {
         target: Some(pb::plan_path_request::Target::MapId(map_id.into())),
@@ -1177,15 +1192,7 @@ async fn shutdown_turns_health_not_serving_and_ends_streams_cleanly() {
     let server = Server::start(config()).await;
     let mut c = server.client().await;
     create(&mut c, "m", corridor()).await;
-    c.start_flight(pb::StartFlightRequest {
-        map_id: "m".into(),
-        flight_id: "f".into(),
-        start: Some(p(10.0, 20.0)),
-        goal: Some(p(390.0, 20.0)),
-        ..Default::default()
-    })
-    .await
-    .unwrap();
+    low_lane_flight(&mut c, "m", "f").await;
     let mut wf = c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
     let mut wm = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
     next_event(&mut wf).await;
@@ -1280,15 +1287,7 @@ async fn open_streams_do_not_hold_shutdown_to_the_drain_timeout() {
     let server = Server::start(ServiceConfig { drain_timeout: Duration::from_secs(30), ..config() }).await;
     let mut c = server.client().await;
     create(&mut c, "m", corridor()).await;
-    c.start_flight(pb::StartFlightRequest {
-        map_id: "m".into(),
-        flight_id: "f".into(),
-        start: Some(p(10.0, 20.0)),
-        goal: Some(p(390.0, 20.0)),
-        ..Default::default()
-    })
-    .await
-    .unwrap();
+    low_lane_flight(&mut c, "m", "f").await;
     let mut wm = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
     next_event(&mut wm).await;
     // The health watch on a connection of its own, as a load balancer's.
@@ -1338,15 +1337,7 @@ async fn list_maps_and_flights_page_by_token() {
         .await
         .unwrap();
     }
-    c.start_flight(pb::StartFlightRequest {
-        map_id: "m2".into(),
-        flight_id: "g1".into(),
-        start: Some(p(10.0, 20.0)),
-        goal: Some(p(390.0, 20.0)),
-        ..Default::default()
-    })
-    .await
-    .unwrap();
+    low_lane_flight(&mut c, "m2", "g1").await;
 
     let lister = c.clone();
     let list_maps = |size: i32, token: String| {
