@@ -236,7 +236,11 @@ impl Flight {
         let stig = STig { params: self.params.stig.clone() };
         // A local attempt only needs "found or not", and should give up
         // early: the fallback from the position is there for the hard cases.
-        let local = STig { params: STigParams { prove_no_path: false, ..self.params.stig.clone() } };
+        // Splices are short local problems tried several at a time: one
+        // direction each keeps the replan fast.
+        let local = STig {
+            params: STigParams { prove_no_path: false, both_directions: false, ..self.params.stig.clone() },
+        };
         let local_budget = Budget {
             max_expansions: self.params.budget.max_expansions.min(LOCAL_EXPANSIONS),
             ..self.params.budget.clone()
