@@ -98,9 +98,9 @@ const MAX_GOLDEN_ITERS: usize = 100;
 /// proves when it cannot beat the best found so far. Pairs are first pruned
 /// by bounding-box and bounding-circle lower bounds against the best so far
 /// (seeded from the first vertex), per run of segments and then per segment,
-/// so the cost follows the pairs that are actually close. The value returned is the signed distance of a real point
-/// of the path (or 0 for a path that enters an ellipse by less than
-/// rounding).
+/// so the cost follows the pairs that are actually close. The value returned
+/// is the signed distance of a real point of the path (or 0 for a path that
+/// enters an ellipse by less than rounding).
 pub fn min_clearance(path: &[Point], ellipses: &[Ellipse]) -> f64 {
     if path.is_empty() || ellipses.is_empty() {
         return f64::INFINITY;

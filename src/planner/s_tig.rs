@@ -195,16 +195,13 @@ impl Planner for STig {
             // Candidates are generated toward the goal, so what one direction
             // misses (typically the approach to an endpoint tucked between
             // obstacles and the bounds) the other often finds.
-            let mut reverse = Search::new(self, scene, lifted_start);
-            let rest =
-                Budget { max_expansions: budget.max_expansions.saturating_sub(expansions), ..budget.clone() };
-            if let Ok(mut path) = reverse.run(lifted_goal, &rest) {
-                path.reverse();
+            let (found, used) = self.search_back(scene, lifted_start, lifted_goal, budget, expansions);
+            expansions += used;
+            if let Ok(path) = found {
                 outcome = Ok(path);
             }
-            expansions += reverse.expansions;
         }
-        let finish = |mut path: Vec<(Point, Option<Wrap>)>| {
+        let finish = |mut path: Route| {
             if lifted_start != start {
                 path.insert(0, (start, None));
             }
@@ -222,16 +219,10 @@ impl Planner for STig {
         if let (true, Ok(forward)) = (both, &outcome) {
             // Only a shorter path matters here, not why there is none.
             let quiet = STig { params: STigParams { prove_no_path: false, ..self.params.clone() } };
-            let mut reverse = Search::new(&quiet, scene, lifted_start);
-            let rest =
-                Budget { max_expansions: budget.max_expansions.saturating_sub(expansions), ..budget.clone() };
-            let found = reverse.run(lifted_goal, &rest);
-            expansions += reverse.expansions;
-            let shorter = found.ok().map(|mut back| {
-                back.reverse();
-                finish(back)
-            });
-            if let Some(back) = shorter.filter(|back| path_length(back) < path_length(forward)) {
+            let (found, used) = quiet.search_back(scene, lifted_start, lifted_goal, budget, expansions);
+            expansions += used;
+            if let Some(back) = found.ok().map(finish).filter(|back| path_length(back) < path_length(forward))
+            {
                 outcome = Ok(back);
             }
         }
@@ -240,6 +231,32 @@ impl Planner for STig {
             Ok(path) => Ok(Plan { waypoints: path.into_iter().map(|(p, _)| p).collect(), stats: stats(t0) }),
             Err(reason) => Err(NoPath { reason, stats: stats(t0) }),
         }
+    }
+}
+
+/// A path as the search builds it: each waypoint with the obstacle side it
+/// wraps, if any.
+type Route = Vec<(Point, Option<Wrap>)>;
+
+impl STig {
+    /// Searches from `goal` back to `start` with what `used` expansions left
+    /// of `budget`; the path comes back start first. Also returns the
+    /// expansions it took.
+    fn search_back(
+        &self,
+        scene: &Scene,
+        start: Point,
+        goal: Point,
+        budget: &Budget,
+        used: usize,
+    ) -> (Result<Route, NoPathReason>, usize) {
+        let mut reverse = Search::new(self, scene, start);
+        let rest = Budget { max_expansions: budget.max_expansions.saturating_sub(used), ..budget.clone() };
+        let found = reverse.run(goal, &rest).map(|mut path| {
+            path.reverse();
+            path
+        });
+        (found, reverse.expansions)
     }
 }
 
@@ -276,7 +293,7 @@ impl<'a> Search<'a> {
         }
     }
 
-    fn run(&mut self, start: Point, budget: &Budget) -> Result<Vec<(Point, Option<Wrap>)>, NoPathReason> {
+    fn run(&mut self, start: Point, budget: &Budget) -> Result<Route, NoPathReason> {
         self.push(Node { pos: start, parent: None, g: 0.0, wrap: None }, 0.0);
         let mut checked_connectivity = false;
         while let Some(Open { node, .. }) = self.open.pop() {
@@ -324,7 +341,7 @@ impl<'a> Search<'a> {
         idx
     }
 
-    fn path_to(&self, mut node: u32) -> Vec<(Point, Option<Wrap>)> {
+    fn path_to(&self, mut node: u32) -> Route {
         let mut path = Vec::new();
         loop {
             let n = &self.nodes[node as usize];
@@ -542,7 +559,7 @@ fn path_length(path: &[(Point, Option<Wrap>)]) -> f64 {
 }
 
 /// Pulls the path taut: shortcuts and re-wrapping until neither shortens it.
-fn tighten(scene: &Scene, path: &mut Vec<(Point, Option<Wrap>)>) {
+fn tighten(scene: &Scene, path: &mut Route) {
     let mut len = path_length(path);
     for _ in 0..TIGHTEN_PASSES {
         shortcut(scene, path, |v| v.0);
@@ -584,7 +601,7 @@ pub fn shortcut_polyline(scene: &Scene, path: &mut Vec<Point>) {
 /// Replaces each run of vertices wrapping one obstacle on one side by the
 /// circumscribed polygon between its neighbours' tangents, when that is clear
 /// and shorter.
-fn rewrap(scene: &Scene, path: &mut Vec<(Point, Option<Wrap>)>) {
+fn rewrap(scene: &Scene, path: &mut Route) {
     let mut i = 1;
     while i + 1 < path.len() {
         let Some(wrap) = path[i].1 else {
