@@ -63,6 +63,7 @@ WORKDIR /src
 COPY Cargo.toml Cargo.lock build.rs ./
 COPY proto proto
 COPY src src
+COPY crates crates
 COPY examples examples
 # crt-static links glibc in; the explicit --target keeps proc-macro crates
 # dynamic (they are loaded by the compiler, not shipped).

@@ -4,14 +4,14 @@
 //! map version the server says it planned on.
 
 use std::time::{Duration, Instant};
-use tig_planner::geometry::Point;
-use tig_planner::map::{Bounds, Map, MapFile, Obstacle, ObstacleId};
-use tig_planner::scene::Scene;
+use tig_core::geometry::Point;
+use tig_core::map::{Bounds, Map, MapFile, Obstacle, ObstacleId};
+use tig_core::scene::Scene;
+use tig_core::verify::verify_polyline;
 use tig_planner::service::convert::{pb_map_spec, pb_point};
 use tig_planner::service::pb;
 use tig_planner::service::pb::planner_service_client::PlannerServiceClient;
 use tig_planner::service::{self, ServiceConfig};
-use tig_planner::verify::verify_polyline;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 use tonic::transport::Channel;
@@ -993,7 +993,7 @@ async fn a_slow_watcher_gets_resync_and_blocks_no_one() {
         let f = c.get_flight(pb::GetFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
         // A point 30 % to 70 % of the way along the remaining raw path.
         let raw = core_points(&f.raw_path);
-        let total = tig_planner::metrics::length(&raw);
+        let total = tig_core::metrics::length(&raw);
         let mut s = total * (0.3 + 0.4 * ((k * 7) % 10) as f64 / 10.0);
         let mut at = raw[0];
         for w in raw.windows(2) {

@@ -7,14 +7,14 @@
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-use tig_planner::dynamic::{popups_across_path, simulate, Mode, Outcome, SimParams};
-use tig_planner::geometry::Point;
-use tig_planner::map::MapFile;
-use tig_planner::mapgen::{generate, scaling_map, Family};
-use tig_planner::planner::{Budget, Planner, STig, STigParams, TangentGraph, Variant};
-use tig_planner::scene::Scene;
-use tig_planner::smoothing::SmoothParams;
-use tig_planner::verify::verify_polyline;
+use tig_core::dynamic::{popups_across_path, simulate, Mode, Outcome, SimParams};
+use tig_core::geometry::Point;
+use tig_core::map::MapFile;
+use tig_core::mapgen::{generate, scaling_map, Family};
+use tig_core::planner::{Budget, Planner, STig, STigParams, TangentGraph, Variant};
+use tig_core::scene::Scene;
+use tig_core::smoothing::SmoothParams;
+use tig_core::verify::verify_polyline;
 
 #[derive(clap::Args)]
 pub struct BenchArgs {

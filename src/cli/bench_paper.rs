@@ -24,15 +24,15 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-use tig_planner::dynamic::{fly_with_planner, popups_across_path, simulate, Mode, Outcome, SimParams};
-use tig_planner::geometry::Point;
-use tig_planner::map::MapFile;
-use tig_planner::mapgen::{generate, Family};
-use tig_planner::pipeline::{plan_path, PlanFailure};
-use tig_planner::planner::{planner_by_name, AStar, Apf, Appatt, Budget, Planner, STig};
-use tig_planner::scene::Scene;
-use tig_planner::smoothing::SmoothParams;
-use tig_planner::svg::{Style, Svg};
+use tig_core::dynamic::{fly_with_planner, popups_across_path, simulate, Mode, Outcome, SimParams};
+use tig_core::geometry::Point;
+use tig_core::map::MapFile;
+use tig_core::mapgen::{generate, Family};
+use tig_core::pipeline::{plan_path, PlanFailure};
+use tig_core::planner::{planner_by_name, AStar, Apf, Appatt, Budget, Planner, STig};
+use tig_core::scene::Scene;
+use tig_core::smoothing::SmoothParams;
+use tig_core::svg::{Style, Svg};
 
 /// The static planners of table 2, in column order (the paper's six first).
 const STATIC: [&str; 10] = [
@@ -135,8 +135,8 @@ fn cell(
             table,
             family,
             planner,
-            length_m: tig_planner::metrics::length(&path),
-            turning_rad: tig_planner::metrics::turning(&path),
+            length_m: tig_core::metrics::length(&path),
+            turning_rad: tig_core::metrics::turning(&path),
             path: Some(path),
             time,
             reason: None,
@@ -169,7 +169,7 @@ fn outcome_result(outcome: &Outcome, trajectory: &[Point]) -> Result<Vec<Point>,
 pub fn run_dynamic_case(
     case: usize,
     mode: Mode,
-) -> anyhow::Result<(MapFile, Vec<tig_planner::map::Obstacle>, Vec<Cell>)> {
+) -> anyhow::Result<(MapFile, Vec<tig_core::map::Obstacle>, Vec<Cell>)> {
     let family = family_of(case);
     let file = generate(family, case as u64);
     let mut params = SimParams { mode, ..SimParams::default() };
@@ -181,7 +181,7 @@ pub fn run_dynamic_case(
     // D-TIG: the initial S-TIG plan on the known map plus every replan.
     let known = match mode {
         Mode::Partial => file.map.clone(),
-        Mode::Unknown => tig_planner::map::Map { obstacles: Vec::new(), ..file.map.clone() },
+        Mode::Unknown => tig_core::map::Map { obstacles: Vec::new(), ..file.map.clone() },
     };
     let t = Instant::now();
     let _ = STig::default().plan(&Scene::new(known)?, file.start, file.goal, &Budget::default());
@@ -210,7 +210,7 @@ pub fn run_dynamic_case(
     Ok((file, popups.into_iter().map(|p| p.obstacle).collect(), cells))
 }
 
-fn svg_case(file: &MapFile, popups: &[tig_planner::map::Obstacle], cells: &[Cell], title: &str) -> String {
+fn svg_case(file: &MapFile, popups: &[tig_core::map::Obstacle], cells: &[Cell], title: &str) -> String {
     let mut svg = Svg::new(file.map.bounds);
     svg.title(title);
     svg.obstacles(&file.map, None);

@@ -12,11 +12,11 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-use tig_planner::map::MapFile;
-use tig_planner::mapgen::{generate, generate_hard, Family, HardFamily};
-use tig_planner::pipeline::{plan_path, PlanFailure};
-use tig_planner::planner::{planner_by_name, Budget, TangentGraph, PLANNER_NAMES};
-use tig_planner::scene::Scene;
+use tig_core::map::MapFile;
+use tig_core::mapgen::{generate, generate_hard, Family, HardFamily};
+use tig_core::pipeline::{plan_path, PlanFailure};
+use tig_core::planner::{planner_by_name, Budget, TangentGraph, PLANNER_NAMES};
+use tig_core::scene::Scene;
 
 struct Run {
     length_ratio: Option<f64>,

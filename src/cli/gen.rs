@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use std::process::ExitCode;
-use tig_planner::mapgen::{generate, Family};
+use tig_core::mapgen::{generate, Family};
 
 #[derive(clap::Args)]
 pub struct GenArgs {

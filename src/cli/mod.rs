@@ -20,7 +20,7 @@ pub mod plan;
 pub mod serve;
 pub mod simulate;
 
-use tig_planner::geometry::Point;
+use tig_core::geometry::Point;
 
 /// Points as JSON arrays `[[x, y], ...]`.
 pub fn points_json(points: &[Point]) -> serde_json::Value {

@@ -5,16 +5,16 @@ use anyhow::Context;
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use tig_planner::map::MapFile;
-use tig_planner::pipeline::{plan_path, PlanFailure, PlannedPath};
-use tig_planner::planner::{planner_by_name, Budget, Planner, STig, STigParams, Variant, PLANNER_NAMES};
-use tig_planner::scene::Scene;
-use tig_planner::smoothing::SmoothParams;
-use tig_planner::svg::{Style, Svg};
+use tig_core::map::MapFile;
+use tig_core::pipeline::{plan_path, PlanFailure, PlannedPath};
+use tig_core::planner::{planner_by_name, Budget, Planner, STig, STigParams, Variant, PLANNER_NAMES};
+use tig_core::scene::Scene;
+use tig_core::smoothing::SmoothParams;
+use tig_core::svg::{Style, Svg};
 
 #[derive(clap::Args)]
 pub struct PlanArgs {
-    /// The map file (JSON map format, see the README).
+    /// The map file (JSON map format, see docs/map-format.md).
     map: PathBuf,
     /// Return the raw waypoints without Bezier smoothing.
     #[arg(long)]

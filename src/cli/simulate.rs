@@ -5,10 +5,10 @@ use anyhow::Context;
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use tig_planner::dynamic::{parse_popups_json, simulate, Mode, Outcome, Popup, SimParams, SimResult};
-use tig_planner::map::{MapFile, Obstacle};
-use tig_planner::smoothing::SmoothParams;
-use tig_planner::svg::{Style, Svg};
+use tig_core::dynamic::{parse_popups_json, simulate, Mode, Outcome, Popup, SimParams, SimResult};
+use tig_core::map::{MapFile, Obstacle};
+use tig_core::smoothing::SmoothParams;
+use tig_core::svg::{Style, Svg};
 
 #[derive(clap::Args)]
 pub struct SimulateArgs {

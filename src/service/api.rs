@@ -1,6 +1,6 @@
 //! The `tig.v1.PlannerService` handlers. Each one does the same five steps:
 //! validate and convert the request ([`super::convert`]), call the domain
-//! ([`super::store`], [`super::flights`], [`crate::pipeline`]) off the async
+//! ([`super::store`], [`super::flights`], [`tig_core::pipeline`]) off the async
 //! threads when it costs CPU, map the error in one place
 //! ([`super::status`]), and convert the answer back.
 
@@ -14,12 +14,12 @@ use super::plan_cache::PlanCache;
 use super::status::{Limit, ServiceError};
 use super::store::{Change, MapEvent, MapSession, MapVersion, Store};
 use super::watch::{watch_flight, watch_map, WatchItem, WatcherSlot};
-use crate::pipeline::{plan_path, PlanFailure};
-use crate::planner::registry::planner_by_name;
-use crate::planner::{NoPathReason, Planner};
-use crate::scene::Scene;
 use std::sync::Arc;
 use std::time::Instant;
+use tig_core::pipeline::{plan_path, PlanFailure};
+use tig_core::planner::registry::planner_by_name;
+use tig_core::planner::{NoPathReason, Planner};
+use tig_core::scene::Scene;
 use tokio::sync::watch;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};

@@ -5,13 +5,13 @@
 use super::pb;
 use super::status::ServiceError;
 use super::store::Change;
-use crate::geometry::Point;
-use crate::map::{Bounds, Map, Obstacle, ObstacleId};
-use crate::metrics::PathMetrics;
-use crate::pipeline::PlannedPath;
-use crate::planner::{Budget, NoPathReason, STig, STigParams, Variant};
-use crate::smoothing::{PathPiece, SmoothParams, SmoothedPath};
 use std::time::Duration;
+use tig_core::geometry::Point;
+use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+use tig_core::metrics::PathMetrics;
+use tig_core::pipeline::PlannedPath;
+use tig_core::planner::{Budget, NoPathReason, STig, STigParams, Variant};
+use tig_core::smoothing::{PathPiece, SmoothParams, SmoothedPath};
 
 /// Longest obstacle name, bytes.
 const MAX_NAME_BYTES: usize = 128;
@@ -108,7 +108,7 @@ pub fn changes(list: &[pb::ObstacleChange]) -> Result<Vec<Change>, ServiceError>
 pub struct PlanSetup {
     /// S-TIG with the requested parameters (flights always use it).
     pub stig: STig,
-    /// The name of another planner of [`crate::planner::registry`] to plan
+    /// The name of another planner of [`tig_core::planner::registry`] to plan
     /// with instead, when one was asked for.
     pub baseline: Option<&'static str>,
     pub smoothing: Option<SmoothParams>,
@@ -167,7 +167,7 @@ pub fn plan_options(o: Option<&pb::PlanOptions>, map: &Map) -> Result<PlanSetup,
     let min_turn_radius_m =
         o.min_turn_radius_m.map(|r| non_negative("options.min_turn_radius_m", Some(r), 0.0)).transpose()?;
     let sample_spacing_m = match o.sample_spacing_m {
-        None => crate::smoothing::DEFAULT_SAMPLE_SPACING_M,
+        None => tig_core::smoothing::DEFAULT_SAMPLE_SPACING_M,
         Some(s) if s.is_finite() && s > 0.0 => s,
         Some(s) => {
             return Err(ServiceError::invalid(

@@ -7,7 +7,7 @@
 //! transport's own timer would cancel the handler, so the client gets
 //! DEADLINE_EXCEEDED from the planner, not a bare cancellation.
 //!
-//! [`Budget`]: crate::planner::Budget
+//! [`Budget`]: tig_core::planner::Budget
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

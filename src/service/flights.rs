@@ -1,5 +1,5 @@
 //! Flights: one vehicle flying on one map, replanned incrementally by D-TIG
-//! ([`crate::dynamic::Flight`]) whenever what it knows changes.
+//! ([`tig_core::dynamic::Flight`]) whenever what it knows changes.
 //!
 //! A flight knows a subset of its map's obstacles, by mode: all of them and
 //! every change at once (KNOWN); the map at take-off and later changes once
@@ -22,12 +22,12 @@ use super::convert::{
 use super::pb;
 use super::status::{Limit, ServiceError};
 use super::store::{Change, MapEvent, MapSession, MapVersion, Store};
-use crate::dynamic::{Flight, FlightParams, ObstacleChange, ReplanKind, Update};
-use crate::geometry::Point;
-use crate::map::{Map, Obstacle, ObstacleId};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, Weak};
+use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, ReplanKind, Update};
+use tig_core::geometry::Point;
+use tig_core::map::{Map, Obstacle, ObstacleId};
 use tokio::sync::{broadcast, watch};
 
 /// What a flight knows of its map.

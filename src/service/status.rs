@@ -14,10 +14,10 @@
 //! `tig-error-reason: VERSION_MISMATCH` ([`REASON_KEY`]), so a client can
 //! tell it from the other FAILED_PRECONDITIONs without parsing the message.
 
-use crate::dynamic::FlightError;
-use crate::map::MapError;
-use crate::pipeline::PlanFailure;
-use crate::planner::NoPathReason;
+use tig_core::dynamic::FlightError;
+use tig_core::map::MapError;
+use tig_core::pipeline::PlanFailure;
+use tig_core::planner::NoPathReason;
 use tonic::{Code, Status};
 
 /// What kind of limit a request ran into.
@@ -196,7 +196,7 @@ impl From<ServiceError> for Status {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::ObstacleId;
+    use tig_core::map::ObstacleId;
 
     #[test]
     fn codes_follow_the_grpc_conventions() {

@@ -24,12 +24,12 @@ use super::flights::FlightSession;
 use super::pb;
 use super::plan_cache::PlanCache;
 use super::status::{Limit, ServiceError};
-use crate::map::{validate_obstacle, Map, Obstacle, ObstacleId};
-use crate::scene::Scene;
 use dashmap::DashMap;
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
+use tig_core::map::{validate_obstacle, Map, Obstacle, ObstacleId};
+use tig_core::scene::Scene;
 use tokio::sync::{broadcast, watch};
 
 /// One immutable version of a map.

@@ -5,13 +5,13 @@
 //! (less 1e-6 m: nothing beats the optimum); every failure must be a typed
 //! "no path", never a rejected path.
 
-use tig_planner::map::MapFile;
-use tig_planner::mapgen::{generate, Family};
-use tig_planner::metrics;
-use tig_planner::pipeline::{plan_path, PlanFailure};
-use tig_planner::planner::{planner_by_name, Budget, TangentGraph, PLANNER_NAMES};
-use tig_planner::scene::Scene;
-use tig_planner::verify::verify_polyline;
+use tig_core::map::MapFile;
+use tig_core::mapgen::{generate, Family};
+use tig_core::metrics;
+use tig_core::pipeline::{plan_path, PlanFailure};
+use tig_core::planner::{planner_by_name, Budget, TangentGraph, PLANNER_NAMES};
+use tig_core::scene::Scene;
+use tig_core::verify::verify_polyline;
 
 /// Runs every planner on the map; returns the names of those that found a path.
 fn conform(file: &MapFile) -> Vec<&'static str> {

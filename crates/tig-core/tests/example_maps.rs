@@ -2,13 +2,15 @@
 //! invalid maps are rejected with a named error, unreachable goals get "no
 //! path" with the wall, and every returned path passes the exact check.
 
-use tig_planner::map::MapFile;
-use tig_planner::planner::{Budget, NoPathReason, Planner, STig};
-use tig_planner::scene::Scene;
-use tig_planner::verify::verify_polyline;
+use tig_core::map::MapFile;
+use tig_core::planner::{Budget, NoPathReason, Planner, STig};
+use tig_core::scene::Scene;
+use tig_core::verify::verify_polyline;
 
+// Reading the shipped example maps is this test's job; the core itself reads no files.
+#[allow(clippy::disallowed_methods)]
 fn example_maps() -> Vec<(String, String)> {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/maps");
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/maps");
     let mut maps: Vec<_> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())

@@ -3,14 +3,12 @@
 //! verifies every step against every obstacle that exists; these tests assert
 //! the outcomes and check the flown trajectory once more on their own.
 
-use tig_planner::dynamic::{
-    popups_across_path, simulate, Mode, Outcome, Popup, SimParams, SimResult, Trigger,
-};
-use tig_planner::map::{MapFile, Obstacle, ObstacleId};
-use tig_planner::mapgen::{generate, Family};
-use tig_planner::planner::{Budget, Planner, STig};
-use tig_planner::scene::Scene;
-use tig_planner::verify::verify_polyline;
+use tig_core::dynamic::{popups_across_path, simulate, Mode, Outcome, Popup, SimParams, SimResult, Trigger};
+use tig_core::map::{MapFile, Obstacle, ObstacleId};
+use tig_core::mapgen::{generate, Family};
+use tig_core::planner::{Budget, Planner, STig};
+use tig_core::scene::Scene;
+use tig_core::verify::verify_polyline;
 
 fn reachable(file: &MapFile) -> bool {
     let scene = Scene::new(file.map.clone()).unwrap();
@@ -78,8 +76,10 @@ fn unknown_mode_reaches_every_reachable_goal() {
     }
 }
 
+// Reading the shipped example maps is this test's job; the core itself reads no files.
+#[allow(clippy::disallowed_methods)]
 fn example(name: &str) -> MapFile {
-    let path = format!("{}/examples/maps/{name}.json", env!("CARGO_MANIFEST_DIR"));
+    let path = format!("{}/../../examples/maps/{name}.json", env!("CARGO_MANIFEST_DIR"));
     MapFile::from_json(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 

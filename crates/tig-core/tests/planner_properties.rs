@@ -4,13 +4,13 @@
 
 use proptest::prelude::*;
 use std::f64::consts::PI;
-use tig_planner::geometry::Point;
-use tig_planner::map::{Bounds, Map, Obstacle, ObstacleId};
-use tig_planner::mapgen::{generate, Family};
-use tig_planner::pipeline::{plan_path, PlanFailure};
-use tig_planner::planner::{Budget, NoPathReason, STig};
-use tig_planner::scene::Scene;
-use tig_planner::smoothing::SmoothParams;
+use tig_core::geometry::Point;
+use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+use tig_core::mapgen::{generate, Family};
+use tig_core::pipeline::{plan_path, PlanFailure};
+use tig_core::planner::{Budget, NoPathReason, STig};
+use tig_core::scene::Scene;
+use tig_core::smoothing::SmoothParams;
 
 fn scene_of(obstacles: Vec<(f64, f64, f64, f64, f64)>, margin: f64, size: f64) -> Scene {
     let obstacles = obstacles

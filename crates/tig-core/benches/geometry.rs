@@ -3,9 +3,9 @@
 //! known answer, so it cannot time a broken query.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use tig_planner::geometry::{Ellipse, Point, SegmentHit};
-use tig_planner::mapgen::{generate, Family};
-use tig_planner::scene::Scene;
+use tig_core::geometry::{Ellipse, Point, SegmentHit};
+use tig_core::mapgen::{generate, Family};
+use tig_core::scene::Scene;
 
 fn segment_ellipse(c: &mut Criterion) {
     let e = Ellipse::new(Point::new(50.0, 50.0), 20.0, 8.0, 0.7);

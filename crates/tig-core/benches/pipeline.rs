@@ -4,13 +4,13 @@
 //! this pipeline, so these are the figures behind its throughput.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use tig_planner::mapgen::{generate, Family};
-use tig_planner::metrics::PathMetrics;
-use tig_planner::pipeline::plan_path;
-use tig_planner::planner::{Budget, Planner, STig};
-use tig_planner::scene::Scene;
-use tig_planner::smoothing::{smooth, SmoothParams};
-use tig_planner::verify::verify_polyline;
+use tig_core::mapgen::{generate, Family};
+use tig_core::metrics::PathMetrics;
+use tig_core::pipeline::plan_path;
+use tig_core::planner::{Budget, Planner, STig};
+use tig_core::scene::Scene;
+use tig_core::smoothing::{smooth, SmoothParams};
+use tig_core::verify::verify_polyline;
 
 fn pipeline_stages(c: &mut Criterion) {
     let mut group = c.benchmark_group("pipeline");

@@ -1230,9 +1230,15 @@ mod tests {
     /// `--nocapture` to see the numbers.
     #[test]
     fn paper_maps_optimum_versus_s_tig() {
-        for name in ["short_a", "dense_a", "dense_b", "utrap_a", "narrow_a"] {
-            let path = format!("{}/examples/maps/{name}.json", env!("CARGO_MANIFEST_DIR"));
-            let file = MapFile::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let maps = [
+            ("short_a", include_str!("../../../../examples/maps/short_a.json")),
+            ("dense_a", include_str!("../../../../examples/maps/dense_a.json")),
+            ("dense_b", include_str!("../../../../examples/maps/dense_b.json")),
+            ("utrap_a", include_str!("../../../../examples/maps/utrap_a.json")),
+            ("narrow_a", include_str!("../../../../examples/maps/narrow_a.json")),
+        ];
+        for (name, text) in maps {
+            let file = MapFile::from_json(text).unwrap();
             let s = Scene::new(file.map.clone()).unwrap();
             let opt = optimum(&s, file.start, file.goal);
             let stig = STig::default().plan(&s, file.start, file.goal, &Budget::default()).unwrap();

@@ -3,11 +3,11 @@
 //! tangent-graph optimum (within 5 %), so a fast wrong planner fails here.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use tig_planner::mapgen::{generate, Family};
-use tig_planner::metrics;
-use tig_planner::planner::{Budget, Planner, STig, TangentGraph};
-use tig_planner::scene::Scene;
-use tig_planner::verify::verify_polyline;
+use tig_core::mapgen::{generate, Family};
+use tig_core::metrics;
+use tig_core::planner::{Budget, Planner, STig, TangentGraph};
+use tig_core::scene::Scene;
+use tig_core::verify::verify_polyline;
 
 fn stig_per_family(c: &mut Criterion) {
     let mut group = c.benchmark_group("s-tig");
