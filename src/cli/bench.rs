@@ -11,7 +11,7 @@ use tig_core::dynamic::{popups_across_path, simulate, Mode, Outcome, SimParams};
 use tig_core::geometry::Point;
 use tig_core::map::MapFile;
 use tig_core::mapgen::{generate, scaling_map, Family};
-use tig_core::planner::{Budget, Planner, STig, STigParams, TangentGraph, Variant};
+use tig_core::planner::{Budget, Planner, PlannerKind, STig, STigParams, TangentGraph};
 use tig_core::scene::Scene;
 use tig_core::smoothing::SmoothParams;
 use tig_core::verify::verify_polyline;
@@ -163,10 +163,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
-    let variant = match args.planner.as_str() {
-        "s-tig" => Variant::CostSoFar,
-        "s-tig-paper" => Variant::Paper,
-        other => anyhow::bail!("unknown planner {other:?} (s-tig, s-tig-paper)"),
+    let kind: PlannerKind = args.planner.parse()?;
+    let Some(variant) = kind.stig_variant() else {
+        anyhow::bail!("tig bench static times S-TIG only: --planner s-tig or s-tig-paper, not {kind}")
     };
     let stig =
         STig { params: STigParams { variant, neighbour_tangents: args.thorough, ..STigParams::default() } };

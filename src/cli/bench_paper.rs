@@ -29,23 +29,23 @@ use tig_core::geometry::Point;
 use tig_core::map::MapFile;
 use tig_core::mapgen::{generate, Family};
 use tig_core::pipeline::{plan_path, PlanFailure};
-use tig_core::planner::{planner_by_name, AStar, Apf, Appatt, Budget, Planner, STig};
+use tig_core::planner::{AStar, Apf, Appatt, Budget, Planner, PlannerKind, STig};
 use tig_core::scene::Scene;
 use tig_core::smoothing::SmoothParams;
 use tig_core::svg::{Style, Svg};
 
 /// The static planners of table 2, in column order (the paper's six first).
-const STATIC: [&str; 10] = [
-    "s-tig",
-    "astar",
-    "prm",
-    "rrt-star",
-    "appatt",
-    "tangent-graph",
-    "prm-shortcut",
-    "rrt-star-shortcut",
-    "s-tig-paper",
-    "apf",
+const STATIC: [PlannerKind; 10] = [
+    PlannerKind::STig,
+    PlannerKind::AStar,
+    PlannerKind::Prm,
+    PlannerKind::RrtStar,
+    PlannerKind::Appatt,
+    PlannerKind::TangentGraph,
+    PlannerKind::PrmShortcut,
+    PlannerKind::RrtStarShortcut,
+    PlannerKind::STigPaper,
+    PlannerKind::Apf,
 ];
 
 const FAMILIES: [Family; 4] = [Family::Short, Family::Large, Family::Sparse, Family::Dense];
@@ -108,8 +108,8 @@ pub fn run_static_case(case: usize) -> (MapFile, Vec<Cell>) {
     let file = generate(family, case as u64);
     let scene = Scene::new(file.map.clone()).expect("generated maps are valid");
     let mut cells = Vec::new();
-    for name in STATIC {
-        let planner = planner_by_name(name).expect("known planner");
+    for kind in STATIC {
+        let (name, planner) = (kind.name(), kind.planner());
         let (r, time) = time_planner(&scene, planner.as_ref(), &file);
         let grid_search = (name == "astar").then(|| {
             let g = AStar::default().plan_timed(&scene, file.start, file.goal, &Budget::default());
@@ -358,7 +358,13 @@ pub fn run(out_dir: &PathBuf) -> anyhow::Result<ExitCode> {
     let t2: Vec<Cell> = all.iter().filter(|c| c.table == "2").cloned().collect();
     let t3: Vec<Cell> = all.iter().filter(|c| c.table == "3").cloned().collect();
     let t4: Vec<Cell> = all.iter().filter(|c| c.table == "4").cloned().collect();
-    table(&mut text, "Table 2: static planners (C1-C16)", &t2, &STATIC, &(1..=16).collect::<Vec<_>>());
+    table(
+        &mut text,
+        "Table 2: static planners (C1-C16)",
+        &t2,
+        &STATIC.map(PlannerKind::name),
+        &(1..=16).collect::<Vec<_>>(),
+    );
     let _ = writeln!(text);
     table(
         &mut text,
@@ -381,7 +387,7 @@ pub fn run(out_dir: &PathBuf) -> anyhow::Result<ExitCode> {
         "Summary, static: S-TIG's reduction relative to each planner (mean over cases both solved)",
         &t2,
         "s-tig",
-        &STATIC[1..],
+        &STATIC.map(PlannerKind::name)[1..],
     );
     sums.extend(summary(
         &mut text,

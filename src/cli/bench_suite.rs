@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use tig_core::map::MapFile;
 use tig_core::mapgen::{generate, generate_hard, Family, HardFamily};
 use tig_core::pipeline::{plan_path, PlanFailure};
-use tig_core::planner::{planner_by_name, Budget, TangentGraph, PLANNER_NAMES};
+use tig_core::planner::{Budget, PlannerKind, TangentGraph};
 use tig_core::scene::Scene;
 
 struct Run {
@@ -35,8 +35,8 @@ fn run_map(file: &MapFile) -> MapResult {
     let optimum = opt.as_ref().ok().map(|o| o.exact_length_m);
     let mut runs = Vec::new();
     let mut rejected = Vec::new();
-    for name in PLANNER_NAMES {
-        let planner = planner_by_name(name).expect("known planner");
+    for kind in PlannerKind::ALL {
+        let planner = kind.planner();
         let r = plan_path(&scene, planner.as_ref(), file.start, file.goal, None, &Budget::default());
         let (ratio, time) = match r {
             Ok(p) => (optimum.map(|o| p.raw.length_m / o).or(Some(f64::NAN)), p.plan_time),
@@ -78,9 +78,9 @@ pub fn run(maps: u64, out_dir: &Path) -> anyhow::Result<ExitCode> {
     );
     let mut misses = Vec::new();
     let mut rejected_all = Vec::new();
-    let stig = PLANNER_NAMES.iter().position(|n| *n == "s-tig").expect("s-tig is listed");
-    let astar = PLANNER_NAMES.iter().position(|n| *n == "astar").expect("astar is listed");
-    let tg = PLANNER_NAMES.iter().position(|n| *n == "tangent-graph").expect("tangent-graph is listed");
+    let column = |kind| PlannerKind::ALL.iter().position(|k| *k == kind).expect("every kind is listed");
+    let (stig, astar, tg) =
+        (column(PlannerKind::STig), column(PlannerKind::AStar), column(PlannerKind::TangentGraph));
     for (family, files) in &groups {
         // Two workers (the machine has two cores); each map's planners run
         // one after another on one worker, so its time ratios compare like with like.
@@ -109,7 +109,7 @@ pub fn run(maps: u64, out_dir: &Path) -> anyhow::Result<ExitCode> {
             "  {:<18} {:>9} {:>11} {:>11} {:>12} {:>14}",
             "planner", "success", "len/opt p50", "len/opt max", "time ms p50", "time/S-TIG p50"
         );
-        for (i, name) in PLANNER_NAMES.iter().enumerate() {
+        for (i, name) in PlannerKind::ALL.map(PlannerKind::name).iter().enumerate() {
             let solved = results.iter().filter(|r| r.solvable && r.runs[i].length_ratio.is_some()).count();
             let mut ratios: Vec<f64> =
                 results.iter().filter(|r| r.solvable).filter_map(|r| r.runs[i].length_ratio).collect();

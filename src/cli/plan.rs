@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use tig_core::map::MapFile;
 use tig_core::pipeline::{plan_path, PlanFailure, PlannedPath};
-use tig_core::planner::{planner_by_name, Budget, Planner, STig, STigParams, Variant, PLANNER_NAMES};
+use tig_core::planner::{Budget, Planner, PlannerKind, STig, STigParams};
 use tig_core::scene::Scene;
 use tig_core::smoothing::SmoothParams;
 use tig_core::svg::{Style, Svg};
@@ -73,18 +73,14 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
         Ok(f) => f,
         Err(e) => return fail("invalid", "error", e.to_string(), 1),
     };
-    let stig = stig_from_args(args);
-    let planner: Box<dyn Planner> = match (&stig, planner_by_name(&args.planner)) {
-        (Some(stig), _) => Box::new(stig.clone()),
-        (None, Some(p)) => p,
-        (None, None) => {
-            return fail(
-                "invalid",
-                "error",
-                format!("unknown planner {:?} ({})", args.planner, PLANNER_NAMES.join(", ")),
-                1,
-            )
-        }
+    let kind = match args.planner.parse::<PlannerKind>() {
+        Ok(kind) => kind,
+        Err(e) => return fail("invalid", "error", e.to_string(), 1),
+    };
+    let stig = stig_from_args(args, kind);
+    let planner: Box<dyn Planner> = match &stig {
+        Some(stig) => Box::new(stig.clone()),
+        None => kind.planner(),
     };
     let params = stig.map(|s| s.params).unwrap_or_default();
     if let Some(r) = args.min_turn_radius.filter(|r| !(r.is_finite() && *r > 0.0)) {
@@ -132,12 +128,8 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
     }
 }
 
-fn stig_from_args(args: &PlanArgs) -> Option<STig> {
-    let variant = match args.planner.as_str() {
-        "s-tig" => Variant::CostSoFar,
-        "s-tig-paper" => Variant::Paper,
-        _ => return None,
-    };
+fn stig_from_args(args: &PlanArgs, kind: PlannerKind) -> Option<STig> {
+    let variant = kind.stig_variant()?;
     let mut params = STigParams { variant, ..STigParams::default() };
     if let Some(a) = args.alpha {
         params.alpha = a;

@@ -17,7 +17,6 @@ use super::watch::{watch_flight, watch_map, WatchItem, WatcherSlot};
 use std::sync::Arc;
 use std::time::Instant;
 use tig_core::pipeline::{plan_path, PlanFailure};
-use tig_core::planner::registry::planner_by_name;
 use tig_core::planner::{NoPathReason, Planner};
 use tig_core::scene::Scene;
 use tokio::sync::watch;
@@ -225,8 +224,7 @@ impl PlannerService for Api {
             setup.budget.cancel = Some(cancel.flag());
             let planner: Box<dyn Planner + Send + Sync> = match setup.baseline {
                 None => Box::new(setup.stig.clone()),
-                Some(name) => planner_by_name(name)
-                    .ok_or_else(|| ServiceError::Internal(format!("planner {name} is not registered")))?,
+                Some(kind) => kind.planner(),
             };
             let planner_name = planner.name();
             let slots = self.store.plan_slots.clone();

@@ -10,7 +10,7 @@ use tig_core::geometry::Point;
 use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
 use tig_core::metrics::PathMetrics;
 use tig_core::pipeline::PlannedPath;
-use tig_core::planner::{Budget, NoPathReason, STig, STigParams, Variant};
+use tig_core::planner::{Budget, NoPathReason, PlannerKind, STig, STigParams, Variant};
 use tig_core::smoothing::{PathPiece, SmoothParams, SmoothedPath};
 
 /// Longest obstacle name, bytes.
@@ -108,11 +108,27 @@ pub fn changes(list: &[pb::ObstacleChange]) -> Result<Vec<Change>, ServiceError>
 pub struct PlanSetup {
     /// S-TIG with the requested parameters (flights always use it).
     pub stig: STig,
-    /// The name of another planner of [`tig_core::planner::registry`] to plan
-    /// with instead, when one was asked for.
-    pub baseline: Option<&'static str>,
+    /// Another planner to plan with instead, when one was asked for.
+    pub baseline: Option<PlannerKind>,
     pub smoothing: Option<SmoothParams>,
     pub budget: Budget,
+}
+
+/// The planner a request names; unspecified is S-TIG, the default.
+fn planner_kind(value: i32) -> Result<PlannerKind, ServiceError> {
+    Ok(match pb::PlannerKind::try_from(value) {
+        Ok(pb::PlannerKind::Unspecified | pb::PlannerKind::STig) => PlannerKind::STig,
+        Ok(pb::PlannerKind::STigPaper) => PlannerKind::STigPaper,
+        Ok(pb::PlannerKind::Astar) => PlannerKind::AStar,
+        Ok(pb::PlannerKind::Prm) => PlannerKind::Prm,
+        Ok(pb::PlannerKind::PrmShortcut) => PlannerKind::PrmShortcut,
+        Ok(pb::PlannerKind::RrtStar) => PlannerKind::RrtStar,
+        Ok(pb::PlannerKind::RrtStarShortcut) => PlannerKind::RrtStarShortcut,
+        Ok(pb::PlannerKind::TangentGraph) => PlannerKind::TangentGraph,
+        Ok(pb::PlannerKind::Appatt) => PlannerKind::Appatt,
+        Ok(pb::PlannerKind::Apf) => PlannerKind::Apf,
+        Err(_) => return Err(ServiceError::invalid("options.planner", format!("unknown planner {value}"))),
+    })
 }
 
 /// Checks the options against `map` (the sample spacing's floor depends on
@@ -120,21 +136,9 @@ pub struct PlanSetup {
 pub fn plan_options(o: Option<&pb::PlanOptions>, map: &Map) -> Result<PlanSetup, ServiceError> {
     let default = pb::PlanOptions::default();
     let o = o.unwrap_or(&default);
-    let (variant, baseline) = match pb::PlannerKind::try_from(o.planner) {
-        Ok(pb::PlannerKind::Unspecified | pb::PlannerKind::STig) => (Variant::CostSoFar, None),
-        Ok(pb::PlannerKind::STigPaper) => (Variant::Paper, None),
-        Ok(pb::PlannerKind::Astar) => (Variant::CostSoFar, Some("astar")),
-        Ok(pb::PlannerKind::Prm) => (Variant::CostSoFar, Some("prm")),
-        Ok(pb::PlannerKind::PrmShortcut) => (Variant::CostSoFar, Some("prm-shortcut")),
-        Ok(pb::PlannerKind::RrtStar) => (Variant::CostSoFar, Some("rrt-star")),
-        Ok(pb::PlannerKind::RrtStarShortcut) => (Variant::CostSoFar, Some("rrt-star-shortcut")),
-        Ok(pb::PlannerKind::TangentGraph) => (Variant::CostSoFar, Some("tangent-graph")),
-        Ok(pb::PlannerKind::Appatt) => (Variant::CostSoFar, Some("appatt")),
-        Ok(pb::PlannerKind::Apf) => (Variant::CostSoFar, Some("apf")),
-        Err(_) => {
-            return Err(ServiceError::invalid("options.planner", format!("unknown planner {}", o.planner)))
-        }
-    };
+    let kind = planner_kind(o.planner)?;
+    let variant = kind.stig_variant().unwrap_or(Variant::CostSoFar);
+    let baseline = kind.stig_variant().is_none().then_some(kind);
     if baseline.is_some() {
         let stig_only = [
             ("options.alpha", o.alpha.is_some()),

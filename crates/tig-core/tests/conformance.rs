@@ -9,7 +9,7 @@ use tig_core::map::MapFile;
 use tig_core::mapgen::{generate, Family};
 use tig_core::metrics;
 use tig_core::pipeline::{plan_path, PlanFailure};
-use tig_core::planner::{planner_by_name, Budget, TangentGraph, PLANNER_NAMES};
+use tig_core::planner::{Budget, PlannerKind, TangentGraph};
 use tig_core::scene::Scene;
 use tig_core::verify::verify_polyline;
 
@@ -21,8 +21,8 @@ fn conform(file: &MapFile) -> Vec<&'static str> {
         .expect("generated maps are reachable")
         .exact_length_m;
     let mut solved = Vec::new();
-    for name in PLANNER_NAMES {
-        let planner = planner_by_name(name).unwrap();
+    for kind in PlannerKind::ALL {
+        let (name, planner) = (kind.name(), kind.planner());
         match plan_path(&scene, planner.as_ref(), file.start, file.goal, None, &Budget::default()) {
             Ok(path) => {
                 verify_polyline(&scene, &path.waypoints).unwrap();

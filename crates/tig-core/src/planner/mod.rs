@@ -30,7 +30,7 @@ pub use apf::{Apf, ApfParams};
 pub use appatt::Appatt;
 pub use astar::{AStar, AStarParams, GridPlan};
 pub use prm::{Prm, PrmParams};
-pub use registry::{planner_by_name, PLANNER_NAMES};
+pub use registry::{PlannerKind, UnknownPlanner};
 pub use rrt_star::{RrtStar, RrtStarParams};
 
 /// An entry of a best-first search's open set: `BinaryHeap` is a max-heap,
