@@ -26,6 +26,7 @@ pub mod geometry;
 pub mod map;
 pub mod mapgen;
 pub mod metrics;
+pub mod numeric;
 pub mod pipeline;
 pub mod planner;
 pub mod scene;

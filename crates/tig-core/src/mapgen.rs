@@ -64,6 +64,7 @@
 
 use crate::geometry::Point;
 use crate::map::{Bounds, Map, MapFile, Obstacle, ObstacleId};
+use crate::numeric::rng::Xoshiro256StarStar as Rng;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -1068,60 +1069,6 @@ fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
-/// SplitMix64 (Steele, Lea and Flood, 2014; Vigna's `splitmix64.c`), used
-/// only to turn a seed into xoshiro state.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-}
-
-/// xoshiro256** 1.0 (Blackman and Vigna, 2018; `xoshiro256starstar.c`).
-#[derive(Debug, Clone, PartialEq)]
-struct Rng {
-    s: [u64; 4],
-}
-
-impl Rng {
-    /// The generator for one (seed, stream) pair. The stream is hashed into
-    /// the SplitMix64 seed so nearby streams start far apart; four
-    /// consecutive SplitMix64 outputs are never all zero, the one state
-    /// xoshiro cannot leave.
-    fn new(seed: u64, stream: u64) -> Rng {
-        let mut sm = SplitMix64(seed ^ SplitMix64(stream).next_u64());
-        Rng { s: [sm.next_u64(), sm.next_u64(), sm.next_u64(), sm.next_u64()] }
-    }
-
-    fn next_u64(&mut self) -> u64 {
-        let s = &mut self.s;
-        let result = s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
-        let t = s[1] << 17;
-        s[2] ^= s[0];
-        s[3] ^= s[1];
-        s[1] ^= s[2];
-        s[0] ^= s[3];
-        s[2] ^= t;
-        s[3] = s[3].rotate_left(45);
-        result
-    }
-
-    /// Uniform in `[0, 1)` on the 2^53 grid: the top 53 bits, exactly scaled.
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    /// Uniform in `[lo, hi)` (or `lo` when `lo == hi`).
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1132,43 +1079,6 @@ mod tests {
 
     fn built(family: Family, seed: u64) -> Built {
         build(&family.params(), &format!("{family}-{seed}"), seed, family.stream_tag())
-    }
-
-    #[test]
-    fn splitmix64_matches_the_published_outputs() {
-        let mut sm = SplitMix64(0);
-        let got: Vec<u64> = (0..4).map(|_| sm.next_u64()).collect();
-        assert_eq!(got, [0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4, 0x06C45D188009454F, 0xF88BB8A8724C81EC]);
-    }
-
-    #[test]
-    fn xoshiro256starstar_matches_the_reference_implementation() {
-        // First outputs of xoshiro256starstar.c from state {1, 2, 3, 4}, as
-        // rand_xoshiro's `reference` test lists them.
-        let mut rng = Rng { s: [1, 2, 3, 4] };
-        let got: Vec<u64> = (0..10).map(|_| rng.next_u64()).collect();
-        let want = [
-            11520,
-            0,
-            1509978240,
-            1215971899390074240,
-            1216172134540287360,
-            607988272756665600,
-            16172922978634559625,
-            8476171486693032832,
-            10595114339597558777,
-            2904607092377533576,
-        ];
-        assert_eq!(got, want);
-    }
-
-    #[test]
-    fn unit_draws_stay_in_the_half_open_interval() {
-        let mut rng = Rng::new(7, 0);
-        let draws: Vec<f64> = (0..10_000).map(|_| rng.unit()).collect();
-        assert!(draws.iter().all(|&u| (0.0..1.0).contains(&u)));
-        let mean = draws.iter().sum::<f64>() / draws.len() as f64;
-        assert!((mean - 0.5).abs() < 0.02, "mean {mean}");
     }
 
     #[test]

@@ -19,6 +19,7 @@
 
 use crate::geometry::boxes::{segment_runs, Aabb, BoxSweep};
 use crate::geometry::{cross, Ellipse, Point, SegmentHit, Vector};
+use crate::numeric::golden::{GoldenSection, INV_PHI};
 use crate::scene::Scene;
 
 /// Path length, Eq. 4: the sum of the segment lengths, metres.
@@ -69,9 +70,6 @@ pub fn turning_paper_eq6(path: &[Point]) -> f64 {
         })
         .sum()
 }
-
-/// Golden-section ratio `1 / phi`.
-const INV_PHI: f64 = 0.618_033_988_749_894_8;
 
 /// A pair's search stops once its best value is within this of the proven
 /// lower bound, metres. Far below anything a clearance is compared with, and
@@ -211,29 +209,24 @@ fn plain_point_segment_distance(px: f64, py: f64, ax: f64, ay: f64, bx: f64, by:
 fn golden_min(e: &Ellipse, p: &Point, q: &Point, cutoff: f64) -> f64 {
     let d = q - p;
     let f = |t: f64| e.signed_distance(&(p + d * t));
-    let (mut a, mut b) = (0.0, 1.0);
-    let (mut fa, mut fb) = (f(a), f(b));
-    let mut x1 = b - INV_PHI * (b - a);
-    let mut x2 = a + INV_PHI * (b - a);
-    let (mut f1, mut f2) = (f(x1), f(x2));
-    let mut best = fa.min(fb).min(f1).min(f2);
+    let (mut fa, mut fb) = (f(0.0), f(1.0));
+    let mut g = GoldenSection::new(&f, 0.0, 1.0, INV_PHI);
+    let mut best = fa.min(fb).min(g.f1).min(g.f2);
     for _ in 0..MAX_GOLDEN_ITERS {
-        let lb = convex_lower_bound([a, x1, x2, b], [fa, f1, f2, fb]);
+        let lb = convex_lower_bound([g.lo, g.x1, g.x2, g.hi], [fa, g.f1, g.f2, fb]);
         if lb > cutoff || best - lb <= CLEARANCE_TOL_M {
             break;
         }
         // Convexity: the side of the larger interior value cannot hold the
         // minimum.
-        if f1 <= f2 {
-            (b, fb, x2, f2) = (x2, f2, x1, f1);
-            x1 = b - INV_PHI * (b - a);
-            f1 = f(x1);
-            best = best.min(f1);
+        if g.f1 <= g.f2 {
+            fb = g.f2;
+            g.keep_left(&f);
+            best = best.min(g.f1);
         } else {
-            (a, fa, x1, f1) = (x1, f1, x2, f2);
-            x2 = a + INV_PHI * (b - a);
-            f2 = f(x2);
-            best = best.min(f2);
+            fa = g.f1;
+            g.keep_right(&f);
+            best = best.min(g.f2);
         }
     }
     // A segment that enters by a hair could still round to a positive

@@ -56,6 +56,7 @@
 
 use crate::geometry::tolerance::CLEAR_DEPTH_REL;
 use crate::geometry::{cross, Ellipse, Point, SegmentHit, Vector};
+use crate::numeric::quadrature::{adaptive, gauss_legendre_5};
 use crate::scene::Scene;
 use std::collections::HashMap;
 
@@ -258,7 +259,7 @@ impl QuadBezier {
             })
             .filter(|(a, b)| b > a)
             .map(|(a, b)| {
-                adaptive_gauss_legendre(&speed, a, b, gauss_legendre_5(&speed, a, b), 0.25 * tol, 40)
+                adaptive(gauss_legendre_5, &speed, a, b, gauss_legendre_5(&speed, a, b), 0.25 * tol, 40)
             })
             .sum()
     }
@@ -357,40 +358,6 @@ const TABLE_EVENNESS: f64 = 1e-3;
 struct SampleBuffers {
     cumulative: Vec<f64>,
     params: Vec<f64>,
-}
-
-/// Five-point Gauss-Legendre quadrature of `f` over `[a, b]`.
-fn gauss_legendre_5(f: &impl Fn(f64) -> f64, a: f64, b: f64) -> f64 {
-    const NODES: [f64; 5] = [
-        -0.906_179_845_938_664,
-        -0.538_469_310_105_683_1,
-        0.0,
-        0.538_469_310_105_683_1,
-        0.906_179_845_938_664,
-    ];
-    const WEIGHTS: [f64; 5] = [
-        0.236_926_885_056_189_1,
-        0.478_628_670_499_366_5,
-        0.568_888_888_888_888_9,
-        0.478_628_670_499_366_5,
-        0.236_926_885_056_189_1,
-    ];
-    let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
-    NODES.iter().zip(WEIGHTS).map(|(x, w)| w * f(mid + half * x)).sum::<f64>() * half
-}
-
-/// Halves `[a, b]` until the two halves agree with the whole to `tol`.
-fn adaptive_gauss_legendre(f: &impl Fn(f64) -> f64, a: f64, b: f64, whole: f64, tol: f64, depth: u32) -> f64 {
-    let m = 0.5 * (a + b);
-    let (left, right) = (gauss_legendre_5(f, a, m), gauss_legendre_5(f, m, b));
-    let err = (left + right - whole).abs();
-    // NaN (from non-finite input) must stop the recursion, not feed it.
-    if depth == 0 || err.is_nan() || err <= tol {
-        left + right
-    } else {
-        adaptive_gauss_legendre(f, a, m, left, 0.5 * tol, depth - 1)
-            + adaptive_gauss_legendre(f, m, b, right, 0.5 * tol, depth - 1)
-    }
 }
 
 /// One piece of a smoothed path, in order from start to goal.

@@ -11,7 +11,6 @@ pub mod astar;
 pub mod connectivity;
 pub mod prm;
 pub mod registry;
-pub mod rng;
 pub mod rrt_star;
 pub mod s_tig;
 pub mod tangent_graph;
@@ -32,6 +31,10 @@ pub use astar::{AStar, AStarParams, GridPlan};
 pub use prm::{Prm, PrmParams};
 pub use registry::{planner_by_name, PLANNER_NAMES};
 pub use rrt_star::{RrtStar, RrtStarParams};
+
+/// The planners' seeded generator, at its old path for callers outside the
+/// crate; it lives in [`crate::numeric::rng`] with the map generator's.
+pub use crate::numeric::rng;
 
 /// An entry of a best-first search's open set: `BinaryHeap` is a max-heap,
 /// so the order is reversed on the key; ties go to the newer node.

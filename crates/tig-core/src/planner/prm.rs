@@ -10,9 +10,9 @@
 //!
 //! Samples come from a fixed seed, so the answer is the same on every run.
 
-use super::rng::SplitMix64;
 use super::{shortcut_polyline, Budget, NoPath, NoPathReason, Plan, PlanStats, Planner};
 use crate::geometry::Point;
+use crate::numeric::rng::SplitMix64;
 use crate::scene::Scene;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;

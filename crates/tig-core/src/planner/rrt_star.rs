@@ -8,9 +8,9 @@
 //! As with [`super::Prm`], the plain variant returns the tree path as is and
 //! [`RrtStar::shortcut`] the taut version (`rrt-star-shortcut`). Fixed seed.
 
-use super::rng::SplitMix64;
 use super::{shortcut_polyline, Budget, NoPath, NoPathReason, Plan, PlanStats, Planner};
 use crate::geometry::Point;
+use crate::numeric::rng::SplitMix64;
 use crate::scene::Scene;
 use std::time::Instant;
 

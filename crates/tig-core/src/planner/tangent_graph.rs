@@ -75,6 +75,8 @@ use super::{connectivity, Budget, NoPath, NoPathReason, Open, Plan, PlanStats, P
 use crate::geometry::tolerance::TANGENT_GROWTH;
 use crate::geometry::{Ellipse, Point, Vector};
 use crate::map::Bounds;
+use crate::numeric::golden::{GoldenSection, INV_PHI_FROM_SQRT5};
+use crate::numeric::quadrature::{adaptive, gauss_legendre_8};
 use crate::scene::Scene;
 use std::collections::BinaryHeap;
 use std::f64::consts::{PI, TAU};
@@ -473,30 +475,24 @@ fn bracketed_root(f: &impl Fn(f64) -> f64, (mut a, mut fa): (f64, f64), (mut b, 
 /// Searches the minimum of `f` on `[lo, hi]` by golden section (exact for a
 /// unimodal `f`) and returns the first point found where `f` is negative,
 /// with its value, or `None`.
-fn dip_below_zero(f: &impl Fn(f64) -> f64, mut lo: f64, mut hi: f64) -> Option<(f64, f64)> {
-    let r = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut x1, mut x2) = (hi - r * (hi - lo), lo + r * (hi - lo));
-    let (mut f1, mut f2) = (f(x1), f(x2));
+fn dip_below_zero(f: &impl Fn(f64) -> f64, lo: f64, hi: f64) -> Option<(f64, f64)> {
+    let mut g = GoldenSection::new(f, lo, hi, INV_PHI_FROM_SQRT5);
     for _ in 0..100 {
-        if f1 < 0.0 {
-            return Some((x1, f1));
+        if g.f1 < 0.0 {
+            return Some((g.x1, g.f1));
         }
-        if f2 < 0.0 {
-            return Some((x2, f2));
+        if g.f2 < 0.0 {
+            return Some((g.x2, g.f2));
         }
         // Near the minimum f is quadratic, so locating it to 1e-10 rad gets
         // its value to rounding.
-        if x2 - x1 <= 1e-10 {
+        if g.x2 - g.x1 <= 1e-10 {
             return None;
         }
-        if f1 < f2 {
-            (hi, x2, f2) = (x2, x1, f1);
-            x1 = hi - r * (hi - lo);
-            f1 = f(x1);
+        if g.f1 < g.f2 {
+            g.keep_left(f);
         } else {
-            (lo, x1, f1) = (x1, x2, f2);
-            x2 = lo + r * (hi - lo);
-            f2 = f(x2);
+            g.keep_right(f);
         }
     }
     None
@@ -559,30 +555,10 @@ fn arc_length(e: &Ellipse, phi0: f64, sweep: f64) -> f64 {
     (0..n)
         .map(|i| {
             let (x0, x1) = (lo + i as f64 * w, lo + (i + 1) as f64 * w);
-            let whole = gauss_legendre8(&speed, x0, x1);
-            adaptive_gl(&speed, x0, x1, whole, 1e-14 * e.a.max(e.b) * w.max(1e-3), 40)
+            let whole = gauss_legendre_8(&speed, x0, x1);
+            adaptive(gauss_legendre_8, &speed, x0, x1, whole, 1e-14 * e.a.max(e.b) * w.max(1e-3), 40)
         })
         .sum()
-}
-
-fn adaptive_gl(f: &impl Fn(f64) -> f64, x0: f64, x1: f64, whole: f64, tol: f64, depth: u32) -> f64 {
-    let mid = 0.5 * (x0 + x1);
-    let (left, right) = (gauss_legendre8(f, x0, mid), gauss_legendre8(f, mid, x1));
-    if depth == 0 || (left + right - whole).abs() <= tol {
-        left + right
-    } else {
-        adaptive_gl(f, x0, mid, left, 0.5 * tol, depth - 1)
-            + adaptive_gl(f, mid, x1, right, 0.5 * tol, depth - 1)
-    }
-}
-
-fn gauss_legendre8(f: &impl Fn(f64) -> f64, x0: f64, x1: f64) -> f64 {
-    const NODES: [f64; 4] =
-        [0.183_434_642_495_649_8, 0.525_532_409_916_329, 0.796_666_477_413_626_7, 0.960_289_856_497_536_3];
-    const WEIGHTS: [f64; 4] =
-        [0.362_683_783_378_362, 0.313_706_645_877_887_3, 0.222_381_034_453_374_5, 0.101_228_536_290_376_3];
-    let (c, h) = (0.5 * (x0 + x1), 0.5 * (x1 - x0));
-    h * NODES.iter().zip(WEIGHTS).map(|(x, w)| w * (f(c - h * x) + f(c + h * x))).sum::<f64>()
 }
 
 /// How an edge of the graph runs.
