@@ -3,7 +3,8 @@
 //! verifier and the clearance measure. Both must stay independent of the
 //! scene's grid index, so they narrow their pairs with this instead: two
 //! binary searches on the boxes' left edges, then a box test of a few flops
-//! before any ellipse query.
+//! before any ellipse query. The smoother's obstacle prefilter uses the same
+//! boxes (of control triangles and of ellipses).
 
 use super::{Ellipse, Point};
 
@@ -51,6 +52,28 @@ impl Aabb {
                 max_y: b.max_y.max(p.y),
             },
         )
+    }
+
+    /// The box of the triangle `a b c`.
+    pub fn of_triangle(a: &Point, b: &Point, c: &Point) -> Aabb {
+        Aabb {
+            min_x: a.x.min(b.x).min(c.x),
+            min_y: a.y.min(b.y).min(c.y),
+            max_x: a.x.max(b.x).max(c.x),
+            max_y: a.y.max(b.y).max(c.y),
+        }
+    }
+
+    /// The centre of the box.
+    pub fn center(&self) -> Point {
+        Point::new((self.min_x + self.max_x) * 0.5, (self.min_y + self.max_y) * 0.5)
+    }
+
+    /// Whether the closed boxes may share a point: [`Aabb::overlaps`], except
+    /// that a NaN coordinate counts as overlapping, so a conservative reject
+    /// test never drops a box it cannot compare.
+    pub fn may_overlap(&self, o: &Aabb) -> bool {
+        !(self.max_x < o.min_x || self.min_x > o.max_x || self.max_y < o.min_y || self.min_y > o.max_y)
     }
 
     /// Whether the closed boxes share a point.

@@ -5,10 +5,13 @@
 //! frame (or the unit-circle frame it scales to) and the world-frame entry
 //! point transforms in and out, in the manner of parry's shape queries.
 
+pub mod bezier;
 pub mod boxes;
 pub mod ellipse;
 pub mod tolerance;
+pub mod triangle;
 
+pub use bezier::QuadBezier;
 pub use ellipse::{Ellipse, LineIntersection, SegmentHit, TangentPair};
 
 /// A position in the plane, metres.
