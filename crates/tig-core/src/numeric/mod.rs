@@ -12,3 +12,4 @@
 pub mod golden;
 pub mod quadrature;
 pub mod rng;
+pub mod trig;
