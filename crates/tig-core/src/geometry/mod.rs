@@ -6,6 +6,7 @@
 //! point transforms in and out, in the manner of parry's shape queries.
 
 pub mod bezier;
+pub mod bitangent;
 pub mod boxes;
 pub mod ellipse;
 pub mod tolerance;
