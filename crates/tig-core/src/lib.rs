@@ -8,17 +8,24 @@
 //! gRPC service (the root package, `tig-planner`) depend on this crate.
 //!
 //! # Layout
-//! - [`geometry`]: points, rotated ellipses and their queries, the tolerance policy.
+//! - [`geometry`]: points, rotated ellipses and their queries (segments,
+//!   tangents, distance), the quadratic Bézier curve, triangle and
+//!   bitangent queries, bounding boxes, the tolerance policy.
+//! - [`numeric`]: the shared numeric routines, each written once:
+//!   Gauss-Legendre quadrature, golden-section search, the seeded generators
+//!   (SplitMix64, xoshiro256**), platform-independent `sin_cos`.
 //! - [`map`]: maps, obstacles with ids, validation, the JSON map format.
 //! - [`scene`]: a validated map prepared for planning (inflated ellipses, grid index).
 //! - [`planner`]: the planner interface, S-TIG (paper section 4.1), the
-//!   baselines and the connectivity proof of "no path".
-//! - [`smoothing`]: collision-checked quadratic Bezier smoothing (section 4.3).
+//!   baselines, the exact tangent graph and the connectivity proof of "no path".
+//! - [`smoothing`]: collision-checked quadratic Bézier smoothing (section 4.3),
+//!   one concern per file (parameters, turns, cut search, clearance, polyline).
 //! - [`metrics`]: length, turning, clearance (section 5.2).
 //! - [`verify`]: the exact collision check every returned path passes.
 //! - [`pipeline`]: plan, verify, smooth, verify, measure: the one entry point for front ends.
 //! - [`dynamic`]: D-TIG (section 4.2): the incremental replanner and the flight simulator.
-//! - [`mapgen`]: seeded random maps of the paper's families.
+//! - [`mapgen`]: seeded random maps of the paper's families (families,
+//!   placement, the reachability raster, the hard families).
 //! - [`svg`]: pictures of maps and paths.
 
 pub mod dynamic;

@@ -51,6 +51,36 @@ pub enum PlanFailure {
 
 /// Plans from `start` to `goal`, verifies, smooths (when `smoothing` is
 /// given) and measures.
+///
+/// ```
+/// use tig_core::geometry::Point;
+/// use tig_core::pipeline::plan_path;
+/// use tig_core::planner::{Budget, STig};
+/// use tig_core::smoothing::SmoothParams;
+/// use tig_core::verify::verify_polyline;
+/// use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+/// use tig_core::scene::Scene;
+///
+/// // One 10 x 5 m obstacle in the middle of a 100 m square, 1 m margin.
+/// let obstacle = Obstacle { id: ObstacleId::Int(0), x: 50.0, y: 50.0, a: 10.0, b: 5.0, theta: 0.0 };
+/// let map = Map {
+///     name: "one".into(),
+///     bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
+///     safety_margin: 1.0,
+///     obstacles: vec![obstacle],
+/// };
+/// let scene = Scene::new(map).unwrap();
+///
+/// let (start, goal) = (Point::new(10.0, 50.0), Point::new(90.0, 50.0));
+/// let smoothing = SmoothParams::default();
+/// let path = plan_path(&scene, &STig::default(), start, goal, Some(&smoothing), &Budget::default()).unwrap();
+/// assert_eq!(path.planner, "s-tig");
+/// assert_eq!((path.waypoints[0], *path.waypoints.last().unwrap()), (start, goal));
+/// // The flyable (smoothed) polyline has passed the exact check, and is no
+/// // longer than the raw path it smooths.
+/// assert_eq!(verify_polyline(&scene, path.flyable()), Ok(()));
+/// assert!(path.smooth.unwrap().length_m <= path.raw.length_m + 1e-9);
+/// ```
 pub fn plan_path(
     scene: &Scene,
     planner: &dyn Planner,

@@ -41,6 +41,29 @@ struct Grid {
 
 impl Scene {
     /// Validates the map and builds the index.
+    ///
+    /// ```
+    /// use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+    /// use tig_core::scene::Scene;
+    ///
+    /// // One 10 x 5 m obstacle in the middle of a 100 m square, 1 m margin.
+    /// let obstacle = Obstacle { id: ObstacleId::Int(0), x: 50.0, y: 50.0, a: 10.0, b: 5.0, theta: 0.0 };
+    /// let map = Map {
+    ///     name: "one".into(),
+    ///     bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
+    ///     safety_margin: 1.0,
+    ///     obstacles: vec![obstacle],
+    /// };
+    /// let scene = Scene::new(map).unwrap();
+    /// // The planner sees the obstacle grown by the margin.
+    /// assert_eq!(scene.inflated()[0].a, 11.0);
+    /// assert!(scene.is_clear(&tig_core::geometry::Point::new(10.0, 10.0), &tig_core::geometry::Point::new(90.0, 10.0)));
+    ///
+    /// // An invalid map is refused with a reason.
+    /// let mut bad = scene.map().clone();
+    /// bad.safety_margin = -1.0;
+    /// assert!(Scene::new(bad).is_err());
+    /// ```
     pub fn new(map: Map) -> Result<Scene, MapError> {
         map.validate()?;
         let inflated = map.inflated_ellipses();

@@ -24,6 +24,28 @@ pub enum Violation {
 }
 
 /// Checks a polyline; `Ok` means collision-free and inside the bounds.
+///
+/// ```
+/// use tig_core::geometry::Point;
+/// use tig_core::verify::{verify_polyline, Violation};
+/// use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+/// use tig_core::scene::Scene;
+///
+/// // One 10 x 5 m obstacle in the middle of a 100 m square, 1 m margin.
+/// let obstacle = Obstacle { id: ObstacleId::Int(0), x: 50.0, y: 50.0, a: 10.0, b: 5.0, theta: 0.0 };
+/// let map = Map {
+///     name: "one".into(),
+///     bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
+///     safety_margin: 1.0,
+///     obstacles: vec![obstacle],
+/// };
+/// let scene = Scene::new(map).unwrap();
+///
+/// let around = [Point::new(10.0, 50.0), Point::new(50.0, 80.0), Point::new(90.0, 50.0)];
+/// assert_eq!(verify_polyline(&scene, &around), Ok(()));
+/// let through = [Point::new(10.0, 50.0), Point::new(90.0, 50.0)];
+/// assert!(matches!(verify_polyline(&scene, &through), Err(Violation::Collision { segment: 0, .. })));
+/// ```
 pub fn verify_polyline(scene: &Scene, path: &[Point]) -> Result<(), Violation> {
     let b = scene.map().bounds;
     for (vertex, p) in path.iter().enumerate() {

@@ -11,6 +11,33 @@ use super::{cross, Point, Vector};
 
 /// A rotated ellipse: centre, semi-axes along its own x and y axes, and the
 /// counter-clockwise rotation of its x axis from the world x axis.
+///
+/// ```
+/// use std::f64::consts::FRAC_PI_2;
+/// use tig_core::geometry::{Ellipse, Point, SegmentHit};
+///
+/// // Semi-axes 4 (local x) and 2 (local y), turned a quarter turn: the long
+/// // axis runs along the world y axis.
+/// let e = Ellipse::new(Point::new(10.0, 10.0), 4.0, 2.0, FRAC_PI_2);
+/// assert!(e.contains(&Point::new(10.0, 13.0)));
+/// assert!(!e.contains(&Point::new(13.0, 10.0)));
+///
+/// // A horizontal segment through the centre is inside from x = 8 to 12.
+/// let (p, q) = (Point::new(0.0, 10.0), Point::new(20.0, 10.0));
+/// let SegmentHit::Enters { t_in, t_out } = e.segment_hit(&p, &q) else { panic!("it enters") };
+/// assert!((t_in - 0.4).abs() < 1e-12 && (t_out - 0.6).abs() < 1e-12);
+/// assert_eq!(e.segment_hit(&Point::new(0.0, 0.0), &Point::new(20.0, 0.0)), SegmentHit::Miss);
+///
+/// // From a point outside, two tangent points on the boundary, one each side.
+/// let t = e.tangent_points(&Point::new(10.0, 0.0)).unwrap();
+/// // Looking up the y axis from (10, 0), left is toward smaller x.
+/// assert!((e.implicit(&t.left) - 1.0).abs() < 1e-12 && t.left.x < t.right.x);
+/// assert!(e.tangent_points(&e.center).is_none());
+///
+/// // Signed distance: positive outside, negative inside.
+/// assert!((e.signed_distance(&Point::new(15.0, 10.0)) - 3.0).abs() < 1e-12);
+/// assert!((e.signed_distance(&e.center) + 2.0).abs() < 1e-12);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ellipse {
     pub center: Point,

@@ -16,6 +16,14 @@ pub use bezier::QuadBezier;
 pub use ellipse::{Ellipse, LineIntersection, SegmentHit, TangentPair};
 
 /// A position in the plane, metres.
+///
+/// ```
+/// use tig_core::geometry::{point_segment_distance, Point};
+///
+/// let p = Point::new(3.0, 4.0);
+/// assert_eq!((p - Point::origin()).norm(), 5.0);
+/// assert_eq!(point_segment_distance(&p, &Point::new(0.0, 0.0), &Point::new(10.0, 0.0)), 4.0);
+/// ```
 pub type Point = nalgebra::Point2<f64>;
 /// A displacement in the plane, metres.
 pub type Vector = nalgebra::Vector2<f64>;

@@ -35,9 +35,9 @@
 //! # Beyond the paper
 //! * Dominance: a candidate that a node already on the same obstacle side
 //!   reaches in a clear straight line for less is dropped. On dense maps this
-//!   cuts expansions from about 11,000 to 500 (70 ms to 2 ms).
+//!   cuts the expansions, and the plan time with them, many times over.
 //! * An endpoint hugging an inflated boundary is lifted off the tangent band
-//!   first (see [`lift`]); the hop stays in the path.
+//!   first (see `lift`); the hop stays in the path.
 //! * When the forward search exhausts its candidates without a proof of
 //!   separation, the search runs once more from the goal: candidates are
 //!   generated toward the target, so an endpoint tucked between obstacles and
@@ -110,21 +110,23 @@ pub struct STigParams {
     pub heuristic_weight: f64,
     /// Also wrap the obstacles near each expanded waypoint's own obstacle,
     /// not only those met toward the goal. Default false. On dense maps,
-    /// with both directions, it cuts the worst length over the optimum from
-    /// about 4% to under 1% for about ten times the plan time.
+    /// with both directions, it brings the worst length over the optimum
+    /// close to the optimum, at a many times higher plan time
+    /// (docs/figures.md has the measurements).
     pub neighbour_tangents: bool,
     /// Expansions after which the connectivity proof is tried once, so an
     /// enclosed goal is answered fast. Default 2,000.
     pub connectivity_after: usize,
-    /// Run the connectivity proof (a few ms on a big map) to explain a failed
-    /// search. Default true; callers that only need "found or not", like the
+    /// Run the connectivity proof (cheap next to a failed search, though not
+    /// free on a big map) to explain a failed search. Default true; callers that only need "found or not", like the
     /// replanner's local splice attempts, turn it off.
     pub prove_no_path: bool,
     /// Also search from the goal back to the start and keep the shorter of
     /// the two tightened paths. Default true: candidates are generated toward
     /// the search's goal, so each direction sees detours the other misses; on
-    /// the paper's dense maps the worst length over the optimum drops from
-    /// about 6-8 % to under 5 %, for about twice the plan time. The paper's
+    /// the paper's dense maps it lowers the worst length over the optimum,
+    /// for about twice the plan time (docs/figures.md has the measurements;
+    /// the factor of two is the second search). The paper's
     /// variant ([`Variant::Paper`]) stays one-directional, as printed.
     pub both_directions: bool,
 }
@@ -148,6 +150,32 @@ impl Default for STigParams {
 }
 
 /// The S-TIG planner.
+///
+/// ```
+/// use tig_core::geometry::Point;
+/// use tig_core::planner::{Budget, Planner, STig};
+/// use tig_core::verify::verify_polyline;
+/// use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+/// use tig_core::scene::Scene;
+///
+/// // One 10 x 5 m obstacle in the middle of a 100 m square, 1 m margin.
+/// let obstacle = Obstacle { id: ObstacleId::Int(0), x: 50.0, y: 50.0, a: 10.0, b: 5.0, theta: 0.0 };
+/// let map = Map {
+///     name: "one".into(),
+///     bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
+///     safety_margin: 1.0,
+///     obstacles: vec![obstacle],
+/// };
+/// let scene = Scene::new(map).unwrap();
+///
+/// let (start, goal) = (Point::new(10.0, 50.0), Point::new(90.0, 50.0));
+/// let planner: &dyn Planner = &STig::default();
+/// let plan = planner.plan(&scene, start, goal, &Budget::default()).unwrap();
+/// assert_eq!((plan.waypoints[0], *plan.waypoints.last().unwrap()), (start, goal));
+/// // The straight line is blocked, so the path turns round the obstacle.
+/// assert!(plan.waypoints.len() > 2);
+/// assert_eq!(verify_polyline(&scene, &plan.waypoints), Ok(()));
+/// ```
 #[derive(Debug, Clone, Default)]
 pub struct STig {
     pub params: STigParams,
@@ -592,7 +620,7 @@ fn shortcut<T: Copy>(scene: &Scene, path: &mut Vec<T>, pos: impl Fn(&T) -> Point
     *path = out;
 }
 
-/// [`shortcut`] on a plain polyline: a vertex goes when the kept vertex
+/// `shortcut` on a plain polyline: a vertex goes when the kept vertex
 /// before it sees the one after it. The ends stay.
 pub fn shortcut_polyline(scene: &Scene, path: &mut Vec<Point>) {
     shortcut(scene, path, |p| *p);

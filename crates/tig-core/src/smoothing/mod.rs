@@ -143,6 +143,33 @@ pub struct SmoothedPath {
 /// segment clear in `scene`) with collision-checked quadratic Bézier curves
 /// at its turns.
 ///
+/// ```
+/// use tig_core::geometry::Point;
+/// use tig_core::smoothing::{smooth, PathPiece, SmoothParams};
+/// use tig_core::verify::verify_polyline;
+/// use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+/// use tig_core::scene::Scene;
+///
+/// // One 10 x 5 m obstacle in the middle of a 100 m square, 1 m margin.
+/// let obstacle = Obstacle { id: ObstacleId::Int(0), x: 50.0, y: 50.0, a: 10.0, b: 5.0, theta: 0.0 };
+/// let map = Map {
+///     name: "one".into(),
+///     bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
+///     safety_margin: 1.0,
+///     obstacles: vec![obstacle],
+/// };
+/// let scene = Scene::new(map).unwrap();
+///
+/// // A raw path over the obstacle, turning once at (50, 70).
+/// let raw = [Point::new(10.0, 50.0), Point::new(50.0, 70.0), Point::new(90.0, 50.0)];
+/// let out = smooth(&scene, &raw, &SmoothParams::default());
+/// assert_eq!(out.turns.len(), 1);
+/// assert!(out.turns[0].cut_m > 0.0 && out.turns[0].cut_m <= out.turns[0].max_cut_m);
+/// assert!(out.pieces.iter().any(|p| matches!(p, PathPiece::Curve(_))));
+/// assert_eq!((out.polyline[0], *out.polyline.last().unwrap()), (raw[0], raw[2]));
+/// assert_eq!(verify_polyline(&scene, &out.polyline), Ok(()));
+/// ```
+///
 /// The returned polyline passes [`crate::verify::verify_polyline`] whenever the
 /// raw path does. See the module docs for how each cut is chosen. Cost: one
 /// [`Scene::near`] query and a triangle test per nearby obstacle for every

@@ -1,13 +1,13 @@
 //! The smoother's parameters: their meaning, units, defaults and the
 //! substitutions [`smooth`](super::smooth) makes for bad values.
 
-/// Parameters of [`smooth`].
+/// Parameters of [`smooth`](super::smooth).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmoothParams {
     /// The smallest turning radius the vehicle can fly, metres. `None`
     /// (the default) means no constraint. With `Some(r)`, a turn whose clear
     /// curve is tighter than `r` is reported in
-    /// [`SmoothedPath::min_radius_violations`]; it is never silently kept as
+    /// [`SmoothedPath::min_radius_violations`](super::SmoothedPath::min_radius_violations); it is never silently kept as
     /// if it met `r`. Sane range: 0 to a few hundred metres. `Some(0.0)` is
     /// met by every turn; negative or NaN values are treated as `None`.
     pub min_turn_radius_m: Option<f64>,
@@ -39,7 +39,7 @@ pub const DEFAULT_SAMPLE_SPACING_M: f64 = 1.0;
 
 /// Why a [`SmoothParams`] is not acceptable, for edges (the service, the
 /// command line) that want to reject bad input instead of relying on the
-/// substitutions [`smooth`] makes.
+/// substitutions [`smooth`](super::smooth) makes.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum SmoothParamsError {
     /// `sample_spacing_m` is zero, negative or not finite.

@@ -24,7 +24,7 @@
 //!
 //! # Tolerance policy
 //! As in S-TIG, every tangent point lies on the inflated ellipse grown by
-//! [`TANGENT_GROWTH`], so that the tangent segments miss the exact inflated
+//! [`TANGENT_GROWTH`](crate::geometry::tolerance::TANGENT_GROWTH), so that the tangent segments miss the exact inflated
 //! ellipse instead of grazing it and [`Scene::is_clear`] (the strict interior
 //! test) accepts them. The optimum reported is therefore the optimum around
 //! the grown ellipses; it exceeds the optimum around the exact ones by about
