@@ -6,6 +6,7 @@
 //! A `Scene` is immutable once built; planners, smoothing and the verifier
 //! share it by reference (the service shares it across threads by `Arc`).
 
+use crate::geometry::boxes::Aabb;
 use crate::geometry::tolerance::CLEAR_DEPTH_REL;
 use crate::geometry::{Ellipse, Point, SegmentHit};
 use crate::map::{Map, MapError, ObstacleId};
@@ -24,7 +25,7 @@ pub struct Scene {
     map: Map,
     inflated: Vec<Ellipse>,
     /// Bounding boxes of `inflated`, for a cheap reject before the exact test.
-    boxes: Vec<(Point, Point)>,
+    boxes: Vec<Aabb>,
     grid: Grid,
 }
 
@@ -68,7 +69,7 @@ impl Scene {
         map.validate()?;
         let inflated = map.inflated_ellipses();
         let grid = Grid::build(&map, &inflated);
-        let boxes = inflated.iter().map(Ellipse::bounding_box).collect();
+        let boxes = inflated.iter().map(Aabb::of_ellipse).collect();
         Ok(Scene { map, inflated, boxes, grid })
     }
 
@@ -160,14 +161,12 @@ impl Scene {
     /// that parameter has been searched the walk stops (`None` searches all).
     fn visit(&self, p: &Point, q: &Point, mut f: impl FnMut(usize, f64, f64) -> Option<f64>) {
         let mut tested = SeenSet::default();
-        let (seg_lo, seg_hi) =
-            (Point::new(p.x.min(q.x), p.y.min(q.y)), Point::new(p.x.max(q.x), p.y.max(q.y)));
+        let seg_box = Aabb::of_segment(p.x, p.y, q.x, q.y);
         let mut test = |idx: u32, f: &mut dyn FnMut(usize, f64, f64) -> Option<f64>| -> Option<f64> {
             if !tested.insert(idx) {
                 return None;
             }
-            let (lo, hi) = self.boxes[idx as usize];
-            if seg_hi.x < lo.x || seg_lo.x > hi.x || seg_hi.y < lo.y || seg_lo.y > hi.y {
+            if !seg_box.may_overlap(&self.boxes[idx as usize]) {
                 return None;
             }
             match self.inflated[idx as usize].segment_hit(p, q) {
