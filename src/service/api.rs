@@ -1,23 +1,26 @@
-//! The `tig.v1.PlannerService` handlers. Each one does the same five steps:
-//! validate and convert the request ([`super::convert`]), call the domain
-//! ([`super::store`], [`super::flights`], [`tig_core::pipeline`]) off the async
-//! threads when it costs CPU, map the error in one place
-//! ([`super::status`]), and convert the answer back.
+//! The `tig.v1.PlannerService` handlers. Each one is the same frame
+//! ([`answer`]: time it, log the outcome in the RPC's span, map the error in
+//! one place, [`super::status`]) around the same three steps: validate and
+//! convert the request ([`super::convert`]), call one domain function
+//! ([`super::store`], [`super::flights`], [`super::planning`]), off the async
+//! threads when it costs CPU, and convert the answer back.
 
+use super::config::ServiceConfig;
 use super::convert;
-use super::deadline::{request_deadline, CancelOnDrop};
-use super::flights::{flight_worker, forget, FlightSession, FlightSpec, Mode};
+use super::cpu::blocking;
+use super::deadline::request_deadline;
+use super::flights::Flights;
 use super::page::{page_request, page_token};
 use super::pb;
 use super::pb::planner_service_server::PlannerService;
 use super::plan_cache::PlanCache;
-use super::status::{Limit, ServiceError};
-use super::store::{Change, MapEvent, MapSession, MapVersion, Store};
-use super::watch::{watch_flight, watch_map, WatchItem, WatcherSlot};
+use super::planning::{check_endpoints, Planning};
+use super::status::ServiceError;
+use super::store::Store;
+use super::watch::{watch_flight, watch_map, WatchItem, Watchers};
+use std::future::Future;
 use std::sync::Arc;
 use std::time::Instant;
-use tig_core::pipeline::{plan_path, PlanFailure};
-use tig_core::planner::{NoPathReason, Planner};
 use tig_core::scene::Scene;
 use tokio::sync::watch;
 use tokio_stream::wrappers::ReceiverStream;
@@ -26,36 +29,90 @@ use tonic::{Request, Response, Status};
 /// The service state shared by every handler.
 #[derive(Clone)]
 pub struct Api {
-    store: Arc<Store>,
+    maps: Arc<Store>,
+    flights: Arc<Flights>,
+    watchers: Arc<Watchers>,
+    planning: Planning,
+    /// PlanPath answers, as proto: a hit is an answer already converted, and
+    /// the key is the request's canonical encoding (see [`PlanCache`]), so
+    /// the cache lives here at the edge rather than in the domain.
+    plan_cache: Arc<PlanCache>,
     /// Turns true when the server begins to shut down.
     stop: watch::Receiver<bool>,
 }
 
+/// What PlanPath plans on.
+struct PlanTarget {
+    /// Empty and 0 for an inline map.
+    map_id: String,
+    version: u64,
+    scene: Arc<Scene>,
+    /// Where a complete answer on a stored map is kept.
+    cache_key: Option<Vec<u8>>,
+}
+
+enum Resolved {
+    /// The answer this same request got before.
+    Cached(Arc<pb::PlanPathResponse>),
+    Plan(PlanTarget),
+}
+
 impl Api {
-    pub fn new(store: Arc<Store>, stop: watch::Receiver<bool>) -> Api {
-        Api { store, stop }
+    pub fn new(config: ServiceConfig, stop: watch::Receiver<bool>) -> Api {
+        Api {
+            flights: Arc::new(Flights::new(&config)),
+            watchers: Arc::new(Watchers::new(config.max_watchers)),
+            planning: Planning::new(config.plan_workers),
+            plan_cache: Arc::new(PlanCache::new(config.plan_cache_bytes)),
+            maps: Arc::new(Store::new(config)),
+            stop,
+        }
     }
 
-    fn pb_map(&self, session: &MapSession, version: &MapVersion) -> pb::Map {
-        pb::Map {
-            map_id: session.id.clone(),
-            version: version.version,
-            spec: Some(convert::pb_map_spec(version.map())),
-            n_flights: session.n_flights() as u32,
+    /// Stops every flight replan in progress (the server is shutting down).
+    pub fn cancel_flights(&self) {
+        self.flights.cancel_all();
+    }
+
+    /// The stored map version or the inline map the request names, or the
+    /// cached answer to it.
+    async fn plan_target(&self, req: &pb::PlanPathRequest) -> Result<Resolved, ServiceError> {
+        match &req.target {
+            None => Err(ServiceError::invalid("target", "set map_id or inline_map")),
+            Some(pb::plan_path_request::Target::MapId(id)) => {
+                let session = self.maps.map(id)?;
+                let v = session.version(req.version)?;
+                // Only complete answers are stored, so a hit is the
+                // answer this same request got before, checks included.
+                let key = PlanCache::key(session.created(), v.version(), req);
+                if let Some(hit) = self.plan_cache.get(&key) {
+                    return Ok(Resolved::Cached(hit));
+                }
+                Ok(Resolved::Plan(PlanTarget {
+                    map_id: v.map_id().to_string(),
+                    version: v.version(),
+                    scene: v.scene().clone(),
+                    cache_key: Some(key),
+                }))
+            }
+            Some(pb::plan_path_request::Target::InlineMap(spec)) => {
+                if req.version != 0 {
+                    return Err(ServiceError::invalid("version", "applies to stored maps only"));
+                }
+                let map = convert::map_spec("inline_map", Some(spec))?;
+                self.maps.check_obstacles(map.obstacles.len())?;
+                let scene = Arc::new(blocking(move || Ok(Scene::new(map)?)).await?);
+                Ok(Resolved::Plan(PlanTarget { map_id: String::new(), version: 0, scene, cache_key: None }))
+            }
         }
     }
 }
 
-/// Runs CPU-heavy domain work on the blocking pool; a panic there becomes
-/// INTERNAL instead of taking the server down.
-async fn blocking<T: Send + 'static>(
-    f: impl FnOnce() -> Result<T, ServiceError> + Send + 'static,
-) -> Result<T, ServiceError> {
-    tokio::task::spawn_blocking(f).await.map_err(|e| ServiceError::Internal(format!("task failed: {e}")))?
-}
-
-/// Logs the outcome of one RPC inside the span the server opened for it.
-fn outcome<T>(started: Instant, result: Result<T, ServiceError>) -> Result<Response<T>, Status> {
+/// The frame of every handler: runs `work`, logs its outcome and time inside
+/// the span the server opened for the RPC, and maps its error to a status.
+async fn answer<T>(work: impl Future<Output = Result<T, ServiceError>>) -> Result<Response<T>, Status> {
+    let started = Instant::now();
+    let result = work.await;
     let elapsed_us = started.elapsed().as_micros() as u64;
     match result {
         Ok(v) => {
@@ -73,342 +130,181 @@ fn outcome<T>(started: Instant, result: Result<T, ServiceError>) -> Result<Respo
     }
 }
 
-fn positive_or_zero(field: &str, v: f64) -> Result<f64, ServiceError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(v)
-    } else {
-        Err(ServiceError::invalid(field, format!("must be a finite number >= 0, got {v}")))
-    }
-}
-
 #[tonic::async_trait]
 impl PlannerService for Api {
     async fn create_map(&self, request: Request<pb::CreateMapRequest>) -> Result<Response<pb::Map>, Status> {
-        let t = Instant::now();
-        let r = async {
+        answer(async {
             let req = request.into_inner();
             let map = convert::map_spec("spec", req.spec.as_ref())?;
-            self.store.check_obstacles(map.obstacles.len())?;
-            let store = self.store.clone();
-            let session = blocking(move || store.create_map(&req.map_id, map)).await?;
-            tokio::spawn(flight_worker(
-                Arc::downgrade(&session),
-                session.changed.subscribe(),
-                self.stop.clone(),
-            ));
-            Ok(self.pb_map(&session, &session.latest()))
-        }
-        .await;
-        outcome(t, r)
+            self.maps.check_obstacles(map.obstacles.len())?;
+            let maps = self.maps.clone();
+            let session = blocking(move || maps.create_map(&req.map_id, map)).await?;
+            tokio::spawn(self.flights.worker(&session, self.stop.clone()));
+            Ok(convert::pb_map(&session, &session.latest(), self.flights.count(&session)))
+        })
+        .await
     }
 
     async fn get_map(&self, request: Request<pb::GetMapRequest>) -> Result<Response<pb::Map>, Status> {
-        let t = Instant::now();
-        let r = (|| {
+        answer(async {
             let req = request.into_inner();
-            let session = self.store.map(&req.map_id)?;
+            let session = self.maps.map(&req.map_id)?;
             let version = session.version(req.version)?;
-            Ok(self.pb_map(&session, &version))
-        })();
-        outcome(t, r)
+            Ok(convert::pb_map(&session, &version, self.flights.count(&session)))
+        })
+        .await
     }
 
     async fn list_maps(
         &self,
         request: Request<pb::ListMapsRequest>,
     ) -> Result<Response<pb::ListMapsResponse>, Status> {
-        let t = Instant::now();
-        let r = (|| {
+        answer(async {
             let req = request.into_inner();
             const SCOPE: &str = "ListMaps";
             let page = page_request(req.page_size, &req.page_token, SCOPE, |k| k.parse::<u64>().ok())?;
-            let (sessions, next) = page.select(self.store.list_maps(), |s| s.created);
-            let maps = sessions
-                .iter()
-                .map(|s| {
-                    let v = s.latest();
-                    pb::MapSummary {
-                        map_id: s.id.clone(),
-                        version: v.version,
-                        name: v.map().name.clone(),
-                        n_obstacles: v.map().obstacles.len() as u32,
-                        n_flights: s.n_flights() as u32,
-                    }
-                })
-                .collect();
+            let (sessions, next) = page.select(self.maps.list_maps(), |s| s.created());
+            let maps = sessions.iter().map(|s| convert::pb_map_summary(s, self.flights.count(s))).collect();
             let next_page_token = next.map(|k| page_token(SCOPE, &k.to_string())).unwrap_or_default();
             Ok(pb::ListMapsResponse { maps, next_page_token })
-        })();
-        outcome(t, r)
+        })
+        .await
     }
 
     async fn delete_map(
         &self,
         request: Request<pb::DeleteMapRequest>,
     ) -> Result<Response<pb::DeleteMapResponse>, Status> {
-        let t = Instant::now();
-        let r = (|| {
+        answer(async {
             let req = request.into_inner();
-            let (session, flights) = self.store.delete_map(&req.map_id, req.expected_version)?;
-            for f in &flights {
-                f.end();
-                forget(&self.store, None, f);
-            }
-            // A send fails only when nobody watches.
-            let _ = session.events.send(MapEvent::Deleted);
-            Ok(pb::DeleteMapResponse { n_flights_ended: flights.len() as u32 })
-        })();
-        outcome(t, r)
+            let ended = self.flights.delete_map(&self.maps, &req.map_id, req.expected_version)?;
+            Ok(pb::DeleteMapResponse { n_flights_ended: ended as u32 })
+        })
+        .await
     }
 
     async fn update_obstacles(
         &self,
         request: Request<pb::UpdateObstaclesRequest>,
     ) -> Result<Response<pb::UpdateObstaclesResponse>, Status> {
-        let t = Instant::now();
-        let r = async {
+        answer(async {
             let req = request.into_inner();
             let changes = convert::changes(&req.changes)?;
-            let session = self.store.map(&req.map_id)?;
-            let (store, s) = (self.store.clone(), session.clone());
-            let version =
-                blocking(move || store.update_obstacles(&s, req.expected_version, &changes)).await?;
+            let session = self.maps.map(&req.map_id)?;
+            let (maps, s) = (self.maps.clone(), session.clone());
+            let version = blocking(move || maps.update_obstacles(&s, req.expected_version, &changes)).await?;
             Ok(pb::UpdateObstaclesResponse {
-                map_id: session.id.clone(),
-                version: version.version,
+                map_id: session.id().to_string(),
+                version: version.version(),
                 n_obstacles: version.map().obstacles.len() as u32,
-                n_flights: session.n_flights() as u32,
+                n_flights: self.flights.count(&session) as u32,
             })
-        }
-        .await;
-        outcome(t, r)
+        })
+        .await
     }
 
     async fn plan_path(
         &self,
         request: Request<pb::PlanPathRequest>,
     ) -> Result<Response<pb::PlanPathResponse>, Status> {
-        let t = Instant::now();
-        let deadline = request_deadline(request.metadata(), t, self.store.config.request_timeout);
-        let r = async {
+        let timeout = self.maps.config().request_timeout;
+        let deadline = request_deadline(request.metadata(), Instant::now(), timeout);
+        answer(async {
             let req = request.into_inner();
-            let (map_id, version, scene, cache_key) = match &req.target {
-                None => return Err(ServiceError::invalid("target", "set map_id or inline_map")),
-                Some(pb::plan_path_request::Target::MapId(id)) => {
-                    let session = self.store.map(id)?;
-                    let v = session.version(req.version)?;
-                    // Only complete answers are stored, so a hit is the
-                    // answer this same request got before, checks included.
-                    let key = PlanCache::key(session.created, v.version, &req);
-                    if let Some(hit) = self.store.plan_cache.get(&key) {
-                        return Ok(pb::PlanPathResponse { cached: true, ..(*hit).clone() });
-                    }
-                    (v.map_id.clone(), v.version, v.scene.clone(), Some(key))
-                }
-                Some(pb::plan_path_request::Target::InlineMap(spec)) => {
-                    if req.version != 0 {
-                        return Err(ServiceError::invalid("version", "applies to stored maps only"));
-                    }
-                    let map = convert::map_spec("inline_map", Some(spec))?;
-                    self.store.check_obstacles(map.obstacles.len())?;
-                    (String::new(), 0, Arc::new(blocking(move || Ok(Scene::new(map)?)).await?), None)
-                }
+            let target = match self.plan_target(&req).await? {
+                Resolved::Cached(hit) => return Ok(pb::PlanPathResponse { cached: true, ..(*hit).clone() }),
+                Resolved::Plan(target) => target,
             };
             let start = convert::point("start", req.start.as_ref())?;
             let goal = convert::point("goal", req.goal.as_ref())?;
-            scene.map().validate_endpoint("start", &start)?;
-            scene.map().validate_endpoint("goal", &goal)?;
-            let mut setup = convert::plan_options(req.options.as_ref(), scene.map())?;
-            let cancel = CancelOnDrop::new();
-            setup.budget.deadline = Some(deadline);
-            setup.budget.cancel = Some(cancel.flag());
-            let planner: Box<dyn Planner + Send + Sync> = match setup.baseline {
-                None => Box::new(setup.stig.clone()),
-                Some(kind) => kind.planner(),
-            };
-            let planner_name = planner.name();
-            let slots = self.store.plan_slots.clone();
-            let work = async move {
-                // A slot first, so queued plans wait here, cheaply, instead
-                // of as blocking threads that the OS keeps switching between.
-                let slot = slots.acquire_owned().await.map_err(|_| ServiceError::ShuttingDown)?;
-                blocking(move || {
-                    let _slot = slot;
-                    Ok(plan_path(
-                        &scene,
-                        planner.as_ref(),
-                        start,
-                        goal,
-                        setup.smoothing.as_ref(),
-                        &setup.budget,
-                    ))
-                })
-                .await
-            };
-            // The planner checks the deadline itself; this answers on time
-            // even when one step of its work overruns it (the guard then
-            // cancels the abandoned plan).
-            let planned = match tokio::time::timeout_at(deadline.into(), work).await {
-                Ok(r) => r?,
-                Err(_) => return Err(ServiceError::DeadlineExceeded),
-            };
-            drop(cancel);
-            let mut response = match planned {
-                Ok(path) => convert::pb_planned(&path),
-                Err(PlanFailure::NoPath(no)) => match no.reason {
-                    NoPathReason::DeadlineExceeded => return Err(ServiceError::DeadlineExceeded),
-                    NoPathReason::Cancelled => return Err(ServiceError::Cancelled),
-                    reason => pb::PlanPathResponse {
-                        status: pb::PlanStatus::NoPath as i32,
-                        no_path: Some(convert::pb_no_path(&reason)),
-                        planner: planner_name.to_string(),
-                        expansions: no.stats.expansions as u64,
-                        plan_time: Some(convert::pb_duration(no.stats.plan_time)),
-                        ..Default::default()
-                    },
-                },
-                Err(e @ PlanFailure::Rejected { .. }) => return Err(ServiceError::Plan(e)),
-            };
-            response.map_id = map_id;
-            response.map_version = version;
-            if let Some(key) = cache_key.filter(|_| self.store.plan_cache.is_enabled()) {
-                self.store.plan_cache.insert(key, Arc::new(response.clone()));
+            check_endpoints(target.scene.map(), &start, &goal)?;
+            let setup = convert::plan_options(req.options.as_ref(), target.scene.map())?;
+            let planned = self.planning.plan(target.scene, start, goal, setup, deadline).await?;
+            let response = convert::pb_plan_answer(&planned, target.map_id, target.version);
+            if let Some(key) = target.cache_key {
+                self.plan_cache.keep(key, &response);
             }
             Ok(response)
-        }
-        .await;
-        outcome(t, r)
+        })
+        .await
     }
 
     async fn start_flight(
         &self,
         request: Request<pb::StartFlightRequest>,
     ) -> Result<Response<pb::Flight>, Status> {
-        let t = Instant::now();
-        let r = async {
-            let req = request.into_inner();
-            if !req.flight_id.is_empty() {
-                super::store::validate_id("flight_id", &req.flight_id)?;
-            }
-            let mode = match pb::FlightMode::try_from(req.mode) {
-                Ok(pb::FlightMode::Unspecified | pb::FlightMode::Known) => Mode::Known,
-                Ok(pb::FlightMode::Partial) => Mode::Partial,
-                Ok(pb::FlightMode::Unknown) => Mode::Unknown,
-                Err(_) => {
-                    return Err(ServiceError::invalid("mode", format!("unknown flight mode {}", req.mode)))
-                }
-            };
-            let sensor_range_m = positive_or_zero("sensor_range_m", req.sensor_range_m)?;
-            if mode != Mode::Known && sensor_range_m == 0.0 {
-                return Err(ServiceError::invalid(
-                    "sensor_range_m",
-                    "must be > 0 for PARTIAL and UNKNOWN flights",
-                ));
-            }
-            let start = convert::point("start", req.start.as_ref())?;
-            let goal = convert::point("goal", req.goal.as_ref())?;
-            let session = self.store.map(&req.map_id)?;
-            let setup = convert::plan_options(req.options.as_ref(), session.latest().map())?;
-            if setup.baseline.is_some() {
-                return Err(ServiceError::invalid(
-                    "options.planner",
-                    "flights replan with D-TIG, which plans with S-TIG: choose S_TIG or S_TIG_PAPER",
-                ));
-            }
-            let spec = FlightSpec {
-                flight_id: req.flight_id,
-                vehicle_id: req.vehicle_id,
-                start,
-                goal,
-                mode,
-                sensor_range_m,
-                setup,
-            };
-            let store = self.store.clone();
-            let flight = blocking(move || FlightSession::start(&store, &session, spec)).await?;
-            Ok(flight.snapshot())
-        }
-        .await;
-        outcome(t, r)
+        answer(async {
+            let checked = convert::flight_request(request.into_inner())?;
+            let session = self.maps.map(&checked.map_id)?;
+            let spec = checked.spec(session.latest().map())?;
+            let flights = self.flights.clone();
+            let flight = blocking(move || flights.start(&session, spec)).await?;
+            Ok(flight.view(convert::pb_flight))
+        })
+        .await
     }
 
     async fn get_flight(
         &self,
         request: Request<pb::GetFlightRequest>,
     ) -> Result<Response<pb::Flight>, Status> {
-        let t = Instant::now();
-        let r = self.store.flight(&request.into_inner().flight_id).map(|f| f.snapshot());
-        outcome(t, r)
+        answer(async { Ok(self.flights.get(&request.into_inner().flight_id)?.view(convert::pb_flight)) })
+            .await
     }
 
     async fn list_flights(
         &self,
         request: Request<pb::ListFlightsRequest>,
     ) -> Result<Response<pb::ListFlightsResponse>, Status> {
-        let t = Instant::now();
-        let r = (|| {
+        answer(async {
             let req = request.into_inner();
             // The filter is part of the scope: a token walks one listing.
             let scope = format!("ListFlights map={}", req.map_id);
             let page = page_request(req.page_size, &req.page_token, &scope, |k| Some(k.to_string()))?;
-            let mut flights: Vec<Arc<FlightSession>> = if req.map_id.is_empty() {
-                self.store.flights.iter().map(|f| f.value().clone()).collect()
+            let flights = if req.map_id.is_empty() {
+                self.flights.list_all()
             } else {
-                self.store.map(&req.map_id)?.flight_list()
+                self.flights.list_map(&*self.maps.map(&req.map_id)?)
             };
-            flights.sort_by(|a, b| a.id.cmp(&b.id));
-            let (flights, next) = page.select(flights, |f| f.id.clone());
+            let (flights, next) = page.select(flights, |f| f.id().to_string());
             Ok(pb::ListFlightsResponse {
-                flights: flights.iter().map(|f| f.snapshot()).collect(),
+                flights: flights.iter().map(|f| f.view(convert::pb_flight)).collect(),
                 next_page_token: next.map(|k| page_token(&scope, &k)).unwrap_or_default(),
             })
-        })();
-        outcome(t, r)
+        })
+        .await
     }
 
     async fn report_progress(
         &self,
         request: Request<pb::ReportProgressRequest>,
     ) -> Result<Response<pb::ReportProgressResponse>, Status> {
-        let t = Instant::now();
-        let r = async {
+        answer(async {
             let req = request.into_inner();
             let position = req.position.as_ref().map(|p| convert::point("position", Some(p))).transpose()?;
-            let sensed = req
-                .sensed
-                .iter()
-                .enumerate()
-                .map(|(i, o)| convert::obstacle(&format!("sensed[{i}]"), o).map(Change::Upsert))
-                .collect::<Result<Vec<_>, _>>()?;
-            let flight = self.store.flight(&req.flight_id)?;
-            let map = self.store.map(&flight.map_id)?;
-            let store = self.store.clone();
-            let f = flight.clone();
-            let (event, map_version) = blocking(move || f.report(&store, &map, position, &sensed)).await?;
+            let sensed = convert::sensed(&req.sensed)?;
+            let flight = self.flights.get(&req.flight_id)?;
+            let map = self.maps.map(flight.map_id())?;
+            let (maps, f) = (self.maps.clone(), flight.clone());
+            let (event, map_version) = blocking(move || f.report(&maps, &map, position, &sensed)).await?;
             Ok(pb::ReportProgressResponse {
-                flight: Some(flight.snapshot()),
-                event: event.map(|e| (*e).clone()),
+                flight: Some(flight.view(convert::pb_flight)),
+                event: event.map(|e| convert::pb_flight_event(&e)),
                 map_version,
             })
-        }
-        .await;
-        outcome(t, r)
+        })
+        .await
     }
 
     async fn end_flight(
         &self,
         request: Request<pb::EndFlightRequest>,
     ) -> Result<Response<pb::EndFlightResponse>, Status> {
-        let t = Instant::now();
-        let r = (|| {
-            let flight = self.store.flight(&request.into_inner().flight_id)?;
-            if !flight.end() {
-                return Err(ServiceError::not_found("flight", flight.id.clone()));
-            }
-            forget(&self.store, self.store.map(&flight.map_id).ok().as_deref(), &flight);
+        answer(async {
+            self.flights.end(&self.maps, &request.into_inner().flight_id)?;
             Ok(pb::EndFlightResponse {})
-        })();
-        outcome(t, r)
+        })
+        .await
     }
 
     type WatchFlightStream = ReceiverStream<WatchItem>;
@@ -417,17 +313,15 @@ impl PlannerService for Api {
         &self,
         request: Request<pb::WatchFlightRequest>,
     ) -> Result<Response<Self::WatchFlightStream>, Status> {
-        let t = Instant::now();
-        let r = (|| {
+        answer(async {
             if *self.stop.borrow() {
                 return Err(ServiceError::ShuttingDown);
             }
-            let flight = self.store.flight(&request.into_inner().flight_id)?;
-            self.store.reserve(Limit::Watchers)?;
-            let slot = WatcherSlot(self.store.clone());
+            let flight = self.flights.get(&request.into_inner().flight_id)?;
+            let slot = self.watchers.reserve()?;
             Ok(ReceiverStream::new(watch_flight(slot, flight, self.stop.clone())))
-        })();
-        outcome(t, r)
+        })
+        .await
     }
 
     type WatchMapStream = ReceiverStream<WatchItem>;
@@ -436,16 +330,15 @@ impl PlannerService for Api {
         &self,
         request: Request<pb::WatchMapRequest>,
     ) -> Result<Response<Self::WatchMapStream>, Status> {
-        let t = Instant::now();
-        let r = (|| {
+        answer(async {
             if *self.stop.borrow() {
                 return Err(ServiceError::ShuttingDown);
             }
-            let map = self.store.map(&request.into_inner().map_id)?;
-            self.store.reserve(Limit::Watchers)?;
-            let slot = WatcherSlot(self.store.clone());
-            Ok(ReceiverStream::new(watch_map(slot, map, self.stop.clone())))
-        })();
-        outcome(t, r)
+            let map = self.maps.map(&request.into_inner().map_id)?;
+            let flights = self.flights.of_map(&map)?;
+            let slot = self.watchers.reserve()?;
+            Ok(ReceiverStream::new(watch_map(slot, map, flights, self.stop.clone())))
+        })
+        .await
     }
 }

@@ -1,11 +1,15 @@
-//! Proto <-> core conversion, at the edge: every proto message a handler
-//! receives is checked and turned into core types here (errors name the
-//! request field), and every core answer is turned back into proto here.
+//! Proto <-> domain conversion, at the edge: every proto message a handler
+//! receives is checked and turned into core or domain types here (errors
+//! name the request field), and every answer and event of the domain is
+//! turned back into proto here. The domain modules never see a proto type.
 
+use super::flights::{Blocked, EventKind, FlightEvent, FlightSpec, FlightView, Mode, Phase};
 use super::pb;
+use super::planning::{named_obstacles, PlanAnswer, PlanSetup};
 use super::status::ServiceError;
-use super::store::Change;
+use super::store::{validate_id, MapSession, MapVersion, ObstacleEdit};
 use std::time::Duration;
+use tig_core::dynamic::ReplanKind;
 use tig_core::geometry::Point;
 use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
 use tig_core::metrics::PathMetrics;
@@ -79,7 +83,7 @@ pub fn map_spec(field: &str, spec: Option<&pb::MapSpec>) -> Result<Map, ServiceE
     })
 }
 
-pub fn changes(list: &[pb::ObstacleChange]) -> Result<Vec<Change>, ServiceError> {
+pub fn changes(list: &[pb::ObstacleChange]) -> Result<Vec<ObstacleEdit>, ServiceError> {
     if list.is_empty() {
         return Err(ServiceError::invalid("changes", "at least one change is required"));
     }
@@ -90,28 +94,98 @@ pub fn changes(list: &[pb::ObstacleChange]) -> Result<Vec<Change>, ServiceError>
             match &c.change {
                 None => Err(ServiceError::invalid(field, "is empty (set add, update or remove)")),
                 Some(pb::obstacle_change::Change::Add(o)) => {
-                    Ok(Change::Add(obstacle(&format!("{field}.add"), o)?))
+                    Ok(ObstacleEdit::add(obstacle(&format!("{field}.add"), o)?))
                 }
                 Some(pb::obstacle_change::Change::Update(o)) => {
-                    Ok(Change::Update(obstacle(&format!("{field}.update"), o)?))
+                    Ok(ObstacleEdit::update(obstacle(&format!("{field}.update"), o)?))
                 }
                 Some(pb::obstacle_change::Change::Remove(id)) => {
-                    Ok(Change::Remove(obstacle_id(&format!("{field}.remove"), Some(id))?))
+                    Ok(ObstacleEdit::remove(obstacle_id(&format!("{field}.remove"), Some(id))?))
                 }
             }
         })
         .collect()
 }
 
-/// How one plan is made: the planner, the smoothing and the budget.
-#[derive(Debug, Clone)]
-pub struct PlanSetup {
-    /// S-TIG with the requested parameters (flights always use it).
-    pub stig: STig,
-    /// Another planner to plan with instead, when one was asked for.
-    pub baseline: Option<PlannerKind>,
-    pub smoothing: Option<SmoothParams>,
-    pub budget: Budget,
+/// Obstacles a vehicle reports, each added or updated.
+pub fn sensed(list: &[pb::Obstacle]) -> Result<Vec<ObstacleEdit>, ServiceError> {
+    list.iter()
+        .enumerate()
+        .map(|(i, o)| obstacle(&format!("sensed[{i}]"), o).map(ObstacleEdit::upsert))
+        .collect()
+}
+
+/// A StartFlight request, checked up to the map it names.
+pub struct FlightRequest {
+    pub map_id: String,
+    options: Option<pb::PlanOptions>,
+    flight_id: String,
+    vehicle_id: String,
+    start: Point,
+    goal: Point,
+    mode: Mode,
+    sensor_range_m: f64,
+}
+
+/// Checks a StartFlight request's fields, except its options, which depend
+/// on the map (see [`FlightRequest::spec`]).
+pub fn flight_request(req: pb::StartFlightRequest) -> Result<FlightRequest, ServiceError> {
+    if !req.flight_id.is_empty() {
+        validate_id("flight_id", &req.flight_id)?;
+    }
+    let mode = mode(req.mode)?;
+    let sensor_range_m = req.sensor_range_m;
+    if !(sensor_range_m.is_finite() && sensor_range_m >= 0.0) {
+        return Err(ServiceError::invalid(
+            "sensor_range_m",
+            format!("must be a finite number >= 0, got {sensor_range_m}"),
+        ));
+    }
+    if mode != Mode::Known && sensor_range_m == 0.0 {
+        return Err(ServiceError::invalid("sensor_range_m", "must be > 0 for PARTIAL and UNKNOWN flights"));
+    }
+    Ok(FlightRequest {
+        start: point("start", req.start.as_ref())?,
+        goal: point("goal", req.goal.as_ref())?,
+        map_id: req.map_id,
+        options: req.options,
+        flight_id: req.flight_id,
+        vehicle_id: req.vehicle_id,
+        mode,
+        sensor_range_m,
+    })
+}
+
+impl FlightRequest {
+    /// The flight to start on `map` (its size bounds the sample spacing).
+    pub fn spec(self, map: &Map) -> Result<FlightSpec, ServiceError> {
+        let setup = plan_options(self.options.as_ref(), map)?;
+        if setup.baseline.is_some() {
+            return Err(ServiceError::invalid(
+                "options.planner",
+                "flights replan with D-TIG, which plans with S-TIG: choose S_TIG or S_TIG_PAPER",
+            ));
+        }
+        Ok(FlightSpec {
+            flight_id: self.flight_id,
+            vehicle_id: self.vehicle_id,
+            start: self.start,
+            goal: self.goal,
+            mode: self.mode,
+            sensor_range_m: self.sensor_range_m,
+            setup,
+        })
+    }
+}
+
+/// A flight mode; unspecified is KNOWN.
+pub fn mode(value: i32) -> Result<Mode, ServiceError> {
+    match pb::FlightMode::try_from(value) {
+        Ok(pb::FlightMode::Unspecified | pb::FlightMode::Known) => Ok(Mode::Known),
+        Ok(pb::FlightMode::Partial) => Ok(Mode::Partial),
+        Ok(pb::FlightMode::Unknown) => Ok(Mode::Unknown),
+        Err(_) => Err(ServiceError::invalid("mode", format!("unknown flight mode {value}"))),
+    }
 }
 
 /// The planner a request names; unspecified is S-TIG, the default.
@@ -236,6 +310,28 @@ pub fn pb_map_spec(map: &Map) -> pb::MapSpec {
     }
 }
 
+/// A map version as CreateMap and GetMap answer it.
+pub fn pb_map(session: &MapSession, version: &MapVersion, n_flights: usize) -> pb::Map {
+    pb::Map {
+        map_id: session.id().to_string(),
+        version: version.version(),
+        spec: Some(pb_map_spec(version.map())),
+        n_flights: n_flights as u32,
+    }
+}
+
+/// A map's latest version as ListMaps lists it.
+pub fn pb_map_summary(session: &MapSession, n_flights: usize) -> pb::MapSummary {
+    let v = session.latest();
+    pb::MapSummary {
+        map_id: session.id().to_string(),
+        version: v.version(),
+        name: v.map().name.clone(),
+        n_obstacles: v.map().obstacles.len() as u32,
+        n_flights: n_flights as u32,
+    }
+}
+
 pub fn pb_duration(d: Duration) -> prost_types::Duration {
     prost_types::Duration { seconds: d.as_secs() as i64, nanos: d.subsec_nanos() as i32 }
 }
@@ -294,30 +390,151 @@ pub fn pb_planned(path: &PlannedPath) -> pb::PlanPathResponse {
 /// "No path" as an answer. The deadline and cancellation reasons are
 /// errors, not answers: the caller maps those before calling this.
 pub fn pb_no_path(reason: &NoPathReason) -> pb::NoPath {
-    let (code, obstacles) = match reason {
-        NoPathReason::Separated { wall } => (pb::NoPathCode::Separated, wall.clone()),
-        NoPathReason::GoalCovered { obstacle } => (pb::NoPathCode::GoalCovered, vec![obstacle.clone()]),
-        NoPathReason::SearchExhausted => (pb::NoPathCode::SearchExhausted, vec![]),
-        NoPathReason::ExpansionLimit { .. } => (pb::NoPathCode::ExpansionLimit, vec![]),
-        NoPathReason::GridTooLarge { .. } => (pb::NoPathCode::GridTooLarge, vec![]),
-        NoPathReason::LocalMinimum { .. } => (pb::NoPathCode::LocalMinimum, vec![]),
-        NoPathReason::SamplesExhausted { .. } => (pb::NoPathCode::SamplesExhausted, vec![]),
-        NoPathReason::Infeasible(_) => (pb::NoPathCode::Infeasible, vec![]),
-        NoPathReason::DeadlineExceeded | NoPathReason::Cancelled => (pb::NoPathCode::Unspecified, vec![]),
+    let code = match reason {
+        NoPathReason::Separated { .. } => pb::NoPathCode::Separated,
+        NoPathReason::GoalCovered { .. } => pb::NoPathCode::GoalCovered,
+        NoPathReason::SearchExhausted => pb::NoPathCode::SearchExhausted,
+        NoPathReason::ExpansionLimit { .. } => pb::NoPathCode::ExpansionLimit,
+        NoPathReason::GridTooLarge { .. } => pb::NoPathCode::GridTooLarge,
+        NoPathReason::LocalMinimum { .. } => pb::NoPathCode::LocalMinimum,
+        NoPathReason::SamplesExhausted { .. } => pb::NoPathCode::SamplesExhausted,
+        NoPathReason::Infeasible(_) => pb::NoPathCode::Infeasible,
+        NoPathReason::DeadlineExceeded | NoPathReason::Cancelled => pb::NoPathCode::Unspecified,
     };
     pb::NoPath {
         code: code as i32,
         message: reason.to_string(),
-        obstacles: obstacles.iter().map(pb_obstacle_id).collect(),
+        obstacles: named_obstacles(reason).iter().map(pb_obstacle_id).collect(),
     }
 }
 
-pub fn pb_vehicle_inside(obstacle: &ObstacleId) -> pb::NoPath {
-    pb::NoPath {
-        code: pb::NoPathCode::VehicleInside as i32,
-        message: format!("the vehicle is inside inflated obstacle {obstacle}"),
-        obstacles: vec![pb_obstacle_id(obstacle)],
+/// A PlanPath answer on version `version` of `map_id` (empty and 0 for an
+/// inline map).
+pub fn pb_plan_answer(answer: &PlanAnswer, map_id: String, version: u64) -> pb::PlanPathResponse {
+    let response = match answer {
+        PlanAnswer::Path(path) => pb_planned(path),
+        PlanAnswer::NoPath { planner, reason, expansions, plan_time } => pb::PlanPathResponse {
+            status: pb::PlanStatus::NoPath as i32,
+            no_path: Some(pb_no_path(reason)),
+            planner: planner.to_string(),
+            expansions: *expansions as u64,
+            plan_time: Some(pb_duration(*plan_time)),
+            ..Default::default()
+        },
+    };
+    pb::PlanPathResponse { map_id, map_version: version, ..response }
+}
+
+fn pb_blocked(blocked: &Blocked) -> pb::NoPath {
+    match blocked {
+        Blocked::NoPath(reason) => pb_no_path(reason),
+        Blocked::VehicleInside(_) => pb::NoPath {
+            code: pb::NoPathCode::VehicleInside as i32,
+            message: blocked.to_string(),
+            obstacles: blocked.obstacles().iter().map(pb_obstacle_id).collect(),
+        },
     }
+}
+
+pub fn pb_mode(mode: Mode) -> pb::FlightMode {
+    match mode {
+        Mode::Known => pb::FlightMode::Known,
+        Mode::Partial => pb::FlightMode::Partial,
+        Mode::Unknown => pb::FlightMode::Unknown,
+    }
+}
+
+fn pb_phase(phase: Phase) -> pb::FlightState {
+    match phase {
+        Phase::Active => pb::FlightState::Active,
+        Phase::Blocked => pb::FlightState::Blocked,
+        Phase::Ended => pb::FlightState::Ended,
+    }
+}
+
+/// A flight as GetFlight and the other flight answers show it.
+pub fn pb_flight(f: &FlightView<'_>) -> pb::Flight {
+    pb::Flight {
+        flight_id: f.flight_id.to_string(),
+        map_id: f.map_id.to_string(),
+        vehicle_id: f.vehicle_id.to_string(),
+        mode: pb_mode(f.mode) as i32,
+        state: pb_phase(f.phase) as i32,
+        position: Some(pb_point(&f.position)),
+        goal: Some(pb_point(&f.goal)),
+        raw_path: pb_points(f.raw_path),
+        flyable_path: pb_points(f.flyable_path),
+        map_version: f.map_version,
+        seq: f.seq,
+        n_known_obstacles: f.n_known_obstacles as u32,
+        blocked: f.blocked.map(pb_blocked),
+    }
+}
+
+/// The flight's current state as a SNAPSHOT event.
+pub fn pb_snapshot_event(f: &FlightView<'_>) -> pb::FlightEvent {
+    pb::FlightEvent {
+        kind: pb::EventKind::Snapshot as i32,
+        flight_id: f.flight_id.to_string(),
+        map_id: f.map_id.to_string(),
+        seq: f.seq,
+        map_version: f.map_version,
+        state: pb_phase(f.phase) as i32,
+        position: Some(pb_point(&f.position)),
+        flyable_path: pb_points(f.flyable_path),
+        raw_path: pb_points(f.raw_path),
+        no_path: f.blocked.map(pb_blocked),
+        ..Default::default()
+    }
+}
+
+/// A published flight event.
+pub fn pb_flight_event(ev: &FlightEvent) -> pb::FlightEvent {
+    let kind = match &ev.kind {
+        EventKind::Started => pb::EventKind::Started,
+        EventKind::Replanned(_) => pb::EventKind::Replanned,
+        EventKind::Blocked { .. } => pb::EventKind::Blocked,
+        EventKind::Cleared => pb::EventKind::Cleared,
+        EventKind::Ended => pb::EventKind::Ended,
+    };
+    let mut out = pb::FlightEvent {
+        kind: kind as i32,
+        flight_id: ev.flight_id.clone(),
+        map_id: ev.map_id.clone(),
+        seq: ev.seq,
+        map_version: ev.map_version,
+        state: pb_phase(ev.phase) as i32,
+        position: Some(pb_point(&ev.position)),
+        ..Default::default()
+    };
+    if let Some(paths) = &ev.paths {
+        out.flyable_path = pb_points(&paths.flyable);
+        out.raw_path = pb_points(&paths.raw);
+    }
+    match &ev.kind {
+        EventKind::Replanned(r) => {
+            out.replan_kind = match r.kind {
+                ReplanKind::Splice => pb::ReplanKind::Splice,
+                ReplanKind::FromPosition => pb::ReplanKind::FromPosition,
+                ReplanKind::Resmooth => pb::ReplanKind::Resmooth,
+            } as i32;
+            out.replaced = Some(pb::Replaced {
+                from_idx: r.replaced.from_idx as u32,
+                to_idx: r.replaced.to_idx as u32,
+                from_s_m: r.replaced.from_s_m,
+                to_s_m: r.replaced.to_s_m,
+            });
+            out.subpath = pb_points(&r.subpath);
+            out.blocked_by = r.blocked_by.iter().map(pb_obstacle_id).collect();
+            out.replan_time = Some(pb_duration(r.replan_time));
+        }
+        EventKind::Blocked { reason, blocked_by } => {
+            out.no_path = Some(pb_blocked(reason));
+            out.blocked_by = blocked_by.iter().map(pb_obstacle_id).collect();
+        }
+        EventKind::Started | EventKind::Cleared | EventKind::Ended => {}
+    }
+    out
 }
 
 #[cfg(test)]

@@ -4,32 +4,49 @@
 //! tokio, tonic or prost; it converts at the edge and calls the pure core.
 //!
 //! # Layout
+//!
+//! Each module depends only on modules below it (`tests/tidy.rs` checks
+//! that the graph has no cycle, and that proto types stay in the edge):
+//!
+//! ```text
+//! edge     server -> health, api -> watch -> convert -> plan_cache     (pb)
+//! domain   flights -> store, planning                                (no pb)
+//! base     status, config, tls, deadline, page, cpu
+//! ```
+//!
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
 //!   tower layers, graceful shutdown.
 //! - [`health`]: `grpc.health.v1` whose Watch streams end at shutdown.
-//! - [`api`]: the handlers: validate, convert, call the domain, map the
-//!   error, convert back.
-//! - [`store`]: map sessions as chains of immutable `Arc` versions.
-//! - [`flights`]: flights on a map, their knowledge by mode, incremental
-//!   replans, the per-map background worker.
-//! - [`watch`]: stream fan-out with bounded buffers and resync.
+//! - [`api`]: the handlers: validate and convert, call one domain function,
+//!   convert back, in one frame that logs the outcome and maps the error.
+//! - [`watch`]: stream fan-out with bounded buffers and resync; converts
+//!   domain events to proto per send.
+//! - [`convert`]: proto <-> domain, the only place that builds proto
+//!   answers and events.
 //! - [`plan_cache`]: PlanPath answers kept per map version for repeated
-//!   queries, under one byte budget.
-//! - [`convert`]: proto <-> core.
+//!   queries, under one byte budget (keyed and stored as proto).
+//! - [`flights`]: flights on a map, their knowledge by mode, incremental
+//!   replans, their events, the per-map background worker.
+//! - [`store`]: map sessions as chains of immutable `Arc` versions.
+//! - [`planning`]: one PlanPath plan within its deadline, on a bounded
+//!   number of slots.
 //! - [`page`]: pagination of the List RPCs (page size, page tokens).
 //! - [`status`]: the service's errors and the one mapping to gRPC codes.
 //! - [`deadline`]: `grpc-timeout` and client cancellation as planner budget.
+//! - [`cpu`]: CPU-heavy work on the blocking pool.
 //! - [`config`]: limits and tunables.
 //! - [`tls`]: TLS and mutual TLS from PEM files, checked at startup.
 
 pub mod api;
 pub mod config;
 pub mod convert;
+pub mod cpu;
 pub mod deadline;
 pub mod flights;
 pub mod health;
 pub mod page;
 pub mod plan_cache;
+pub mod planning;
 pub mod server;
 pub mod status;
 pub mod store;

@@ -14,6 +14,11 @@
 //! Memory is bounded by one byte budget for the whole server; when it is
 //! full the oldest entries leave first. Entries of deleted maps and dropped
 //! versions can no longer be hit and simply age out.
+//!
+//! The cache belongs to the edge, not the domain: its key is the request's
+//! canonical proto encoding (everything an answer depends on, floats bit for
+//! bit, with no second description of a query to keep in step) and its
+//! values are the proto answers, so a hit costs a clone, not a conversion.
 
 use super::pb;
 use prost::Message;
@@ -65,6 +70,13 @@ impl PlanCache {
             return None;
         }
         self.lock().entries.get(key).map(|(r, _)| r.clone())
+    }
+
+    /// Keeps a copy of `response` under `key` when the cache is on.
+    pub fn keep(&self, key: Vec<u8>, response: &pb::PlanPathResponse) {
+        if self.is_enabled() {
+            self.insert(key, Arc::new(response.clone()));
+        }
     }
 
     /// Stores `response` under `key`, evicting the oldest entries to make

@@ -14,11 +14,8 @@ use super::config::ServiceConfig;
 use super::health::health_server;
 use super::pb;
 use super::pb::planner_service_server::PlannerServiceServer;
-use super::store::Store;
 use super::tls::TlsError;
 use std::future::Future;
-use std::sync::atomic::Ordering;
-use std::sync::Arc;
 use tokio::net::TcpListener;
 use tokio::sync::{oneshot, watch};
 use tonic::codegen::http;
@@ -46,9 +43,9 @@ pub async fn run(
     config: ServiceConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let store = Arc::new(Store::new(config.clone()));
     let (stop_tx, stop_rx) = watch::channel(false);
-    let planner = PlannerServiceServer::new(Api::new(store.clone(), stop_rx.clone()))
+    let api = Api::new(config.clone(), stop_rx.clone());
+    let planner = PlannerServiceServer::new(api.clone())
         // Over-size requests are answered RESOURCE_EXHAUSTED (see
         // `oversize_is_exhausted`).
         .max_decoding_message_size(config.max_message_bytes)
@@ -74,16 +71,14 @@ pub async fn run(
 
     let (fired_tx, fired_rx) = oneshot::channel::<()>();
     let signal = {
-        let (health, store) = (health.clone(), store.clone());
+        let health = health.clone();
         async move {
             shutdown.await;
             tracing::info!("shutting down: health NOT_SERVING, ending streams");
             health.set_not_serving::<PlannerServiceServer<Api>>().await;
             health.set_service_status("", tonic_health::ServingStatus::NotServing).await;
             let _ = stop_tx.send(true);
-            for f in store.flights.iter() {
-                f.cancel.store(true, Ordering::Relaxed);
-            }
+            api.cancel_flights();
             let _ = fired_tx.send(());
         }
     };

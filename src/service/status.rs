@@ -14,6 +14,7 @@
 //! `tig-error-reason: VERSION_MISMATCH` ([`REASON_KEY`]), so a client can
 //! tell it from the other FAILED_PRECONDITIONs without parsing the message.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use tig_core::dynamic::FlightError;
 use tig_core::map::MapError;
 use tig_core::pipeline::PlanFailure;
@@ -40,6 +41,15 @@ impl Limit {
             Limit::Watchers => "--max-watchers",
             Limit::MessageBytes => "--max-message-bytes",
         }
+    }
+
+    /// Takes one unit of `counter` if it is under `max`, or says that this
+    /// limit is reached.
+    pub fn reserve(self, counter: &AtomicUsize, max: usize) -> Result<(), ServiceError> {
+        counter
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| (n < max).then_some(n + 1))
+            .map(|_| ())
+            .map_err(|_| ServiceError::LimitReached { limit: self, max })
     }
 
     fn what(self) -> &'static str {

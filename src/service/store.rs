@@ -16,39 +16,51 @@
 //! - `MapSession::latest` and `MapSession::history` are read-locked only to
 //!   clone `Arc`s or ids out; the writer write-locks them only to swap in a
 //!   version it has already built.
-//! - `MapSession::flights` guards the set of the map's flights and the
-//!   `deleted` flag together, so no flight starts on a deleted map.
+//!
+//! The store knows nothing of flights: [`super::flights`] keeps each map's
+//! flights and reads [`MapSession::is_deleted`], which a deletion sets before
+//! it ends them, so no flight starts on a deleted map.
 
 use super::config::ServiceConfig;
-use super::flights::FlightSession;
-use super::pb;
-use super::plan_cache::PlanCache;
 use super::status::{Limit, ServiceError};
 use dashmap::DashMap;
-use std::collections::{BTreeMap, HashMap, VecDeque};
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
+use tig_core::dynamic::ObstacleChange;
 use tig_core::map::{validate_obstacle, Map, Obstacle, ObstacleId};
 use tig_core::scene::Scene;
-use tokio::sync::{broadcast, watch};
+use tokio::sync::watch;
 
 /// One immutable version of a map.
 #[derive(Debug)]
 pub struct MapVersion {
-    pub map_id: String,
+    map_id: String,
     /// 1 for the created map, +1 per accepted change.
-    pub version: u64,
-    pub scene: Arc<Scene>,
+    version: u64,
+    scene: Arc<Scene>,
     /// Obstacle id -> index into `scene.map().obstacles`.
-    pub index: HashMap<ObstacleId, usize>,
+    index: HashMap<ObstacleId, usize>,
     /// The ids the batch that made this version touched (empty for version 1).
-    pub changed: Vec<ObstacleId>,
+    changed: Vec<ObstacleId>,
 }
 
 impl MapVersion {
     fn new(map_id: &str, version: u64, scene: Scene, changed: Vec<ObstacleId>) -> MapVersion {
         let index = scene.map().obstacles.iter().enumerate().map(|(i, o)| (o.id.clone(), i)).collect();
         MapVersion { map_id: map_id.to_string(), version, scene: Arc::new(scene), index, changed }
+    }
+
+    pub fn map_id(&self) -> &str {
+        &self.map_id
+    }
+
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    pub fn scene(&self) -> &Arc<Scene> {
+        &self.scene
     }
 
     pub fn map(&self) -> &Map {
@@ -58,56 +70,97 @@ impl MapVersion {
     pub fn obstacle(&self, id: &ObstacleId) -> Option<&Obstacle> {
         self.index.get(id).map(|&i| &self.map().obstacles[i])
     }
+
+    pub fn contains(&self, id: &ObstacleId) -> bool {
+        self.index.contains_key(id)
+    }
 }
 
-/// What a map's watchers receive.
-#[derive(Debug, Clone)]
-pub enum MapEvent {
-    /// An event of one of the map's flights.
-    Flight(Arc<pb::FlightEvent>),
-    /// The map was deleted: its watch streams end.
-    Deleted,
+/// Whether the id an [`ObstacleEdit`] names must be in the map already.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Presence {
+    Absent,
+    Present,
+    Either,
 }
 
-/// One change of an obstacle batch.
+/// One change of an obstacle batch: the core's [`ObstacleChange`] (the same
+/// type a flight's knowledge changes by) and what it requires of the map.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Change {
-    /// A new id; fails if the id exists.
-    Add(Obstacle),
-    /// New geometry for an existing id; fails if the id is unknown.
-    Update(Obstacle),
-    /// Add or update (sensed obstacles).
-    Upsert(Obstacle),
-    Remove(ObstacleId),
+pub struct ObstacleEdit {
+    change: ObstacleChange,
+    requires: Presence,
 }
 
-/// The flights of a map, and whether the map is gone.
-#[derive(Default)]
-pub struct MapFlights {
-    pub deleted: bool,
-    pub by_id: BTreeMap<String, Arc<FlightSession>>,
+impl ObstacleEdit {
+    /// A new id; fails if the id exists.
+    pub fn add(o: Obstacle) -> ObstacleEdit {
+        ObstacleEdit { change: ObstacleChange::Upsert(o), requires: Presence::Absent }
+    }
+
+    /// New geometry for an existing id; fails if the id is unknown.
+    pub fn update(o: Obstacle) -> ObstacleEdit {
+        ObstacleEdit { change: ObstacleChange::Upsert(o), requires: Presence::Present }
+    }
+
+    /// Add or update (sensed obstacles).
+    pub fn upsert(o: Obstacle) -> ObstacleEdit {
+        ObstacleEdit { change: ObstacleChange::Upsert(o), requires: Presence::Either }
+    }
+
+    /// Fails if the id is unknown.
+    pub fn remove(id: ObstacleId) -> ObstacleEdit {
+        ObstacleEdit { change: ObstacleChange::Remove(id), requires: Presence::Present }
+    }
+
+    /// The obstacle it changes.
+    pub fn id(&self) -> &ObstacleId {
+        match &self.change {
+            ObstacleChange::Upsert(o) => &o.id,
+            ObstacleChange::Remove(id) => id,
+        }
+    }
 }
 
 /// One map session.
 pub struct MapSession {
-    pub id: String,
+    id: String,
     /// Creation order, for listings (and their page tokens); no other
     /// session of this server has the same number, so it also tells a
     /// re-created map from the old one.
-    pub created: u64,
+    created: u64,
     /// Held by a writer for its whole read-modify-write.
     writer: Mutex<()>,
     /// The retained versions, oldest first, the latest last.
     history: RwLock<VecDeque<Arc<MapVersion>>>,
     latest: RwLock<Arc<MapVersion>>,
-    pub flights: Mutex<MapFlights>,
-    /// Every event of every flight on the map, for `WatchMap`.
-    pub events: broadcast::Sender<MapEvent>,
+    /// Set once the session is removed from the store.
+    deleted: AtomicBool,
     /// The latest version number; wakes the map's flight worker.
-    pub changed: watch::Sender<u64>,
+    changed: watch::Sender<u64>,
 }
 
 impl MapSession {
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// Creation order, unique per server (see the field).
+    pub fn created(&self) -> u64 {
+        self.created
+    }
+
+    /// Whether the session was deleted (it may still be shared by requests
+    /// that looked it up before).
+    pub fn is_deleted(&self) -> bool {
+        self.deleted.load(Ordering::SeqCst)
+    }
+
+    /// The latest version number, now and on every change.
+    pub fn subscribe_versions(&self) -> watch::Receiver<u64> {
+        self.changed.subscribe()
+    }
+
     /// The latest version.
     pub fn latest(&self) -> Arc<MapVersion> {
         self.latest.read().unwrap_or_else(|e| e.into_inner()).clone()
@@ -138,34 +191,17 @@ impl MapSession {
         }
         Some(history.iter().filter(|v| v.version > version).flat_map(|v| v.changed.iter().cloned()).collect())
     }
-
-    pub fn n_flights(&self) -> usize {
-        self.flights.lock().unwrap_or_else(|e| e.into_inner()).by_id.len()
-    }
-
-    /// The map's flights now.
-    pub fn flight_list(&self) -> Vec<Arc<FlightSession>> {
-        self.flights.lock().unwrap_or_else(|e| e.into_inner()).by_id.values().cloned().collect()
-    }
 }
 
-/// All map sessions and flights of one server.
+/// All map sessions of one server.
 pub struct Store {
-    pub config: ServiceConfig,
+    config: ServiceConfig,
     maps: DashMap<String, Arc<MapSession>>,
     /// Maps created and not deleted, counted before insertion so that
     /// concurrent creates cannot overshoot the limit.
     n_maps: AtomicUsize,
     next_map: AtomicU64,
     next_created: AtomicU64,
-    pub flights: DashMap<String, Arc<FlightSession>>,
-    pub n_flights: AtomicUsize,
-    pub next_flight: AtomicU64,
-    /// Open watch streams.
-    pub n_watchers: AtomicUsize,
-    pub plan_cache: PlanCache,
-    /// PlanPath computations running at once (`ServiceConfig::plan_workers`).
-    pub plan_slots: Arc<tokio::sync::Semaphore>,
 }
 
 /// Checks a client-chosen id: 1 to 64 characters of `[A-Za-z0-9_.-]`.
@@ -183,18 +219,16 @@ pub fn validate_id(field: &str, id: &str) -> Result<(), ServiceError> {
 impl Store {
     pub fn new(config: ServiceConfig) -> Store {
         Store {
-            plan_cache: PlanCache::new(config.plan_cache_bytes),
-            plan_slots: Arc::new(tokio::sync::Semaphore::new(config.plan_workers.max(1))),
             config,
             maps: DashMap::new(),
             n_maps: AtomicUsize::new(0),
             next_map: AtomicU64::new(1),
             next_created: AtomicU64::new(0),
-            flights: DashMap::new(),
-            n_flights: AtomicUsize::new(0),
-            next_flight: AtomicU64::new(1),
-            n_watchers: AtomicUsize::new(0),
         }
+    }
+
+    pub fn config(&self) -> &ServiceConfig {
+        &self.config
     }
 
     /// Validates `map` and stores it as version 1. Empty `map_id` picks
@@ -205,7 +239,7 @@ impl Store {
         }
         self.check_obstacles(map.obstacles.len())?;
         let scene = Scene::new(map)?;
-        reserve(&self.n_maps, self.config.max_maps, Limit::Maps)?;
+        Limit::Maps.reserve(&self.n_maps, self.config.max_maps)?;
         let id = if map_id.is_empty() {
             loop {
                 let id = format!("map-{}", self.next_map.fetch_add(1, Ordering::Relaxed));
@@ -223,8 +257,7 @@ impl Store {
             writer: Mutex::new(()),
             history: RwLock::new(VecDeque::from([first.clone()])),
             latest: RwLock::new(first),
-            flights: Mutex::new(MapFlights::default()),
-            events: broadcast::channel(self.config.watch_buffer.max(1)).0,
+            deleted: AtomicBool::new(false),
             changed: watch::channel(1).0,
         });
         match self.maps.entry(id.clone()) {
@@ -251,14 +284,9 @@ impl Store {
         all
     }
 
-    /// Removes the map (if still at `expected`) and returns it with its
-    /// flights: the caller ends them, then closes the map's watch streams
-    /// with [`MapEvent::Deleted`], so map watchers see every ENDED first.
-    pub fn delete_map(
-        &self,
-        map_id: &str,
-        expected: Option<u64>,
-    ) -> Result<(Arc<MapSession>, Vec<Arc<FlightSession>>), ServiceError> {
+    /// Removes the map (if still at `expected`) and marks it deleted; the
+    /// caller ends its flights.
+    pub fn delete_map(&self, map_id: &str, expected: Option<u64>) -> Result<Arc<MapSession>, ServiceError> {
         let session = self.map(map_id)?;
         // Under the writer lock no update can slip in between the version
         // check and the removal.
@@ -271,16 +299,15 @@ impl Store {
             return Err(ServiceError::not_found("map", map_id));
         }
         self.n_maps.fetch_sub(1, Ordering::Relaxed);
-        // Released before the flights lock: `StartFlight` takes the flights
-        // lock and then a flight's, and `ReportProgress` a flight's and then
-        // the writer, so holding both here could close a cycle.
+        // Before the writer is released, and before the caller takes the
+        // map's flights: a flight that starts later sees the flag.
+        session.deleted.store(true, Ordering::SeqCst);
+        // Released before the caller takes the map's flights lock:
+        // `StartFlight` takes that lock and then a flight's, and
+        // `ReportProgress` a flight's and then the writer, so holding both
+        // here could close a cycle.
         drop(writer);
-        let flights = {
-            let mut f = session.flights.lock().unwrap_or_else(|e| e.into_inner());
-            f.deleted = true;
-            std::mem::take(&mut f.by_id).into_values().collect()
-        };
-        Ok((session, flights))
+        Ok(session)
     }
 
     /// Applies `changes` in order to the latest version, all or nothing, as
@@ -289,7 +316,7 @@ impl Store {
         &self,
         session: &MapSession,
         expected: Option<u64>,
-        changes: &[Change],
+        changes: &[ObstacleEdit],
     ) -> Result<Arc<MapVersion>, ServiceError> {
         let _writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
         let latest = session.latest();
@@ -302,18 +329,18 @@ impl Store {
         }
         let mut map = latest.map().clone();
         let mut index = latest.index.clone();
-        for change in changes {
-            match change {
-                Change::Add(o) | Change::Update(o) | Change::Upsert(o) => {
+        for edit in changes {
+            match &edit.change {
+                ObstacleChange::Upsert(o) => {
                     validate_obstacle(o)?;
-                    match (change, index.get(&o.id)) {
-                        (Change::Add(_), Some(_)) => {
+                    match (edit.requires, index.get(&o.id)) {
+                        (Presence::Absent, Some(_)) => {
                             return Err(ServiceError::AlreadyExists {
                                 kind: "obstacle",
                                 id: o.id.to_string(),
                             })
                         }
-                        (Change::Update(_), None) => {
+                        (Presence::Present, None) => {
                             return Err(ServiceError::not_found("obstacle", o.id.to_string()))
                         }
                         (_, Some(&i)) => map.obstacles[i] = o.clone(),
@@ -323,7 +350,7 @@ impl Store {
                         }
                     }
                 }
-                Change::Remove(id) => {
+                ObstacleChange::Remove(id) => {
                     let Some(i) = index.remove(id) else {
                         return Err(ServiceError::not_found("obstacle", id.to_string()));
                     };
@@ -337,13 +364,7 @@ impl Store {
             }
         }
         self.check_obstacles(map.obstacles.len())?;
-        let changed = changes
-            .iter()
-            .map(|c| match c {
-                Change::Add(o) | Change::Update(o) | Change::Upsert(o) => o.id.clone(),
-                Change::Remove(id) => id.clone(),
-            })
-            .collect();
+        let changed = changes.iter().map(|c| c.id().clone()).collect();
         let next = Arc::new(MapVersion::new(&session.id, latest.version + 1, Scene::new(map)?, changed));
         {
             let mut history = session.history.write().unwrap_or_else(|e| e.into_inner());
@@ -366,26 +387,4 @@ impl Store {
         }
         Ok(())
     }
-
-    pub fn flight(&self, flight_id: &str) -> Result<Arc<FlightSession>, ServiceError> {
-        let found = self.flights.get(flight_id).map(|f| f.value().clone());
-        found.ok_or_else(|| ServiceError::not_found("flight", flight_id))
-    }
-
-    /// Takes one unit of `counter` under `max`, or says which limit is hit.
-    pub fn reserve(&self, limit: Limit) -> Result<(), ServiceError> {
-        match limit {
-            Limit::Flights => reserve(&self.n_flights, self.config.max_flights, limit),
-            Limit::Watchers => reserve(&self.n_watchers, self.config.max_watchers, limit),
-            Limit::Maps => reserve(&self.n_maps, self.config.max_maps, limit),
-            Limit::ObstaclesPerMap | Limit::MessageBytes => Ok(()),
-        }
-    }
-}
-
-fn reserve(counter: &AtomicUsize, max: usize, limit: Limit) -> Result<(), ServiceError> {
-    counter
-        .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| (n < max).then_some(n + 1))
-        .map(|_| ())
-        .map_err(|_| ServiceError::LimitReached { limit, max })
 }

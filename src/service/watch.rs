@@ -13,12 +13,18 @@
 //! Each watcher subscribes *before* taking its snapshots and then skips
 //! events whose `seq` its snapshot already covers: events are published
 //! under the flight's lock, so nothing falls between the two.
+//!
+//! The channels carry the domain's `Arc<FlightEvent>`; each watcher converts
+//! an event to proto as it sends it, which costs what cloning the proto
+//! event did before (the paths are copied once per watcher either way).
 
-use super::flights::FlightSession;
+use super::convert::{pb_flight_event, pb_snapshot_event};
+use super::flights::{EventKind, FlightSession, MapEvent, MapFlights};
 use super::pb;
-use super::store::{MapEvent, MapSession, Store};
+use super::status::{Limit, ServiceError};
+use super::store::MapSession;
 use std::collections::HashMap;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use tokio::sync::{broadcast, mpsc, watch};
 use tonic::Status;
@@ -29,12 +35,30 @@ pub type WatchItem = Result<pb::FlightEvent, Status>;
 /// Events queued between a watcher task and its client's stream.
 const CLIENT_QUEUE: usize = 16;
 
+/// The open watch streams of one server, under `--max-watchers`.
+pub struct Watchers {
+    open: AtomicUsize,
+    max: usize,
+}
+
+impl Watchers {
+    pub fn new(max: usize) -> Watchers {
+        Watchers { open: AtomicUsize::new(0), max }
+    }
+
+    /// A slot for one more stream, or RESOURCE_EXHAUSTED.
+    pub fn reserve(self: &Arc<Self>) -> Result<WatcherSlot, ServiceError> {
+        Limit::Watchers.reserve(&self.open, self.max)?;
+        Ok(WatcherSlot(self.clone()))
+    }
+}
+
 /// Releases a watcher's slot of `--max-watchers` when its task ends.
-pub struct WatcherSlot(pub Arc<Store>);
+pub struct WatcherSlot(Arc<Watchers>);
 
 impl Drop for WatcherSlot {
     fn drop(&mut self) {
-        self.0.n_watchers.fetch_sub(1, Ordering::AcqRel);
+        self.0.open.fetch_sub(1, Ordering::AcqRel);
     }
 }
 
@@ -46,10 +70,10 @@ pub fn watch_flight(
     mut stop: watch::Receiver<bool>,
 ) -> mpsc::Receiver<WatchItem> {
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
-    let mut events = flight.events.subscribe();
+    let mut events = flight.subscribe();
     tokio::spawn(async move {
         let _slot = slot;
-        let first = flight.snapshot_event();
+        let first = flight.view(pb_snapshot_event);
         let mut seen = first.seq;
         let ended = first.state == pb::FlightState::Ended as i32;
         if tx.send(Ok(first)).await.is_err() || ended {
@@ -64,13 +88,13 @@ pub fn watch_flight(
                 Ok(ev) if ev.seq <= seen => {}
                 Ok(ev) => {
                     seen = ev.seq;
-                    let ended = ev.kind == pb::EventKind::Ended as i32;
-                    if tx.send(Ok((*ev).clone())).await.is_err() || ended {
+                    let ended = matches!(ev.kind, EventKind::Ended);
+                    if tx.send(Ok(pb_flight_event(&ev))).await.is_err() || ended {
                         return;
                     }
                 }
                 Err(broadcast::error::RecvError::Lagged(missed)) => {
-                    let snap = flight.snapshot_event();
+                    let snap = flight.view(pb_snapshot_event);
                     seen = snap.seq;
                     let ended = snap.state == pb::FlightState::Ended as i32;
                     if tx.send(Ok(resync(&snap, missed))).await.is_err()
@@ -92,15 +116,16 @@ pub fn watch_flight(
 pub fn watch_map(
     slot: WatcherSlot,
     map: Arc<MapSession>,
+    flights: Arc<MapFlights>,
     mut stop: watch::Receiver<bool>,
 ) -> mpsc::Receiver<WatchItem> {
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
-    let mut events = map.events.subscribe();
+    let mut events = flights.subscribe();
     tokio::spawn(async move {
         let _slot = slot;
         // Last seq sent per flight.
         let mut seen: HashMap<String, u64> = HashMap::new();
-        if send_snapshots(&tx, &map, &mut seen, None).await.is_err() {
+        if send_snapshots(&tx, &map, &flights, &mut seen, None).await.is_err() {
             return;
         }
         loop {
@@ -115,16 +140,16 @@ pub fn watch_map(
                         continue;
                     }
                     *last = ev.seq;
-                    if ev.kind == pb::EventKind::Ended as i32 {
+                    if matches!(ev.kind, EventKind::Ended) {
                         seen.remove(&ev.flight_id);
                     }
-                    if tx.send(Ok((*ev).clone())).await.is_err() {
+                    if tx.send(Ok(pb_flight_event(&ev))).await.is_err() {
                         return;
                     }
                 }
                 Ok(MapEvent::Deleted) | Err(broadcast::error::RecvError::Closed) => return,
                 Err(broadcast::error::RecvError::Lagged(missed)) => {
-                    if send_snapshots(&tx, &map, &mut seen, Some(missed)).await.is_err() {
+                    if send_snapshots(&tx, &map, &flights, &mut seen, Some(missed)).await.is_err() {
                         return;
                     }
                 }
@@ -139,16 +164,16 @@ pub fn watch_map(
 async fn send_snapshots(
     tx: &mpsc::Sender<WatchItem>,
     map: &MapSession,
+    flights: &MapFlights,
     seen: &mut HashMap<String, u64>,
     missed: Option<u64>,
 ) -> Result<(), ()> {
-    let flights = map.flight_list();
-    let snaps: Vec<pb::FlightEvent> = flights.iter().map(|f| f.snapshot_event()).collect();
+    let snaps: Vec<pb::FlightEvent> = flights.list().iter().map(|f| f.view(pb_snapshot_event)).collect();
     if let Some(missed) = missed {
         let marker = pb::FlightEvent {
             kind: pb::EventKind::Resync as i32,
-            map_id: map.id.clone(),
-            map_version: map.latest().version,
+            map_id: map.id().to_string(),
+            map_version: map.latest().version(),
             missed,
             ..Default::default()
         };
