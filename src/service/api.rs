@@ -9,7 +9,7 @@ use super::config::ServiceConfig;
 use super::convert;
 use super::cpu::blocking;
 use super::deadline::request_deadline;
-use super::flights::Flights;
+use super::fleet::Flights;
 use super::page::{page_request, page_token};
 use super::pb;
 use super::pb::planner_service_server::PlannerService;

@@ -3,7 +3,8 @@
 //! name the request field), and every answer and event of the domain is
 //! turned back into proto here. The domain modules never see a proto type.
 
-use super::flights::{Blocked, EventKind, FlightEvent, FlightSpec, FlightView, Mode, Phase};
+use super::events::{Blocked, EventKind, FlightEvent, FlightView, Mode, Phase};
+use super::flights::FlightSpec;
 use super::pb;
 use super::planning::{named_obstacles, PlanAnswer, PlanSetup};
 use super::status::ServiceError;

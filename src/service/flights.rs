@@ -12,90 +12,22 @@
 //! flight's events come out in order and none is computed on an older map
 //! than the one before it.
 //!
-//! Each map has one background worker ([`Flights::worker`]) that wakes on
-//! every new version (coalescing bursts) and syncs the map's flights off the
-//! async threads.
-//!
 //! What happens to a flight is published as a [`FlightEvent`], a domain
 //! value shared by `Arc` with every watcher; the stream adapters convert it
-//! to proto as they send it. [`Flights`] is the registry: every flight by id
-//! and, per map session, its flights and their event channel.
+//! to proto as they send it. The registry of flights, and the per-map worker
+//! that syncs them after each new version, are [`super::fleet`]'s.
 
-use super::config::ServiceConfig;
-use super::planning::{named_obstacles, PlanSetup};
-use super::status::{Limit, ServiceError};
+use super::events::{Blocked, EventKind, FlightEvent, FlightView, MapEvent, Mode, Paths, Phase};
+use super::planning::PlanSetup;
+use super::status::ServiceError;
 use super::store::{MapSession, MapVersion, ObstacleEdit, Store};
-use dashmap::DashMap;
-use std::collections::{BTreeMap, HashMap};
-use std::fmt;
-use std::future::Future;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, Replan, Update};
+use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, Update};
 use tig_core::geometry::Point;
 use tig_core::map::{Map, Obstacle, ObstacleId};
-use tig_core::planner::NoPathReason;
-use tokio::sync::{broadcast, watch};
-
-/// What a flight knows of its map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    Known,
-    Partial,
-    Unknown,
-}
-
-/// Why a flight cannot go on.
-#[derive(Debug, Clone)]
-pub enum Blocked {
-    /// The goal cannot be reached on what the flight knows.
-    NoPath(NoPathReason),
-    /// The vehicle is inside an inflated obstacle.
-    VehicleInside(ObstacleId),
-}
-
-impl Blocked {
-    /// The obstacles the reason names.
-    pub fn obstacles(&self) -> &[ObstacleId] {
-        match self {
-            Blocked::NoPath(reason) => named_obstacles(reason),
-            Blocked::VehicleInside(obstacle) => std::slice::from_ref(obstacle),
-        }
-    }
-}
-
-impl fmt::Display for Blocked {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Blocked::NoPath(reason) => write!(f, "{reason}"),
-            Blocked::VehicleInside(obstacle) => {
-                write!(f, "the vehicle is inside inflated obstacle {obstacle}")
-            }
-        }
-    }
-}
-
-/// Two reasons are the same when a client cannot tell them apart: the same
-/// kind, message and obstacles (a BLOCKED event goes out only for a new one).
-impl PartialEq for Blocked {
-    fn eq(&self, other: &Blocked) -> bool {
-        let kind = |b: &Blocked| match b {
-            Blocked::NoPath(reason) => Some(std::mem::discriminant(reason)),
-            Blocked::VehicleInside(_) => None,
-        };
-        kind(self) == kind(other)
-            && self.obstacles() == other.obstacles()
-            && self.to_string() == other.to_string()
-    }
-}
-
-/// Where a flight is in its life.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Phase {
-    Active,
-    Blocked,
-    Ended,
-}
+use tokio::sync::broadcast;
 
 #[derive(Debug, Clone, PartialEq)]
 enum State {
@@ -112,72 +44,6 @@ impl State {
             State::Ended => Phase::Ended,
         }
     }
-}
-
-/// What happened to a flight.
-#[derive(Debug, Clone)]
-pub enum EventKind {
-    Started,
-    Replanned(Replan),
-    Blocked {
-        reason: Blocked,
-        blocked_by: Vec<ObstacleId>,
-    },
-    /// A blocked flight's path is clear again.
-    Cleared,
-    Ended,
-}
-
-/// The remaining raw and flyable paths, from the position to the goal.
-#[derive(Debug, Clone)]
-pub struct Paths {
-    pub raw: Vec<Point>,
-    pub flyable: Vec<Point>,
-}
-
-/// One published event of a flight.
-#[derive(Debug, Clone)]
-pub struct FlightEvent {
-    pub kind: EventKind,
-    pub flight_id: String,
-    pub map_id: String,
-    /// Per flight, +1 per published event.
-    pub seq: u64,
-    /// The map version the event was computed on.
-    pub map_version: u64,
-    pub phase: Phase,
-    pub position: Point,
-    /// STARTED, REPLANNED and CLEARED carry the new remaining paths.
-    pub paths: Option<Paths>,
-}
-
-/// What a map's watchers receive.
-#[derive(Debug, Clone)]
-pub enum MapEvent {
-    /// An event of one of the map's flights.
-    Flight(Arc<FlightEvent>),
-    /// The map was deleted: its watch streams end.
-    Deleted,
-}
-
-/// A flight as it is now, borrowed under its lock (see
-/// [`FlightSession::view`]).
-pub struct FlightView<'a> {
-    pub flight_id: &'a str,
-    pub map_id: &'a str,
-    pub vehicle_id: &'a str,
-    pub mode: Mode,
-    pub phase: Phase,
-    /// Set when the phase is BLOCKED.
-    pub blocked: Option<&'a Blocked>,
-    pub position: Point,
-    pub goal: Point,
-    pub raw_path: &'a [Point],
-    pub flyable_path: &'a [Point],
-    pub map_version: u64,
-    /// The number of the last event.
-    pub seq: u64,
-    pub n_known_obstacles: usize,
 }
 
 struct Inner {
@@ -228,192 +94,50 @@ fn in_range(o: &Obstacle, margin: f64, at: &Point, range: f64) -> bool {
     o.ellipse().inflated(margin).signed_distance(at) <= range
 }
 
-/// The flights of one map session, and whether the map is gone.
-pub struct MapFlights {
-    members: Mutex<Members>,
-    /// Every event of every flight on the map, for `WatchMap`.
-    events: broadcast::Sender<MapEvent>,
+/// A flight with its initial path, before it joins its map.
+pub struct TakeOff {
+    flight: Flight,
+    cancel: Arc<AtomicBool>,
 }
 
-#[derive(Default)]
-struct Members {
-    deleted: bool,
-    by_id: BTreeMap<String, Arc<FlightSession>>,
+/// Plans the initial path of `spec` on `world`, knowing what its mode lets
+/// it know at the start. CPU: plans.
+pub fn take_off(world: &Map, spec: &FlightSpec, max_expansions: usize) -> Result<TakeOff, ServiceError> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let known: Vec<Obstacle> = match spec.mode {
+        Mode::Known | Mode::Partial => world.obstacles.clone(),
+        Mode::Unknown => world
+            .obstacles
+            .iter()
+            .filter(|o| in_range(o, world.safety_margin, &spec.start, spec.sensor_range_m))
+            .cloned()
+            .collect(),
+    };
+    let mut budget = spec.setup.budget.clone();
+    budget.max_expansions = budget.max_expansions.min(max_expansions);
+    budget.cancel = Some(cancel.clone());
+    let params =
+        FlightParams { stig: spec.setup.stig.params.clone(), smoothing: spec.setup.smoothing, budget };
+    let known_map = Map { obstacles: known, ..world.clone() };
+    Ok(TakeOff { flight: Flight::new(known_map, spec.start, spec.goal, params)?, cancel })
 }
 
-impl MapFlights {
-    fn members(&self) -> std::sync::MutexGuard<'_, Members> {
-        self.members.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    /// The map's flights now, by id.
-    pub fn list(&self) -> Vec<Arc<FlightSession>> {
-        self.members().by_id.values().cloned().collect()
-    }
-
-    /// Every later event of the map's flights.
-    pub fn subscribe(&self) -> broadcast::Receiver<MapEvent> {
-        self.events.subscribe()
-    }
-}
-
-/// Every flight of one server.
-///
-/// Locks: `by_map` is a `DashMap` (each access clones the `Arc` out), a
-/// map's [`MapFlights`] lock guards its set of flights and the `deleted`
-/// flag together, so no flight starts on a deleted map: a deletion marks
-/// the session deleted, then takes the set under that lock; a start checks
-/// the session under the same lock before it joins the set.
-pub struct Flights {
-    max_flights: usize,
-    watch_buffer: usize,
-    flight_max_expansions: usize,
-    by_id: DashMap<String, Arc<FlightSession>>,
-    /// By the map session's creation number, made when first needed.
-    by_map: DashMap<u64, Arc<MapFlights>>,
-    /// Active flights, counted before registration so that concurrent
-    /// starts cannot overshoot the limit.
-    n_flights: AtomicUsize,
-    next_flight: AtomicU64,
-}
-
-impl Flights {
-    pub fn new(config: &ServiceConfig) -> Flights {
-        Flights {
-            max_flights: config.max_flights,
-            watch_buffer: config.watch_buffer.max(1),
-            flight_max_expansions: config.flight_max_expansions,
-            by_id: DashMap::new(),
-            by_map: DashMap::new(),
-            n_flights: AtomicUsize::new(0),
-            next_flight: AtomicU64::new(1),
-        }
-    }
-
-    /// The flights of `map`; NOT_FOUND once the map is deleted.
-    pub fn of_map(&self, map: &MapSession) -> Result<Arc<MapFlights>, ServiceError> {
-        let entry = self.by_map.entry(map.created());
-        let found = match entry {
-            dashmap::Entry::Occupied(e) => e.get().clone(),
-            // Checked under the entry's lock, which `delete_map` takes after
-            // setting the flag: no set is made for a deleted map.
-            dashmap::Entry::Vacant(_) if map.is_deleted() => {
-                return Err(ServiceError::not_found("map", map.id()))
-            }
-            dashmap::Entry::Vacant(slot) => slot
-                .insert(Arc::new(MapFlights {
-                    members: Mutex::new(Members::default()),
-                    events: broadcast::channel(self.watch_buffer).0,
-                }))
-                .clone(),
-        };
-        Ok(found)
-    }
-
-    /// How many flights `map` has.
-    pub fn count(&self, map: &MapSession) -> usize {
-        let found = self.by_map.get(&map.created()).map(|f| f.value().clone());
-        found.map_or(0, |f| f.members().by_id.len())
-    }
-
-    /// The flights of `map` now, by id.
-    pub fn list_map(&self, map: &MapSession) -> Vec<Arc<FlightSession>> {
-        let found = self.by_map.get(&map.created()).map(|f| f.value().clone());
-        found.map_or_else(Vec::new, |f| f.list())
-    }
-
-    /// Every flight of the server, by id.
-    pub fn list_all(&self) -> Vec<Arc<FlightSession>> {
-        let mut all: Vec<Arc<FlightSession>> = self.by_id.iter().map(|f| f.value().clone()).collect();
-        all.sort_by(|a, b| a.id.cmp(&b.id));
-        all
-    }
-
-    pub fn get(&self, flight_id: &str) -> Result<Arc<FlightSession>, ServiceError> {
-        let found = self.by_id.get(flight_id).map(|f| f.value().clone());
-        found.ok_or_else(|| ServiceError::not_found("flight", flight_id))
-    }
-
-    /// Stops every replan in progress (the server is shutting down).
-    pub fn cancel_all(&self) {
-        for f in self.by_id.iter() {
-            f.cancel.store(true, Ordering::Relaxed);
-        }
-    }
-
-    /// Deletes the map (if still at `expected`) and ends its flights, then
-    /// closes the map's watch streams, so map watchers see every ENDED
-    /// first. Returns how many flights ended.
-    pub fn delete_map(
-        &self,
-        store: &Store,
+impl FlightSession {
+    /// A flight that took off on version `map_version` of `map_id`, its
+    /// own events buffered `watch_buffer` deep; the caller registers it and
+    /// publishes STARTED.
+    pub fn new(
+        id: String,
         map_id: &str,
-        expected: Option<u64>,
-    ) -> Result<usize, ServiceError> {
-        let session = store.delete_map(map_id, expected)?;
-        let Some((_, map_flights)) = self.by_map.remove(&session.created()) else { return Ok(0) };
-        let flights: Vec<Arc<FlightSession>> = {
-            let mut members = map_flights.members();
-            members.deleted = true;
-            std::mem::take(&mut members.by_id).into_values().collect()
-        };
-        for f in &flights {
-            f.end();
-            self.forget(None, f);
-        }
-        // A send fails only when nobody watches.
-        let _ = map_flights.events.send(MapEvent::Deleted);
-        Ok(flights.len())
-    }
-
-    /// Plans the initial path and registers the flight on `map`. CPU: plans.
-    pub fn start(&self, map: &MapSession, spec: FlightSpec) -> Result<Arc<FlightSession>, ServiceError> {
-        let latest = map.latest();
-        let world = latest.map();
-        world.validate_endpoint("start", &spec.start)?;
-        world.validate_endpoint("goal", &spec.goal)?;
-        let known: Vec<Obstacle> = match spec.mode {
-            Mode::Known | Mode::Partial => world.obstacles.clone(),
-            Mode::Unknown => world
-                .obstacles
-                .iter()
-                .filter(|o| in_range(o, world.safety_margin, &spec.start, spec.sensor_range_m))
-                .cloned()
-                .collect(),
-        };
-        Limit::Flights.reserve(&self.n_flights, self.max_flights)?;
-        let release = || {
-            self.n_flights.fetch_sub(1, Ordering::AcqRel);
-        };
-        let cancel = Arc::new(AtomicBool::new(false));
-        let mut budget = spec.setup.budget.clone();
-        budget.max_expansions = budget.max_expansions.min(self.flight_max_expansions);
-        budget.cancel = Some(cancel.clone());
-        let params =
-            FlightParams { stig: spec.setup.stig.params.clone(), smoothing: spec.setup.smoothing, budget };
-        let known_map = Map { obstacles: known, ..world.clone() };
-        let flight = match Flight::new(known_map, spec.start, spec.goal, params) {
-            Ok(f) => f,
-            Err(e) => {
-                release();
-                return Err(e.into());
-            }
-        };
-        let map_flights = match self.of_map(map) {
-            Ok(f) => f,
-            Err(e) => {
-                release();
-                return Err(e);
-            }
-        };
-        let id = if spec.flight_id.is_empty() {
-            format!("flight-{}", self.next_flight.fetch_add(1, Ordering::Relaxed))
-        } else {
-            spec.flight_id
-        };
-        let session = Arc::new(FlightSession {
-            id: id.clone(),
-            map_id: map.id().to_string(),
+        spec: FlightSpec,
+        TakeOff { flight, cancel }: TakeOff,
+        map_version: u64,
+        watch_buffer: usize,
+        map_events: broadcast::Sender<MapEvent>,
+    ) -> Arc<FlightSession> {
+        Arc::new(FlightSession {
+            id,
+            map_id: map_id.to_string(),
             vehicle_id: spec.vehicle_id,
             mode: spec.mode,
             sensor_range_m: spec.sensor_range_m,
@@ -422,102 +146,26 @@ impl Flights {
                 known: flight.scene().map().obstacles.iter().map(|o| (o.id.clone(), o.clone())).collect(),
                 flight,
                 seq: 0,
-                map_version: latest.version(),
-                known_version: latest.version(),
+                map_version,
+                known_version: map_version,
                 state: State::Active,
             }),
-            events: broadcast::channel(self.watch_buffer).0,
-            map_events: map_flights.events.clone(),
-        });
-        match self.by_id.entry(id.clone()) {
-            dashmap::Entry::Occupied(_) => {
-                release();
-                return Err(ServiceError::AlreadyExists { kind: "flight", id });
-            }
-            dashmap::Entry::Vacant(slot) => {
-                slot.insert(session.clone());
-            }
-        }
-        {
-            let mut members = map_flights.members();
-            if members.deleted {
-                drop(members);
-                self.by_id.remove(&id);
-                release();
-                return Err(ServiceError::not_found("map", map.id()));
-            }
-            members.by_id.insert(id.clone(), session.clone());
-            // STARTED goes out under the map's flight lock, so a map watcher
-            // either lists this flight in its snapshot or receives STARTED.
-            let mut inner = session.lock();
-            session.publish(&mut inner, EventKind::Started);
-        }
-        // The map may have changed while the initial path was planned.
-        session.sync(map, None, &[])?;
-        Ok(session)
+            events: broadcast::channel(watch_buffer).0,
+            map_events,
+        })
     }
 
-    /// Ends the flight and forgets it; NOT_FOUND if it had already ended.
-    pub fn end(&self, store: &Store, flight_id: &str) -> Result<(), ServiceError> {
-        let flight = self.get(flight_id)?;
-        if !flight.end() {
-            return Err(ServiceError::not_found("flight", flight.id.clone()));
-        }
-        self.forget(store.map(&flight.map_id).ok().as_deref(), &flight);
-        Ok(())
+    /// Publishes STARTED (once, when the flight joins its map).
+    pub fn publish_started(&self) {
+        let mut inner = self.lock();
+        self.publish(&mut inner, EventKind::Started);
     }
 
-    /// Removes an ended flight from the registry and its map.
-    fn forget(&self, map: Option<&MapSession>, flight: &FlightSession) {
-        if self.by_id.remove_if(&flight.id, |_, f| std::ptr::eq(Arc::as_ptr(f), flight)).is_some() {
-            self.n_flights.fetch_sub(1, Ordering::AcqRel);
-        }
-        if let Some(map) = map {
-            if let Some(map_flights) = self.by_map.get(&map.created()).map(|f| f.value().clone()) {
-                map_flights.members().by_id.remove(&flight.id);
-            }
-        }
+    /// Makes a replan in progress give up (the server is shutting down).
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
     }
 
-    /// Syncs `map`'s flights after each new version until the map is gone
-    /// or the server stops. Bursts of versions coalesce: a sync always goes
-    /// to the latest. The caller spawns it.
-    pub fn worker(
-        self: &Arc<Self>,
-        map: &Arc<MapSession>,
-        mut stop: watch::Receiver<bool>,
-    ) -> impl Future<Output = ()> + Send + 'static {
-        let (flights, map, mut changed) =
-            (Arc::downgrade(self), Arc::downgrade(map), map.subscribe_versions());
-        async move {
-            loop {
-                tokio::select! {
-                    r = changed.changed() => if r.is_err() { return },
-                    _ = stop.wait_for(|s| *s) => return,
-                }
-                let (Some(session), Some(registry)) = (map.upgrade(), flights.upgrade()) else { return };
-                let on_map = registry.list_map(&session);
-                if on_map.is_empty() {
-                    continue;
-                }
-                let pass = tokio::task::spawn_blocking(move || {
-                    for f in on_map {
-                        if let Err(e) = f.sync(&session, None, &[]) {
-                            if !matches!(e, ServiceError::NotFound { .. }) {
-                                tracing::warn!(flight = %f.id, error = %e, "flight sync failed");
-                            }
-                        }
-                    }
-                });
-                if let Err(e) = pass.await {
-                    tracing::error!(error = %e, "flight sync task failed");
-                }
-            }
-        }
-    }
-}
-
-impl FlightSession {
     fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
     }
@@ -774,7 +422,7 @@ impl FlightSession {
 
     /// Ends the flight: publishes ENDED and stops a replan in progress.
     /// False if it had already ended.
-    fn end(&self) -> bool {
+    pub fn end(&self) -> bool {
         self.cancel.store(true, Ordering::Relaxed);
         let mut inner = self.lock();
         if inner.state == State::Ended {

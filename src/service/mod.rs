@@ -9,8 +9,8 @@
 //! that the graph has no cycle, and that proto types stay in the edge):
 //!
 //! ```text
-//! edge     server -> health, api -> watch -> convert -> plan_cache     (pb)
-//! domain   flights -> store, planning                                (no pb)
+//! edge     server -> health, api -> watch -> convert, plan_cache     (pb)
+//! domain   fleet -> flights -> events -> planning; flights -> store  (no pb)
 //! base     status, config, tls, deadline, page, cpu
 //! ```
 //!
@@ -25,8 +25,12 @@
 //!   answers and events.
 //! - [`plan_cache`]: PlanPath answers kept per map version for repeated
 //!   queries, under one byte budget (keyed and stored as proto).
-//! - [`flights`]: flights on a map, their knowledge by mode, incremental
-//!   replans, their events, the per-map background worker.
+//! - [`fleet`]: the registry of flights, by id and per map; start, end,
+//!   map deletion, the per-map background worker.
+//! - [`flights`]: one flight: its knowledge by mode, incremental replans,
+//!   the events it publishes.
+//! - [`events`]: flight events, blocked reasons and flight views, as
+//!   domain values.
 //! - [`store`]: map sessions as chains of immutable `Arc` versions.
 //! - [`planning`]: one PlanPath plan within its deadline, on a bounded
 //!   number of slots.
@@ -42,6 +46,8 @@ pub mod config;
 pub mod convert;
 pub mod cpu;
 pub mod deadline;
+pub mod events;
+pub mod fleet;
 pub mod flights;
 pub mod health;
 pub mod page;

@@ -19,7 +19,9 @@
 //! event did before (the paths are copied once per watcher either way).
 
 use super::convert::{pb_flight_event, pb_snapshot_event};
-use super::flights::{EventKind, FlightSession, MapEvent, MapFlights};
+use super::events::{EventKind, MapEvent};
+use super::fleet::MapFlights;
+use super::flights::FlightSession;
 use super::pb;
 use super::status::{Limit, ServiceError};
 use super::store::MapSession;

@@ -1,0 +1,138 @@
+//! What the domain tells about flights: the published [`FlightEvent`]s, the
+//! reason a flight is blocked, and the [`FlightView`] of a flight as it is
+//! now. Plain values: the stream adapters and the conversion module turn
+//! them into proto at the edge.
+
+use super::planning::named_obstacles;
+use std::fmt;
+use std::sync::Arc;
+use tig_core::dynamic::Replan;
+use tig_core::geometry::Point;
+use tig_core::map::ObstacleId;
+use tig_core::planner::NoPathReason;
+
+/// What a flight knows of its map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    Known,
+    Partial,
+    Unknown,
+}
+
+/// Why a flight cannot go on.
+#[derive(Debug, Clone)]
+pub enum Blocked {
+    /// The goal cannot be reached on what the flight knows.
+    NoPath(NoPathReason),
+    /// The vehicle is inside an inflated obstacle.
+    VehicleInside(ObstacleId),
+}
+
+impl Blocked {
+    /// The obstacles the reason names.
+    pub fn obstacles(&self) -> &[ObstacleId] {
+        match self {
+            Blocked::NoPath(reason) => named_obstacles(reason),
+            Blocked::VehicleInside(obstacle) => std::slice::from_ref(obstacle),
+        }
+    }
+}
+
+impl fmt::Display for Blocked {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Blocked::NoPath(reason) => write!(f, "{reason}"),
+            Blocked::VehicleInside(obstacle) => {
+                write!(f, "the vehicle is inside inflated obstacle {obstacle}")
+            }
+        }
+    }
+}
+
+/// Two reasons are the same when a client cannot tell them apart: the same
+/// kind, message and obstacles (a BLOCKED event goes out only for a new one).
+impl PartialEq for Blocked {
+    fn eq(&self, other: &Blocked) -> bool {
+        let kind = |b: &Blocked| match b {
+            Blocked::NoPath(reason) => Some(std::mem::discriminant(reason)),
+            Blocked::VehicleInside(_) => None,
+        };
+        kind(self) == kind(other)
+            && self.obstacles() == other.obstacles()
+            && self.to_string() == other.to_string()
+    }
+}
+
+/// Where a flight is in its life.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    Active,
+    Blocked,
+    Ended,
+}
+
+/// What happened to a flight.
+#[derive(Debug, Clone)]
+pub enum EventKind {
+    Started,
+    Replanned(Replan),
+    Blocked {
+        reason: Blocked,
+        blocked_by: Vec<ObstacleId>,
+    },
+    /// A blocked flight's path is clear again.
+    Cleared,
+    Ended,
+}
+
+/// The remaining raw and flyable paths, from the position to the goal.
+#[derive(Debug, Clone)]
+pub struct Paths {
+    pub raw: Vec<Point>,
+    pub flyable: Vec<Point>,
+}
+
+/// One published event of a flight.
+#[derive(Debug, Clone)]
+pub struct FlightEvent {
+    pub kind: EventKind,
+    pub flight_id: String,
+    pub map_id: String,
+    /// Per flight, +1 per published event.
+    pub seq: u64,
+    /// The map version the event was computed on.
+    pub map_version: u64,
+    pub phase: Phase,
+    pub position: Point,
+    /// STARTED, REPLANNED and CLEARED carry the new remaining paths.
+    pub paths: Option<Paths>,
+}
+
+/// What a map's watchers receive.
+#[derive(Debug, Clone)]
+pub enum MapEvent {
+    /// An event of one of the map's flights.
+    Flight(Arc<FlightEvent>),
+    /// The map was deleted: its watch streams end.
+    Deleted,
+}
+
+/// A flight as it is now, borrowed under its lock (see
+/// `FlightSession::view`).
+pub struct FlightView<'a> {
+    pub flight_id: &'a str,
+    pub map_id: &'a str,
+    pub vehicle_id: &'a str,
+    pub mode: Mode,
+    pub phase: Phase,
+    /// Set when the phase is BLOCKED.
+    pub blocked: Option<&'a Blocked>,
+    pub position: Point,
+    pub goal: Point,
+    pub raw_path: &'a [Point],
+    pub flyable_path: &'a [Point],
+    pub map_version: u64,
+    /// The number of the last event.
+    pub seq: u64,
+    pub n_known_obstacles: usize,
+}
