@@ -136,3 +136,27 @@ pub struct FlightView<'a> {
     pub seq: u64,
     pub n_known_obstacles: usize,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blocked_reasons_are_the_same_when_a_client_cannot_tell_them_apart() {
+        let covered = |id| Blocked::NoPath(NoPathReason::GoalCovered { obstacle: ObstacleId::Int(id) });
+        assert_eq!(covered(1), covered(1));
+        assert_ne!(covered(1), covered(2));
+        assert_ne!(Blocked::VehicleInside(ObstacleId::Int(1)), covered(1));
+        // The message shows a tenth of a metre: closer minima read the same.
+        let minimum = |x| Blocked::NoPath(NoPathReason::LocalMinimum { x, y: 0.0 });
+        assert_eq!(minimum(1.0), minimum(1.01));
+        assert_ne!(minimum(1.0), minimum(1.2));
+        // Same message, other obstacle: an id 7 is not the name "7".
+        let named = Blocked::NoPath(NoPathReason::GoalCovered { obstacle: ObstacleId::Str("7".into()) });
+        assert_ne!(named, covered(7));
+        assert_eq!(
+            Blocked::VehicleInside(ObstacleId::Int(3)).to_string(),
+            "the vehicle is inside inflated obstacle 3"
+        );
+    }
+}

@@ -388,3 +388,46 @@ impl Store {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tig_core::map::Bounds;
+
+    fn obstacle(id: i64, x: f64) -> Obstacle {
+        Obstacle { id: ObstacleId::Int(id), x, y: 50.0, a: 5.0, b: 3.0, theta: 0.0 }
+    }
+
+    #[test]
+    fn edits_apply_in_order_all_or_nothing_with_their_preconditions() {
+        let store = Store::new(ServiceConfig::default());
+        let map = Map {
+            name: "t".into(),
+            bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
+            safety_margin: 1.0,
+            obstacles: vec![obstacle(1, 20.0)],
+        };
+        let session = store.create_map("m", map).unwrap();
+        let apply = |edits: &[ObstacleEdit]| store.update_obstacles(&session, None, edits);
+        let taken = apply(&[ObstacleEdit::add(obstacle(1, 30.0))]).unwrap_err();
+        assert_eq!(taken.to_string(), "obstacle 1 already exists");
+        let unknown = apply(&[ObstacleEdit::update(obstacle(2, 30.0))]).unwrap_err();
+        assert_eq!(unknown.to_string(), "obstacle 2 not found");
+        let gone =
+            apply(&[ObstacleEdit::upsert(obstacle(2, 60.0)), ObstacleEdit::remove(ObstacleId::Int(3))]);
+        assert_eq!(gone.unwrap_err().to_string(), "obstacle 3 not found");
+        assert_eq!(session.latest().version(), 1, "a refused batch changes nothing");
+        let v = apply(&[
+            ObstacleEdit::upsert(obstacle(1, 25.0)),
+            ObstacleEdit::upsert(obstacle(2, 60.0)),
+            ObstacleEdit::remove(ObstacleId::Int(1)),
+        ])
+        .unwrap();
+        assert_eq!((v.version(), v.map().obstacles.len()), (2, 1));
+        assert_eq!(v.obstacle(&ObstacleId::Int(2)).map(|o| o.x), Some(60.0));
+        assert_eq!(
+            session.changed_since(1),
+            Some(vec![ObstacleId::Int(1), ObstacleId::Int(2), ObstacleId::Int(1)])
+        );
+    }
+}
