@@ -1,5 +1,5 @@
 //! The `tig.v1.PlannerService` handlers. Each one is the same frame
-//! ([`answer`]: time it, log the outcome in the RPC's span, map the error in
+//! (`answer`: time it, log the outcome in the RPC's span, map the error in
 //! one place, [`super::status`]) around the same three steps: validate and
 //! convert the request ([`super::convert`]), call one domain function
 //! ([`super::store`], [`super::flights`], [`super::planning`]), off the async

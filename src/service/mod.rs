@@ -9,9 +9,12 @@
 //! that the graph has no cycle, and that proto types stay in the edge):
 //!
 //! ```text
-//! edge     server -> health, api -> watch -> convert, plan_cache     (pb)
-//! domain   fleet -> flights -> events -> planning; flights -> store  (no pb)
-//! base     status, config, tls, deadline, page, cpu
+//! edge    server -> api, health                 the only modules that name pb:
+//!         api -> watch, convert, plan_cache     server, health, api, watch,
+//!         watch -> convert                      convert, plan_cache
+//! domain  fleet -> flights -> events -> planning
+//!         fleet, flights -> store
+//! base    status, config, tls, deadline, page, cpu (used from any layer)
 //! ```
 //!
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
