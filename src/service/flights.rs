@@ -12,47 +12,38 @@
 //! flight's events come out in order and none is computed on an older map
 //! than the one before it.
 //!
-//! Each map has one background worker ([`flight_worker`]) that wakes on every
-//! new version (coalescing bursts) and syncs the map's flights off the async
-//! threads.
+//! What happens to a flight is published as a [`FlightEvent`], a domain
+//! value shared by `Arc` with every watcher; the stream adapters convert it
+//! to proto as they send it. The registry of flights, and the per-map worker
+//! that syncs them after each new version, are [`super::fleet`]'s.
 
-use super::convert::{
-    pb_duration, pb_no_path, pb_obstacle_id, pb_point, pb_points, pb_vehicle_inside, PlanSetup,
-};
-use super::pb;
-use super::status::{Limit, ServiceError};
-use super::store::{Change, MapEvent, MapSession, MapVersion, Store};
+use super::events::{Blocked, EventKind, FlightEvent, FlightView, MapEvent, Mode, Paths, Phase};
+use super::planning::PlanSetup;
+use super::status::ServiceError;
+use super::store::{MapSession, MapVersion, ObstacleEdit, Store};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex, Weak};
-use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, ReplanKind, Update};
+use std::sync::{Arc, Mutex};
+use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, Update};
 use tig_core::geometry::Point;
 use tig_core::map::{Map, Obstacle, ObstacleId};
-use tokio::sync::{broadcast, watch};
-
-/// What a flight knows of its map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    Known,
-    Partial,
-    Unknown,
-}
-
-impl Mode {
-    pub fn to_pb(self) -> pb::FlightMode {
-        match self {
-            Mode::Known => pb::FlightMode::Known,
-            Mode::Partial => pb::FlightMode::Partial,
-            Mode::Unknown => pb::FlightMode::Unknown,
-        }
-    }
-}
+use tokio::sync::broadcast;
 
 #[derive(Debug, Clone, PartialEq)]
 enum State {
     Active,
-    Blocked(pb::NoPath),
+    Blocked(Blocked),
     Ended,
+}
+
+impl State {
+    fn phase(&self) -> Phase {
+        match self {
+            State::Active => Phase::Active,
+            State::Blocked(_) => Phase::Blocked,
+            State::Ended => Phase::Ended,
+        }
+    }
 }
 
 struct Inner {
@@ -71,19 +62,19 @@ struct Inner {
 
 /// A flight and its event channel.
 pub struct FlightSession {
-    pub id: String,
-    pub map_id: String,
-    pub vehicle_id: String,
-    pub mode: Mode,
-    pub sensor_range_m: f64,
+    id: String,
+    map_id: String,
+    vehicle_id: String,
+    mode: Mode,
+    sensor_range_m: f64,
     /// Set when the flight ends or the server shuts down: a replan in
     /// progress gives up.
-    pub cancel: Arc<AtomicBool>,
+    cancel: Arc<AtomicBool>,
     /// `std::sync::Mutex`: a sync holds it for one `Flight::update`, in a
     /// blocking thread, never across an `.await`.
     inner: Mutex<Inner>,
     /// The flight's own events, for `WatchFlight`.
-    pub events: broadcast::Sender<Arc<pb::FlightEvent>>,
+    events: broadcast::Sender<Arc<FlightEvent>>,
     /// The map's channel, for `WatchMap`.
     map_events: broadcast::Sender<MapEvent>,
 }
@@ -103,52 +94,50 @@ fn in_range(o: &Obstacle, margin: f64, at: &Point, range: f64) -> bool {
     o.ellipse().inflated(margin).signed_distance(at) <= range
 }
 
+/// A flight with its initial path, before it joins its map.
+pub struct TakeOff {
+    flight: Flight,
+    cancel: Arc<AtomicBool>,
+}
+
+/// Plans the initial path of `spec` on `world`, knowing what its mode lets
+/// it know at the start. CPU: plans.
+pub fn take_off(world: &Map, spec: &FlightSpec, max_expansions: usize) -> Result<TakeOff, ServiceError> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let known: Vec<Obstacle> = match spec.mode {
+        Mode::Known | Mode::Partial => world.obstacles.clone(),
+        Mode::Unknown => world
+            .obstacles
+            .iter()
+            .filter(|o| in_range(o, world.safety_margin, &spec.start, spec.sensor_range_m))
+            .cloned()
+            .collect(),
+    };
+    let mut budget = spec.setup.budget.clone();
+    budget.max_expansions = budget.max_expansions.min(max_expansions);
+    budget.cancel = Some(cancel.clone());
+    let params =
+        FlightParams { stig: spec.setup.stig.params.clone(), smoothing: spec.setup.smoothing, budget };
+    let known_map = Map { obstacles: known, ..world.clone() };
+    Ok(TakeOff { flight: Flight::new(known_map, spec.start, spec.goal, params)?, cancel })
+}
+
 impl FlightSession {
-    /// Plans the initial path and registers the flight on `map`. CPU: plans.
-    pub fn start(
-        store: &Store,
-        map: &MapSession,
+    /// A flight that took off on version `map_version` of `map_id`, its
+    /// own events buffered `watch_buffer` deep; the caller registers it and
+    /// publishes STARTED.
+    pub fn new(
+        id: String,
+        map_id: &str,
         spec: FlightSpec,
-    ) -> Result<Arc<FlightSession>, ServiceError> {
-        let latest = map.latest();
-        let world = latest.map();
-        world.validate_endpoint("start", &spec.start)?;
-        world.validate_endpoint("goal", &spec.goal)?;
-        let known: Vec<Obstacle> = match spec.mode {
-            Mode::Known | Mode::Partial => world.obstacles.clone(),
-            Mode::Unknown => world
-                .obstacles
-                .iter()
-                .filter(|o| in_range(o, world.safety_margin, &spec.start, spec.sensor_range_m))
-                .cloned()
-                .collect(),
-        };
-        store.reserve(Limit::Flights)?;
-        let release = || {
-            store.n_flights.fetch_sub(1, Ordering::AcqRel);
-        };
-        let cancel = Arc::new(AtomicBool::new(false));
-        let mut budget = spec.setup.budget.clone();
-        budget.max_expansions = budget.max_expansions.min(store.config.flight_max_expansions);
-        budget.cancel = Some(cancel.clone());
-        let params =
-            FlightParams { stig: spec.setup.stig.params.clone(), smoothing: spec.setup.smoothing, budget };
-        let known_map = Map { obstacles: known, ..world.clone() };
-        let flight = match Flight::new(known_map, spec.start, spec.goal, params) {
-            Ok(f) => f,
-            Err(e) => {
-                release();
-                return Err(e.into());
-            }
-        };
-        let id = if spec.flight_id.is_empty() {
-            format!("flight-{}", store.next_flight.fetch_add(1, Ordering::Relaxed))
-        } else {
-            spec.flight_id
-        };
-        let session = Arc::new(FlightSession {
-            id: id.clone(),
-            map_id: map.id.clone(),
+        TakeOff { flight, cancel }: TakeOff,
+        map_version: u64,
+        watch_buffer: usize,
+        map_events: broadcast::Sender<MapEvent>,
+    ) -> Arc<FlightSession> {
+        Arc::new(FlightSession {
+            id,
+            map_id: map_id.to_string(),
             vehicle_id: spec.vehicle_id,
             mode: spec.mode,
             sensor_range_m: spec.sensor_range_m,
@@ -157,111 +146,84 @@ impl FlightSession {
                 known: flight.scene().map().obstacles.iter().map(|o| (o.id.clone(), o.clone())).collect(),
                 flight,
                 seq: 0,
-                map_version: latest.version,
-                known_version: latest.version,
+                map_version,
+                known_version: map_version,
                 state: State::Active,
             }),
-            events: broadcast::channel(store.config.watch_buffer.max(1)).0,
-            map_events: map.events.clone(),
-        });
-        match store.flights.entry(id.clone()) {
-            dashmap::Entry::Occupied(_) => {
-                release();
-                return Err(ServiceError::AlreadyExists { kind: "flight", id });
-            }
-            dashmap::Entry::Vacant(slot) => {
-                slot.insert(session.clone());
-            }
-        }
-        {
-            let mut flights = map.flights.lock().unwrap_or_else(|e| e.into_inner());
-            if flights.deleted {
-                drop(flights);
-                store.flights.remove(&id);
-                release();
-                return Err(ServiceError::not_found("map", map.id.clone()));
-            }
-            flights.by_id.insert(id.clone(), session.clone());
-            // STARTED goes out under the map's flight lock, so a map watcher
-            // either lists this flight in its snapshot or receives STARTED.
-            let mut inner = session.lock();
-            session.publish(&mut inner, pb::EventKind::Started, |_| {});
-        }
-        // The map may have changed while the initial path was planned.
-        session.sync(map, None, &[])?;
-        Ok(session)
+            events: broadcast::channel(watch_buffer).0,
+            map_events,
+        })
+    }
+
+    /// Publishes STARTED (once, when the flight joins its map).
+    pub fn publish_started(&self) {
+        let mut inner = self.lock();
+        self.publish(&mut inner, EventKind::Started);
+    }
+
+    /// Makes a replan in progress give up (the server is shutting down).
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// The flight as the API shows it.
-    pub fn snapshot(&self) -> pb::Flight {
-        let inner = self.lock();
-        self.pb_flight(&inner)
+    pub fn id(&self) -> &str {
+        &self.id
     }
 
-    fn pb_flight(&self, inner: &Inner) -> pb::Flight {
-        pb::Flight {
-            flight_id: self.id.clone(),
-            map_id: self.map_id.clone(),
-            vehicle_id: self.vehicle_id.clone(),
-            mode: self.mode.to_pb() as i32,
-            state: pb_state(&inner.state) as i32,
-            position: Some(pb_point(&inner.flight.position())),
-            goal: Some(pb_point(&inner.flight.goal())),
-            raw_path: pb_points(inner.flight.raw_path()),
-            flyable_path: pb_points(inner.flight.flyable_path()),
-            map_version: inner.map_version,
-            seq: inner.seq,
-            n_known_obstacles: inner.known.len() as u32,
+    pub fn map_id(&self) -> &str {
+        &self.map_id
+    }
+
+    /// Every later event of this flight.
+    pub fn subscribe(&self) -> broadcast::Receiver<Arc<FlightEvent>> {
+        self.events.subscribe()
+    }
+
+    /// Calls `f` with the flight as it is now, under the flight's lock (so
+    /// the view is consistent and nothing is copied for it).
+    pub fn view<R>(&self, f: impl FnOnce(&FlightView<'_>) -> R) -> R {
+        let inner = self.lock();
+        f(&FlightView {
+            flight_id: &self.id,
+            map_id: &self.map_id,
+            vehicle_id: &self.vehicle_id,
+            mode: self.mode,
+            phase: inner.state.phase(),
             blocked: match &inner.state {
-                State::Blocked(no) => Some(no.clone()),
+                State::Blocked(reason) => Some(reason),
                 State::Active | State::Ended => None,
             },
-        }
-    }
-
-    /// The flight's current state as a SNAPSHOT event (not published: a
-    /// watcher sends it to its own client).
-    pub fn snapshot_event(&self) -> pb::FlightEvent {
-        let inner = self.lock();
-        let mut ev = self.event(&inner, pb::EventKind::Snapshot);
-        with_paths(&mut ev, &inner);
-        if let State::Blocked(no) = &inner.state {
-            ev.no_path = Some(no.clone());
-        }
-        ev
-    }
-
-    fn event(&self, inner: &Inner, kind: pb::EventKind) -> pb::FlightEvent {
-        pb::FlightEvent {
-            kind: kind as i32,
-            flight_id: self.id.clone(),
-            map_id: self.map_id.clone(),
-            seq: inner.seq,
+            position: inner.flight.position(),
+            goal: inner.flight.goal(),
+            raw_path: inner.flight.raw_path(),
+            flyable_path: inner.flight.flyable_path(),
             map_version: inner.map_version,
-            state: pb_state(&inner.state) as i32,
-            position: Some(pb_point(&inner.flight.position())),
-            ..Default::default()
-        }
+            seq: inner.seq,
+            n_known_obstacles: inner.known.len(),
+        })
     }
 
     /// Bumps the sequence number and sends the event to both channels.
-    fn publish(
-        &self,
-        inner: &mut Inner,
-        kind: pb::EventKind,
-        fill: impl FnOnce(&mut pb::FlightEvent),
-    ) -> Arc<pb::FlightEvent> {
+    fn publish(&self, inner: &mut Inner, kind: EventKind) -> Arc<FlightEvent> {
         inner.seq += 1;
-        let mut ev = self.event(inner, kind);
-        if matches!(kind, pb::EventKind::Started | pb::EventKind::Replanned | pb::EventKind::Cleared) {
-            with_paths(&mut ev, inner);
-        }
-        fill(&mut ev);
-        let ev = Arc::new(ev);
+        let with_paths = matches!(kind, EventKind::Started | EventKind::Replanned(_) | EventKind::Cleared);
+        let ev = Arc::new(FlightEvent {
+            kind,
+            flight_id: self.id.clone(),
+            map_id: self.map_id.clone(),
+            seq: inner.seq,
+            map_version: inner.map_version,
+            phase: inner.state.phase(),
+            position: inner.flight.position(),
+            paths: with_paths.then(|| Paths {
+                raw: inner.flight.raw_path().to_vec(),
+                flyable: inner.flight.flyable_path().to_vec(),
+            }),
+        });
         // A send fails only when nobody watches; that is fine.
         let _ = self.events.send(ev.clone());
         let _ = self.map_events.send(MapEvent::Flight(ev.clone()));
@@ -277,7 +239,7 @@ impl FlightSession {
         map: &MapSession,
         position: Option<Point>,
         own_sensed: &[ObstacleId],
-    ) -> Result<Option<Arc<pb::FlightEvent>>, ServiceError> {
+    ) -> Result<Option<Arc<FlightEvent>>, ServiceError> {
         let mut inner = self.lock();
         self.sync_locked(&mut inner, map, position, own_sensed)
     }
@@ -291,8 +253,8 @@ impl FlightSession {
         store: &Store,
         map: &MapSession,
         position: Option<Point>,
-        sensed: &[Change],
-    ) -> Result<(Option<Arc<pb::FlightEvent>>, u64), ServiceError> {
+        sensed: &[ObstacleEdit],
+    ) -> Result<(Option<Arc<FlightEvent>>, u64), ServiceError> {
         let mut inner = self.lock();
         if inner.state == State::Ended {
             return Err(ServiceError::not_found("flight", self.id.clone()));
@@ -300,19 +262,13 @@ impl FlightSession {
         if let Some(p) = position {
             check_position(&map.latest(), &p)?;
         }
-        let own: Vec<ObstacleId> = sensed
-            .iter()
-            .map(|c| match c {
-                Change::Add(o) | Change::Update(o) | Change::Upsert(o) => o.id.clone(),
-                Change::Remove(id) => id.clone(),
-            })
-            .collect();
+        let own: Vec<ObstacleId> = sensed.iter().map(|c| c.id().clone()).collect();
         let version = if sensed.is_empty() {
-            map.latest().version
+            map.latest().version()
         } else {
             // Lock order: flight, then the map's writer. Map writers never
             // take a flight lock, so this cannot deadlock.
-            store.update_obstacles(map, None, sensed)?.version
+            store.update_obstacles(map, None, sensed)?.version()
         };
         let ev = self.sync_locked(&mut inner, map, position, &own)?;
         Ok((ev, version.max(inner.map_version)))
@@ -324,7 +280,7 @@ impl FlightSession {
         map: &MapSession,
         position: Option<Point>,
         own_sensed: &[ObstacleId],
-    ) -> Result<Option<Arc<pb::FlightEvent>>, ServiceError> {
+    ) -> Result<Option<Arc<FlightEvent>>, ServiceError> {
         if inner.state == State::Ended {
             return Err(ServiceError::not_found("flight", self.id.clone()));
         }
@@ -341,23 +297,23 @@ impl FlightSession {
         if position.is_none()
             && own_sensed.is_empty()
             && inner.state == State::Active
-            && latest.version > inner.known_version
+            && latest.version() > inner.known_version
         {
             if let Some(ids) = map.changed_since(inner.known_version) {
                 if !touches_path(inner, &latest, &ids) {
-                    inner.map_version = inner.map_version.max(latest.version);
+                    inner.map_version = inner.map_version.max(latest.version());
                     return Ok(None);
                 }
             }
         }
         let at = position.unwrap_or_else(|| inner.flight.position());
-        let mut changes = if latest.version > inner.known_version || position.is_some() {
+        let mut changes = if latest.version() > inner.known_version || position.is_some() {
             self.changes(&inner.known, &latest, &at, own_sensed)
         } else {
             Vec::new()
         };
-        inner.map_version = inner.map_version.max(latest.version);
-        inner.known_version = inner.known_version.max(latest.version);
+        inner.map_version = inner.map_version.max(latest.version());
+        inner.known_version = inner.known_version.max(latest.version());
         if changes.is_empty() && position.is_none() {
             return Ok(None);
         }
@@ -383,35 +339,18 @@ impl FlightSession {
         let ev = match update {
             Update::Clear if matches!(inner.state, State::Blocked(_)) && !changes.is_empty() => {
                 inner.state = State::Active;
-                Some(self.publish(inner, pb::EventKind::Cleared, |_| {}))
+                Some(self.publish(inner, EventKind::Cleared))
             }
             Update::Clear => None,
             Update::Replanned(r) => {
                 inner.state = State::Active;
-                Some(self.publish(inner, pb::EventKind::Replanned, |ev| {
-                    ev.replan_kind = match r.kind {
-                        ReplanKind::Splice => pb::ReplanKind::Splice,
-                        ReplanKind::FromPosition => pb::ReplanKind::FromPosition,
-                        ReplanKind::Resmooth => pb::ReplanKind::Resmooth,
-                    } as i32;
-                    ev.replaced = Some(pb::Replaced {
-                        from_idx: r.replaced.from_idx as u32,
-                        to_idx: r.replaced.to_idx as u32,
-                        from_s_m: r.replaced.from_s_m,
-                        to_s_m: r.replaced.to_s_m,
-                    });
-                    ev.subpath = pb_points(&r.subpath);
-                    ev.blocked_by = r.blocked_by.iter().map(pb_obstacle_id).collect();
-                    ev.replan_time = Some(pb_duration(r.replan_time));
-                }))
+                Some(self.publish(inner, EventKind::Replanned(r)))
             }
             Update::Unreachable { reason, blocked_by } => {
-                let no = pb_no_path(&reason);
-                self.block(inner, no, &blocked_by)
+                self.block(inner, Blocked::NoPath(reason), blocked_by)
             }
             Update::VehicleInside { obstacle } => {
-                let no = pb_vehicle_inside(&obstacle);
-                self.block(inner, no, std::slice::from_ref(&obstacle))
+                self.block(inner, Blocked::VehicleInside(obstacle.clone()), vec![obstacle])
             }
         };
         Ok(ev)
@@ -421,17 +360,14 @@ impl FlightSession {
     fn block(
         &self,
         inner: &mut Inner,
-        no: pb::NoPath,
-        blocked_by: &[ObstacleId],
-    ) -> Option<Arc<pb::FlightEvent>> {
-        if inner.state == State::Blocked(no.clone()) {
+        reason: Blocked,
+        blocked_by: Vec<ObstacleId>,
+    ) -> Option<Arc<FlightEvent>> {
+        if matches!(&inner.state, State::Blocked(now) if *now == reason) {
             return None;
         }
-        inner.state = State::Blocked(no.clone());
-        Some(self.publish(inner, pb::EventKind::Blocked, |ev| {
-            ev.no_path = Some(no);
-            ev.blocked_by = blocked_by.iter().map(pb_obstacle_id).collect();
-        }))
+        inner.state = State::Blocked(reason.clone());
+        Some(self.publish(inner, EventKind::Blocked { reason, blocked_by }))
     }
 
     /// The changes that bring `known` to what the flight can know of `map`
@@ -474,7 +410,7 @@ impl FlightSession {
             }
         }
         for (id, was) in known {
-            if map.index.contains_key(id) {
+            if map.contains(id) {
                 continue;
             }
             if target(id, None, Some(was)).is_none() {
@@ -493,12 +429,8 @@ impl FlightSession {
             return false;
         }
         inner.state = State::Ended;
-        self.publish(&mut inner, pb::EventKind::Ended, |_| {});
+        self.publish(&mut inner, EventKind::Ended);
         true
-    }
-
-    pub fn is_ended(&self) -> bool {
-        self.lock().state == State::Ended
     }
 }
 
@@ -527,61 +459,5 @@ fn check_position(map: &MapVersion, p: &Point) -> Result<(), ServiceError> {
         Ok(())
     } else {
         Err(ServiceError::invalid("position", format!("({}, {}) is outside the bounds", p.x, p.y)))
-    }
-}
-
-fn with_paths(ev: &mut pb::FlightEvent, inner: &Inner) {
-    ev.flyable_path = pb_points(inner.flight.flyable_path());
-    ev.raw_path = pb_points(inner.flight.raw_path());
-}
-
-fn pb_state(s: &State) -> pb::FlightState {
-    match s {
-        State::Active => pb::FlightState::Active,
-        State::Blocked(_) => pb::FlightState::Blocked,
-        State::Ended => pb::FlightState::Ended,
-    }
-}
-
-/// Removes an ended flight from the store and its map.
-pub fn forget(store: &Store, map: Option<&MapSession>, flight: &FlightSession) {
-    if store.flights.remove_if(&flight.id, |_, f| std::ptr::eq(Arc::as_ptr(f), flight)).is_some() {
-        store.n_flights.fetch_sub(1, Ordering::AcqRel);
-    }
-    if let Some(map) = map {
-        map.flights.lock().unwrap_or_else(|e| e.into_inner()).by_id.remove(&flight.id);
-    }
-}
-
-/// Syncs `map`'s flights after each new version until the map is gone or
-/// the server stops. Bursts of versions coalesce: a sync always goes to the
-/// latest.
-pub async fn flight_worker(
-    map: Weak<MapSession>,
-    mut changed: watch::Receiver<u64>,
-    mut stop: watch::Receiver<bool>,
-) {
-    loop {
-        tokio::select! {
-            r = changed.changed() => if r.is_err() { return },
-            _ = stop.wait_for(|s| *s) => return,
-        }
-        let Some(session) = map.upgrade() else { return };
-        let flights = session.flight_list();
-        if flights.is_empty() {
-            continue;
-        }
-        let pass = tokio::task::spawn_blocking(move || {
-            for f in flights {
-                if let Err(e) = f.sync(&session, None, &[]) {
-                    if !matches!(e, ServiceError::NotFound { .. }) {
-                        tracing::warn!(flight = %f.id, error = %e, "flight sync failed");
-                    }
-                }
-            }
-        });
-        if let Err(e) = pass.await {
-            tracing::error!(error = %e, "flight sync task failed");
-        }
     }
 }
