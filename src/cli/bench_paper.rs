@@ -179,10 +179,7 @@ pub fn run_dynamic_case(
     let table = if mode == Mode::Unknown { "3" } else { "4" };
     let mut cells = Vec::new();
     // D-TIG: the initial S-TIG plan on the known map plus every replan.
-    let known = match mode {
-        Mode::Partial => file.map.clone(),
-        Mode::Unknown => tig_core::map::Map { obstacles: Vec::new(), ..file.map.clone() },
-    };
+    let known = params.sensor().known_before_sensing(&file.map);
     let t = Instant::now();
     let _ = STig::default().plan(&Scene::new(known)?, file.start, file.goal, &Budget::default());
     let initial = t.elapsed();
@@ -192,7 +189,7 @@ pub fn run_dynamic_case(
     let raw = SimParams { mode, ..SimParams::default() };
     let baselines: Vec<(&'static str, Box<dyn Planner>)> = match mode {
         Mode::Unknown => vec![("apf", Box::new(Apf::default())), ("appatt", Box::new(Appatt))],
-        Mode::Partial => vec![("appatt", Box::new(Appatt))],
+        Mode::Partial | Mode::Known => vec![("appatt", Box::new(Appatt))],
     };
     for (name, planner) in baselines {
         let f = fly_with_planner(&file, &popups, &raw, planner.as_ref(), &Budget::default())

@@ -25,26 +25,20 @@ use super::store::{Change, MapEvent, MapSession, MapVersion, Store};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, Weak};
-use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, ReplanKind, Update};
+use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, ReplanKind, Sensor, Update};
 use tig_core::geometry::Point;
-use tig_core::map::{Map, Obstacle, ObstacleId};
+use tig_core::map::{Obstacle, ObstacleId};
 use tokio::sync::{broadcast, watch};
 
-/// What a flight knows of its map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    Known,
-    Partial,
-    Unknown,
-}
+/// What a flight knows of its map: the core's rule ([`tig_core::dynamic::knowledge`]).
+pub use tig_core::dynamic::Mode;
 
-impl Mode {
-    pub fn to_pb(self) -> pb::FlightMode {
-        match self {
-            Mode::Known => pb::FlightMode::Known,
-            Mode::Partial => pb::FlightMode::Partial,
-            Mode::Unknown => pb::FlightMode::Unknown,
-        }
+/// The API's name of a flight's mode.
+pub fn mode_to_pb(mode: Mode) -> pb::FlightMode {
+    match mode {
+        Mode::Known => pb::FlightMode::Known,
+        Mode::Partial => pb::FlightMode::Partial,
+        Mode::Unknown => pb::FlightMode::Unknown,
     }
 }
 
@@ -99,10 +93,6 @@ pub struct FlightSpec {
     pub setup: PlanSetup,
 }
 
-fn in_range(o: &Obstacle, margin: f64, at: &Point, range: f64) -> bool {
-    o.ellipse().inflated(margin).signed_distance(at) <= range
-}
-
 impl FlightSession {
     /// Plans the initial path and registers the flight on `map`. CPU: plans.
     pub fn start(
@@ -114,15 +104,8 @@ impl FlightSession {
         let world = latest.map();
         world.validate_endpoint("start", &spec.start)?;
         world.validate_endpoint("goal", &spec.goal)?;
-        let known: Vec<Obstacle> = match spec.mode {
-            Mode::Known | Mode::Partial => world.obstacles.clone(),
-            Mode::Unknown => world
-                .obstacles
-                .iter()
-                .filter(|o| in_range(o, world.safety_margin, &spec.start, spec.sensor_range_m))
-                .cloned()
-                .collect(),
-        };
+        let known_map =
+            Sensor { mode: spec.mode, range_m: spec.sensor_range_m }.known_at_start(world, &spec.start);
         store.reserve(Limit::Flights)?;
         let release = || {
             store.n_flights.fetch_sub(1, Ordering::AcqRel);
@@ -133,7 +116,6 @@ impl FlightSession {
         budget.cancel = Some(cancel.clone());
         let params =
             FlightParams { stig: spec.setup.stig.params.clone(), smoothing: spec.setup.smoothing, budget };
-        let known_map = Map { obstacles: known, ..world.clone() };
         let flight = match Flight::new(known_map, spec.start, spec.goal, params) {
             Ok(f) => f,
             Err(e) => {
@@ -207,7 +189,7 @@ impl FlightSession {
             flight_id: self.id.clone(),
             map_id: self.map_id.clone(),
             vehicle_id: self.vehicle_id.clone(),
-            mode: self.mode.to_pb() as i32,
+            mode: mode_to_pb(self.mode) as i32,
             state: pb_state(&inner.state) as i32,
             position: Some(pb_point(&inner.flight.position())),
             goal: Some(pb_point(&inner.flight.goal())),
@@ -443,45 +425,8 @@ impl FlightSession {
         at: &Point,
         own_sensed: &[ObstacleId],
     ) -> Vec<ObstacleChange> {
-        let margin = map.map().safety_margin;
-        let range = self.sensor_range_m;
-        let mut out = Vec::new();
-        // What the flight should believe about one id, given the map's
-        // obstacle `now` and its memory `was`.
-        let target = |id: &ObstacleId, now: Option<&Obstacle>, was: Option<&Obstacle>| -> Option<Obstacle> {
-            if self.mode == Mode::Known || own_sensed.contains(id) {
-                return now.cloned();
-            }
-            if now.is_some_and(|o| in_range(o, margin, at, range)) {
-                return now.cloned();
-            }
-            // Where it was remembered is in view and it is not there: gone.
-            if was.is_some_and(|o| in_range(o, margin, at, range)) {
-                return None;
-            }
-            was.cloned()
-        };
-        for o in &map.map().obstacles {
-            let was = known.get(&o.id);
-            if was == Some(o) {
-                continue;
-            }
-            match target(&o.id, Some(o), was) {
-                Some(t) if was != Some(&t) => out.push(ObstacleChange::Upsert(t)),
-                Some(_) => {}
-                None if was.is_some() => out.push(ObstacleChange::Remove(o.id.clone())),
-                None => {}
-            }
-        }
-        for (id, was) in known {
-            if map.index.contains_key(id) {
-                continue;
-            }
-            if target(id, None, Some(was)).is_none() {
-                out.push(ObstacleChange::Remove(id.clone()));
-            }
-        }
-        out
+        let sensor = Sensor { mode: self.mode, range_m: self.sensor_range_m };
+        sensor.diff(known, map.map(), |id| map.index.contains_key(id), at, own_sensed)
     }
 
     /// Ends the flight: publishes ENDED and stops a replan in progress.

@@ -3,16 +3,17 @@
 //! the obstacles it knows, every time a newly sensed or popped-up obstacle
 //! cuts the rest of its path.
 //!
-//! It mirrors [`super::simulate`]: the same modes, sensor rule (an obstacle
-//! becomes known when its inflated boundary is within the sensor range),
+//! It mirrors [`super::simulate`]: the same modes, sensor rule
+//! ([`super::knowledge`]: an obstacle becomes known when its inflated
+//! boundary is within the sensor range),
 //! pop-up triggers, step, time budget and safety check of every step against
 //! every obstacle that exists, so its results sit beside D-TIG's in one
 //! table. Unlike D-TIG it has no incremental repair: a replan that fails is
 //! the end of the flight (reported as unreachable, the tables' N/A).
 
-use super::simulate::{walk, Mode, Outcome, Popup, SimError, SimParams, Trigger};
+use super::simulate::{walk, Outcome, Popup, SimError, SimParams, Trigger};
 use crate::geometry::Point;
-use crate::map::{Map, MapFile, ObstacleId};
+use crate::map::{MapFile, ObstacleId};
 use crate::metrics;
 use crate::planner::{Budget, Planner};
 use crate::scene::Scene;
@@ -49,14 +50,9 @@ pub fn fly_with_planner(
         }
     }
     let mut world = Scene::new(file.map.clone()).map_err(super::FlightError::from)?;
-    let mut known_ids: HashSet<ObstacleId> = match params.mode {
-        Mode::Partial => file.map.obstacles.iter().map(|o| o.id.clone()).collect(),
-        Mode::Unknown => HashSet::new(),
-    };
-    let mut known = match params.mode {
-        Mode::Partial => file.map.clone(),
-        Mode::Unknown => Map { obstacles: Vec::new(), ..file.map.clone() },
-    };
+    let sensor = params.sensor();
+    let mut known = sensor.known_before_sensing(&file.map);
+    let mut known_ids: HashSet<ObstacleId> = known.obstacles.iter().map(|o| o.id.clone()).collect();
     let mut pending = popups.to_vec();
     let mut appeared: Vec<ObstacleId> = Vec::new();
     let margin = file.map.safety_margin;
@@ -91,16 +87,9 @@ pub fn fly_with_planner(
             world = Scene::new(map).expect("pop-ups are valid obstacles");
         }
         // Sensing.
-        let mut sensed = false;
-        for idx in world.near(&pos, params.sensor_range_m) {
-            let id = world.obstacle_id(idx);
-            if !known_ids.contains(id) && world.inflated()[idx].signed_distance(&pos) <= params.sensor_range_m
-            {
-                known_ids.insert(id.clone());
-                known.obstacles.push(world.map().obstacles[idx].clone());
-                sensed = true;
-            }
-        }
+        let sensed_idx = sensor.sense_new(&world, &pos, &mut known_ids);
+        let sensed = !sensed_idx.is_empty();
+        known.obstacles.extend(sensed_idx.into_iter().map(|idx| world.map().obstacles[idx].clone()));
         let scene = Scene::new(known.clone()).expect("known obstacles are valid");
         if let Some(idx) = scene.containing(&pos) {
             let obstacle = scene.obstacle_id(idx).clone();
@@ -157,6 +146,7 @@ pub fn fly_with_planner(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dynamic::Mode;
     use crate::mapgen::{generate, Family};
     use crate::planner::{Appatt, STig};
 

@@ -2,7 +2,9 @@
 //! speed, senses obstacles within the sensor range at every step, pop-up
 //! obstacles appear at given times or distances, and D-TIG reacts.
 //!
-//! Two modes, as in the paper's experiments:
+//! Two modes, as in the paper's experiments (what each knows is
+//! [`super::knowledge`]'s rule; [`Mode::Known`] also flies, learning every
+//! pop-up the moment it appears):
 //! * [`Mode::Partial`] (Algorithm 2): the map's obstacles are known from the
 //!   start; pop-ups are unknown until they have appeared and are in range.
 //! * [`Mode::Unknown`] (Algorithm 3): only start and goal are known; every
@@ -21,20 +23,15 @@
 //! against every obstacle that exists at that moment, known or not.
 
 use super::flight::{Flight, FlightError, FlightParams, ObstacleChange, Replaced, ReplanKind, Update};
+pub use super::knowledge::Mode;
+use super::knowledge::Sensor;
 use crate::geometry::Point;
-use crate::map::{Map, MapFile, Obstacle, ObstacleId};
+use crate::map::{MapFile, Obstacle, ObstacleId};
 use crate::metrics;
 use crate::scene::Scene;
 use crate::verify::verify_polyline;
 use std::collections::HashSet;
 use std::time::Duration;
-
-/// What the flight knows at take-off.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    Partial,
-    Unknown,
-}
 
 /// When a pop-up obstacle appears.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,6 +61,13 @@ pub struct SimParams {
     /// time to fly 50 times the straight distance.
     pub max_time_s: Option<f64>,
     pub flight: FlightParams,
+}
+
+impl SimParams {
+    /// The flight's knowledge rule: its mode and sensor range.
+    pub fn sensor(&self) -> Sensor {
+        Sensor { mode: self.mode, range_m: self.sensor_range_m }
+    }
 }
 
 impl Default for SimParams {
@@ -151,10 +155,7 @@ pub fn simulate(file: &MapFile, popups: &[Popup], params: &SimParams) -> Result<
             ));
         }
     }
-    let known = match params.mode {
-        Mode::Partial => file.map.clone(),
-        Mode::Unknown => Map { obstacles: Vec::new(), ..file.map.clone() },
-    };
+    let known = params.sensor().known_before_sensing(&file.map);
     let mut flight = Flight::new(known, file.start, file.goal, params.flight.clone())?;
     let mut sim = Sim {
         params,
@@ -276,19 +277,14 @@ impl Sim<'_> {
         Some(Outcome::Collision { obstacle: inside.obstacle.id.clone(), popup_too_close: true })
     }
 
-    /// Newly sensed obstacles: every existing obstacle whose inflated boundary
-    /// is within the sensor range and that the flight does not know yet.
+    /// Newly sensed obstacles: every existing obstacle in sensor range
+    /// ([`Sensor::sense_new`]) that the flight does not know yet.
     fn sense(&mut self, pos: &Point) -> Vec<ObstacleChange> {
-        let r = self.params.sensor_range_m;
-        let mut out = Vec::new();
-        for idx in self.world.near(pos, r) {
-            let id = self.world.obstacle_id(idx);
-            if !self.known.contains(id) && self.world.inflated()[idx].signed_distance(pos) <= r {
-                self.known.insert(id.clone());
-                out.push(ObstacleChange::Upsert(self.world.map().obstacles[idx].clone()));
-            }
-        }
-        out
+        let sensed = self.params.sensor().sense_new(&self.world, pos, &mut self.known);
+        sensed
+            .into_iter()
+            .map(|idx| ObstacleChange::Upsert(self.world.map().obstacles[idx].clone()))
+            .collect()
     }
 }
 
