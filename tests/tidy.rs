@@ -65,3 +65,13 @@ fn the_lock_file_walk_sees_the_service_dependencies() {
         assert!(reached.contains(dep), "tig-planner should reach {dep}");
     }
 }
+
+#[test]
+fn the_bench_harnesses_reach_no_runtime_or_rpc_crate() {
+    let lock = std::fs::read_to_string(root().join("Cargo.lock")).unwrap();
+    let reached = reachable_packages(&lock, "tig-bench");
+    assert!(reached.contains("tig-core"), "the lock-file walk found tig-bench's dependencies: {reached:?}");
+    let forbidden = ["tokio", "tonic", "prost", "dashmap", "hyper", "h2", "tower", "mio", "tig-planner"];
+    let found: Vec<_> = forbidden.iter().filter(|f| reached.contains(**f)).collect();
+    assert!(found.is_empty(), "tig-bench runs the core only, but it reaches {found:?}");
+}

@@ -1,20 +1,14 @@
-//! `tig bench`: S-TIG plan time per map family and over a scaling series,
-//! with the time to verify each returned path in the same run. Build with
-//! `--release`; the numbers are single-threaded.
-//!
-//! Every timed path is also verified, so the bench cannot report a fast
-//! planner that returns wrong paths.
+//! `tig bench`: the flags of every suite and their printing; the harnesses
+//! themselves (S-TIG plan time per map family and over a scaling series,
+//! D-TIG replan time, the paper's tables, the extended suite) are the
+//! `tig_bench` crate. Build with `--release`; the numbers are
+//! single-threaded.
 
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
-use tig_core::dynamic::{popups_across_path, simulate, Mode, Outcome, SimParams};
-use tig_core::geometry::Point;
-use tig_core::map::MapFile;
+use tig_bench::timing::{self, Sample};
+use tig_core::dynamic::Mode;
 use tig_core::mapgen::{generate, scaling_map, Family};
-use tig_core::planner::{Budget, Planner, PlannerKind, STig, STigParams, TangentGraph};
-use tig_core::scene::Scene;
-use tig_core::smoothing::SmoothParams;
-use tig_core::verify::verify_polyline;
+use tig_core::planner::{Planner, PlannerKind, STig, STigParams};
 
 #[derive(clap::Args)]
 pub struct BenchArgs {
@@ -64,92 +58,6 @@ enum Suite {
     Extended,
 }
 
-struct Sample {
-    /// S-TIG's length over the exact optimum, when asked for and both exist.
-    ratio: Option<f64>,
-    plan: Duration,
-    verify: Duration,
-    length: Option<f64>,
-    expansions: usize,
-}
-
-fn run_map(stig: &STig, file: &MapFile, repeat: usize, optimum: bool) -> Sample {
-    let scene = Scene::new(file.map.clone()).expect("generated maps are valid");
-    let mut times = Vec::with_capacity(repeat);
-    let mut last = None;
-    for _ in 0..repeat.max(1) {
-        let t = Instant::now();
-        let r = stig.plan(&scene, file.start, file.goal, &Budget::default());
-        times.push(t.elapsed());
-        last = Some(r);
-    }
-    times.sort();
-    let (verify, length, expansions) = match last.expect("at least one run") {
-        Ok(plan) => {
-            let t = Instant::now();
-            verify_polyline(&scene, &plan.waypoints)
-                .unwrap_or_else(|v| panic!("{}: invalid path: {v}", file.map.name));
-            (t.elapsed(), Some(length(&plan.waypoints)), plan.stats.expansions)
-        }
-        Err(no) => (Duration::ZERO, None, no.stats.expansions),
-    };
-    let ratio = if optimum {
-        let best = TangentGraph::default().optimal_path(&scene, file.start, file.goal, &Budget::default());
-        match (&best, length) {
-            (Ok(best), Some(len)) => Some(len / best.exact_length_m),
-            (Ok(_), None) => {
-                outln!("  {}: S-TIG found no path but the optimum exists", file.map.name);
-                None
-            }
-            _ => None,
-        }
-    } else {
-        None
-    };
-    Sample { ratio, plan: times[times.len() / 2], verify, length, expansions }
-}
-
-fn length(path: &[Point]) -> f64 {
-    path.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
-}
-
-fn quantile(sorted: &[Duration], q: f64) -> Duration {
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
-}
-
-fn us(d: Duration) -> f64 {
-    d.as_secs_f64() * 1e6
-}
-
-fn report(label: &str, samples: &[Sample]) {
-    let mut plan: Vec<_> = samples.iter().map(|s| s.plan).collect();
-    let mut verify: Vec<_> = samples.iter().filter(|s| s.length.is_some()).map(|s| s.verify).collect();
-    let mut exp: Vec<_> = samples.iter().map(|s| s.expansions).collect();
-    let mut ratios: Vec<f64> = samples.iter().filter_map(|s| s.ratio).collect();
-    plan.sort();
-    verify.sort();
-    exp.sort();
-    ratios.sort_by(f64::total_cmp);
-    let solved = samples.iter().filter(|s| s.length.is_some()).count();
-    let verify_median = if verify.is_empty() { 0.0 } else { us(quantile(&verify, 0.5)) };
-    let ratio = |q: f64| match ratios.len() {
-        0 => "-".to_string(),
-        n => format!("{:.4}", ratios[((n - 1) as f64 * q).round() as usize]),
-    };
-    outln!(
-        "{label:<22} {:>5}/{:<5} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9} {:>9} {:>9}",
-        solved,
-        samples.len(),
-        us(quantile(&plan, 0.5)),
-        us(quantile(&plan, 0.9)),
-        us(*plan.last().unwrap()),
-        verify_median,
-        exp[exp.len() / 2],
-        ratio(0.5),
-        ratio(1.0),
-    );
-}
-
 pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
     if cfg!(debug_assertions) {
         outln!("warning: debug build; run `cargo run --release -- bench` for real figures");
@@ -175,109 +83,41 @@ fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         args.maps_or(50),
         args.repeat
     );
-    outln!(
-        "{:<22} {:>11} {:>10} {:>10} {:>10} {:>10} {:>9} {:>9} {:>9}",
-        "family",
-        "solved",
-        "p50 us",
-        "p90 us",
-        "max us",
-        "verify us",
-        "p50 exp",
-        "/opt p50",
-        "/opt max"
-    );
+    outln!("{}", timing::header());
     for family in Family::ALL {
-        let samples: Vec<_> = (1..=args.maps_or(50))
-            .map(|seed| run_map(&stig, &generate(family, seed), args.repeat, args.optimum))
+        let samples: Vec<Sample> = (1..=args.maps_or(50))
+            .map(|seed| {
+                let file = generate(family, seed);
+                let sample = timing::run_map(&stig, &file, args.repeat, args.optimum);
+                if sample.missed_optimum {
+                    outln!("  {}: S-TIG found no path but the optimum exists", file.map.name);
+                }
+                sample
+            })
             .collect();
-        report(&family.to_string(), &samples);
+        outln!("{}", timing::row(&family.to_string(), &samples));
     }
     if !args.no_scaling {
         for n in [100, 1_000, 10_000] {
             let samples: Vec<_> = (1..=5)
-                .map(|seed| run_map(&stig, &scaling_map(n, 10_000.0, seed), args.repeat, false))
+                .map(|seed| timing::run_map(&stig, &scaling_map(n, 10_000.0, seed), args.repeat, false))
                 .collect();
-            report(&format!("scaling {n} / 10 km"), &samples);
+            outln!("{}", timing::row(&format!("scaling {n} / 10 km"), &samples));
         }
     }
     Ok(ExitCode::SUCCESS)
 }
 
 /// Replan time per event and, for the unknown map, the flown length over the
-/// S-TIG length on the fully known map; every trajectory is checked by the
-/// simulator against every obstacle that existed.
+/// S-TIG length on the fully known map (`tig_bench::dynamic`).
 fn run_dynamic(args: &BenchArgs) -> anyhow::Result<ExitCode> {
-    let mut params = SimParams::default();
-    params.flight.smoothing = Some(SmoothParams::default());
-    outln!(
-        "D-TIG, {} maps per family, sensor range {} m, {} m/s, step {} s",
-        args.maps_or(50),
-        params.sensor_range_m,
-        params.speed_mps,
-        params.step_s
-    );
-    outln!(
-        "{:<8} {:<8} {:>7} {:>10} {:>10} {:>10}   {:>9} {:>9}  outcomes",
-        "family",
-        "mode",
-        "events",
-        "p50 us",
-        "p90 us",
-        "max us",
-        "len p50",
-        "len max"
-    );
+    let params = tig_bench::dynamic::params();
+    for line in tig_bench::dynamic::header(args.maps_or(50), &params) {
+        outln!("{line}");
+    }
     for family in Family::ALL {
         for mode in [Mode::Partial, Mode::Unknown] {
-            params.mode = mode;
-            let mut times = Vec::new();
-            let mut ratios = Vec::new();
-            let (mut reached, mut unreachable, mut collisions) = (0, 0, 0);
-            for seed in 1..=args.maps_or(50) {
-                let file = generate(family, seed);
-                let popups = if mode == Mode::Partial {
-                    popups_across_path(&file, params.sensor_range_m, 3)
-                } else {
-                    Vec::new()
-                };
-                let r = simulate(&file, &popups, &params)
-                    .map_err(|e| anyhow::anyhow!("{family} seed {seed}: {e}"))?;
-                times.extend(r.replans.iter().map(|e| e.replan_time));
-                match r.outcome {
-                    Outcome::Reached => reached += 1,
-                    Outcome::Unreachable { .. } => unreachable += 1,
-                    Outcome::Collision { .. } => collisions += 1,
-                }
-                if mode == Mode::Unknown && r.outcome == Outcome::Reached {
-                    let scene = Scene::new(file.map.clone()).expect("generated maps are valid");
-                    if let Ok(plan) = STig::default().plan(&scene, file.start, file.goal, &Budget::default())
-                    {
-                        ratios.push(r.flown_length_m / length(&plan.waypoints));
-                    }
-                }
-            }
-            times.sort();
-            ratios.sort_by(f64::total_cmp);
-            let t = |q: f64| if times.is_empty() { 0.0 } else { us(quantile(&times, q)) };
-            let ratio = |q: f64| {
-                if ratios.is_empty() {
-                    "-".to_string()
-                } else {
-                    format!("{:.3}", ratios[((ratios.len() - 1) as f64 * q).round() as usize])
-                }
-            };
-            outln!(
-                "{:<8} {:<8} {:>7} {:>10.1} {:>10.1} {:>10.1}   {:>9} {:>9}  {reached} reached, {unreachable} unreachable, {collisions} collisions",
-                family.to_string(),
-                if mode == Mode::Partial { "partial" } else { "unknown" },
-                times.len(),
-                t(0.5),
-                t(0.9),
-                t(1.0),
-                ratio(0.5),
-                ratio(1.0),
-            );
+            outln!("{}", tig_bench::dynamic::row(family, mode, args.maps_or(50), &params)?);
         }
     }
     Ok(ExitCode::SUCCESS)

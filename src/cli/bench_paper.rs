@@ -1,327 +1,13 @@
-//! `tig bench paper`: the paper's 32 cases (section 5.3, tables 2-4) on
-//! seeded maps, every planner on every static case, D-TIG and the dynamic
-//! baselines on the dynamic ones; tables laid out like the paper's, the
-//! summary in its form, and JSON, CSV and one SVG per case in `--out`.
-//!
-//! Cases and seeds: case `Ck` uses seed `k` of its family: C1-C4 short,
-//! C5-C8 large, C9-C12 sparse, C13-C16 dense (table 2), and the same order
-//! for C17-C32 (tables 3 and 4). Table 3 flies the unknown map (Algorithm
-//! 3); table 4 the known map with three pop-ups across the S-TIG path
-//! (`popups_across_path`, sensor range 60 m).
-//!
-//! Budgets (fixed, so the whole run stays well inside 10 minutes on two
-//! cores): A* 1 m grid, at most 4,000,000 cells and expansions; PRM 1,500
-//! samples, 12 neighbours, seed 1; RRT* 3,000 iterations, step 3 % of the
-//! map diagonal, seed 1; APF at most 4 times the straight distance in 1 m
-//! steps. Times are each planner's own `plan_time` (the median of up to five
-//! runs when a run takes under 20 ms); paths are the raw planner output,
-//! checked by the exact verifier in the same run.
+//! `tig bench paper`: runs the paper's cases C1-C32 ([`tig_bench::paper`]),
+//! prints the tables and writes `paper.json`, `paper.csv`, `tables.txt` and
+//! one SVG per case into `--out`.
 
-use super::points_json;
 use anyhow::Context;
-use serde_json::json;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
-use tig_core::dynamic::{fly_with_planner, popups_across_path, simulate, Mode, Outcome, SimParams};
-use tig_core::geometry::Point;
-use tig_core::map::MapFile;
-use tig_core::mapgen::{generate, Family};
-use tig_core::pipeline::{plan_path, PlanFailure};
-use tig_core::planner::{AStar, Apf, Appatt, Budget, Planner, PlannerKind, STig};
-use tig_core::scene::Scene;
-use tig_core::smoothing::SmoothParams;
-use tig_core::svg::{Style, Svg};
-
-/// The static planners of table 2, in column order (the paper's six first).
-const STATIC: [PlannerKind; 10] = [
-    PlannerKind::STig,
-    PlannerKind::AStar,
-    PlannerKind::Prm,
-    PlannerKind::RrtStar,
-    PlannerKind::Appatt,
-    PlannerKind::TangentGraph,
-    PlannerKind::PrmShortcut,
-    PlannerKind::RrtStarShortcut,
-    PlannerKind::STigPaper,
-    PlannerKind::Apf,
-];
-
-const FAMILIES: [Family; 4] = [Family::Short, Family::Large, Family::Sparse, Family::Dense];
-
-/// One planner's result on one case.
-#[derive(Clone)]
-pub struct Cell {
-    pub case: usize,
-    pub table: &'static str,
-    pub family: Family,
-    pub planner: &'static str,
-    pub path: Option<Vec<Point>>,
-    pub length_m: f64,
-    pub time: Duration,
-    pub turning_rad: f64,
-    pub reason: Option<String>,
-    /// A* only: grid build and search times.
-    pub grid_search: Option<(Duration, Duration)>,
-}
-
-impl Cell {
-    fn ok(&self) -> bool {
-        self.path.is_some()
-    }
-}
-
-fn family_of(case: usize) -> Family {
-    FAMILIES[((case - 1) % 16) / 4]
-}
-
-fn time_planner(
-    scene: &Scene,
-    planner: &dyn Planner,
-    file: &MapFile,
-) -> (Result<Vec<Point>, String>, Duration) {
-    let mut times = Vec::new();
-    let mut result = Err(String::new());
-    for run in 0..5 {
-        let r = plan_path(scene, planner, file.start, file.goal, None, &Budget::default());
-        let t = match &r {
-            Ok(p) => p.plan_time,
-            Err(PlanFailure::NoPath(no)) => no.stats.plan_time,
-            Err(PlanFailure::Rejected { .. }) => Duration::ZERO,
-        };
-        times.push(t);
-        result = match r {
-            Ok(p) => Ok(p.waypoints),
-            Err(e) => Err(e.to_string()),
-        };
-        if run == 0 && t >= Duration::from_millis(20) {
-            break;
-        }
-    }
-    times.sort();
-    (result, times[times.len() / 2])
-}
-
-pub fn run_static_case(case: usize) -> (MapFile, Vec<Cell>) {
-    let family = family_of(case);
-    let file = generate(family, case as u64);
-    let scene = Scene::new(file.map.clone()).expect("generated maps are valid");
-    let mut cells = Vec::new();
-    for kind in STATIC {
-        let (name, planner) = (kind.name(), kind.planner());
-        let (r, time) = time_planner(&scene, planner.as_ref(), &file);
-        let grid_search = (name == "astar").then(|| {
-            let g = AStar::default().plan_timed(&scene, file.start, file.goal, &Budget::default());
-            (g.grid_time, g.search_time)
-        });
-        cells.push(cell(case, "2", family, name, r, time, grid_search));
-    }
-    (file, cells)
-}
-
-fn cell(
-    case: usize,
-    table: &'static str,
-    family: Family,
-    planner: &'static str,
-    r: Result<Vec<Point>, String>,
-    time: Duration,
-    grid_search: Option<(Duration, Duration)>,
-) -> Cell {
-    match r {
-        Ok(path) => Cell {
-            case,
-            table,
-            family,
-            planner,
-            length_m: tig_core::metrics::length(&path),
-            turning_rad: tig_core::metrics::turning(&path),
-            path: Some(path),
-            time,
-            reason: None,
-            grid_search,
-        },
-        Err(reason) => Cell {
-            case,
-            table,
-            family,
-            planner,
-            path: None,
-            length_m: f64::NAN,
-            turning_rad: f64::NAN,
-            time,
-            reason: Some(reason),
-            grid_search,
-        },
-    }
-}
-
-fn outcome_result(outcome: &Outcome, trajectory: &[Point]) -> Result<Vec<Point>, String> {
-    match outcome {
-        Outcome::Reached => Ok(trajectory.to_vec()),
-        Outcome::Unreachable { reason } => Err(reason.clone()),
-        Outcome::Collision { obstacle, .. } => Err(format!("collided with obstacle {obstacle}")),
-    }
-}
-
-/// D-TIG and the baselines on one dynamic case, in one mode.
-pub fn run_dynamic_case(
-    case: usize,
-    mode: Mode,
-) -> anyhow::Result<(MapFile, Vec<tig_core::map::Obstacle>, Vec<Cell>)> {
-    let family = family_of(case);
-    let file = generate(family, case as u64);
-    let mut params = SimParams { mode, ..SimParams::default() };
-    params.flight.smoothing = Some(SmoothParams::default());
-    let popups =
-        if mode == Mode::Partial { popups_across_path(&file, params.sensor_range_m, 3) } else { Vec::new() };
-    let table = if mode == Mode::Unknown { "3" } else { "4" };
-    let mut cells = Vec::new();
-    // D-TIG: the initial S-TIG plan on the known map plus every replan.
-    let known = params.sensor().known_before_sensing(&file.map);
-    let t = Instant::now();
-    let _ = STig::default().plan(&Scene::new(known)?, file.start, file.goal, &Budget::default());
-    let initial = t.elapsed();
-    let r = simulate(&file, &popups, &params).map_err(|e| anyhow::anyhow!("C{case}: {e}"))?;
-    let time = initial + r.replans.iter().map(|e| e.replan_time).sum::<Duration>();
-    cells.push(cell(case, table, family, "d-tig", outcome_result(&r.outcome, &r.trajectory), time, None));
-    let raw = SimParams { mode, ..SimParams::default() };
-    let baselines: Vec<(&'static str, Box<dyn Planner>)> = match mode {
-        Mode::Unknown => vec![("apf", Box::new(Apf::default())), ("appatt", Box::new(Appatt))],
-        Mode::Partial | Mode::Known => vec![("appatt", Box::new(Appatt))],
-    };
-    for (name, planner) in baselines {
-        let f = fly_with_planner(&file, &popups, &raw, planner.as_ref(), &Budget::default())
-            .map_err(|e| anyhow::anyhow!("C{case}: {e}"))?;
-        cells.push(cell(
-            case,
-            table,
-            family,
-            name,
-            outcome_result(&f.outcome, &f.trajectory),
-            f.plan_time,
-            None,
-        ));
-    }
-    Ok((file, popups.into_iter().map(|p| p.obstacle).collect(), cells))
-}
-
-fn svg_case(file: &MapFile, popups: &[tig_core::map::Obstacle], cells: &[Cell], title: &str) -> String {
-    let mut svg = Svg::new(file.map.bounds);
-    svg.title(title);
-    svg.obstacles(&file.map, None);
-    if !popups.is_empty() {
-        svg.highlight_obstacles(popups, file.map.safety_margin, Style::POPUP, "pop-up");
-    }
-    for (i, c) in cells.iter().enumerate() {
-        match &c.path {
-            Some(p) => {
-                svg.polyline(p, Style::series(i), c.planner);
-                svg.legend_line(&format!(
-                    "{}: {:.1} m, {:.2} ms, turning {:.2} rad",
-                    c.planner,
-                    c.length_m,
-                    c.time.as_secs_f64() * 1e3,
-                    c.turning_rad
-                ));
-            }
-            None => svg.legend_line(&format!("{}: N/A ({})", c.planner, c.reason.as_deref().unwrap_or(""))),
-        }
-    }
-    svg.endpoints(file.start, file.goal);
-    svg.finish()
-}
-
-fn fmt_cell(c: Option<&Cell>, f: impl Fn(&Cell) -> f64, prec: usize) -> String {
-    match c {
-        Some(c) if c.ok() => format!("{:.*}", prec, f(c) + 0.0),
-        _ => "N/A".to_string(),
-    }
-}
-
-/// One table in the paper's layout: a block of columns per metric.
-fn table(out: &mut String, title: &str, cells: &[Cell], planners: &[&str], cases: &[usize]) {
-    let _ = writeln!(out, "{title}");
-    for (metric, unit) in [("path length", "m"), ("time", "ms"), ("sum of turning angles", "rad")] {
-        let _ = writeln!(out, "  {metric} ({unit})");
-        let mut head = format!("  {:<7} {:<5}", "map", "case");
-        for p in planners {
-            let _ = write!(head, " {p:>13}");
-        }
-        let _ = writeln!(out, "{head}");
-        for &case in cases {
-            let mut line = format!("  {:<7} C{:<4}", family_of(case).to_string(), case);
-            for p in planners {
-                let c = cells.iter().find(|c| c.case == case && c.planner == *p);
-                let s = match metric {
-                    "path length" => fmt_cell(c, |c| c.length_m, 2),
-                    "time" => fmt_cell(c, |c| c.time.as_secs_f64() * 1e3, 3),
-                    _ => fmt_cell(c, |c| c.turning_rad, 2),
-                };
-                let _ = write!(line, " {s:>13}");
-            }
-            let _ = writeln!(out, "{line}");
-        }
-    }
-}
-
-/// The paper's summary: how much lower S-TIG's (D-TIG's) length, time and
-/// turning are than each planner's, in percent, averaged over the cases both
-/// solved (negative: S-TIG is higher).
-fn summary(
-    out: &mut String,
-    title: &str,
-    cells: &[Cell],
-    ours: &str,
-    others: &[&str],
-) -> Vec<serde_json::Value> {
-    let _ = writeln!(out, "{title}");
-    let _ = writeln!(
-        out,
-        "  {:<18} {:>6} {:>10} {:>10} {:>10}  {:>7}",
-        "vs planner", "cases", "length %", "time %", "turning %", "N/A"
-    );
-    let mut rows = Vec::new();
-    for other in others {
-        let mut d = [Vec::new(), Vec::new(), Vec::new()];
-        let mut na = 0;
-        let cases: Vec<usize> = cells.iter().filter(|c| c.planner == *other).map(|c| c.case).collect();
-        for case in cases {
-            let o = cells.iter().find(|c| c.case == case && c.planner == *other).unwrap();
-            let Some(s) = cells.iter().find(|c| c.case == case && c.planner == ours) else { continue };
-            if !o.ok() {
-                na += 1;
-                continue;
-            }
-            if !s.ok() {
-                continue;
-            }
-            let red = |a: f64, b: f64| if b > 0.0 { Some(100.0 * (b - a) / b) } else { None };
-            d[0].extend(red(s.length_m, o.length_m));
-            d[1].extend(red(s.time.as_secs_f64(), o.time.as_secs_f64()));
-            d[2].extend(red(s.turning_rad, o.turning_rad));
-        }
-        let mean =
-            |v: &Vec<f64>| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
-        let (l, t, r) = (mean(&d[0]), mean(&d[1]), mean(&d[2]));
-        let _ =
-            writeln!(out, "  {:<18} {:>6} {:>10.2} {:>10.2} {:>10.2}  {:>7}", other, d[0].len(), l, t, r, na);
-        rows.push(
-            json!({"ours": ours, "vs": other, "cases": d[0].len(), "length_reduction_pct": nan_null(l),
-            "time_reduction_pct": nan_null(t), "turning_reduction_pct": nan_null(r), "vs_failed": na}),
-        );
-    }
-    rows
-}
-
-fn nan_null(x: f64) -> serde_json::Value {
-    if x.is_finite() {
-        json!(x)
-    } else {
-        serde_json::Value::Null
-    }
-}
+use std::time::Instant;
+use tig_bench::paper::{self, Cell};
+use tig_core::dynamic::Mode;
 
 fn write(dir: &Path, name: &str, text: &str) -> anyhow::Result<()> {
     let p = dir.join(name);
@@ -333,70 +19,27 @@ pub fn run(out_dir: &PathBuf) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let mut all: Vec<Cell> = Vec::new();
     for case in 1..=16 {
-        let (file, cells) = run_static_case(case);
-        write(
-            out_dir,
-            &format!("C{case:02}.svg"),
-            &svg_case(&file, &[], &cells, &format!("C{case} ({})", family_of(case))),
-        )?;
+        let (file, cells) = paper::run_static_case(case);
+        let title = format!("C{case} ({})", paper::family_of(case));
+        write(out_dir, &format!("C{case:02}.svg"), &paper::svg_case(&file, &[], &cells, &title))?;
         all.extend(cells);
     }
     for case in 17..=32 {
         for mode in [Mode::Unknown, Mode::Partial] {
-            let (file, popups, cells) = run_dynamic_case(case, mode)?;
+            let (file, popups, cells) = paper::run_dynamic_case(case, mode)?;
             let tag = if mode == Mode::Unknown { "unknown" } else { "popups" };
-            let title = format!("C{case} ({}, {tag})", family_of(case));
-            write(out_dir, &format!("C{case:02}-{tag}.svg"), &svg_case(&file, &popups, &cells, &title))?;
+            let title = format!("C{case} ({}, {tag})", paper::family_of(case));
+            write(
+                out_dir,
+                &format!("C{case:02}-{tag}.svg"),
+                &paper::svg_case(&file, &popups, &cells, &title),
+            )?;
             all.extend(cells);
         }
     }
-    let elapsed = t0.elapsed();
-    let mut text = String::new();
-    let t2: Vec<Cell> = all.iter().filter(|c| c.table == "2").cloned().collect();
-    let t3: Vec<Cell> = all.iter().filter(|c| c.table == "3").cloned().collect();
-    let t4: Vec<Cell> = all.iter().filter(|c| c.table == "4").cloned().collect();
-    table(
-        &mut text,
-        "Table 2: static planners (C1-C16)",
-        &t2,
-        &STATIC.map(PlannerKind::name),
-        &(1..=16).collect::<Vec<_>>(),
-    );
-    let _ = writeln!(text);
-    table(
-        &mut text,
-        "Table 3: unknown map (C17-C32)",
-        &t3,
-        &["d-tig", "apf", "appatt"],
-        &(17..=32).collect::<Vec<_>>(),
-    );
-    let _ = writeln!(text);
-    table(
-        &mut text,
-        "Table 4: known map with pop-ups (C17-C32)",
-        &t4,
-        &["d-tig", "appatt"],
-        &(17..=32).collect::<Vec<_>>(),
-    );
-    let _ = writeln!(text);
-    let mut sums = summary(
-        &mut text,
-        "Summary, static: S-TIG's reduction relative to each planner (mean over cases both solved)",
-        &t2,
-        "s-tig",
-        &STATIC.map(PlannerKind::name)[1..],
-    );
-    sums.extend(summary(
-        &mut text,
-        "Summary, unknown map: D-TIG's reduction",
-        &t3,
-        "d-tig",
-        &["apf", "appatt"],
-    ));
-    sums.extend(summary(&mut text, "Summary, pop-ups: D-TIG's reduction", &t4, "d-tig", &["appatt"]));
-    let _ = writeln!(text, "\n{} runs in {:.1} s", all.len(), elapsed.as_secs_f64());
-    outln!("{text}");
-    if let Some(slow) = all.iter().filter(|c| c.table == "2").max_by_key(|c| c.time) {
+    let report = paper::render(&all, t0.elapsed());
+    outln!("{}", report.text);
+    if let Some(slow) = paper::slowest_static(&all) {
         outln!(
             "slowest static run: {} on C{}, {:.1} ms",
             slow.planner,
@@ -404,45 +47,9 @@ pub fn run(out_dir: &PathBuf) -> anyhow::Result<ExitCode> {
             slow.time.as_secs_f64() * 1e3
         );
     }
-    write(out_dir, "tables.txt", &text)?;
-    let mut csv = String::from(
-        "case,table,family,planner,status,length_m,time_ms,turning_rad,grid_ms,search_ms,reason\n",
-    );
-    for c in &all {
-        let (g, s) = c.grid_search.map_or((String::new(), String::new()), |(g, s)| {
-            (format!("{:.3}", g.as_secs_f64() * 1e3), format!("{:.3}", s.as_secs_f64() * 1e3))
-        });
-        let _ = writeln!(
-            csv,
-            "C{},{},{},{},{},{},{:.4},{},{},{},\"{}\"",
-            c.case,
-            c.table,
-            c.family,
-            c.planner,
-            if c.ok() { "ok" } else { "na" },
-            if c.ok() { format!("{:.4}", c.length_m) } else { String::new() },
-            c.time.as_secs_f64() * 1e3,
-            if c.ok() { format!("{:.4}", c.turning_rad) } else { String::new() },
-            g,
-            s,
-            c.reason.as_deref().unwrap_or("").replace('"', "'"),
-        );
-    }
-    write(out_dir, "paper.csv", &csv)?;
-    let records: Vec<_> = all
-        .iter()
-        .map(|c| {
-            json!({"case": format!("C{}", c.case), "table": c.table, "family": c.family.to_string(),
-                "planner": c.planner, "status": if c.ok() { "ok" } else { "na" },
-                "length_m": nan_null(c.length_m), "time_ms": c.time.as_secs_f64() * 1e3,
-                "turning_rad": nan_null(c.turning_rad), "reason": c.reason,
-                "grid_ms": c.grid_search.map(|g| g.0.as_secs_f64() * 1e3),
-                "search_ms": c.grid_search.map(|g| g.1.as_secs_f64() * 1e3),
-                "path": c.path.as_deref().map(points_json)})
-        })
-        .collect();
-    let doc = json!({"results": records, "summary": sums, "elapsed_s": elapsed.as_secs_f64()});
-    write(out_dir, "paper.json", &serde_json::to_string_pretty(&doc)?)?;
+    write(out_dir, "tables.txt", &report.text)?;
+    write(out_dir, "paper.csv", &report.csv)?;
+    write(out_dir, "paper.json", &serde_json::to_string_pretty(&report.json)?)?;
     outln!("wrote {}/paper.json, paper.csv, tables.txt and one SVG per case", out_dir.display());
     Ok(ExitCode::SUCCESS)
 }

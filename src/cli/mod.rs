@@ -20,9 +20,4 @@ pub mod plan;
 pub mod serve;
 pub mod simulate;
 
-use tig_core::geometry::Point;
-
-/// Points as JSON arrays `[[x, y], ...]`.
-pub fn points_json(points: &[Point]) -> serde_json::Value {
-    serde_json::Value::Array(points.iter().map(|p| serde_json::json!([p.x, p.y])).collect())
-}
+pub use tig_bench::points_json;
