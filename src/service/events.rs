@@ -11,13 +11,8 @@ use tig_core::geometry::Point;
 use tig_core::map::ObstacleId;
 use tig_core::planner::NoPathReason;
 
-/// What a flight knows of its map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    Known,
-    Partial,
-    Unknown,
-}
+/// What a flight knows of its map: the core's rule ([`tig_core::dynamic::knowledge`]).
+pub use tig_core::dynamic::Mode;
 
 /// Why a flight cannot go on.
 #[derive(Debug, Clone)]

@@ -24,7 +24,7 @@ use super::store::{MapSession, MapVersion, ObstacleEdit, Store};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, Update};
+use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, Sensor, Update};
 use tig_core::geometry::Point;
 use tig_core::map::{Map, Obstacle, ObstacleId};
 use tokio::sync::broadcast;
@@ -90,10 +90,6 @@ pub struct FlightSpec {
     pub setup: PlanSetup,
 }
 
-fn in_range(o: &Obstacle, margin: f64, at: &Point, range: f64) -> bool {
-    o.ellipse().inflated(margin).signed_distance(at) <= range
-}
-
 /// A flight with its initial path, before it joins its map.
 pub struct TakeOff {
     flight: Flight,
@@ -104,21 +100,13 @@ pub struct TakeOff {
 /// it know at the start. CPU: plans.
 pub fn take_off(world: &Map, spec: &FlightSpec, max_expansions: usize) -> Result<TakeOff, ServiceError> {
     let cancel = Arc::new(AtomicBool::new(false));
-    let known: Vec<Obstacle> = match spec.mode {
-        Mode::Known | Mode::Partial => world.obstacles.clone(),
-        Mode::Unknown => world
-            .obstacles
-            .iter()
-            .filter(|o| in_range(o, world.safety_margin, &spec.start, spec.sensor_range_m))
-            .cloned()
-            .collect(),
-    };
+    let known_map =
+        Sensor { mode: spec.mode, range_m: spec.sensor_range_m }.known_at_start(world, &spec.start);
     let mut budget = spec.setup.budget.clone();
     budget.max_expansions = budget.max_expansions.min(max_expansions);
     budget.cancel = Some(cancel.clone());
     let params =
         FlightParams { stig: spec.setup.stig.params.clone(), smoothing: spec.setup.smoothing, budget };
-    let known_map = Map { obstacles: known, ..world.clone() };
     Ok(TakeOff { flight: Flight::new(known_map, spec.start, spec.goal, params)?, cancel })
 }
 
@@ -379,45 +367,8 @@ impl FlightSession {
         at: &Point,
         own_sensed: &[ObstacleId],
     ) -> Vec<ObstacleChange> {
-        let margin = map.map().safety_margin;
-        let range = self.sensor_range_m;
-        let mut out = Vec::new();
-        // What the flight should believe about one id, given the map's
-        // obstacle `now` and its memory `was`.
-        let target = |id: &ObstacleId, now: Option<&Obstacle>, was: Option<&Obstacle>| -> Option<Obstacle> {
-            if self.mode == Mode::Known || own_sensed.contains(id) {
-                return now.cloned();
-            }
-            if now.is_some_and(|o| in_range(o, margin, at, range)) {
-                return now.cloned();
-            }
-            // Where it was remembered is in view and it is not there: gone.
-            if was.is_some_and(|o| in_range(o, margin, at, range)) {
-                return None;
-            }
-            was.cloned()
-        };
-        for o in &map.map().obstacles {
-            let was = known.get(&o.id);
-            if was == Some(o) {
-                continue;
-            }
-            match target(&o.id, Some(o), was) {
-                Some(t) if was != Some(&t) => out.push(ObstacleChange::Upsert(t)),
-                Some(_) => {}
-                None if was.is_some() => out.push(ObstacleChange::Remove(o.id.clone())),
-                None => {}
-            }
-        }
-        for (id, was) in known {
-            if map.contains(id) {
-                continue;
-            }
-            if target(id, None, Some(was)).is_none() {
-                out.push(ObstacleChange::Remove(id.clone()));
-            }
-        }
-        out
+        let sensor = Sensor { mode: self.mode, range_m: self.sensor_range_m };
+        sensor.diff(known, map.map(), |id| map.contains(id), at, own_sensed)
     }
 
     /// Ends the flight: publishes ENDED and stops a replan in progress.

@@ -32,10 +32,6 @@ pub use prm::{Prm, PrmParams};
 pub use registry::{PlannerKind, UnknownPlanner};
 pub use rrt_star::{RrtStar, RrtStarParams};
 
-/// The planners' seeded generator, at its old path for callers outside the
-/// crate; it lives in [`crate::numeric::rng`] with the map generator's.
-pub use crate::numeric::rng;
-
 /// An entry of a best-first search's open set: `BinaryHeap` is a max-heap,
 /// so the order is reversed on the key; ties go to the newer node.
 #[derive(Debug, Clone, Copy, PartialEq)]
