@@ -108,6 +108,20 @@ impl Api {
     }
 }
 
+/// `answer`, unless its encoding is over `max` bytes (`--max-message-bytes`):
+/// then RESOURCE_EXHAUSTED naming the limit. The answer is refused whole,
+/// never cut: a truncated path would not reach the goal. Only for answers
+/// to reads (PlanPath, GetFlight, ListFlights): a write's answer comes after
+/// its commit, and refusing it then would report a failure that changed
+/// something.
+fn fit<T: prost::Message>(answer: T, max: usize) -> Result<T, ServiceError> {
+    let bytes = answer.encoded_len();
+    if bytes > max {
+        return Err(ServiceError::ResponseTooLarge { bytes, max });
+    }
+    Ok(answer)
+}
+
 /// The frame of every handler: runs `work`, logs its outcome and time inside
 /// the span the server opened for the RPC, and maps its error to a status.
 async fn answer<T>(work: impl Future<Output = Result<T, ServiceError>>) -> Result<Response<T>, Status> {
@@ -221,6 +235,7 @@ impl PlannerService for Api {
             let setup = convert::plan_options(req.options.as_ref(), target.scene.map())?;
             let planned = self.planning.plan(target.scene, start, goal, setup, deadline).await?;
             let response = convert::pb_plan_answer(&planned, target.map_id, target.version);
+            let response = fit(response, self.maps.config().max_message_bytes)?;
             if let Some(key) = target.cache_key {
                 self.plan_cache.keep(key, &response);
             }
@@ -248,8 +263,11 @@ impl PlannerService for Api {
         &self,
         request: Request<pb::GetFlightRequest>,
     ) -> Result<Response<pb::Flight>, Status> {
-        answer(async { Ok(self.flights.get(&request.into_inner().flight_id)?.view(convert::pb_flight)) })
-            .await
+        answer(async {
+            let flight = self.flights.get(&request.into_inner().flight_id)?;
+            fit(flight.view(convert::pb_flight), self.maps.config().max_message_bytes)
+        })
+        .await
     }
 
     async fn list_flights(
@@ -267,10 +285,11 @@ impl PlannerService for Api {
                 self.flights.list_map(&*self.maps.map(&req.map_id)?)
             };
             let (flights, next) = page.select(flights, |f| f.id().to_string());
-            Ok(pb::ListFlightsResponse {
+            let response = pb::ListFlightsResponse {
                 flights: flights.iter().map(|f| f.view(convert::pb_flight)).collect(),
                 next_page_token: next.map(|k| page_token(&scope, &k)).unwrap_or_default(),
-            })
+            };
+            fit(response, self.maps.config().max_message_bytes)
         })
         .await
     }

@@ -8,18 +8,16 @@ use super::flights::FlightSpec;
 use super::pb;
 use super::planning::{named_obstacles, PlanAnswer, PlanSetup};
 use super::status::ServiceError;
-use super::store::{validate_id, MapSession, MapVersion, ObstacleEdit};
+use super::store::{MapSession, MapVersion, ObstacleEdit};
 use std::time::Duration;
 use tig_core::dynamic::ReplanKind;
 use tig_core::geometry::Point;
-use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+use tig_core::map::{validate_id, Bounds, Map, Obstacle, ObstacleId};
 use tig_core::metrics::PathMetrics;
 use tig_core::pipeline::PlannedPath;
 use tig_core::planner::{Budget, NoPathReason, PlannerKind, STig, STigParams, Variant};
 use tig_core::smoothing::{PathPiece, SmoothParams, SmoothedPath};
 
-/// Longest obstacle name, bytes.
-const MAX_NAME_BYTES: usize = 128;
 /// A smoothed polyline has at most about this many points per map diagonal:
 /// finer sample spacings are refused so no request can make the server
 /// build an unbounded polyline.
@@ -43,10 +41,10 @@ pub fn obstacle_id(field: &str, id: Option<&pb::ObstacleId>) -> Result<ObstacleI
     match id.and_then(|i| i.kind.as_ref()) {
         None => Err(ServiceError::invalid(field, "is required (num or name)")),
         Some(pb::obstacle_id::Kind::Num(n)) => Ok(ObstacleId::Int(*n)),
-        Some(pb::obstacle_id::Kind::Name(s)) if s.is_empty() || s.len() > MAX_NAME_BYTES => {
-            Err(ServiceError::invalid(field, format!("name must be 1 to {MAX_NAME_BYTES} bytes")))
+        Some(pb::obstacle_id::Kind::Name(s)) => {
+            validate_id(field, s)?;
+            Ok(ObstacleId::Str(s.clone()))
         }
-        Some(pb::obstacle_id::Kind::Name(s)) => Ok(ObstacleId::Str(s.clone())),
     }
 }
 
@@ -131,8 +129,13 @@ pub struct FlightRequest {
 /// Checks a StartFlight request's fields, except its options, which depend
 /// on the map (see [`FlightRequest::spec`]).
 pub fn flight_request(req: pb::StartFlightRequest) -> Result<FlightRequest, ServiceError> {
+    // Empty flight and vehicle ids are allowed: the server names the
+    // flight, and the vehicle is anonymous.
     if !req.flight_id.is_empty() {
         validate_id("flight_id", &req.flight_id)?;
+    }
+    if !req.vehicle_id.is_empty() {
+        validate_id("vehicle_id", &req.vehicle_id)?;
     }
     let mode = mode(req.mode)?;
     let sensor_range_m = req.sensor_range_m;
@@ -575,10 +578,12 @@ mod tests {
         assert!(obstacle_id("id", None).is_err());
         assert!(obstacle_id("id", Some(&pb::ObstacleId { kind: None })).is_err());
         let empty = pb::ObstacleId { kind: Some(pb::obstacle_id::Kind::Name(String::new())) };
-        assert_eq!(
-            obstacle_id("x.id", Some(&empty)).unwrap_err().to_string(),
-            "x.id: name must be 1 to 128 bytes"
+        assert!(
+            obstacle_id("x.id", Some(&empty)).unwrap_err().to_string().starts_with("x.id \"\" is empty"),
+            "the core's id rule, naming the field"
         );
+        let long = pb::ObstacleId { kind: Some(pb::obstacle_id::Kind::Name("n".repeat(129))) };
+        assert!(obstacle_id("id", Some(&long)).is_err());
         let seven = pb::ObstacleId { kind: Some(pb::obstacle_id::Kind::Num(7)) };
         assert_eq!(obstacle_id("id", Some(&seven)).unwrap(), ObstacleId::Int(7));
     }

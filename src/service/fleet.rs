@@ -116,7 +116,10 @@ impl Flights {
         all
     }
 
+    /// The flight `flight_id`; an id that breaks the id rule is
+    /// INVALID_ARGUMENT.
     pub fn get(&self, flight_id: &str) -> Result<Arc<FlightSession>, ServiceError> {
+        tig_core::map::validate_id("flight_id", flight_id)?;
         let found = self.by_id.get(flight_id).map(|f| f.value().clone());
         found.ok_or_else(|| ServiceError::not_found("flight", flight_id))
     }

@@ -12,6 +12,7 @@
 //! Tokens are hex, to say "do not parse me" rather than to hide anything.
 
 use super::status::ServiceError;
+use tig_core::map::echo;
 
 /// Items per page when the request says 0.
 pub const DEFAULT_PAGE_SIZE: usize = 100;
@@ -88,8 +89,10 @@ pub fn page_request<K>(
         return Err(ServiceError::invalid(
             "page_token",
             format!(
-                "was issued for another request ({token_scope}), not this one ({scope}): keep the other \
-                 fields of the first request, or start again with an empty page_token"
+                "was issued for another request ({}), not this one ({}): keep the other \
+                 fields of the first request, or start again with an empty page_token",
+                echo(token_scope),
+                echo(scope)
             ),
         ));
     }

@@ -75,7 +75,9 @@ pub enum ServiceError {
     /// A flight refused an update.
     #[error(transparent)]
     Flight(#[from] FlightError),
-    /// `kind` (map, flight, obstacle, map version) `id` does not exist.
+    /// `kind` (map, flight, obstacle, map version) `id` does not exist. Ids
+    /// are checked by [`tig_core::map::validate_id`] before any lookup, so
+    /// the message stays short.
     #[error("{kind} {id} not found")]
     NotFound { kind: &'static str, id: String },
     /// An id given for a new map, flight or obstacle is taken.
@@ -93,6 +95,13 @@ pub enum ServiceError {
     /// A configured limit would be exceeded.
     #[error("limit of {max} {} reached (raise it with {})", .limit.what(), .limit.flag())]
     LimitReached { limit: Limit, max: usize },
+    /// The answer would be larger than the message limit. It is refused
+    /// whole: a truncated path would not reach the goal.
+    #[error(
+        "the answer would be {bytes} bytes, over the limit of {max} bytes per message (raise it with \
+         --max-message-bytes, or ask for less: a coarser sample_spacing_m, sample_lines off, another planner)"
+    )]
+    ResponseTooLarge { bytes: usize, max: usize },
     /// The planner returned a path that failed verification: a bug, reported
     /// rather than handed out.
     #[error(transparent)]
@@ -135,6 +144,7 @@ impl ServiceError {
             ServiceError::VersionMismatch { .. } => Code::FailedPrecondition,
             ServiceError::FailedPrecondition(_) => Code::FailedPrecondition,
             ServiceError::LimitReached { .. } => Code::ResourceExhausted,
+            ServiceError::ResponseTooLarge { .. } => Code::ResourceExhausted,
             ServiceError::Plan(e) => match e {
                 PlanFailure::NoPath(no) => no_path_code(&no.reason),
                 PlanFailure::Rejected { .. } => Code::Internal,
@@ -154,6 +164,9 @@ fn map_error_code(e: &MapError) -> Code {
         MapError::Malformed(_)
         | MapError::NotFinite { .. }
         | MapError::EmptyBounds
+        | MapError::BoundsTooSmall { .. }
+        | MapError::OutOfRange { .. }
+        | MapError::InvalidId { .. }
         | MapError::NegativeMargin(_)
         | MapError::NonPositiveAxis { .. }
         | MapError::OutsideBounds { .. }
@@ -226,5 +239,11 @@ mod tests {
         assert!(other.metadata().get(REASON_KEY).is_none(), "only the ambiguous code gets a reason");
         let limit = ServiceError::LimitReached { limit: Limit::Maps, max: 3 };
         assert_eq!(to_status(limit).message(), "limit of 3 maps reached (raise it with --max-maps)");
+        let big = to_status(ServiceError::ResponseTooLarge { bytes: 5_000_000, max: 4_194_304 });
+        assert_eq!(big.code(), Code::ResourceExhausted);
+        assert!(big
+            .message()
+            .starts_with("the answer would be 5000000 bytes, over the limit of 4194304 bytes"));
+        assert!(big.message().contains("--max-message-bytes"));
     }
 }

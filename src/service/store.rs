@@ -28,6 +28,7 @@ use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 use tig_core::dynamic::ObstacleChange;
+use tig_core::map::validate_id;
 use tig_core::map::{validate_obstacle, Map, Obstacle, ObstacleId};
 use tig_core::scene::Scene;
 use tokio::sync::watch;
@@ -204,18 +205,6 @@ pub struct Store {
     next_created: AtomicU64,
 }
 
-/// Checks a client-chosen id: 1 to 64 characters of `[A-Za-z0-9_.-]`.
-pub fn validate_id(field: &str, id: &str) -> Result<(), ServiceError> {
-    if id.is_empty() || id.len() > 64 || !id.bytes().all(|c| c.is_ascii_alphanumeric() || b"_.-".contains(&c))
-    {
-        return Err(ServiceError::invalid(
-            field,
-            format!("{id:?} is not 1 to 64 characters of [A-Za-z0-9_.-]"),
-        ));
-    }
-    Ok(())
-}
-
 impl Store {
     pub fn new(config: ServiceConfig) -> Store {
         Store {
@@ -272,7 +261,10 @@ impl Store {
         }
     }
 
+    /// The map session `map_id`; an id that breaks the id rule is
+    /// INVALID_ARGUMENT (so no message echoes an unbounded id).
     pub fn map(&self, map_id: &str) -> Result<Arc<MapSession>, ServiceError> {
+        validate_id("map_id", map_id)?;
         let found = self.maps.get(map_id).map(|s| s.value().clone());
         found.ok_or_else(|| ServiceError::not_found("map", map_id))
     }

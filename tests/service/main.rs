@@ -17,6 +17,7 @@
 
 mod support;
 
+mod bounds;
 mod flights;
 mod lifecycle;
 mod maps;

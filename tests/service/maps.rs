@@ -32,9 +32,9 @@ async fn map_sessions_create_get_list_delete() {
         code(c.create_map(pb::CreateMapRequest { map_id: "yard".into(), spec: Some(corridor()) }).await);
     assert_eq!((k, msg.as_str()), (Code::AlreadyExists, "map yard already exists"));
     let (k, msg) =
-        code(c.create_map(pb::CreateMapRequest { map_id: "no spaces".into(), spec: Some(corridor()) }).await);
+        code(c.create_map(pb::CreateMapRequest { map_id: "tab\there".into(), spec: Some(corridor()) }).await);
     assert_eq!(k, Code::InvalidArgument);
-    assert!(msg.starts_with("map_id:"), "{msg}");
+    assert!(msg.starts_with("map_id \"tab\\there\" contains a control character"), "{msg}");
 
     let (k, msg) =
         code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: Some(7) }).await);

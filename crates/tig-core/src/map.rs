@@ -6,11 +6,97 @@
 //! `{"name", "bounds": [xmin, ymin, xmax, ymax], "safety_margin", "start": [x, y],
 //! "goal": [x, y], "obstacles": [{"id": str|int, "x", "y", "a", "b", "theta"}]}`.
 //! Unknown fields (`family`, `seed`, `expect`, ...) are ignored.
+//!
+//! The ranges every map must keep (shared by the CLI, the file format and
+//! the service, which all validate here):
+//!
+//! - every coordinate (bounds, obstacle centres, start, goal) within
+//!   `|v| <=` [`MAX_COORD_M`] (1e9 m): squares stay far from overflow and one
+//!   unit in the last place stays below 1e-6 m, the verifier's penetration
+//!   tolerance, which would be meaningless at 1e15 m;
+//! - each side of the bounds at least [`MIN_BOUNDS_SIDE_M`] (1 m), so the
+//!   grids sized from the bounds (the scene's index, the no-path proof, A*)
+//!   have cells of a sane size;
+//! - semi-axes in [[`MIN_SEMI_AXIS_M`], [`MAX_SEMI_AXIS_M`]] (1 mm to 1e9 m),
+//!   the safety margin in [0, [`MAX_SAFETY_MARGIN_M`]] (1e9 m);
+//! - every id (obstacle names here; map, flight and vehicle ids in the
+//!   service) is 1 to [`MAX_ID_BYTES`] (128) bytes of UTF-8 without control
+//!   characters ([`validate_id`]). Messages echo at most [`ECHO_CHARS`]
+//!   characters of any value a client sent ([`echo`]).
 
 use crate::geometry::{Ellipse, Point};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::fmt;
+
+/// Largest absolute value of any coordinate (bounds, obstacle centre,
+/// start, goal), metres.
+pub const MAX_COORD_M: f64 = 1e9;
+/// Shortest side of the bounds, metres.
+pub const MIN_BOUNDS_SIDE_M: f64 = 1.0;
+/// Smallest semi-axis of an obstacle, metres.
+pub const MIN_SEMI_AXIS_M: f64 = 1e-3;
+/// Largest semi-axis of an obstacle, metres.
+pub const MAX_SEMI_AXIS_M: f64 = 1e9;
+/// Largest safety margin, metres.
+pub const MAX_SAFETY_MARGIN_M: f64 = 1e9;
+/// Longest id (obstacle name, map, flight, vehicle or request id), bytes.
+pub const MAX_ID_BYTES: usize = 128;
+/// Characters of a client's value an error message echoes at most.
+pub const ECHO_CHARS: usize = 64;
+
+/// `value` as an error message may echo it: at most [`ECHO_CHARS`]
+/// characters (then "..."), control characters escaped, so a message stays
+/// small and printable whatever the client sent.
+///
+/// ```
+/// use tig_core::map::echo;
+/// assert_eq!(echo("yard"), "yard");
+/// assert_eq!(echo(&"x".repeat(1000)), format!("{}...", "x".repeat(64)));
+/// assert_eq!(echo("a\nb"), "a\\nb");
+/// ```
+pub fn echo(value: &str) -> String {
+    let mut out = String::new();
+    for (i, c) in value.chars().enumerate() {
+        if i == ECHO_CHARS {
+            out.push_str("...");
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_debug());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// A number as a message shows it: plainly when it reads well, in
+/// scientific notation when it is tiny or huge (`1e300` prints as 301
+/// digits otherwise).
+pub fn short(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e9).contains(&v.abs()) || !v.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// The one id rule: 1 to [`MAX_ID_BYTES`] bytes of UTF-8 (a `&str` is)
+/// without control characters. `field` names the id in the error (for
+/// example `map_id`, or `obstacle "x..."` for a name in a map).
+pub fn validate_id(field: &str, value: &str) -> Result<(), MapError> {
+    let problem = if value.is_empty() {
+        "is empty".to_string()
+    } else if value.len() > MAX_ID_BYTES {
+        format!("is {} bytes, more than {MAX_ID_BYTES}", value.len())
+    } else if value.chars().any(char::is_control) {
+        "contains a control character".to_string()
+    } else {
+        return Ok(());
+    };
+    Err(MapError::InvalidId { field: field.to_string(), shown: echo(value), problem })
+}
 
 /// An obstacle id as a map file spells it: an integer or a string. Integer 7
 /// and string "7" are different ids.
@@ -25,7 +111,7 @@ impl fmt::Display for ObstacleId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             ObstacleId::Int(i) => write!(f, "{i}"),
-            ObstacleId::Str(s) => write!(f, "{s:?}"),
+            ObstacleId::Str(s) => write!(f, "{:?}", echo(s)),
         }
     }
 }
@@ -126,18 +212,28 @@ pub enum MapError {
     /// `xmin >= xmax` or `ymin >= ymax`.
     #[error("bounds must have xmin < xmax and ymin < ymax")]
     EmptyBounds,
-    #[error("safety_margin must be >= 0, got {0}")]
+    /// A side of the bounds is shorter than [`MIN_BOUNDS_SIDE_M`].
+    #[error("bounds: the {side} is {} m, less than the minimum of {MIN_BOUNDS_SIDE_M} m", short(*.value))]
+    BoundsTooSmall { side: &'static str, value: f64 },
+    /// A number lies outside its documented range (see the module docs).
+    #[error("{field} is {}, outside the allowed range [{}, {}]", short(*.value), short(*.min), short(*.max))]
+    OutOfRange { field: String, value: f64, min: f64, max: f64 },
+    /// An id breaks the id rule ([`validate_id`]); `shown` is the id as
+    /// [`echo`] shortens it.
+    #[error("{field} \"{shown}\" {problem}: an id is 1 to {MAX_ID_BYTES} bytes of UTF-8 without control characters")]
+    InvalidId { field: String, shown: String, problem: String },
+    #[error("safety_margin must be >= 0, got {}", short(*.0))]
     NegativeMargin(f64),
     /// A semi-axis is zero or negative.
-    #[error("obstacle {id}: semi-axis {axis} must be > 0, got {value}")]
+    #[error("obstacle {id}: semi-axis {axis} must be > 0, got {}", short(*.value))]
     NonPositiveAxis { id: ObstacleId, axis: &'static str, value: f64 },
     #[error("obstacle id {0} is used more than once")]
     DuplicateId(ObstacleId),
     /// `start` or `goal` lies outside the bounds.
-    #[error("{which} ({x}, {y}) is outside the bounds")]
+    #[error("{which} ({}, {}) is outside the bounds", short(*.x), short(*.y))]
     OutsideBounds { which: &'static str, x: f64, y: f64 },
     /// `start` or `goal` lies strictly inside an inflated obstacle.
-    #[error("{which} ({x}, {y}) is inside inflated obstacle {id}")]
+    #[error("{which} ({}, {}) is inside inflated obstacle {id}", short(*.x), short(*.y))]
     InsideObstacle { which: &'static str, x: f64, y: f64, id: ObstacleId },
 }
 
@@ -148,13 +244,22 @@ impl Map {
         for (value, name) in bounds.iter().zip(["xmin", "ymin", "xmax", "ymax"]) {
             finite(*value, || format!("bounds.{name}"))?;
         }
+        for (value, name) in bounds.iter().zip(["xmin", "ymin", "xmax", "ymax"]) {
+            in_range(*value, -MAX_COORD_M, MAX_COORD_M, || format!("bounds.{name}"))?;
+        }
         if self.bounds.min.x >= self.bounds.max.x || self.bounds.min.y >= self.bounds.max.y {
             return Err(MapError::EmptyBounds);
+        }
+        for (value, side) in [(self.bounds.width(), "width"), (self.bounds.height(), "height")] {
+            if value < MIN_BOUNDS_SIDE_M {
+                return Err(MapError::BoundsTooSmall { side, value });
+            }
         }
         finite(self.safety_margin, || "safety_margin".into())?;
         if self.safety_margin < 0.0 {
             return Err(MapError::NegativeMargin(self.safety_margin));
         }
+        in_range(self.safety_margin, 0.0, MAX_SAFETY_MARGIN_M, || "safety_margin".into())?;
         let mut seen = HashSet::with_capacity(self.obstacles.len());
         for o in &self.obstacles {
             validate_obstacle(o)?;
@@ -187,17 +292,32 @@ impl Map {
     }
 }
 
-/// Checks one obstacle's numbers.
+/// Checks one obstacle's id and numbers.
 pub fn validate_obstacle(o: &Obstacle) -> Result<(), MapError> {
+    if let ObstacleId::Str(name) = &o.id {
+        validate_id("obstacle id", name)?;
+    }
     for (value, name) in [(o.x, "x"), (o.y, "y"), (o.a, "a"), (o.b, "b"), (o.theta, "theta")] {
         finite(value, || format!("obstacle {}: {name}", o.id))?;
+    }
+    for (value, name) in [(o.x, "x"), (o.y, "y")] {
+        in_range(value, -MAX_COORD_M, MAX_COORD_M, || format!("obstacle {}: {name}", o.id))?;
     }
     for (value, axis) in [(o.a, "a"), (o.b, "b")] {
         if value <= 0.0 {
             return Err(MapError::NonPositiveAxis { id: o.id.clone(), axis, value });
         }
+        in_range(value, MIN_SEMI_AXIS_M, MAX_SEMI_AXIS_M, || format!("obstacle {}: {axis}", o.id))?;
     }
     Ok(())
+}
+
+fn in_range(value: f64, min: f64, max: f64, field: impl FnOnce() -> String) -> Result<(), MapError> {
+    if (min..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(MapError::OutOfRange { field: field(), value, min, max })
+    }
 }
 
 fn finite(value: f64, field: impl FnOnce() -> String) -> Result<(), MapError> {
@@ -284,6 +404,73 @@ mod tests {
         assert_eq!(e, MapError::EmptyBounds);
         let e = with(|f| f.start.y = f64::INFINITY).unwrap_err();
         assert_eq!(e.to_string(), "start.y is not a finite number");
+    }
+
+    #[test]
+    fn degenerate_scales_are_refused_naming_the_field() {
+        let field = |r: Result<MapFile, MapError>| match r.unwrap_err() {
+            MapError::OutOfRange { field, .. } => field,
+            MapError::BoundsTooSmall { side, .. } => format!("bounds {side}"),
+            e => panic!("unexpected {e}"),
+        };
+        // A bounds side a fraction of a millimetre wide (the no-path grid once
+        // asked for tens of GB for it).
+        assert_eq!(field(with(|f| f.map.bounds.max.x = 1e-4)), "bounds width");
+        assert_eq!(field(with(|f| f.map.bounds = Bounds::from([0.0, 0.0, 100.0, 0.5]))), "bounds height");
+        let e = with(|f| f.map.bounds.max.x = 1e-4).unwrap_err();
+        assert_eq!(e.to_string(), "bounds: the width is 0.0001 m, less than the minimum of 1 m");
+        // Bounds whose squares overflow.
+        assert_eq!(field(with(|f| f.map.bounds.max.x = 1e308)), "bounds.xmax");
+        assert_eq!(field(with(|f| f.map.bounds.min.y = -1e308)), "bounds.ymin");
+        assert_eq!(field(with(|f| f.map.bounds.min.x = -1e10)), "bounds.xmin");
+        // Scales that make the 1e-6 m tolerance meaningless or the grids absurd.
+        assert_eq!(field(with(|f| f.map.obstacles[0].a = 1e-300)), "obstacle 1: a");
+        assert_eq!(field(with(|f| f.map.obstacles[1].b = 1e308)), "obstacle \"tower\": b");
+        assert_eq!(field(with(|f| f.map.obstacles[0].x = 1e300)), "obstacle 1: x");
+        assert_eq!(field(with(|f| f.map.obstacles[0].y = -2e9)), "obstacle 1: y");
+        assert_eq!(field(with(|f| f.map.safety_margin = 1e300)), "safety_margin");
+        let e = with(|f| f.map.safety_margin = 1e300).unwrap_err();
+        assert_eq!(e.to_string(), "safety_margin is 1e300, outside the allowed range [0, 1e9]");
+        // NaN and infinities are still named as such.
+        let e = with(|f| f.map.bounds.max.y = f64::NAN).unwrap_err();
+        assert_eq!(e.to_string(), "bounds.ymax is not a finite number");
+        let e = with(|f| f.map.obstacles[0].a = f64::INFINITY).unwrap_err();
+        assert_eq!(e.to_string(), "obstacle 1: a is not a finite number");
+        // The edges of the ranges are allowed.
+        with(|f| f.map.obstacles[0].a = MIN_SEMI_AXIS_M).unwrap();
+        with(|f| f.map.bounds = Bounds::from([-MAX_COORD_M, -MAX_COORD_M, MAX_COORD_M, MAX_COORD_M]))
+            .unwrap();
+        // A 1 m high map passes; only the goal (95, 95) is then outside it.
+        let e = with(|f| f.map.bounds = Bounds::from([0.0, 4.5, 100.0, 5.5])).unwrap_err();
+        assert!(matches!(e, MapError::OutsideBounds { which: "goal", .. }), "{e}");
+    }
+
+    #[test]
+    fn ids_follow_one_rule_and_errors_echo_them_short() {
+        assert!(validate_id("map_id", "yard 7 \u{e9}t\u{e9}").is_ok());
+        assert!(validate_id("map_id", &"x".repeat(MAX_ID_BYTES)).is_ok());
+        let long = "x".repeat(1 << 20);
+        let e = validate_id("map_id", &long).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with(&format!("map_id \"{}...\" is 1048576 bytes, more than 128", "x".repeat(64))),
+            "{msg}"
+        );
+        assert!(msg.len() < 300, "{} bytes", msg.len());
+        let e = validate_id("flight_id", "").unwrap_err();
+        assert!(e.to_string().starts_with("flight_id \"\" is empty"), "{e}");
+        let e = validate_id("vehicle_id", "a\nb").unwrap_err();
+        assert!(e.to_string().starts_with("vehicle_id \"a\\nb\" contains a control character"), "{e}");
+        // An obstacle name in a map file follows the same rule.
+        let e = with(|f| f.map.obstacles[1].id = ObstacleId::Str(long.clone())).unwrap_err();
+        assert!(matches!(&e, MapError::InvalidId { field, .. } if field == "obstacle id"), "{e}");
+        assert!(e.to_string().len() < 300);
+        let e = with(|f| f.map.obstacles[1].id = ObstacleId::Str("bell\u{7}".into())).unwrap_err();
+        assert!(matches!(e, MapError::InvalidId { .. }), "{e}");
+        let e = with(|f| f.map.obstacles[1].id = ObstacleId::Str(String::new())).unwrap_err();
+        assert!(matches!(e, MapError::InvalidId { .. }), "{e}");
+        // Multi-byte characters are cut at a character, never inside one.
+        assert_eq!(echo(&"\u{e9}".repeat(100)), format!("{}...", "\u{e9}".repeat(64)));
     }
 
     #[test]

@@ -9,12 +9,20 @@
 //! where the forces cancel). Such a stall, detected as too little progress
 //! over a window of steps, is answered as [`NoPathReason::LocalMinimum`]; a
 //! step that would enter an obstacle is shortened, and if even a short step
-//! would, that is a local minimum too. The walk is bounded by `max_steps`.
+//! would, that is a local minimum too. The walk is bounded by `max_steps`
+//! and never takes more than [`MAX_STEPS`] steps (one waypoint each), so a
+//! huge map cannot make one plan allocate without bound; past that it is
+//! answered as [`NoPathReason::ExpansionLimit`].
 
 use super::{Budget, NoPath, NoPathReason, Plan, PlanStats, Planner};
 use crate::geometry::{Point, Vector};
 use crate::scene::Scene;
 use std::time::Instant;
+
+/// Steps (and raw waypoints) of one walk at most: 16 MB of waypoints, far
+/// more than a map of the documented size needs at the default step (a 1 km
+/// map takes about 4,000).
+pub const MAX_STEPS: usize = 1_000_000;
 
 /// Parameters of [`Apf`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -82,8 +90,9 @@ impl Planner for Apf {
         let stats = |expansions| PlanStats { expansions, plan_time: t0.elapsed() };
         let p = &self.params;
         let bounds = scene.map().bounds;
-        let max_steps =
-            (p.max_steps_factor * (goal - start).norm() / p.step_m).ceil() as usize + p.window_steps;
+        let wanted = ((p.max_steps_factor * (goal - start).norm() / p.step_m).ceil() as usize)
+            .saturating_add(p.window_steps);
+        let max_steps = wanted.min(MAX_STEPS);
         let mut path = vec![start];
         let mut dist_hist = vec![(goal - start).norm()];
         let mut cur = start;
@@ -128,7 +137,12 @@ impl Planner for Apf {
                 return Err(local_min(cur));
             }
         }
-        Err(NoPath { reason: NoPathReason::LocalMinimum { x: cur.x, y: cur.y }, stats: stats(max_steps) })
+        let reason = if wanted > MAX_STEPS {
+            NoPathReason::ExpansionLimit { max_expansions: MAX_STEPS }
+        } else {
+            NoPathReason::LocalMinimum { x: cur.x, y: cur.y }
+        };
+        Err(NoPath { reason, stats: stats(max_steps) })
     }
 }
 
@@ -150,6 +164,20 @@ mod tests {
             .unwrap();
         verify_polyline(&s, &plan.waypoints).unwrap();
         assert_eq!(*plan.waypoints.last().unwrap(), Point::new(180.0, 100.0));
+    }
+
+    #[test]
+    fn a_walk_across_a_huge_map_stops_at_the_step_cap() {
+        // 1e7 m to go in 1 m steps: the walk stops after MAX_STEPS with a typed answer.
+        let s = crate::scene::test_scene(2e7, 0.0, &[]);
+        let r = Apf::default().plan(
+            &s,
+            Point::new(1.0, 1.0),
+            Point::new(1e7, 1.0),
+            &Budget { max_expansions: usize::MAX, ..Budget::default() },
+        );
+        let reason = r.unwrap_err().reason;
+        assert_eq!(reason, NoPathReason::ExpansionLimit { max_expansions: MAX_STEPS });
     }
 
     #[test]

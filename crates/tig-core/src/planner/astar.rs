@@ -123,13 +123,19 @@ impl Grid {
     fn attach(&self, scene: &Scene, p: &Point, max_ring: usize) -> Option<usize> {
         let cx = (((p.x - self.origin.x) / self.h - 0.5).round().max(0.0) as usize).min(self.nx - 1);
         let cy = (((p.y - self.origin.y) / self.h - 0.5).round().max(0.0) as usize).min(self.ny - 1);
+        // Past the grid's larger side a ring holds no new cell, so a huge
+        // safety margin cannot make the search loop over the whole grid again
+        // and again; each ring visits only its own cells.
+        let max_ring = max_ring.min(self.nx.max(self.ny));
         for ring in 0..=max_ring {
             let mut best: Option<(f64, usize)> = None;
             let (x0, x1) = (cx.saturating_sub(ring), (cx + ring).min(self.nx - 1));
             let (y0, y1) = (cy.saturating_sub(ring), (cy + ring).min(self.ny - 1));
             for iy in y0..=y1 {
-                for ix in x0..=x1 {
-                    let on_ring = ix == x0 || ix == x1 || iy == y0 || iy == y1;
+                let edge_row = iy == y0 || iy == y1;
+                let step = if edge_row { 1 } else { (x1 - x0).max(1) };
+                for ix in (x0..=x1).step_by(step) {
+                    let on_ring = edge_row || ix == x0 || ix == x1;
                     let k = iy * self.nx + ix;
                     if !on_ring || self.blocked[k] {
                         continue;

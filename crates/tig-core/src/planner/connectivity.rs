@@ -7,6 +7,11 @@
 //!
 //! The proof is one-sided: a wall thinner than a cell is never seen as
 //! blocked, so "not separated" means only "not proven separated".
+//!
+//! The grid has about [`TARGET_CELLS`] cells and never more than
+//! [`MAX_CELLS`], whatever the bounds' aspect ratio: on a long thin map the
+//! cells stretch along the long side instead of multiplying (which the proof
+//! allows: any cell whose four corners one ellipse contains is inside it).
 
 use crate::geometry::{Point, Vector};
 use crate::map::ObstacleId;
@@ -14,15 +19,16 @@ use crate::scene::Scene;
 use std::collections::VecDeque;
 
 /// About this many cells; 400 x 400 on a square map.
-const TARGET_CELLS: f64 = 160_000.0;
+pub const TARGET_CELLS: f64 = 160_000.0;
+/// At most this many cells (2.5 MB of blockers, 0.3 MB of flags), however
+/// thin the bounds: square cells on a 1 m x 2e9 m map would be 1.8e7 of them.
+pub const MAX_CELLS: usize = 320_000;
 
 /// If the grid proves `start` and `goal` separated, the ids of the obstacles
 /// forming the wall around the start's region (sorted by map order).
 pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec<ObstacleId>> {
     let b = scene.map().bounds;
-    let cell = ((b.width() * b.height()) / TARGET_CELLS).sqrt();
-    let nx = ((b.width() / cell).ceil() as usize).max(1);
-    let ny = ((b.height() / cell).ceil() as usize).max(1);
+    let (nx, ny) = grid_cells(scene);
     let (cw, ch) = (b.width() / nx as f64, b.height() / ny as f64);
     let corner = |ix: usize, iy: usize| Point::new(b.min.x + ix as f64 * cw, b.min.y + iy as f64 * ch);
     let half_diag = 0.5 * cw.hypot(ch);
@@ -78,6 +84,15 @@ pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec
     Some(wall.into_iter().map(|i| scene.obstacle_id(i as usize).clone()).collect())
 }
 
+/// The grid's columns and rows: cells about square, at most [`MAX_CELLS`].
+fn grid_cells(scene: &Scene) -> (usize, usize) {
+    let b = scene.map().bounds;
+    let cell = ((b.width() * b.height()) / TARGET_CELLS).sqrt();
+    let nx = ((b.width() / cell).ceil() as usize).clamp(1, MAX_CELLS);
+    let ny = ((b.height() / cell).ceil() as usize).clamp(1, MAX_CELLS / nx);
+    (nx, ny)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -114,6 +129,25 @@ mod tests {
         let s = ring_scene(false);
         let wall = separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0)).unwrap();
         assert_eq!(wall, (0..12).map(ObstacleId::Int).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_needle_thin_map_stays_within_the_cell_cap() {
+        // 1 m wide and 2e9 m long: square cells would number 1.8e7.
+        let wall = Obstacle { id: ObstacleId::Int(0), x: 0.5, y: 0.0, a: 3.0, b: 3.0, theta: 0.0 };
+        let s = Scene::new(Map {
+            name: "needle".into(),
+            bounds: Bounds::from([0.0, -1e9, 1.0, 1e9]),
+            safety_margin: 0.0,
+            obstacles: vec![wall],
+        })
+        .unwrap();
+        let (below, above) = (Point::new(0.5, -1e9 + 1.0), Point::new(0.5, 1e9 - 1.0));
+        assert_eq!(grid_cells(&s), (1, MAX_CELLS));
+        // The wall is 6 m tall, thinner than a stretched cell: not proven, but answered.
+        assert_eq!(separating_wall(&s, &below, &above), None);
+        let empty = Scene::new(Map { obstacles: Vec::new(), ..s.map().clone() }).unwrap();
+        assert_eq!(separating_wall(&empty, &below, &above), None);
     }
 
     #[test]

@@ -77,6 +77,7 @@ mod turns;
 
 pub use crate::geometry::QuadBezier;
 pub use params::{SmoothParams, SmoothParamsError, DEFAULT_SAMPLE_SPACING_M};
+pub use polyline::MAX_POLYLINE_CHORDS;
 pub use turns::required_cut_m;
 
 use crate::geometry::Point;

@@ -15,7 +15,9 @@ pub struct SmoothParams {
     /// along curves (and along straight parts with `sample_lines`), metres.
     /// Default 1.0; sane range 0.1 to 10. Every curve gets at least two
     /// chords. Zero, negative or non-finite values are replaced by the
-    /// default.
+    /// default. A spacing that would sample the whole path into more than
+    /// [`MAX_POLYLINE_CHORDS`](super::MAX_POLYLINE_CHORDS) chords is
+    /// coarsened to fit.
     pub sample_spacing_m: f64,
     /// Also sample straight pieces every `sample_spacing_m`. Off by default:
     /// a straight piece is one segment of the polyline, which is exact, and

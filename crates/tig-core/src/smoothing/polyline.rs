@@ -10,6 +10,12 @@ use crate::geometry::{Point, QuadBezier};
 /// exhaust memory.
 const MAX_CHORDS_PER_PIECE: usize = 100_000;
 
+/// Chords of one sampled polyline at most (plus a few per piece): when the
+/// sample spacing would give more (a fine spacing on a long path), the
+/// spacing is coarsened to fit, which keeps the polyline safe (it is
+/// verified exactly like any other) and bounds its memory at about 32 MB.
+pub const MAX_POLYLINE_CHORDS: usize = 2_000_000;
+
 impl RawPath {
     /// The pieces and the sampled polyline of the path with these turns.
     pub(super) fn finish(
@@ -48,6 +54,7 @@ impl RawPath {
         }
         push_line(&mut pieces, cursor, self.pts[n - 1].1);
 
+        let spacing = capped_spacing(&pieces, spacing, sample_lines);
         let mut polyline = vec![self.pts[0].1];
         let mut points = Vec::new();
         let push = |p: Point, polyline: &mut Vec<Point>| {
@@ -79,6 +86,26 @@ impl RawPath {
         let min_radius_violations =
             turns.iter().filter(|t| !t.meets_min_radius).map(|t| t.waypoint_idx).collect();
         SmoothedPath { pieces, polyline, turns, min_radius_violations }
+    }
+}
+
+/// `spacing`, or the coarser spacing at which the pieces sample into about
+/// [`MAX_POLYLINE_CHORDS`] chords (a curve is never longer than its control
+/// polygon, so the polygon's length bounds its chords).
+fn capped_spacing(pieces: &[PathPiece], spacing: f64, sample_lines: bool) -> f64 {
+    let length: f64 = pieces
+        .iter()
+        .map(|piece| match piece {
+            PathPiece::Line { from, to } if sample_lines => (to - from).norm(),
+            PathPiece::Line { .. } => 0.0,
+            PathPiece::Curve(c) => (c.p1 - c.p0).norm() + (c.p2 - c.p1).norm(),
+        })
+        .sum();
+    let cap = MAX_POLYLINE_CHORDS as f64;
+    if length / spacing > cap {
+        length / cap
+    } else {
+        spacing
     }
 }
 
@@ -117,6 +144,26 @@ mod tests {
     use super::*;
     use crate::geometry::bezier::TABLE_EVENNESS;
     use crate::geometry::Vector;
+
+    #[test]
+    fn a_fine_spacing_on_a_long_path_is_coarsened_to_the_cap() {
+        // A 40-leg staircase of 1e5 m legs sampled every micrometre would be
+        // 4e12 points, and 4e6 with the per-piece cap alone.
+        let s = super::super::test_support::scene([0.0, 0.0, 3e6, 3e6], 0.0, &[]);
+        let raw: Vec<Point> = (0..=40)
+            .map(|i| Point::new(1.0 + 1e5 * ((i + 1) / 2) as f64, 1.0 + 1e5 * (i / 2) as f64))
+            .collect();
+        let params = crate::smoothing::SmoothParams {
+            min_turn_radius_m: None,
+            sample_spacing_m: 1e-6,
+            sample_lines: true,
+        };
+        let out = crate::smoothing::smooth(&s, &raw, &params);
+        let slack = 4 * out.pieces.len();
+        assert!(out.polyline.len() <= MAX_POLYLINE_CHORDS + slack, "{}", out.polyline.len());
+        assert!(out.polyline.len() > MAX_POLYLINE_CHORDS / 2, "{}", out.polyline.len());
+        assert_eq!((out.polyline[0], *out.polyline.last().unwrap()), (raw[0], raw[40]));
+    }
 
     #[test]
     fn short_curves_count_chords_without_quadrature_and_agree_with_it() {
