@@ -43,7 +43,7 @@ pub struct ServeArgs {
     /// Longest a request may take, milliseconds (caps the client's deadline).
     #[arg(long, env = "TIG_REQUEST_TIMEOUT_MS", default_value_t = 30_000)]
     request_timeout_ms: u64,
-    /// Requests in progress at once; more are shed with RESOURCE_EXHAUSTED.
+    /// PlannerService requests in progress at once; more are shed with RESOURCE_EXHAUSTED (health and reflection are not counted).
     #[arg(long, env = "TIG_CONCURRENCY_LIMIT", default_value_t = ServiceConfig::default().concurrency_limit)]
     concurrency_limit: usize,
     /// Expansion budget of each background flight replan.
@@ -58,6 +58,19 @@ pub struct ServeArgs {
     /// PlanPath computations at once (default: two per core); more wait, within their deadline.
     #[arg(long, env = "TIG_PLAN_WORKERS", default_value_t = tig_planner::service::config::default_plan_workers())]
     plan_workers: usize,
+    /// How long the answer to a write sent with a request_id is remembered for its retries, seconds.
+    #[arg(long, env = "TIG_REQUEST_ID_TTL_S", default_value_t = 600)]
+    request_id_ttl_s: u64,
+    /// Memory for those answers, MiB; the oldest leave first (0: ids are checked, not remembered).
+    #[arg(long, env = "TIG_REQUEST_ID_CACHE_MB", default_value_t = 64)]
+    request_id_cache_mb: usize,
+    /// Ping each HTTP/2 connection this often, milliseconds (0: never); a peer that does not
+    /// answer within --http2-keepalive-timeout-ms is dropped and its streams and slots released.
+    #[arg(long, env = "TIG_HTTP2_KEEPALIVE_INTERVAL_MS", default_value_t = 20_000)]
+    http2_keepalive_interval_ms: u64,
+    /// How long a keep-alive ping may go unanswered, milliseconds.
+    #[arg(long, env = "TIG_HTTP2_KEEPALIVE_TIMEOUT_MS", default_value_t = 10_000)]
+    http2_keepalive_timeout_ms: u64,
     /// Serve TLS with this certificate chain (PEM: the server's certificate first); needs --tls-key.
     #[arg(long, env = "TIG_TLS_CERT")]
     tls_cert: Option<PathBuf>,
@@ -85,6 +98,11 @@ impl ServeArgs {
             drain_timeout: Duration::from_millis(self.drain_timeout_ms),
             plan_cache_bytes: self.plan_cache_mb.saturating_mul(1024 * 1024),
             plan_workers: self.plan_workers.max(1),
+            request_id_ttl: Duration::from_secs(self.request_id_ttl_s),
+            request_id_cache_bytes: self.request_id_cache_mb.saturating_mul(1024 * 1024),
+            http2_keepalive_interval: (self.http2_keepalive_interval_ms > 0)
+                .then(|| Duration::from_millis(self.http2_keepalive_interval_ms)),
+            http2_keepalive_timeout: Duration::from_millis(self.http2_keepalive_timeout_ms),
             tls: self.tls()?,
         })
     }

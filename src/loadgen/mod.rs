@@ -227,7 +227,11 @@ async fn solvable_map(
         let file = generate(family, seed);
         let map_id = format!("{id}-{seed}");
         client
-            .create_map(pb::CreateMapRequest { map_id: map_id.clone(), spec: Some(pb_map_spec(&file.map)) })
+            .create_map(pb::CreateMapRequest {
+                map_id: map_id.clone(),
+                spec: Some(pb_map_spec(&file.map)),
+                ..Default::default()
+            })
             .await?;
         let r = client.plan_path(plan_request(&map_id, &file.start, &file.goal)).await?.into_inner();
         if plan_is_right((r.status, r.no_path.is_some(), &r.waypoints), &file.start, &file.goal, false) {
@@ -266,7 +270,9 @@ async fn fleet_phase(
         // The probe starts in a corner no lane passes.
         obstacles: vec![probe(5.0, 5.0)],
     };
-    client.create_map(pb::CreateMapRequest { map_id: map_id.clone(), spec: Some(spec) }).await?;
+    client
+        .create_map(pb::CreateMapRequest { map_id: map_id.clone(), spec: Some(spec), ..Default::default() })
+        .await?;
     let lane_y = |i: usize| lane_m * (i as f64 + 1.0);
     for i in 0..n {
         client
@@ -328,7 +334,7 @@ async fn fleet_phase(
         p.ok = p.latencies.len();
         p.latencies.sort();
     }
-    client.delete_map(pb::DeleteMapRequest { map_id, expected_version: None }).await?;
+    client.delete_map(pb::DeleteMapRequest { map_id, expected_version: None, ..Default::default() }).await?;
     Ok((rpc, replan))
 }
 
@@ -390,7 +396,13 @@ pub async fn run(
     phases.push(rpc);
     phases.push(replan);
     for id in [&short.map.name, &dense.map.name] {
-        setup.delete_map(pb::DeleteMapRequest { map_id: id.clone(), expected_version: None }).await?;
+        setup
+            .delete_map(pb::DeleteMapRequest {
+                map_id: id.clone(),
+                expected_version: None,
+                ..Default::default()
+            })
+            .await?;
     }
 
     Ok(phases)

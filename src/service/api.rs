@@ -4,21 +4,29 @@
 //! convert the request ([`super::convert`]), call one domain function
 //! ([`super::store`], [`super::flights`], [`super::planning`]), off the async
 //! threads when it costs CPU, and convert the answer back.
+//!
+//! Writes run inside a second frame, [`Api::write`]: the domain call
+//! commits only while the caller still waits (see [`Caller`]), and an
+//! answer given to a request with a `request_id` is remembered for its
+//! retries ([`RequestIds`]).
 
 use super::config::ServiceConfig;
 use super::convert;
 use super::cpu::blocking;
-use super::deadline::request_deadline;
+use super::deadline::{request_deadline, Arrived, Caller, CommitGate};
 use super::fleet::Flights;
 use super::page::{page_request, page_token};
 use super::pb;
 use super::pb::planner_service_server::PlannerService;
 use super::plan_cache::PlanCache;
 use super::planning::{check_endpoints, Planning};
+use super::request_ids::{Begin, RequestIds};
 use super::status::ServiceError;
 use super::store::Store;
 use super::watch::{watch_flight, watch_map, WatchItem, Watchers};
+use prost::Message;
 use std::future::Future;
+use std::hash::{Hash, Hasher};
 use std::sync::Arc;
 use std::time::Instant;
 use tig_core::scene::Scene;
@@ -37,6 +45,9 @@ pub struct Api {
     /// the key is the request's canonical encoding (see [`PlanCache`]), so
     /// the cache lives here at the edge rather than in the domain.
     plan_cache: Arc<PlanCache>,
+    /// The answers of writes sent with a `request_id`, as encoded proto
+    /// (opaque bytes to the log).
+    request_ids: Arc<RequestIds>,
     /// Turns true when the server begins to shut down.
     stop: watch::Receiver<bool>,
 }
@@ -64,9 +75,58 @@ impl Api {
             watchers: Arc::new(Watchers::new(config.max_watchers)),
             planning: Planning::new(config.plan_workers),
             plan_cache: Arc::new(PlanCache::new(config.plan_cache_bytes)),
+            request_ids: Arc::new(RequestIds::new(config.request_id_ttl, config.request_id_cache_bytes)),
             maps: Arc::new(Store::new(config)),
             stop,
         }
+    }
+
+    /// The instant `request` must be answered by, counted from its arrival.
+    fn deadline<R>(&self, request: &Request<R>) -> Instant {
+        let arrived = request.extensions().get::<Arrived>().map_or_else(Instant::now, |a| a.0);
+        request_deadline(request.metadata(), arrived, self.maps.config().request_timeout)
+    }
+
+    /// The frame of every write. With a `request_id` seen before for the
+    /// same request (`fingerprint`), answers what the first one got; else
+    /// runs `work` as a task of its own, which commits through its gate only
+    /// while the caller waits and, on success, remembers the answer under
+    /// the id. The task outlives a caller that went away, so an answer that
+    /// was committed is always remembered.
+    async fn write<T, W, F>(
+        &self,
+        deadline: Instant,
+        request_id: &str,
+        fingerprint: u64,
+        work: W,
+    ) -> Result<T, ServiceError>
+    where
+        T: Message + Default + 'static,
+        W: FnOnce(CommitGate) -> F,
+        F: Future<Output = Result<T, ServiceError>> + Send + 'static,
+    {
+        let ticket = match self.request_ids.begin(request_id, fingerprint)? {
+            Begin::Replay(answer) => {
+                return T::decode(&*answer).map_err(|e| ServiceError::Internal(format!("replay: {e}")))
+            }
+            Begin::Fresh(ticket) => ticket,
+        };
+        let caller = Caller::new(deadline);
+        let run = work(caller.gate());
+        let mut task = tokio::spawn(async move {
+            let result = run.await;
+            if let Ok(answer) = &result {
+                ticket.finish(answer.encode_to_vec());
+            }
+            result
+        });
+        let joined = match tokio::time::timeout_at(caller.deadline().into(), &mut task).await {
+            Ok(joined) => joined,
+            Err(_) if caller.time_out() => return Err(ServiceError::NotCommitted { deadline: true }),
+            // Committed just before the deadline: the answer is on its way.
+            Err(_) => task.await,
+        };
+        joined.map_err(|e| ServiceError::Internal(format!("task failed: {e}")))?
     }
 
     /// Stops every flight replan in progress (the server is shutting down).
@@ -108,6 +168,16 @@ impl Api {
     }
 }
 
+/// What a retry must match to be answered from the request-id log: the RPC
+/// and the request's encoding (its `request_id` already taken out). A 64-bit
+/// hash, so the log keeps 8 bytes per request rather than a copy of it.
+fn fingerprint(rpc: &str, request: &impl Message) -> u64 {
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    rpc.hash(&mut h);
+    request.encode_to_vec().hash(&mut h);
+    h.finish()
+}
+
 /// The frame of every handler: runs `work`, logs its outcome and time inside
 /// the span the server opened for the RPC, and maps its error to a status.
 async fn answer<T>(work: impl Future<Output = Result<T, ServiceError>>) -> Result<Response<T>, Status> {
@@ -133,14 +203,21 @@ async fn answer<T>(work: impl Future<Output = Result<T, ServiceError>>) -> Resul
 #[tonic::async_trait]
 impl PlannerService for Api {
     async fn create_map(&self, request: Request<pb::CreateMapRequest>) -> Result<Response<pb::Map>, Status> {
+        let deadline = self.deadline(&request);
         answer(async {
-            let req = request.into_inner();
+            let mut req = request.into_inner();
+            let request_id = std::mem::take(&mut req.request_id);
+            let fingerprint = fingerprint("CreateMap", &req);
             let map = convert::map_spec("spec", req.spec.as_ref())?;
             self.maps.check_obstacles(map.obstacles.len())?;
-            let maps = self.maps.clone();
-            let session = blocking(move || maps.create_map(&req.map_id, map)).await?;
-            tokio::spawn(self.flights.worker(&session, self.stop.clone()));
-            Ok(convert::pb_map(&session, &session.latest(), self.flights.count(&session)))
+            let api = self.clone();
+            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+                let maps = api.maps.clone();
+                let session = blocking(move || maps.create_map(&req.map_id, map, &gate)).await?;
+                tokio::spawn(api.flights.worker(&session, api.stop.clone()));
+                Ok(convert::pb_map(&session, &session.latest(), api.flights.count(&session)))
+            })
+            .await
         })
         .await
     }
@@ -175,10 +252,17 @@ impl PlannerService for Api {
         &self,
         request: Request<pb::DeleteMapRequest>,
     ) -> Result<Response<pb::DeleteMapResponse>, Status> {
+        let deadline = self.deadline(&request);
         answer(async {
-            let req = request.into_inner();
-            let ended = self.flights.delete_map(&self.maps, &req.map_id, req.expected_version)?;
-            Ok(pb::DeleteMapResponse { n_flights_ended: ended as u32 })
+            let mut req = request.into_inner();
+            let request_id = std::mem::take(&mut req.request_id);
+            let fingerprint = fingerprint("DeleteMap", &req);
+            let api = self.clone();
+            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+                let ended = api.flights.delete_map(&api.maps, &req.map_id, req.expected_version, &gate)?;
+                Ok(pb::DeleteMapResponse { n_flights_ended: ended as u32 })
+            })
+            .await
         })
         .await
     }
@@ -187,18 +271,26 @@ impl PlannerService for Api {
         &self,
         request: Request<pb::UpdateObstaclesRequest>,
     ) -> Result<Response<pb::UpdateObstaclesResponse>, Status> {
+        let deadline = self.deadline(&request);
         answer(async {
-            let req = request.into_inner();
+            let mut req = request.into_inner();
+            let request_id = std::mem::take(&mut req.request_id);
+            let fingerprint = fingerprint("UpdateObstacles", &req);
             let changes = convert::changes(&req.changes)?;
             let session = self.maps.map(&req.map_id)?;
-            let (maps, s) = (self.maps.clone(), session.clone());
-            let version = blocking(move || maps.update_obstacles(&s, req.expected_version, &changes)).await?;
-            Ok(pb::UpdateObstaclesResponse {
-                map_id: session.id().to_string(),
-                version: version.version(),
-                n_obstacles: version.map().obstacles.len() as u32,
-                n_flights: self.flights.count(&session) as u32,
+            let api = self.clone();
+            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+                let (maps, s) = (api.maps.clone(), session.clone());
+                let expected = req.expected_version;
+                let version = blocking(move || maps.update_obstacles(&s, expected, &changes, &gate)).await?;
+                Ok(pb::UpdateObstaclesResponse {
+                    map_id: session.id().to_string(),
+                    version: version.version(),
+                    n_obstacles: version.map().obstacles.len() as u32,
+                    n_flights: api.flights.count(&session) as u32,
+                })
             })
+            .await
         })
         .await
     }
@@ -207,8 +299,7 @@ impl PlannerService for Api {
         &self,
         request: Request<pb::PlanPathRequest>,
     ) -> Result<Response<pb::PlanPathResponse>, Status> {
-        let timeout = self.maps.config().request_timeout;
-        let deadline = request_deadline(request.metadata(), Instant::now(), timeout);
+        let deadline = self.deadline(&request);
         answer(async {
             let req = request.into_inner();
             let target = match self.plan_target(&req).await? {
@@ -233,13 +324,20 @@ impl PlannerService for Api {
         &self,
         request: Request<pb::StartFlightRequest>,
     ) -> Result<Response<pb::Flight>, Status> {
+        let deadline = self.deadline(&request);
         answer(async {
-            let checked = convert::flight_request(request.into_inner())?;
+            let mut req = request.into_inner();
+            let request_id = std::mem::take(&mut req.request_id);
+            let fingerprint = fingerprint("StartFlight", &req);
+            let checked = convert::flight_request(req)?;
             let session = self.maps.map(&checked.map_id)?;
             let spec = checked.spec(session.latest().map())?;
             let flights = self.flights.clone();
-            let flight = blocking(move || flights.start(&session, spec)).await?;
-            Ok(flight.view(convert::pb_flight))
+            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+                let flight = blocking(move || flights.start(&session, spec, &gate)).await?;
+                Ok(flight.view(convert::pb_flight))
+            })
+            .await
         })
         .await
     }
@@ -279,19 +377,27 @@ impl PlannerService for Api {
         &self,
         request: Request<pb::ReportProgressRequest>,
     ) -> Result<Response<pb::ReportProgressResponse>, Status> {
+        let deadline = self.deadline(&request);
         answer(async {
-            let req = request.into_inner();
+            let mut req = request.into_inner();
+            let request_id = std::mem::take(&mut req.request_id);
+            let fingerprint = fingerprint("ReportProgress", &req);
             let position = req.position.as_ref().map(|p| convert::point("position", Some(p))).transpose()?;
             let sensed = convert::sensed(&req.sensed)?;
             let flight = self.flights.get(&req.flight_id)?;
             let map = self.maps.map(flight.map_id())?;
-            let (maps, f) = (self.maps.clone(), flight.clone());
-            let (event, map_version) = blocking(move || f.report(&maps, &map, position, &sensed)).await?;
-            Ok(pb::ReportProgressResponse {
-                flight: Some(flight.view(convert::pb_flight)),
-                event: event.map(|e| convert::pb_flight_event(&e)),
-                map_version,
+            let maps = self.maps.clone();
+            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+                let f = flight.clone();
+                let (event, map_version) =
+                    blocking(move || f.report(&maps, &map, position, &sensed, &gate)).await?;
+                Ok(pb::ReportProgressResponse {
+                    flight: Some(flight.view(convert::pb_flight)),
+                    event: event.map(|e| convert::pb_flight_event(&e)),
+                    map_version,
+                })
             })
+            .await
         })
         .await
     }
@@ -300,9 +406,17 @@ impl PlannerService for Api {
         &self,
         request: Request<pb::EndFlightRequest>,
     ) -> Result<Response<pb::EndFlightResponse>, Status> {
+        let deadline = self.deadline(&request);
         answer(async {
-            self.flights.end(&self.maps, &request.into_inner().flight_id)?;
-            Ok(pb::EndFlightResponse {})
+            let mut req = request.into_inner();
+            let request_id = std::mem::take(&mut req.request_id);
+            let fingerprint = fingerprint("EndFlight", &req);
+            let api = self.clone();
+            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+                api.flights.end(&api.maps, &req.flight_id, &gate)?;
+                Ok(pb::EndFlightResponse {})
+            })
+            .await
         })
         .await
     }

@@ -25,7 +25,9 @@ pub struct ServiceConfig {
     /// Longest a unary request may take (the planner's deadline when the
     /// client sets none or a later one).
     pub request_timeout: Duration,
-    /// Requests in progress at once; more are shed with RESOURCE_EXHAUSTED.
+    /// PlannerService requests in progress at once; more are shed with
+    /// RESOURCE_EXHAUSTED. Health checks and reflection are not counted (a
+    /// busy planner still answers its liveness probe).
     pub concurrency_limit: usize,
     /// Expansion budget of each flight replan (flights replan in the
     /// background, where no client deadline applies).
@@ -40,6 +42,19 @@ pub struct ServiceConfig {
     /// hold up short ones, few enough that the OS is not switching between
     /// dozens of planning threads.
     pub plan_workers: usize,
+    /// How long the answer to a write with a `request_id` is remembered for
+    /// a retry with the same id.
+    pub request_id_ttl: Duration,
+    /// Memory for those answers, bytes; the oldest leave first when it is
+    /// full (0: ids are checked but not remembered).
+    pub request_id_cache_bytes: usize,
+    /// How often the server pings each HTTP/2 connection (`None`: never). A
+    /// peer that vanished without closing its connection (a host powered
+    /// off, a cable pulled) is found by the ping it does not answer, and its
+    /// streams, plans and watcher slots are released.
+    pub http2_keepalive_interval: Option<Duration>,
+    /// How long a ping may go unanswered before the connection is closed.
+    pub http2_keepalive_timeout: Duration,
     /// Serve TLS (mutual with a client CA) instead of plaintext.
     pub tls: Option<TlsPem>,
 }
@@ -60,6 +75,10 @@ impl Default for ServiceConfig {
             drain_timeout: Duration::from_secs(10),
             plan_cache_bytes: 64 * 1024 * 1024,
             plan_workers: default_plan_workers(),
+            request_id_ttl: Duration::from_secs(600),
+            request_id_cache_bytes: 64 * 1024 * 1024,
+            http2_keepalive_interval: Some(Duration::from_secs(20)),
+            http2_keepalive_timeout: Duration::from_secs(10),
             tls: None,
         }
     }

@@ -1,5 +1,5 @@
 //! Client deadlines and cancellation, turned into the planner's [`Budget`]
-//! terms.
+//! terms, and into the commit rule of writes ([`Caller`], [`CommitGate`]).
 //!
 //! A client's `grpc-timeout` header (gRPC over HTTP/2: an integer of at most
 //! 8 digits and a unit, `H M S m u n`) becomes the planner's deadline, capped
@@ -9,7 +9,8 @@
 //!
 //! [`Budget`]: tig_core::planner::Budget
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use super::status::ServiceError;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tonic::metadata::MetadataMap;
@@ -32,13 +33,22 @@ pub fn parse_grpc_timeout(value: &str) -> Option<Duration> {
     })
 }
 
+/// When a request reached the server's own layers, before its body was
+/// read: a request extension, so a deadline counts the time a large body
+/// took to arrive and decode, as the transport's own `grpc-timeout` timer
+/// does.
+#[derive(Debug, Clone, Copy)]
+pub struct Arrived(pub Instant);
+
 /// The instant planning must stop for a request that arrived at `started`.
 pub fn request_deadline(metadata: &MetadataMap, started: Instant, server_timeout: Duration) -> Instant {
     let client = metadata.get("grpc-timeout").and_then(|v| v.to_str().ok()).and_then(parse_grpc_timeout);
     let timeout = client.map_or(server_timeout, |c| c.min(server_timeout));
     // Leave time for the answer to reach the client before its own timer
-    // (which started before the request was sent) fires.
-    let slack = (timeout / 5).min(Duration::from_millis(100));
+    // (which started before the request was sent) fires, and to beat the
+    // transport's timer, which would answer a bare CANCELLED: at least two
+    // ticks of tokio's 1 ms timer wheel.
+    let slack = (timeout / 5).clamp(Duration::from_millis(2), Duration::from_millis(100));
     started + timeout.saturating_sub(slack)
 }
 
@@ -62,6 +72,102 @@ impl CancelOnDrop {
 impl Drop for CancelOnDrop {
     fn drop(&mut self) {
         self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+/// A write's fate, decided once: it commits, or its caller gives up first.
+const RUNNING: u8 = 0;
+const COMMITTED: u8 = 1;
+const TIMED_OUT: u8 = 2;
+const GONE: u8 = 3;
+
+/// The handler's side of one write. A write commits only while its caller
+/// still waits for the answer: once the deadline has passed, or the handler
+/// was dropped (the client went away, or the transport's own timer fired),
+/// the write's [`CommitGate`] refuses to commit, so a client that was told
+/// DEADLINE_EXCEEDED or CANCELLED can rely on nothing having changed.
+///
+/// Giving up and committing race for one atomic state, so exactly one of
+/// them wins: a handler that times out after the commit has won waits for
+/// the (then immediate) answer instead of reporting a failure.
+pub struct Caller {
+    state: Arc<AtomicU8>,
+    deadline: Instant,
+}
+
+impl Caller {
+    pub fn new(deadline: Instant) -> Caller {
+        Caller { state: Arc::new(AtomicU8::new(RUNNING)), deadline }
+    }
+
+    pub fn deadline(&self) -> Instant {
+        self.deadline
+    }
+
+    /// The gate the write checks at its commit point.
+    pub fn gate(&self) -> CommitGate {
+        CommitGate { state: Some(self.state.clone()), deadline: Some(self.deadline) }
+    }
+
+    /// Gives up because the deadline passed. True when the write had not
+    /// committed (it never will now); false when it already has, and its
+    /// answer must be awaited.
+    pub fn time_out(&self) -> bool {
+        match self.state.compare_exchange(RUNNING, TIMED_OUT, Ordering::AcqRel, Ordering::Acquire) {
+            Ok(_) => true,
+            Err(now) => now != COMMITTED,
+        }
+    }
+}
+
+impl Drop for Caller {
+    fn drop(&mut self) {
+        // No effect once committed.
+        let _ = self.state.compare_exchange(RUNNING, GONE, Ordering::AcqRel, Ordering::Acquire);
+    }
+}
+
+/// The write's side of a [`Caller`]: checked inside the writer's critical
+/// section right before the write is published.
+#[derive(Clone, Debug)]
+pub struct CommitGate {
+    state: Option<Arc<AtomicU8>>,
+    deadline: Option<Instant>,
+}
+
+impl CommitGate {
+    /// A gate that always opens: for writes no client waits on (tests, and
+    /// steps of a write whose gate was already passed).
+    pub fn open() -> CommitGate {
+        CommitGate { state: None, deadline: None }
+    }
+
+    /// Commits: Ok when the caller still waits (and from then on, for
+    /// every later step of the same write); otherwise the error the caller
+    /// was or will be given, and the write must change nothing.
+    pub fn commit(&self) -> Result<(), ServiceError> {
+        let Some(state) = &self.state else { return Ok(()) };
+        if self.deadline.is_some_and(|d| Instant::now() >= d) {
+            let _ = state.compare_exchange(RUNNING, TIMED_OUT, Ordering::AcqRel, Ordering::Acquire);
+        }
+        match state.compare_exchange(RUNNING, COMMITTED, Ordering::AcqRel, Ordering::Acquire) {
+            Ok(_) | Err(COMMITTED) => Ok(()),
+            Err(TIMED_OUT) => Err(ServiceError::NotCommitted { deadline: true }),
+            Err(_) => Err(ServiceError::NotCommitted { deadline: false }),
+        }
+    }
+
+    /// Whether the write could still commit: checked before costly work
+    /// whose result could not be published anyway.
+    pub fn check(&self) -> Result<(), ServiceError> {
+        let Some(state) = &self.state else { return Ok(()) };
+        let late = self.deadline.is_some_and(|d| Instant::now() >= d);
+        match state.load(Ordering::Acquire) {
+            RUNNING if late => Err(ServiceError::NotCommitted { deadline: true }),
+            RUNNING | COMMITTED => Ok(()),
+            TIMED_OUT => Err(ServiceError::NotCommitted { deadline: true }),
+            _ => Err(ServiceError::NotCommitted { deadline: false }),
+        }
     }
 }
 
@@ -91,6 +197,10 @@ mod tests {
         assert_eq!(request_deadline(&md, t, Duration::from_secs(1)), t + Duration::from_millis(80));
         md.insert("grpc-timeout", "100S".parse().unwrap());
         assert_eq!(request_deadline(&md, t, Duration::from_secs(1)), t + Duration::from_millis(900));
+        md.insert("grpc-timeout", "5m".parse().unwrap());
+        assert_eq!(request_deadline(&md, t, Duration::from_secs(1)), t + Duration::from_millis(3));
+        md.insert("grpc-timeout", "1m".parse().unwrap());
+        assert_eq!(request_deadline(&md, t, Duration::from_secs(1)), t, "already due");
     }
 
     #[test]
@@ -100,5 +210,32 @@ mod tests {
         assert!(!flag.load(Ordering::Relaxed));
         drop(guard);
         assert!(flag.load(Ordering::Relaxed));
+    }
+
+    #[test]
+    fn a_write_commits_or_its_caller_gives_up_never_both() {
+        let far = Instant::now() + Duration::from_secs(60);
+        // Committed first: a later time-out must wait for the answer.
+        let caller = Caller::new(far);
+        let gate = caller.gate();
+        assert_eq!(gate.commit(), Ok(()));
+        assert_eq!(gate.commit(), Ok(()), "later steps of the same write pass");
+        assert!(!caller.time_out());
+        drop(caller);
+        assert_eq!(gate.commit(), Ok(()));
+        // Timed out first: the commit is refused.
+        let caller = Caller::new(far);
+        let gate = caller.gate();
+        assert!(caller.time_out());
+        assert_eq!(gate.check(), Err(ServiceError::NotCommitted { deadline: true }));
+        assert_eq!(gate.commit(), Err(ServiceError::NotCommitted { deadline: true }));
+        // The caller went away.
+        let gate = Caller::new(far).gate();
+        assert_eq!(gate.commit(), Err(ServiceError::NotCommitted { deadline: false }));
+        // The deadline passed, noticed by the gate itself.
+        let caller = Caller::new(Instant::now());
+        assert_eq!(caller.gate().commit(), Err(ServiceError::NotCommitted { deadline: true }));
+        assert!(caller.time_out());
+        assert_eq!(CommitGate::open().commit(), Ok(()));
     }
 }

@@ -4,6 +4,7 @@
 //! worker that syncs a map's flights after each new version.
 
 use super::config::ServiceConfig;
+use super::deadline::CommitGate;
 use super::events::MapEvent;
 use super::flights::{take_off, FlightSession, FlightSpec};
 use super::status::{Limit, ServiceError};
@@ -136,8 +137,9 @@ impl Flights {
         store: &Store,
         map_id: &str,
         expected: Option<u64>,
+        gate: &CommitGate,
     ) -> Result<usize, ServiceError> {
-        let session = store.delete_map(map_id, expected)?;
+        let session = store.delete_map(map_id, expected, gate)?;
         let Some((_, map_flights)) = self.by_map.remove(&session.created()) else { return Ok(0) };
         let flights: Vec<Arc<FlightSession>> = {
             let mut members = map_flights.members();
@@ -153,12 +155,19 @@ impl Flights {
         Ok(flights.len())
     }
 
-    /// Plans the initial path and registers the flight on `map`. CPU: plans.
-    pub fn start(&self, map: &MapSession, spec: FlightSpec) -> Result<Arc<FlightSession>, ServiceError> {
+    /// Plans the initial path and registers the flight on `map`, if `gate`
+    /// still lets it commit once the path is planned. CPU: plans.
+    pub fn start(
+        &self,
+        map: &MapSession,
+        spec: FlightSpec,
+        gate: &CommitGate,
+    ) -> Result<Arc<FlightSession>, ServiceError> {
         let latest = map.latest();
         let world = latest.map();
         world.validate_endpoint("start", &spec.start)?;
         world.validate_endpoint("goal", &spec.goal)?;
+        gate.check()?;
         Limit::Flights.reserve(&self.n_flights, self.max_flights)?;
         let release = || {
             self.n_flights.fetch_sub(1, Ordering::AcqRel);
@@ -197,6 +206,12 @@ impl Flights {
                 return Err(ServiceError::AlreadyExists { kind: "flight", id });
             }
             dashmap::Entry::Vacant(slot) => {
+                // The commit point: a caller that gave up while the path
+                // was planned gets no flight.
+                if let Err(e) = gate.commit() {
+                    release();
+                    return Err(e);
+                }
                 slot.insert(session.clone());
             }
         }
@@ -219,8 +234,9 @@ impl Flights {
     }
 
     /// Ends the flight and forgets it; NOT_FOUND if it had already ended.
-    pub fn end(&self, store: &Store, flight_id: &str) -> Result<(), ServiceError> {
+    pub fn end(&self, store: &Store, flight_id: &str, gate: &CommitGate) -> Result<(), ServiceError> {
         let flight = self.get(flight_id)?;
+        gate.commit()?;
         if !flight.end() {
             return Err(ServiceError::not_found("flight", flight.id()));
         }

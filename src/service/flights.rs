@@ -17,6 +17,7 @@
 //! to proto as they send it. The registry of flights, and the per-map worker
 //! that syncs them after each new version, are [`super::fleet`]'s.
 
+use super::deadline::CommitGate;
 use super::events::{Blocked, EventKind, FlightEvent, FlightView, MapEvent, Mode, Paths, Phase};
 use super::planning::PlanSetup;
 use super::status::ServiceError;
@@ -235,13 +236,15 @@ impl FlightSession {
     /// A progress report: the sensed obstacles go into the map as one new
     /// version (all flights on the map learn them), then this flight syncs
     /// with its new position. Returns the event and the map's version. All
-    /// checks come first: a refused report changes nothing.
+    /// checks come first: a refused report changes nothing. The map update
+    /// (or, without one, the move) is the commit point `gate` guards.
     pub fn report(
         &self,
         store: &Store,
         map: &MapSession,
         position: Option<Point>,
         sensed: &[ObstacleEdit],
+        gate: &CommitGate,
     ) -> Result<(Option<Arc<FlightEvent>>, u64), ServiceError> {
         let mut inner = self.lock();
         if inner.state == State::Ended {
@@ -252,11 +255,12 @@ impl FlightSession {
         }
         let own: Vec<ObstacleId> = sensed.iter().map(|c| c.id().clone()).collect();
         let version = if sensed.is_empty() {
+            gate.commit()?;
             map.latest().version()
         } else {
             // Lock order: flight, then the map's writer. Map writers never
             // take a flight lock, so this cannot deadlock.
-            store.update_obstacles(map, None, sensed)?.version()
+            store.update_obstacles(map, None, sensed, gate)?.version()
         };
         let ev = self.sync_locked(&mut inner, map, position, &own)?;
         Ok((ev, version.max(inner.map_version)))

@@ -14,7 +14,8 @@
 //!         watch -> convert                      convert, plan_cache
 //! domain  fleet -> flights -> events -> planning
 //!         fleet, flights -> store
-//! base    status, config, tls, deadline, page, cpu (used from any layer)
+//! base    status, config, tls, deadline, page, cpu, request_ids
+//!         (used from any layer)
 //! ```
 //!
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
@@ -37,9 +38,12 @@
 //! - [`store`]: map sessions as chains of immutable `Arc` versions.
 //! - [`planning`]: one PlanPath plan within its deadline, on a bounded
 //!   number of slots.
+//! - [`request_ids`]: the answers of writes sent with a `request_id`, for
+//!   their retries (AIP-155), within a time window and a byte budget.
 //! - [`page`]: pagination of the List RPCs (page size, page tokens).
 //! - [`status`]: the service's errors and the one mapping to gRPC codes.
-//! - [`deadline`]: `grpc-timeout` and client cancellation as planner budget.
+//! - [`deadline`]: `grpc-timeout` and client cancellation as planner budget,
+//!   and the commit rule of writes (no commit once the caller gave up).
 //! - [`cpu`]: CPU-heavy work on the blocking pool.
 //! - [`config`]: limits and tunables.
 //! - [`tls`]: TLS and mutual TLS from PEM files, checked at startup.
@@ -56,6 +60,7 @@ pub mod health;
 pub mod page;
 pub mod plan_cache;
 pub mod planning;
+pub mod request_ids;
 pub mod server;
 pub mod status;
 pub mod store;

@@ -1,7 +1,14 @@
 //! The server: the planner service plus `grpc.health.v1` and server
-//! reflection (v1 and v1alpha, since grpcurl 1.8 speaks only v1alpha), behind
-//! tower layers for load shedding and a global concurrency limit, with a
-//! per-request timeout and a tracing span per RPC.
+//! reflection (v1 and v1alpha, since grpcurl 1.8 speaks only v1alpha), with a
+//! per-request timeout, a tracing span per RPC and HTTP/2 keep-alive pings.
+//!
+//! Only the planner service sits behind the global concurrency limit
+//! ([`Shed`]): a request that finds all `--concurrency-limit` slots taken is
+//! shed at once with RESOURCE_EXHAUSTED. Health and reflection answer from
+//! memory in microseconds and are not counted, so a saturated planner still
+//! answers its liveness probe SERVING (when they shared the limit, a busy
+//! server answered its probe RESOURCE_EXHAUSTED and got restarted, losing
+//! every map).
 //!
 //! Shutdown ([`run`]'s `shutdown` future resolving): health turns
 //! NOT_SERVING, the listener stops accepting, every watch stream (health
@@ -11,17 +18,25 @@
 
 use super::api::Api;
 use super::config::ServiceConfig;
+use super::deadline::Arrived;
 use super::health::health_server;
 use super::pb;
 use super::pb::planner_service_server::PlannerServiceServer;
+use super::status::{to_status, Limit, ServiceError};
 use super::tls::TlsError;
+use std::convert::Infallible;
 use std::future::Future;
+use std::pin::Pin;
+use std::sync::Arc;
+use std::task::{Context, Poll};
+use std::time::Instant;
 use tokio::net::TcpListener;
-use tokio::sync::{oneshot, watch};
+use tokio::sync::{oneshot, watch, Semaphore};
+use tonic::body::Body;
 use tonic::codegen::http;
+use tonic::server::NamedService;
 use tonic::transport::server::TcpIncoming;
-use tower::limit::GlobalConcurrencyLimitLayer;
-use tower::ServiceBuilder;
+use tower::{Service, ServiceBuilder, ServiceExt};
 
 /// Why the server could not run.
 #[derive(Debug, thiserror::Error)]
@@ -50,6 +65,7 @@ pub async fn run(
         // `oversize_is_exhausted`).
         .max_decoding_message_size(config.max_message_bytes)
         .max_encoding_message_size(usize::MAX);
+    let planner = Shed::new(planner, config.concurrency_limit);
 
     let health = tonic_health::server::HealthReporter::new();
     health.set_serving::<PlannerServiceServer<Api>>().await;
@@ -65,9 +81,11 @@ pub async fn run(
         .build_v1alpha()?;
 
     let layers = ServiceBuilder::new()
-        .map_response(oversize_is_exhausted)
-        .load_shed()
-        .layer(GlobalConcurrencyLimitLayer::new(config.concurrency_limit.max(1)));
+        .map_request(|mut request: http::Request<Body>| {
+            request.extensions_mut().insert(Arrived(Instant::now()));
+            request
+        })
+        .map_response(oversize_is_exhausted);
 
     let (fired_tx, fired_rx) = oneshot::channel::<()>();
     let signal = {
@@ -98,6 +116,11 @@ pub async fn run(
     tracing::info!(?addr, tls, "serving tig.v1.PlannerService");
     let serve = builder
         .timeout(config.request_timeout)
+        // A peer that vanished without closing its connection is found by
+        // the ping it leaves unanswered; the connection's streams then end
+        // and give back their watcher and planning slots.
+        .http2_keepalive_interval(config.http2_keepalive_interval)
+        .http2_keepalive_timeout(Some(config.http2_keepalive_timeout))
         .trace_fn(|req| tracing::info_span!("rpc", method = %req.uri().path()))
         .layer(layers)
         .add_service(health_service)
@@ -122,6 +145,60 @@ pub async fn run(
     }
     tracing::info!("stopped");
     Ok(())
+}
+
+/// A service behind the global concurrency limit: each request holds one of
+/// `max` slots until its response (for a stream: its headers) is ready; a
+/// request that finds none free is answered RESOURCE_EXHAUSTED at once,
+/// naming `--concurrency-limit`, rather than queued. Clones share the slots.
+#[derive(Clone)]
+struct Shed<S> {
+    inner: S,
+    slots: Arc<Semaphore>,
+    max: usize,
+}
+
+impl<S> Shed<S> {
+    fn new(inner: S, max: usize) -> Shed<S> {
+        let max = max.max(1);
+        Shed { inner, slots: Arc::new(Semaphore::new(max)), max }
+    }
+}
+
+impl<S: NamedService> NamedService for Shed<S> {
+    const NAME: &'static str = S::NAME;
+}
+
+impl<S> Service<http::Request<Body>> for Shed<S>
+where
+    S: Service<http::Request<Body>, Response = http::Response<Body>, Error = Infallible>
+        + Clone
+        + Send
+        + 'static,
+    S::Future: Send + 'static,
+{
+    type Response = http::Response<Body>;
+    type Error = Infallible;
+    type Future = Pin<Box<dyn Future<Output = Result<http::Response<Body>, Infallible>> + Send>>;
+
+    fn poll_ready(&mut self, _cx: &mut Context<'_>) -> Poll<Result<(), Infallible>> {
+        // Readiness is decided per request in `call`: a full limit sheds
+        // that request instead of holding the connection's others back.
+        Poll::Ready(Ok(()))
+    }
+
+    fn call(&mut self, request: http::Request<Body>) -> Self::Future {
+        let Ok(slot) = self.slots.clone().try_acquire_owned() else {
+            let shed = to_status(ServiceError::LimitReached { limit: Limit::Requests, max: self.max });
+            return Box::pin(std::future::ready(Ok(shed.into_http())));
+        };
+        let inner = self.inner.clone();
+        Box::pin(async move {
+            let response = inner.oneshot(request).await;
+            drop(slot);
+            response
+        })
+    }
 }
 
 /// tonic answers a request over `max_decoding_message_size` with

@@ -29,6 +29,8 @@ pub enum Limit {
     Flights,
     Watchers,
     MessageBytes,
+    /// PlannerService requests in progress at once.
+    Requests,
 }
 
 impl Limit {
@@ -40,6 +42,7 @@ impl Limit {
             Limit::Flights => "--max-flights",
             Limit::Watchers => "--max-watchers",
             Limit::MessageBytes => "--max-message-bytes",
+            Limit::Requests => "--concurrency-limit",
         }
     }
 
@@ -59,6 +62,7 @@ impl Limit {
             Limit::Flights => "active flights",
             Limit::Watchers => "watch streams",
             Limit::MessageBytes => "bytes per message",
+            Limit::Requests => "requests in progress",
         }
     }
 }
@@ -103,6 +107,13 @@ pub enum ServiceError {
     /// The client went away or the server is shutting down.
     #[error("the request was cancelled")]
     Cancelled,
+    /// A write was not committed because its caller gave up first: its
+    /// deadline passed (`deadline`) or it went away. Nothing changed.
+    #[error("{}: nothing was changed", not_committed(.deadline))]
+    NotCommitted { deadline: bool },
+    /// A request with the same `request_id` is still being answered.
+    #[error("request_id: the first request with this id is still in progress; retry shortly")]
+    InProgress,
     /// The server is shutting down.
     #[error("the server is shutting down")]
     ShuttingDown,
@@ -141,9 +152,21 @@ impl ServiceError {
             },
             ServiceError::DeadlineExceeded => Code::DeadlineExceeded,
             ServiceError::Cancelled => Code::Cancelled,
+            ServiceError::NotCommitted { deadline: true } => Code::DeadlineExceeded,
+            ServiceError::NotCommitted { deadline: false } => Code::Cancelled,
+            // gRPC's code for a concurrency conflict the client retries.
+            ServiceError::InProgress => Code::Aborted,
             ServiceError::ShuttingDown => Code::Unavailable,
             ServiceError::Internal(_) => Code::Internal,
         }
+    }
+}
+
+fn not_committed(deadline: impl std::borrow::Borrow<bool>) -> &'static str {
+    if *deadline.borrow() {
+        "the write could not commit within the request deadline"
+    } else {
+        "the request was cancelled before the write committed"
     }
 }
 

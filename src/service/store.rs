@@ -22,6 +22,7 @@
 //! it ends them, so no flight starts on a deleted map.
 
 use super::config::ServiceConfig;
+use super::deadline::CommitGate;
 use super::status::{Limit, ServiceError};
 use dashmap::DashMap;
 use std::collections::{HashMap, VecDeque};
@@ -231,13 +232,20 @@ impl Store {
         &self.config
     }
 
-    /// Validates `map` and stores it as version 1. Empty `map_id` picks
-    /// `map-N`. CPU: builds the scene.
-    pub fn create_map(&self, map_id: &str, map: Map) -> Result<Arc<MapSession>, ServiceError> {
+    /// Validates `map` and stores it as version 1, if `gate` still lets it
+    /// commit once the scene is built. Empty `map_id` picks `map-N`. CPU:
+    /// builds the scene.
+    pub fn create_map(
+        &self,
+        map_id: &str,
+        map: Map,
+        gate: &CommitGate,
+    ) -> Result<Arc<MapSession>, ServiceError> {
         if !map_id.is_empty() {
             validate_id("map_id", map_id)?;
         }
         self.check_obstacles(map.obstacles.len())?;
+        gate.check()?;
         let scene = Scene::new(map)?;
         Limit::Maps.reserve(&self.n_maps, self.config.max_maps)?;
         let id = if map_id.is_empty() {
@@ -266,6 +274,12 @@ impl Store {
                 Err(ServiceError::AlreadyExists { kind: "map", id })
             }
             dashmap::Entry::Vacant(slot) => {
+                // The commit point, under the entry's lock: a caller that
+                // gave up while the scene was built gets no map.
+                if let Err(e) = gate.commit() {
+                    self.n_maps.fetch_sub(1, Ordering::Relaxed);
+                    return Err(e);
+                }
                 slot.insert(session.clone());
                 Ok(session)
             }
@@ -286,7 +300,12 @@ impl Store {
 
     /// Removes the map (if still at `expected`) and marks it deleted; the
     /// caller ends its flights.
-    pub fn delete_map(&self, map_id: &str, expected: Option<u64>) -> Result<Arc<MapSession>, ServiceError> {
+    pub fn delete_map(
+        &self,
+        map_id: &str,
+        expected: Option<u64>,
+        gate: &CommitGate,
+    ) -> Result<Arc<MapSession>, ServiceError> {
         let session = self.map(map_id)?;
         // Under the writer lock no update can slip in between the version
         // check and the removal.
@@ -295,6 +314,7 @@ impl Store {
         if let Some(expected) = expected.filter(|&e| e != actual) {
             return Err(ServiceError::VersionMismatch { map_id: map_id.to_string(), expected, actual });
         }
+        gate.commit()?;
         if self.maps.remove_if(map_id, |_, s| Arc::ptr_eq(s, &session)).is_none() {
             return Err(ServiceError::not_found("map", map_id));
         }
@@ -311,14 +331,17 @@ impl Store {
     }
 
     /// Applies `changes` in order to the latest version, all or nothing, as
-    /// one new version. CPU: builds the scene.
+    /// one new version, if `gate` still lets it commit once the scene is
+    /// built. CPU: builds the scene.
     pub fn update_obstacles(
         &self,
         session: &MapSession,
         expected: Option<u64>,
         changes: &[ObstacleEdit],
+        gate: &CommitGate,
     ) -> Result<Arc<MapVersion>, ServiceError> {
         let _writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
+        gate.check()?;
         let latest = session.latest();
         if let Some(expected) = expected.filter(|&e| e != latest.version) {
             return Err(ServiceError::VersionMismatch {
@@ -366,6 +389,9 @@ impl Store {
         self.check_obstacles(map.obstacles.len())?;
         let changed = changes.iter().map(|c| c.id().clone()).collect();
         let next = Arc::new(MapVersion::new(&session.id, latest.version + 1, Scene::new(map)?, changed));
+        // The commit point, under the writer lock: a caller that gave up
+        // while the scene was built leaves the map at its version.
+        gate.commit()?;
         {
             let mut history = session.history.write().unwrap_or_else(|e| e.into_inner());
             history.push_back(next.clone());
@@ -407,8 +433,9 @@ mod tests {
             safety_margin: 1.0,
             obstacles: vec![obstacle(1, 20.0)],
         };
-        let session = store.create_map("m", map).unwrap();
-        let apply = |edits: &[ObstacleEdit]| store.update_obstacles(&session, None, edits);
+        let session = store.create_map("m", map, &CommitGate::open()).unwrap();
+        let apply =
+            |edits: &[ObstacleEdit]| store.update_obstacles(&session, None, edits, &CommitGate::open());
         let taken = apply(&[ObstacleEdit::add(obstacle(1, 30.0))]).unwrap_err();
         assert_eq!(taken.to_string(), "obstacle 1 already exists");
         let unknown = apply(&[ObstacleEdit::update(obstacle(2, 30.0))]).unwrap_err();

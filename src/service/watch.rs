@@ -65,7 +65,8 @@ impl Drop for WatcherSlot {
 }
 
 /// Streams one flight. The stream ends after ENDED, or when the server
-/// stops, or when the client goes away.
+/// stops, or as soon as the client goes away (its slot is free again at
+/// once, event or no event).
 pub fn watch_flight(
     slot: WatcherSlot,
     flight: Arc<FlightSession>,
@@ -85,6 +86,10 @@ pub fn watch_flight(
             let next = tokio::select! {
                 r = events.recv() => r,
                 _ = stop.wait_for(|s| *s) => return,
+                // The client went away (its stream was reset or its
+                // connection closed): free the slot now, not at the next
+                // event, which on an idle flight or map may never come.
+                _ = tx.closed() => return,
             };
             match next {
                 Ok(ev) if ev.seq <= seen => {}
@@ -114,7 +119,7 @@ pub fn watch_flight(
 }
 
 /// Streams every flight of a map. The stream ends when the map is deleted,
-/// the server stops, or the client goes away.
+/// the server stops, or as soon as the client goes away.
 pub fn watch_map(
     slot: WatcherSlot,
     map: Arc<MapSession>,
@@ -134,6 +139,10 @@ pub fn watch_map(
             let next = tokio::select! {
                 r = events.recv() => r,
                 _ = stop.wait_for(|s| *s) => return,
+                // The client went away (its stream was reset or its
+                // connection closed): free the slot now, not at the next
+                // event, which on an idle flight or map may never come.
+                _ = tx.closed() => return,
             };
             match next {
                 Ok(MapEvent::Flight(ev)) => {

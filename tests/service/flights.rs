@@ -142,6 +142,7 @@ async fn sensed_obstacles_reach_the_map_and_every_flight_by_its_mode() {
                 b: 25.0,
                 theta: 0.0,
             }],
+            ..Default::default()
         })
         .await
         .unwrap()
@@ -167,6 +168,7 @@ async fn sensed_obstacles_reach_the_map_and_every_flight_by_its_mode() {
             flight_id: "partial".into(),
             position: Some(p(110.0, 90.0)),
             sensed: vec![],
+            ..Default::default()
         })
         .await
         .unwrap()
@@ -186,6 +188,7 @@ async fn sensed_obstacles_reach_the_map_and_every_flight_by_its_mode() {
             flight_id: "scout".into(),
             position: Some(p(-5.0, 100.0)),
             sensed: vec![circle(name("x"), 300.0, 100.0, 3.0)],
+            ..Default::default()
         })
         .await,
     );
@@ -195,6 +198,7 @@ async fn sensed_obstacles_reach_the_map_and_every_flight_by_its_mode() {
             flight_id: "scout".into(),
             position: None,
             sensed: vec![pb::Obstacle { a: f64::NAN, ..circle(name("x"), 300.0, 100.0, 3.0) }],
+            ..Default::default()
         })
         .await,
     );

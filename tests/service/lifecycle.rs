@@ -59,8 +59,14 @@ async fn configured_limits_answer_resource_exhausted() {
     let mut c = server.client().await;
     create(&mut c, "a", corridor()).await;
     create(&mut c, "b", corridor()).await;
-    let (k, msg) =
-        code(c.create_map(pb::CreateMapRequest { map_id: "c".into(), spec: Some(corridor()) }).await);
+    let (k, msg) = code(
+        c.create_map(pb::CreateMapRequest {
+            map_id: "c".into(),
+            spec: Some(corridor()),
+            ..Default::default()
+        })
+        .await,
+    );
     assert_eq!(
         (k, msg.as_str()),
         (Code::ResourceExhausted, "limit of 2 maps reached (raise it with --max-maps)")
@@ -88,13 +94,16 @@ async fn configured_limits_answer_resource_exhausted() {
     let (k, _) = code(c.watch_map(pb::WatchMapRequest { map_id: "a".into() }).await);
     assert_eq!(k, Code::ResourceExhausted);
     // Ending the flight frees its slot.
-    c.end_flight(pb::EndFlightRequest { flight_id: "f1".into() }).await.unwrap();
+    c.end_flight(pb::EndFlightRequest { flight_id: "f1".into(), ..Default::default() }).await.unwrap();
     c.start_flight(start("f2", 40.0)).await.unwrap();
 
     // An over-size message.
     let mut big = corridor();
     big.name = "x".repeat(5_000);
-    let (k, _) = code(c.create_map(pb::CreateMapRequest { map_id: String::new(), spec: Some(big) }).await);
+    let (k, _) = code(
+        c.create_map(pb::CreateMapRequest { map_id: String::new(), spec: Some(big), ..Default::default() })
+            .await,
+    );
     assert_eq!(k, Code::ResourceExhausted);
     server.shutdown().await;
 }

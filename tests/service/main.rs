@@ -18,8 +18,11 @@
 mod support;
 
 mod flights;
+mod health_load;
 mod lifecycle;
 mod maps;
 mod planning;
+mod release;
 mod tls;
 mod watch;
+mod writes;

@@ -28,23 +28,53 @@ async fn map_sessions_create_get_list_delete() {
     assert_eq!(ids, vec!["yard", auto.map_id.as_str()]);
     assert_eq!(list[0].n_obstacles, 1);
 
-    let (k, msg) =
-        code(c.create_map(pb::CreateMapRequest { map_id: "yard".into(), spec: Some(corridor()) }).await);
+    let (k, msg) = code(
+        c.create_map(pb::CreateMapRequest {
+            map_id: "yard".into(),
+            spec: Some(corridor()),
+            ..Default::default()
+        })
+        .await,
+    );
     assert_eq!((k, msg.as_str()), (Code::AlreadyExists, "map yard already exists"));
-    let (k, msg) =
-        code(c.create_map(pb::CreateMapRequest { map_id: "no spaces".into(), spec: Some(corridor()) }).await);
+    let (k, msg) = code(
+        c.create_map(pb::CreateMapRequest {
+            map_id: "no spaces".into(),
+            spec: Some(corridor()),
+            ..Default::default()
+        })
+        .await,
+    );
     assert_eq!(k, Code::InvalidArgument);
     assert!(msg.starts_with("map_id:"), "{msg}");
 
-    let (k, msg) =
-        code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: Some(7) }).await);
+    let (k, msg) = code(
+        c.delete_map(pb::DeleteMapRequest {
+            map_id: "yard".into(),
+            expected_version: Some(7),
+            ..Default::default()
+        })
+        .await,
+    );
     assert_eq!(k, Code::FailedPrecondition);
     assert!(msg.starts_with("expected_version: map yard is at version 1, not the expected 7"), "{msg}");
-    c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: Some(1) }).await.unwrap();
+    c.delete_map(pb::DeleteMapRequest {
+        map_id: "yard".into(),
+        expected_version: Some(1),
+        ..Default::default()
+    })
+    .await
+    .unwrap();
     let (k, msg) = code(c.get_map(pb::GetMapRequest { map_id: "yard".into(), version: 0 }).await);
     assert_eq!((k, msg.as_str()), (Code::NotFound, "map yard not found"));
-    let (k, _) =
-        code(c.delete_map(pb::DeleteMapRequest { map_id: "yard".into(), expected_version: None }).await);
+    let (k, _) = code(
+        c.delete_map(pb::DeleteMapRequest {
+            map_id: "yard".into(),
+            expected_version: None,
+            ..Default::default()
+        })
+        .await,
+    );
     assert_eq!(k, Code::NotFound);
     assert_eq!(c.list_maps(pb::ListMapsRequest::default()).await.unwrap().into_inner().maps.len(), 1);
     server.shutdown().await;
@@ -58,7 +88,7 @@ async fn invalid_input_is_refused_with_the_field_named_and_changes_nothing() {
         let mut s = corridor();
         s.obstacles.push(circle(name("tower"), 50.0, 50.0, 5.0));
         edit(&mut s);
-        pb::CreateMapRequest { map_id: String::new(), spec: Some(s) }
+        pb::CreateMapRequest { map_id: String::new(), spec: Some(s), ..Default::default() }
     };
     let cases: Vec<(pb::CreateMapRequest, Code, &str)> = vec![
         (
@@ -89,7 +119,7 @@ async fn invalid_input_is_refused_with_the_field_named_and_changes_nothing() {
         ),
         (bad_spec(&|s| s.safety_margin = -1.0), Code::InvalidArgument, "safety_margin must be >= 0, got -1"),
         (
-            pb::CreateMapRequest { map_id: String::new(), spec: None },
+            pb::CreateMapRequest { map_id: String::new(), spec: None, ..Default::default() },
             Code::InvalidArgument,
             "spec: is required",
         ),
@@ -364,7 +394,9 @@ async fn list_maps_and_flights_page_by_token() {
     assert_eq!((exact.maps.len(), exact.next_page_token.as_str()), (2, ""));
     // The token is a cursor: deleting the last map returned does not shift
     // the next page.
-    c.delete_map(pb::DeleteMapRequest { map_id: "m4".into(), expected_version: None }).await.unwrap();
+    c.delete_map(pb::DeleteMapRequest { map_id: "m4".into(), expected_version: None, ..Default::default() })
+        .await
+        .unwrap();
     let after = list_maps(10, first.next_page_token.clone()).await.unwrap();
     assert_eq!(after.maps.iter().map(|m| m.map_id.as_str()).collect::<Vec<_>>(), vec!["m2", "m3"]);
 

@@ -156,7 +156,13 @@ async fn repeated_plans_come_from_the_cache_until_the_map_changes() {
     assert!(verify_polyline(&scene, &core_points(&first.waypoints)).is_err(), "the old path is blocked");
 
     // A map deleted and created again under the same id is not the old one.
-    c.delete_map(pb::DeleteMapRequest { map_id: "depot".into(), expected_version: None }).await.unwrap();
+    c.delete_map(pb::DeleteMapRequest {
+        map_id: "depot".into(),
+        expected_version: None,
+        ..Default::default()
+    })
+    .await
+    .unwrap();
     let mut walled = corridor();
     walled.obstacles.push(circle(num(3), 100.0, 100.0, 30.0));
     create(&mut c, "depot", walled).await;

@@ -92,7 +92,7 @@ pub fn example(name: &str) -> MapFile {
 
 pub async fn create(client: &mut Client, id: &str, spec: pb::MapSpec) -> pb::Map {
     client
-        .create_map(pb::CreateMapRequest { map_id: id.into(), spec: Some(spec) })
+        .create_map(pb::CreateMapRequest { map_id: id.into(), spec: Some(spec), ..Default::default() })
         .await
         .unwrap()
         .into_inner()
@@ -121,6 +121,7 @@ pub async fn change(
             map_id: map_id.into(),
             expected_version: expected,
             changes,
+            ..Default::default()
         })
         .await
         .map(|r| r.into_inner())

@@ -56,6 +56,7 @@ async fn a_slow_watcher_gets_resync_and_blocks_no_one() {
         map_id: "m".into(),
         expected_version: None,
         changes: vec![add(circle(name("o"), 30.0, 100.0, 3.0))],
+        ..Default::default()
     })
     .await
     .unwrap();
@@ -90,7 +91,7 @@ async fn a_slow_watcher_gets_resync_and_blocks_no_one() {
     let final_seq =
         c.get_flight(pb::GetFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner().seq;
     assert!(final_seq > n as u64 / 2, "the moves replanned the flight ({final_seq} events)");
-    c.end_flight(pb::EndFlightRequest { flight_id: "f".into() }).await.unwrap();
+    c.end_flight(pb::EndFlightRequest { flight_id: "f".into(), ..Default::default() }).await.unwrap();
     let (fast_last, fast_kinds) =
         tokio::time::timeout(Duration::from_secs(20), fast_reader).await.unwrap().unwrap();
     assert_eq!(fast_last, final_seq + 1, "the fast watcher saw up to ENDED");
@@ -161,10 +162,11 @@ async fn ending_flights_and_deleting_maps_end_their_streams() {
     let mut wa = c.watch_flight(pb::WatchFlightRequest { flight_id: "a".into() }).await.unwrap().into_inner();
     let mut wm = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
     next_event(&mut wa).await;
-    c.end_flight(pb::EndFlightRequest { flight_id: "a".into() }).await.unwrap();
+    c.end_flight(pb::EndFlightRequest { flight_id: "a".into(), ..Default::default() }).await.unwrap();
     assert_eq!(next_event(&mut wa).await.kind, pb::EventKind::Ended as i32);
     assert!(wa.message().await.unwrap().is_none());
-    let (k, _) = code(c.end_flight(pb::EndFlightRequest { flight_id: "a".into() }).await);
+    let (k, _) =
+        code(c.end_flight(pb::EndFlightRequest { flight_id: "a".into(), ..Default::default() }).await);
     assert_eq!(k, Code::NotFound);
     let (k, _) = code(c.get_flight(pb::GetFlightRequest { flight_id: "a".into() }).await);
     assert_eq!(k, Code::NotFound);
@@ -172,7 +174,7 @@ async fn ending_flights_and_deleting_maps_end_their_streams() {
     let mut wb = c.watch_flight(pb::WatchFlightRequest { flight_id: "b".into() }).await.unwrap().into_inner();
     next_event(&mut wb).await;
     let r = c
-        .delete_map(pb::DeleteMapRequest { map_id: "m".into(), expected_version: None })
+        .delete_map(pb::DeleteMapRequest { map_id: "m".into(), expected_version: None, ..Default::default() })
         .await
         .unwrap()
         .into_inner();

@@ -10,10 +10,12 @@ from conftest import corridor_map
 
 from tig_client import (
     AddObstacle,
+    AlreadyExists,
     Bounds,
     Curve,
     FlightMode,
     FlightState,
+    InvalidArgument,
     Line,
     MapSpec,
     NoPathCode,
@@ -89,6 +91,21 @@ def test_update_obstacles_add_update_remove_in_one_batch(client, unique_id):
     assert (obstacles[1].x, obstacles[1].y) == (100, 80)
     # The old version is still there to read.
     assert {o.id for o in client.get_map(map_id, version=1).spec.obstacles} == {0, 1, 2}
+
+
+def test_writes_retried_with_a_request_id_happen_once(client, unique_id):
+    map_id = unique_id()
+    first = client.create_map(corridor_map(3), map_id=map_id, request_id=f"{map_id}-create")
+    assert client.create_map(corridor_map(3), map_id=map_id, request_id=f"{map_id}-create") == first
+    with pytest.raises(AlreadyExists):
+        client.create_map(corridor_map(3), map_id=map_id)
+    change = [AddObstacle(Obstacle("new", 100, 20, 4, 4))]
+    once = client.update_obstacles(map_id, change, expected_version=1, request_id=f"{map_id}-update")
+    again = client.update_obstacles(map_id, change, expected_version=1, request_id=f"{map_id}-update")
+    assert once == again and once.version == 2
+    assert client.get_map(map_id).version == 2
+    with pytest.raises(InvalidArgument, match="request_id"):
+        client.update_obstacles(map_id, change, expected_version=2, request_id=f"{map_id}-update")
 
 
 def test_plan_on_stored_map(client, unique_id):

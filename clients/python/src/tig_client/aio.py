@@ -14,7 +14,7 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from . import _convert as cv
 from ._gen import planner_pb2 as pb
 from ._gen import planner_pb2_grpc as pb_grpc
-from .client import DEFAULT, resolve_options
+from .client import DEFAULT, _with_id, resolve_options
 from .errors import TigError, from_rpc_error
 from .options import NO_RETRY, ConnectionOptions
 from .types import (
@@ -143,8 +143,11 @@ class AsyncPlannerClient:
                 raise TimeoutError(f"{self.options.address} not SERVING after {timeout_s} s")
             await asyncio.sleep(poll_s)
 
-    async def create_map(self, spec: MapSpec, map_id: str = "", *, timeout: Any = DEFAULT) -> Map:
-        resp = await self._unary("CreateMap", cv.create_map_request(spec, map_id), idempotent=False, timeout=timeout)
+    async def create_map(
+        self, spec: MapSpec, map_id: str = "", *, request_id: str = "", timeout: Any = DEFAULT
+    ) -> Map:
+        req = _with_id(cv.create_map_request(spec, map_id), request_id)
+        resp = await self._unary("CreateMap", req, idempotent=bool(request_id), timeout=timeout)
         return cv.read_map(resp)
 
     async def get_map(self, map_id: str, version: int = 0, *, timeout: Any = DEFAULT) -> Map:
@@ -172,9 +175,11 @@ class AsyncPlannerClient:
         resp = await self._unary("ListMaps", req, idempotent=True, timeout=timeout)
         return Page(tuple(cv.read_map_summary(m) for m in resp.maps), resp.next_page_token)
 
-    async def delete_map(self, map_id: str, expected_version: int | None = None, *, timeout: Any = DEFAULT) -> int:
-        req = cv.delete_map_request(map_id, expected_version)
-        return (await self._unary("DeleteMap", req, idempotent=False, timeout=timeout)).n_flights_ended
+    async def delete_map(
+        self, map_id: str, expected_version: int | None = None, *, request_id: str = "", timeout: Any = DEFAULT
+    ) -> int:
+        req = _with_id(cv.delete_map_request(map_id, expected_version), request_id)
+        return (await self._unary("DeleteMap", req, idempotent=bool(request_id), timeout=timeout)).n_flights_ended
 
     async def update_obstacles(
         self,
@@ -182,10 +187,11 @@ class AsyncPlannerClient:
         changes: Iterable[ObstacleChange],
         expected_version: int | None = None,
         *,
+        request_id: str = "",
         timeout: Any = DEFAULT,
     ) -> UpdateResult:
-        req = cv.update_obstacles_request(map_id, changes, expected_version)
-        return cv.read_update(await self._unary("UpdateObstacles", req, idempotent=False, timeout=timeout))
+        req = _with_id(cv.update_obstacles_request(map_id, changes, expected_version), request_id)
+        return cv.read_update(await self._unary("UpdateObstacles", req, idempotent=bool(request_id), timeout=timeout))
 
     async def plan_path(
         self,
@@ -212,10 +218,12 @@ class AsyncPlannerClient:
         mode: FlightMode = FlightMode.KNOWN,
         sensor_range_m: float = 0.0,
         options: PlanOptions | None = None,
+        request_id: str = "",
         timeout: Any = DEFAULT,
     ) -> Flight:
         req = cv.start_flight_request(map_id, start, goal, flight_id, vehicle_id, mode, sensor_range_m, options)
-        return cv.read_flight(await self._unary("StartFlight", req, idempotent=False, timeout=timeout))
+        req = _with_id(req, request_id)
+        return cv.read_flight(await self._unary("StartFlight", req, idempotent=bool(request_id), timeout=timeout))
 
     async def get_flight(self, flight_id: str, *, timeout: Any = DEFAULT) -> Flight:
         req = pb.GetFlightRequest(flight_id=flight_id)
@@ -248,13 +256,15 @@ class AsyncPlannerClient:
         position: PointLike | None = None,
         sensed: Sequence[Obstacle] = (),
         *,
+        request_id: str = "",
         timeout: Any = DEFAULT,
     ) -> ProgressResult:
-        req = cv.report_progress_request(flight_id, position, sensed)
-        return cv.read_progress(await self._unary("ReportProgress", req, idempotent=False, timeout=timeout))
+        req = _with_id(cv.report_progress_request(flight_id, position, sensed), request_id)
+        return cv.read_progress(await self._unary("ReportProgress", req, idempotent=bool(request_id), timeout=timeout))
 
-    async def end_flight(self, flight_id: str, *, timeout: Any = DEFAULT) -> None:
-        await self._unary("EndFlight", pb.EndFlightRequest(flight_id=flight_id), idempotent=False, timeout=timeout)
+    async def end_flight(self, flight_id: str, *, request_id: str = "", timeout: Any = DEFAULT) -> None:
+        req = pb.EndFlightRequest(flight_id=flight_id, request_id=request_id)
+        await self._unary("EndFlight", req, idempotent=bool(request_id), timeout=timeout)
 
     def watch_flight(self, flight_id: str, *, timeout: float | None = None) -> AsyncEventStream:
         call = self._stub.WatchFlight(

@@ -42,6 +42,14 @@ DEFAULT: Any = _Default()
 """``timeout=DEFAULT`` (the default) uses :attr:`ConnectionOptions.timeout_s`; ``None`` means no deadline."""
 
 
+def _with_id(request: Any, request_id: str) -> Any:
+    """Sets a write's ``request_id`` (AIP-155): a retry with the same id gets the first answer,
+    so a write that carries one is retried like a read."""
+    if request_id:
+        request.request_id = request_id
+    return request
+
+
 def resolve_options(address: str | None, options: ConnectionOptions | None, overrides: dict) -> ConnectionOptions:
     opts = options or ConnectionOptions()
     if address is not None:
@@ -94,7 +102,9 @@ class PlannerClient:
     ``timeout_s``, ``retry``, ``metadata``, ...) replace the fields of ``options``. Every method
     takes ``timeout=`` (seconds, or ``None`` for no deadline) to override the default deadline.
     Reads and ``plan_path`` are retried per the options' :class:`RetryPolicy`; calls that
-    change state never are. Failures raise :class:`~tig_client.TigError` subclasses.
+    change state only when given a ``request_id=`` (1 to 128 characters, unique per write, e.g.
+    ``str(uuid.uuid4())``): the server then answers a retry with the first answer instead of
+    applying the write twice. Failures raise :class:`~tig_client.TigError` subclasses.
     """
 
     def __init__(
@@ -165,9 +175,12 @@ class PlannerClient:
 
     # ---- maps -------------------------------------------------------------
 
-    def create_map(self, spec: MapSpec, map_id: str = "", *, timeout: Any = DEFAULT) -> Map:
+    def create_map(
+        self, spec: MapSpec, map_id: str = "", *, request_id: str = "", timeout: Any = DEFAULT
+    ) -> Map:
         """Stores a new map at version 1. Empty ``map_id``: the server picks ``map-N``."""
-        resp = self._unary("CreateMap", cv.create_map_request(spec, map_id), idempotent=False, timeout=timeout)
+        req = _with_id(cv.create_map_request(spec, map_id), request_id)
+        resp = self._unary("CreateMap", req, idempotent=bool(request_id), timeout=timeout)
         return cv.read_map(resp)
 
     def get_map(self, map_id: str, version: int = 0, *, timeout: Any = DEFAULT) -> Map:
@@ -196,10 +209,12 @@ class PlannerClient:
         resp = self._unary("ListMaps", req, idempotent=True, timeout=timeout)
         return Page(tuple(cv.read_map_summary(m) for m in resp.maps), resp.next_page_token)
 
-    def delete_map(self, map_id: str, expected_version: int | None = None, *, timeout: Any = DEFAULT) -> int:
+    def delete_map(
+        self, map_id: str, expected_version: int | None = None, *, request_id: str = "", timeout: Any = DEFAULT
+    ) -> int:
         """Deletes a map (only at ``expected_version`` if given); returns how many flights ended."""
-        req = cv.delete_map_request(map_id, expected_version)
-        return self._unary("DeleteMap", req, idempotent=False, timeout=timeout).n_flights_ended
+        req = _with_id(cv.delete_map_request(map_id, expected_version), request_id)
+        return self._unary("DeleteMap", req, idempotent=bool(request_id), timeout=timeout).n_flights_ended
 
     def update_obstacles(
         self,
@@ -207,12 +222,13 @@ class PlannerClient:
         changes: Iterable[ObstacleChange],
         expected_version: int | None = None,
         *,
+        request_id: str = "",
         timeout: Any = DEFAULT,
     ) -> UpdateResult:
         """Applies :class:`AddObstacle` / :class:`UpdateObstacle` / :class:`RemoveObstacle` changes
         atomically as one new version; :class:`~tig_client.VersionMismatch` if ``expected_version`` is stale."""
-        req = cv.update_obstacles_request(map_id, changes, expected_version)
-        return cv.read_update(self._unary("UpdateObstacles", req, idempotent=False, timeout=timeout))
+        req = _with_id(cv.update_obstacles_request(map_id, changes, expected_version), request_id)
+        return cv.read_update(self._unary("UpdateObstacles", req, idempotent=bool(request_id), timeout=timeout))
 
     # ---- planning ---------------------------------------------------------
 
@@ -245,12 +261,14 @@ class PlannerClient:
         mode: FlightMode = FlightMode.KNOWN,
         sensor_range_m: float = 0.0,
         options: PlanOptions | None = None,
+        request_id: str = "",
         timeout: Any = DEFAULT,
     ) -> Flight:
         """Starts a flight and plans its initial path; ``sensor_range_m`` is required for
         PARTIAL and UNKNOWN modes."""
         req = cv.start_flight_request(map_id, start, goal, flight_id, vehicle_id, mode, sensor_range_m, options)
-        return cv.read_flight(self._unary("StartFlight", req, idempotent=False, timeout=timeout))
+        req = _with_id(req, request_id)
+        return cv.read_flight(self._unary("StartFlight", req, idempotent=bool(request_id), timeout=timeout))
 
     def get_flight(self, flight_id: str, *, timeout: Any = DEFAULT) -> Flight:
         req = pb.GetFlightRequest(flight_id=flight_id)
@@ -283,14 +301,16 @@ class PlannerClient:
         position: PointLike | None = None,
         sensed: Sequence[Obstacle] = (),
         *,
+        request_id: str = "",
         timeout: Any = DEFAULT,
     ) -> ProgressResult:
         """Reports where the vehicle is and what it sensed (added to the map for every flight)."""
-        req = cv.report_progress_request(flight_id, position, sensed)
-        return cv.read_progress(self._unary("ReportProgress", req, idempotent=False, timeout=timeout))
+        req = _with_id(cv.report_progress_request(flight_id, position, sensed), request_id)
+        return cv.read_progress(self._unary("ReportProgress", req, idempotent=bool(request_id), timeout=timeout))
 
-    def end_flight(self, flight_id: str, *, timeout: Any = DEFAULT) -> None:
-        self._unary("EndFlight", pb.EndFlightRequest(flight_id=flight_id), idempotent=False, timeout=timeout)
+    def end_flight(self, flight_id: str, *, request_id: str = "", timeout: Any = DEFAULT) -> None:
+        req = pb.EndFlightRequest(flight_id=flight_id, request_id=request_id)
+        self._unary("EndFlight", req, idempotent=bool(request_id), timeout=timeout)
 
     # ---- streams ----------------------------------------------------------
 

@@ -202,12 +202,14 @@ class MapSummary(_message.Message):
     def __init__(self, map_id: _Optional[str] = ..., version: _Optional[int] = ..., name: _Optional[str] = ..., n_obstacles: _Optional[int] = ..., n_flights: _Optional[int] = ...) -> None: ...
 
 class CreateMapRequest(_message.Message):
-    __slots__ = ("map_id", "spec")
+    __slots__ = ("map_id", "spec", "request_id")
     MAP_ID_FIELD_NUMBER: _ClassVar[int]
     SPEC_FIELD_NUMBER: _ClassVar[int]
+    REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     map_id: str
     spec: MapSpec
-    def __init__(self, map_id: _Optional[str] = ..., spec: _Optional[_Union[MapSpec, _Mapping]] = ...) -> None: ...
+    request_id: str
+    def __init__(self, map_id: _Optional[str] = ..., spec: _Optional[_Union[MapSpec, _Mapping]] = ..., request_id: _Optional[str] = ...) -> None: ...
 
 class GetMapRequest(_message.Message):
     __slots__ = ("map_id", "version")
@@ -234,12 +236,14 @@ class ListMapsResponse(_message.Message):
     def __init__(self, maps: _Optional[_Iterable[_Union[MapSummary, _Mapping]]] = ..., next_page_token: _Optional[str] = ...) -> None: ...
 
 class DeleteMapRequest(_message.Message):
-    __slots__ = ("map_id", "expected_version")
+    __slots__ = ("map_id", "expected_version", "request_id")
     MAP_ID_FIELD_NUMBER: _ClassVar[int]
     EXPECTED_VERSION_FIELD_NUMBER: _ClassVar[int]
+    REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     map_id: str
     expected_version: int
-    def __init__(self, map_id: _Optional[str] = ..., expected_version: _Optional[int] = ...) -> None: ...
+    request_id: str
+    def __init__(self, map_id: _Optional[str] = ..., expected_version: _Optional[int] = ..., request_id: _Optional[str] = ...) -> None: ...
 
 class DeleteMapResponse(_message.Message):
     __slots__ = ("n_flights_ended",)
@@ -258,14 +262,16 @@ class ObstacleChange(_message.Message):
     def __init__(self, add: _Optional[_Union[Obstacle, _Mapping]] = ..., update: _Optional[_Union[Obstacle, _Mapping]] = ..., remove: _Optional[_Union[ObstacleId, _Mapping]] = ...) -> None: ...
 
 class UpdateObstaclesRequest(_message.Message):
-    __slots__ = ("map_id", "expected_version", "changes")
+    __slots__ = ("map_id", "expected_version", "changes", "request_id")
     MAP_ID_FIELD_NUMBER: _ClassVar[int]
     EXPECTED_VERSION_FIELD_NUMBER: _ClassVar[int]
     CHANGES_FIELD_NUMBER: _ClassVar[int]
+    REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     map_id: str
     expected_version: int
     changes: _containers.RepeatedCompositeFieldContainer[ObstacleChange]
-    def __init__(self, map_id: _Optional[str] = ..., expected_version: _Optional[int] = ..., changes: _Optional[_Iterable[_Union[ObstacleChange, _Mapping]]] = ...) -> None: ...
+    request_id: str
+    def __init__(self, map_id: _Optional[str] = ..., expected_version: _Optional[int] = ..., changes: _Optional[_Iterable[_Union[ObstacleChange, _Mapping]]] = ..., request_id: _Optional[str] = ...) -> None: ...
 
 class UpdateObstaclesResponse(_message.Message):
     __slots__ = ("map_id", "version", "n_obstacles", "n_flights")
@@ -405,7 +411,7 @@ class PlanPathResponse(_message.Message):
     def __init__(self, status: _Optional[_Union[PlanStatus, str]] = ..., no_path: _Optional[_Union[NoPath, _Mapping]] = ..., map_id: _Optional[str] = ..., map_version: _Optional[int] = ..., planner: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Point, _Mapping]]] = ..., smoothed: _Optional[_Union[SmoothedPath, _Mapping]] = ..., raw_metrics: _Optional[_Union[PathMetrics, _Mapping]] = ..., smoothed_metrics: _Optional[_Union[PathMetrics, _Mapping]] = ..., expansions: _Optional[int] = ..., plan_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ..., total_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ..., cached: _Optional[bool] = ...) -> None: ...
 
 class StartFlightRequest(_message.Message):
-    __slots__ = ("map_id", "flight_id", "vehicle_id", "start", "goal", "mode", "sensor_range_m", "options")
+    __slots__ = ("map_id", "flight_id", "vehicle_id", "start", "goal", "mode", "sensor_range_m", "options", "request_id")
     MAP_ID_FIELD_NUMBER: _ClassVar[int]
     FLIGHT_ID_FIELD_NUMBER: _ClassVar[int]
     VEHICLE_ID_FIELD_NUMBER: _ClassVar[int]
@@ -414,6 +420,7 @@ class StartFlightRequest(_message.Message):
     MODE_FIELD_NUMBER: _ClassVar[int]
     SENSOR_RANGE_M_FIELD_NUMBER: _ClassVar[int]
     OPTIONS_FIELD_NUMBER: _ClassVar[int]
+    REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     map_id: str
     flight_id: str
     vehicle_id: str
@@ -422,7 +429,8 @@ class StartFlightRequest(_message.Message):
     mode: FlightMode
     sensor_range_m: float
     options: PlanOptions
-    def __init__(self, map_id: _Optional[str] = ..., flight_id: _Optional[str] = ..., vehicle_id: _Optional[str] = ..., start: _Optional[_Union[Point, _Mapping]] = ..., goal: _Optional[_Union[Point, _Mapping]] = ..., mode: _Optional[_Union[FlightMode, str]] = ..., sensor_range_m: _Optional[float] = ..., options: _Optional[_Union[PlanOptions, _Mapping]] = ...) -> None: ...
+    request_id: str
+    def __init__(self, map_id: _Optional[str] = ..., flight_id: _Optional[str] = ..., vehicle_id: _Optional[str] = ..., start: _Optional[_Union[Point, _Mapping]] = ..., goal: _Optional[_Union[Point, _Mapping]] = ..., mode: _Optional[_Union[FlightMode, str]] = ..., sensor_range_m: _Optional[float] = ..., options: _Optional[_Union[PlanOptions, _Mapping]] = ..., request_id: _Optional[str] = ...) -> None: ...
 
 class Flight(_message.Message):
     __slots__ = ("flight_id", "map_id", "vehicle_id", "mode", "state", "position", "goal", "raw_path", "flyable_path", "map_version", "seq", "n_known_obstacles", "blocked")
@@ -479,14 +487,16 @@ class ListFlightsResponse(_message.Message):
     def __init__(self, flights: _Optional[_Iterable[_Union[Flight, _Mapping]]] = ..., next_page_token: _Optional[str] = ...) -> None: ...
 
 class ReportProgressRequest(_message.Message):
-    __slots__ = ("flight_id", "position", "sensed")
+    __slots__ = ("flight_id", "position", "sensed", "request_id")
     FLIGHT_ID_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
     SENSED_FIELD_NUMBER: _ClassVar[int]
+    REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     flight_id: str
     position: Point
     sensed: _containers.RepeatedCompositeFieldContainer[Obstacle]
-    def __init__(self, flight_id: _Optional[str] = ..., position: _Optional[_Union[Point, _Mapping]] = ..., sensed: _Optional[_Iterable[_Union[Obstacle, _Mapping]]] = ...) -> None: ...
+    request_id: str
+    def __init__(self, flight_id: _Optional[str] = ..., position: _Optional[_Union[Point, _Mapping]] = ..., sensed: _Optional[_Iterable[_Union[Obstacle, _Mapping]]] = ..., request_id: _Optional[str] = ...) -> None: ...
 
 class ReportProgressResponse(_message.Message):
     __slots__ = ("flight", "event", "map_version")
@@ -499,10 +509,12 @@ class ReportProgressResponse(_message.Message):
     def __init__(self, flight: _Optional[_Union[Flight, _Mapping]] = ..., event: _Optional[_Union[FlightEvent, _Mapping]] = ..., map_version: _Optional[int] = ...) -> None: ...
 
 class EndFlightRequest(_message.Message):
-    __slots__ = ("flight_id",)
+    __slots__ = ("flight_id", "request_id")
     FLIGHT_ID_FIELD_NUMBER: _ClassVar[int]
+    REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     flight_id: str
-    def __init__(self, flight_id: _Optional[str] = ...) -> None: ...
+    request_id: str
+    def __init__(self, flight_id: _Optional[str] = ..., request_id: _Optional[str] = ...) -> None: ...
 
 class EndFlightResponse(_message.Message):
     __slots__ = ()
