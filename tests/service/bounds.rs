@@ -61,8 +61,14 @@ async fn degenerate_bounds_are_invalid_arguments_naming_the_field() {
         assert_eq!(k, Code::InvalidArgument, "{msg}");
         assert!(msg.contains(field), "{field}: {msg}");
         let spec = pb::MapSpec { bounds: Some(bounds), ..corridor() };
-        let (k, msg) =
-            code(c.create_map(pb::CreateMapRequest { map_id: "bad".into(), spec: Some(spec) }).await);
+        let (k, msg) = code(
+            c.create_map(pb::CreateMapRequest {
+                map_id: "bad".into(),
+                spec: Some(spec),
+                ..Default::default()
+            })
+            .await,
+        );
         assert_eq!(k, Code::InvalidArgument, "{msg}");
         assert!(msg.contains(field), "{field}: {msg}");
     }
@@ -72,8 +78,14 @@ async fn degenerate_bounds_are_invalid_arguments_naming_the_field() {
             obstacles: vec![pb::Obstacle { a, ..circle(num(1), 200.0, 100.0, 20.0) }],
             ..corridor()
         };
-        let (k, msg) =
-            code(c.create_map(pb::CreateMapRequest { map_id: "bad".into(), spec: Some(spec) }).await);
+        let (k, msg) = code(
+            c.create_map(pb::CreateMapRequest {
+                map_id: "bad".into(),
+                spec: Some(spec),
+                ..Default::default()
+            })
+            .await,
+        );
         assert_eq!((k, msg.starts_with(field)), (Code::InvalidArgument, true), "{msg}");
     }
     still_serving(&mut c).await;
@@ -88,8 +100,14 @@ async fn a_megabyte_id_is_refused_in_a_short_message() {
     let huge = "x".repeat(1 << 20);
     let short = |msg: &str| assert!(msg.len() < 512, "a {}-byte message", msg.len());
 
-    let (k, msg) =
-        code(c.create_map(pb::CreateMapRequest { map_id: huge.clone(), spec: Some(corridor()) }).await);
+    let (k, msg) = code(
+        c.create_map(pb::CreateMapRequest {
+            map_id: huge.clone(),
+            spec: Some(corridor()),
+            ..Default::default()
+        })
+        .await,
+    );
     assert_eq!(k, Code::InvalidArgument, "{msg}");
     assert!(msg.starts_with("map_id \"xxx"), "{msg}");
     short(&msg);
@@ -116,13 +134,21 @@ async fn a_megabyte_id_is_refused_in_a_short_message() {
     short(&msg);
     // An obstacle name, and a control character in an id.
     let spec = pb::MapSpec { obstacles: vec![circle(name(&huge), 200.0, 100.0, 20.0)], ..corridor() };
-    let (k, msg) =
-        code(c.create_map(pb::CreateMapRequest { map_id: "named".into(), spec: Some(spec) }).await);
+    let (k, msg) = code(
+        c.create_map(pb::CreateMapRequest { map_id: "named".into(), spec: Some(spec), ..Default::default() })
+            .await,
+    );
     assert_eq!(k, Code::InvalidArgument, "{msg}");
     assert!(msg.contains("obstacles[0].id"), "{msg}");
     short(&msg);
-    let (k, msg) =
-        code(c.create_map(pb::CreateMapRequest { map_id: "a\u{1}b".into(), spec: Some(corridor()) }).await);
+    let (k, msg) = code(
+        c.create_map(pb::CreateMapRequest {
+            map_id: "a\u{1}b".into(),
+            spec: Some(corridor()),
+            ..Default::default()
+        })
+        .await,
+    );
     assert_eq!(k, Code::InvalidArgument, "{msg}");
     assert!(msg.contains("control character"), "{msg}");
     // A 128-byte id with spaces and non-ASCII letters is fine.

@@ -19,8 +19,11 @@ mod support;
 
 mod bounds;
 mod flights;
+mod health_load;
 mod lifecycle;
 mod maps;
 mod planning;
+mod release;
 mod tls;
 mod watch;
+mod writes;
