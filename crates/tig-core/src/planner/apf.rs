@@ -19,10 +19,12 @@ use crate::geometry::{Point, Vector};
 use crate::scene::Scene;
 use std::time::Instant;
 
-/// Steps (and raw waypoints) of one walk at most: 16 MB of waypoints, far
-/// more than a map of the documented size needs at the default step (a 1 km
-/// map takes about 4,000).
-pub const MAX_STEPS: usize = 1_000_000;
+/// Steps (and raw waypoints) of one walk at most: 3.2 MB of waypoints, and
+/// the smoothing and the answer built from them stay in the low hundreds of
+/// MB. Far more than the paper's maps need at the default step (a 1 km map
+/// takes about 4,000); a walk longer than about 200 km is answered as
+/// [`NoPathReason::ExpansionLimit`].
+pub const MAX_STEPS: usize = 200_000;
 
 /// Parameters of [`Apf`].
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -13,8 +13,10 @@ const MAX_CHORDS_PER_PIECE: usize = 100_000;
 /// Chords of one sampled polyline at most (plus a few per piece): when the
 /// sample spacing would give more (a fine spacing on a long path), the
 /// spacing is coarsened to fit, which keeps the polyline safe (it is
-/// verified exactly like any other) and bounds its memory at about 32 MB.
-pub const MAX_POLYLINE_CHORDS: usize = 2_000_000;
+/// verified exactly like any other) and bounds its memory at about 8 MB.
+/// The service's spacing floor (the map's diagonal / 20,000) keeps its
+/// answers far below this; the CLI takes any spacing.
+pub const MAX_POLYLINE_CHORDS: usize = 500_000;
 
 impl RawPath {
     /// The pieces and the sampled polyline of the path with these turns.
