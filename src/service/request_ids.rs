@@ -19,16 +19,17 @@ use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// Longest request id, bytes.
-pub const MAX_REQUEST_ID_BYTES: usize = 128;
+/// Longest request id, bytes: the one id rule's limit.
+pub const MAX_REQUEST_ID_BYTES: usize = tig_core::map::MAX_ID_BYTES;
 
 /// What each entry is charged beyond its id and answer.
 const ENTRY_OVERHEAD_BYTES: usize = 96;
 
-/// Checks a request id: 1 to 128 bytes of UTF-8 without control
-/// characters. (A local copy of the rule every id will share; see issue 11.)
+/// Checks a request id against the one id rule (`tig_core::map::validate_id`:
+/// 1 to 128 bytes of UTF-8 without control characters). The message never
+/// echoes the id: a retry loop sending a bad id should not see it back.
 pub fn validate_request_id(id: &str) -> Result<(), ServiceError> {
-    if id.is_empty() || id.len() > MAX_REQUEST_ID_BYTES || id.chars().any(char::is_control) {
+    if tig_core::map::validate_id("request_id", id).is_err() {
         return Err(ServiceError::invalid(
             "request_id",
             format!("must be 1 to {MAX_REQUEST_ID_BYTES} bytes of UTF-8 without control characters"),
