@@ -3,6 +3,18 @@
 //! first" while touching only the cells the segment crosses, so a query's
 //! cost depends on the obstacles near the segment, not on the map's size.
 //!
+//! Memory is linear in the obstacle count. The grid has about two cells per
+//! obstacle (at most `2 n + 8,200` cells, 4 bytes each), and an obstacle is
+//! registered in at most [`MAX_CELLS_PER_OBSTACLE`] cells (4 bytes each);
+//! one whose box spans more cells goes to a short list of large obstacles
+//! instead (20 bytes each), which queries check by cell range. So the index
+//! of `n` obstacles takes at most about `4 (2 n + 8,200) + 64 n + 20 n` bytes
+//! ([`Scene::index_entries`] counts the registrations), whatever their sizes:
+//! obstacles that each cover the whole map no longer stamp every cell.
+//! Queries see the obstacles in the same order either way (cell by cell
+//! along the segment, by index within a cell), so answers do not depend on
+//! which obstacles are large.
+//!
 //! A `Scene` is immutable once built; planners, smoothing and the verifier
 //! share it by reference (the service shares it across threads by `Arc`).
 
@@ -10,6 +22,7 @@ use crate::geometry::boxes::Aabb;
 use crate::geometry::tolerance::CLEAR_DEPTH_REL;
 use crate::geometry::{Ellipse, Point, SegmentHit};
 use crate::map::{Map, MapError, ObstacleId};
+use std::collections::HashSet;
 
 /// The first obstacle a segment enters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,7 +42,17 @@ pub struct Scene {
     grid: Grid,
 }
 
-/// Compressed rows: cell `c` holds `items[starts[c]..starts[c + 1]]`.
+/// Cells an obstacle is registered in at most; an obstacle whose box spans
+/// more goes to the grid's list of large obstacles. 16 keeps the index at
+/// 64 bytes per obstacle at worst, while on the paper's maps (about two
+/// cells per obstacle) only an obstacle some four times wider than the
+/// typical spacing is large.
+pub const MAX_CELLS_PER_OBSTACLE: usize = 16;
+
+/// Compressed rows: cell `c` holds `items[starts[c]..starts[c + 1]]`, in
+/// increasing index; obstacles spanning more than
+/// [`MAX_CELLS_PER_OBSTACLE`] cells are in `large` instead, in increasing
+/// index, each with its cell range.
 #[derive(Debug, Clone)]
 struct Grid {
     origin: Point,
@@ -38,6 +61,29 @@ struct Grid {
     ny: usize,
     starts: Vec<u32>,
     items: Vec<u32>,
+    large: Vec<Large>,
+}
+
+/// A large obstacle and the cells its box spans, `x0..=x1` by `y0..=y1`.
+#[derive(Debug, Clone, Copy)]
+struct Large {
+    idx: u32,
+    x0: u32,
+    y0: u32,
+    x1: u32,
+    y1: u32,
+}
+
+impl Large {
+    fn covers(&self, ix: usize, iy: usize) -> bool {
+        (self.x0 as usize..=self.x1 as usize).contains(&ix)
+            && (self.y0 as usize..=self.y1 as usize).contains(&iy)
+    }
+
+    /// Whether its range meets the cells `x0..=x1` by `y0..=y1`.
+    fn meets(&self, (x0, y0): (usize, usize), (x1, y1): (usize, usize)) -> bool {
+        self.x0 as usize <= x1 && x0 <= self.x1 as usize && self.y0 as usize <= y1 && y0 <= self.y1 as usize
+    }
 }
 
 impl Scene {
@@ -68,7 +114,7 @@ impl Scene {
     pub fn new(map: Map) -> Result<Scene, MapError> {
         map.validate()?;
         let inflated = map.inflated_ellipses();
-        let grid = Grid::build(&map, &inflated);
+        let grid = Grid::build(&map, &inflated, MAX_CELLS_PER_OBSTACLE);
         let boxes = inflated.iter().map(Aabb::of_ellipse).collect();
         Ok(Scene { map, inflated, boxes, grid })
     }
@@ -88,6 +134,18 @@ impl Scene {
 
     pub fn obstacle_id(&self, idx: usize) -> &ObstacleId {
         &self.map.obstacles[idx].id
+    }
+
+    /// Obstacle registrations the index holds: cell entries plus large
+    /// obstacles, at most [`MAX_CELLS_PER_OBSTACLE`] per obstacle.
+    pub fn index_entries(&self) -> usize {
+        self.grid.items.len() + self.grid.large.len()
+    }
+
+    /// Cells of the index grid: about two per obstacle, at most
+    /// `2 n + 8,200`.
+    pub fn index_cells(&self) -> usize {
+        self.grid.nx * self.grid.ny
     }
 
     /// The first inflated obstacle whose open interior the segment enters.
@@ -133,7 +191,8 @@ impl Scene {
             return self.inflated.iter().position(|e| e.contains(p));
         }
         let (ix, iy) = self.grid.cell_of(p);
-        self.grid.cell(ix, iy).iter().map(|&i| i as usize).find(|&i| self.inflated[i].contains(p))
+        let mut large: Vec<Large> = self.grid.large_meeting((ix, iy), (ix, iy)).collect();
+        self.grid.cell_merged(ix, iy, &mut large).map(|i| i as usize).find(|&i| self.inflated[i].contains(p))
     }
 
     /// The indices of obstacles whose inflated bounding box comes within
@@ -151,6 +210,7 @@ impl Scene {
                 out.extend(self.grid.cell(ix, iy).iter().map(|&i| i as usize));
             }
         }
+        out.extend(self.grid.large_meeting((x0, y0), (x1, y1)).map(|l| l.idx as usize));
         out.sort_unstable();
         out.dedup();
         out
@@ -194,8 +254,13 @@ impl Scene {
             return;
         }
         let mut cutoff = f64::INFINITY;
+        // The large obstacles whose cells meet the segment's box: no other
+        // can pass the box test. Each leaves the list when first tested.
+        let (lo, hi) = (Point::new(seg_box.min_x, seg_box.min_y), Point::new(seg_box.max_x, seg_box.max_y));
+        let mut large: Vec<Large> =
+            self.grid.large_meeting(self.grid.cell_of(&lo), self.grid.cell_of(&hi)).collect();
         self.grid.walk(p, q, |ix, iy, t_exit| {
-            for &idx in self.grid.cell(ix, iy) {
+            for idx in self.grid.cell_merged(ix, iy, &mut large) {
                 if let Some(c) = test(idx, &mut f) {
                     cutoff = cutoff.min(c);
                 }
@@ -206,28 +271,51 @@ impl Scene {
 }
 
 /// The obstacles one query has already tested. Queries see a handful, so a
-/// fixed array scanned linearly beats hashing and never allocates; a spill
-/// vector takes over on crowded maps.
+/// fixed array scanned linearly beats hashing and never allocates; a hash
+/// set takes over on crowded maps, so a query that meets thousands of
+/// obstacles stays linear in them.
 #[derive(Default)]
 struct SeenSet {
     inline: [u32; 32],
     len: usize,
-    spill: Vec<u32>,
+    spill: HashSet<u32>,
 }
 
 impl SeenSet {
     /// Inserts `idx`; false when it was already there.
     fn insert(&mut self, idx: u32) -> bool {
-        if self.inline[..self.len].contains(&idx) || self.spill.contains(&idx) {
+        if self.inline[..self.len].contains(&idx) {
             return false;
         }
         if self.len < self.inline.len() {
             self.inline[self.len] = idx;
             self.len += 1;
+            true
         } else {
-            self.spill.push(idx);
+            self.spill.insert(idx)
         }
-        true
+    }
+}
+
+/// A cell's obstacles merged with the large ones covering it, in increasing
+/// index: the order the cell would list them in had the large ones been
+/// registered there. The large ones it yields leave `large`.
+struct CellMerge<'a> {
+    small: std::iter::Peekable<std::iter::Copied<std::slice::Iter<'a, u32>>>,
+    /// The large obstacles covering the cell, in decreasing index (popped
+    /// from the back).
+    covering: Vec<u32>,
+}
+
+impl Iterator for CellMerge<'_> {
+    type Item = u32;
+
+    fn next(&mut self) -> Option<u32> {
+        match (self.small.peek(), self.covering.last()) {
+            (Some(&s), Some(&l)) if l < s => self.covering.pop(),
+            (Some(_), _) => self.small.next(),
+            (None, _) => self.covering.pop(),
+        }
     }
 }
 
@@ -252,7 +340,8 @@ pub(crate) fn test_scene_in(bounds: [f64; 4], margin: f64, obstacles: &[(f64, f6
 }
 
 impl Grid {
-    fn build(map: &Map, inflated: &[Ellipse]) -> Grid {
+    /// The grid, with obstacles spanning more than `max_cells` cells large.
+    fn build(map: &Map, inflated: &[Ellipse], max_cells: usize) -> Grid {
         let b = map.bounds;
         let n = inflated.len().max(1);
         // About two cells per obstacle keeps cells near obstacle size on the
@@ -262,16 +351,27 @@ impl Grid {
         let nx = ((b.width() / cell_m).ceil() as usize).clamp(1, 4096);
         let ny = ((b.height() / cell_m).ceil() as usize).clamp(1, 4096);
         let cell_m = (b.width() / nx as f64).max(b.height() / ny as f64);
-        let mut grid =
-            Grid { origin: b.min, cell_m, nx, ny, starts: vec![0; nx * ny + 1], items: Vec::new() };
-        let ranges: Vec<_> = inflated
-            .iter()
-            .map(|e| {
-                let (lo, hi) = e.bounding_box();
-                (grid.cell_of(&lo), grid.cell_of(&hi))
-            })
-            .collect();
-        for ((x0, y0), (x1, y1)) in &ranges {
+        let mut grid = Grid {
+            origin: b.min,
+            cell_m,
+            nx,
+            ny,
+            starts: vec![0; nx * ny + 1],
+            items: Vec::new(),
+            large: Vec::new(),
+        };
+        let mut small = Vec::with_capacity(inflated.len());
+        for (idx, e) in inflated.iter().enumerate() {
+            let (lo, hi) = e.bounding_box();
+            let ((x0, y0), (x1, y1)) = (grid.cell_of(&lo), grid.cell_of(&hi));
+            if (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) > max_cells {
+                let c = |v: usize| v as u32;
+                grid.large.push(Large { idx: idx as u32, x0: c(x0), y0: c(y0), x1: c(x1), y1: c(y1) });
+            } else {
+                small.push((idx as u32, (x0, y0), (x1, y1)));
+            }
+        }
+        for (_, (x0, y0), (x1, y1)) in &small {
             for iy in *y0..=*y1 {
                 for ix in *x0..=*x1 {
                     grid.starts[iy * nx + ix + 1] += 1;
@@ -283,16 +383,39 @@ impl Grid {
         }
         let mut fill = grid.starts.clone();
         grid.items = vec![0; grid.starts[nx * ny] as usize];
-        for (idx, ((x0, y0), (x1, y1))) in ranges.iter().enumerate() {
+        for (idx, (x0, y0), (x1, y1)) in &small {
             for iy in *y0..=*y1 {
                 for ix in *x0..=*x1 {
                     let c = iy * nx + ix;
-                    grid.items[fill[c] as usize] = idx as u32;
+                    grid.items[fill[c] as usize] = *idx;
                     fill[c] += 1;
                 }
             }
         }
         grid
+    }
+
+    /// The large obstacles whose cell ranges meet the cells `lo..=hi`, in
+    /// increasing index.
+    fn large_meeting(&self, lo: (usize, usize), hi: (usize, usize)) -> impl Iterator<Item = Large> + '_ {
+        self.large.iter().copied().filter(move |l| l.meets(lo, hi))
+    }
+
+    /// The obstacles of cell `(ix, iy)`, with those of `large` covering it
+    /// merged in by index; the yielded large ones are removed from `large`.
+    fn cell_merged(&self, ix: usize, iy: usize, large: &mut Vec<Large>) -> CellMerge<'_> {
+        let mut covering = Vec::new();
+        if !large.is_empty() {
+            large.retain(|l| {
+                let here = l.covers(ix, iy);
+                if here {
+                    covering.push(l.idx);
+                }
+                !here
+            });
+            covering.reverse();
+        }
+        CellMerge { small: self.cell(ix, iy).iter().copied().peekable(), covering }
     }
 
     fn covers(&self, p: &Point) -> bool {
@@ -409,7 +532,64 @@ mod tests {
             .min_by(|a, b| a.1.total_cmp(&b.1))
     }
 
+    /// `s` with every obstacle registered in every cell its box spans, as
+    /// the index was before large obstacles had a list of their own.
+    fn stamped(s: &Scene) -> Scene {
+        let mut all = s.clone();
+        all.grid = Grid::build(&s.map, &s.inflated, usize::MAX);
+        assert!(all.grid.large.is_empty());
+        all
+    }
+
+    #[test]
+    fn obstacles_spanning_the_map_take_index_memory_linear_in_their_count() {
+        // Thin diagonal ellipses whose boxes each cover most of the map:
+        // stamped into every cell they span they would take about 2 n^2
+        // entries.
+        for n in [400usize, 1600] {
+            let obstacles: Vec<_> = (0..n)
+                .map(|i| {
+                    let d = -200.0 + 400.0 * i as f64 / n as f64;
+                    (500.0 + d, 500.0 - d, 700.0, 0.05, std::f64::consts::FRAC_PI_4)
+                })
+                .collect();
+            let s = scene(obstacles);
+            assert!(s.index_entries() <= (MAX_CELLS_PER_OBSTACLE + 1) * n, "n = {n}: {}", s.index_entries());
+            assert!(s.index_cells() <= 2 * n + 8200, "n = {n}: {} cells", s.index_cells());
+            let all = stamped(&s);
+            assert!(all.index_entries() > 100 * n, "the old index took {} entries", all.index_entries());
+            // Queries still see them: across the lines, the first one is met
+            // first, and a point on it is inside it.
+            let (p, q) = (Point::new(250.0, 750.0), Point::new(750.0, 250.0));
+            assert_eq!(s.first_hit(&p, &q).map(|h| h.obstacle_idx), Some(0));
+            assert_eq!(s.first_hit(&p, &q), all.first_hit(&p, &q));
+            assert_eq!(s.all_hits(&p, &q), all.all_hits(&p, &q));
+            assert_eq!(s.containing(&Point::new(300.0, 700.0)), Some(0));
+        }
+    }
+
     proptest! {
+        /// With a mix of small and map-wide obstacles, every query answers
+        /// exactly what the fully stamped index answers, in the same order
+        /// (which decides ties and the first obstacle named).
+        #[test]
+        fn large_obstacles_change_no_answer_or_order(
+            obstacles in prop::collection::vec((0.0..1000.0f64, 0.0..1000.0f64, 0.5..600.0f64, 0.5..60.0f64, -3.2..3.2f64), 1..40),
+            segs in prop::collection::vec((0.0..1000.0f64, 0.0..1000.0f64, 0.0..1000.0f64, 0.0..1000.0f64), 20),
+            radius in 0.0..200.0f64,
+        ) {
+            let s = scene(obstacles);
+            let all = stamped(&s);
+            for (x0, y0, x1, y1) in segs {
+                let (p, q) = (Point::new(x0, y0), Point::new(x1, y1));
+                prop_assert_eq!(s.first_hit(&p, &q), all.first_hit(&p, &q));
+                prop_assert_eq!(s.is_clear(&p, &q), all.is_clear(&p, &q));
+                prop_assert_eq!(s.all_hits(&p, &q), all.all_hits(&p, &q));
+                prop_assert_eq!(s.containing(&p), all.containing(&p));
+                prop_assert_eq!(s.near(&p, radius), all.near(&p, radius));
+            }
+        }
+
         #[test]
         fn grid_agrees_with_brute_force(
             obstacles in prop::collection::vec((0.0..1000.0f64, 0.0..1000.0f64, 0.5..80.0f64, 0.5..80.0f64, -3.2..3.2f64), 1..60),
