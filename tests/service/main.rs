@@ -17,6 +17,7 @@
 
 mod support;
 
+mod budget;
 mod flights;
 mod lifecycle;
 mod maps;

@@ -1,14 +1,17 @@
 //! The one place a query goes from map to flyable path: plan, verify the raw
 //! path, smooth, verify the sampled smoothed path, and measure. The CLI and
 //! the service both call [`plan_path`], so no path reaches a user without
-//! passing the exact check of [`crate::verify`].
+//! passing the exact check of [`crate::verify`]. The budget's deadline and
+//! cancel flag bound every stage, not only the search: smoothing and both
+//! checks stop within about a millisecond of them, and a plan stopped at
+//! any stage is a [`PlanFailure::NoPath`] with the reason, never a path.
 
 use crate::geometry::Point;
 use crate::metrics::{self, PathMetrics};
 use crate::planner::{Budget, NoPath, Planner};
 use crate::scene::Scene;
-use crate::smoothing::{smooth, SmoothParams, SmoothedPath};
-use crate::verify::{verify_polyline, Violation};
+use crate::smoothing::{smooth_within, SmoothParams, SmoothedPath};
+use crate::verify::{verify_polyline_within, Violation};
 use std::time::{Duration, Instant};
 
 /// A planned, verified and (optionally) smoothed path with its metrics.
@@ -40,7 +43,9 @@ impl PlannedPath {
 /// Why [`plan_path`] returned no path.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanFailure {
-    /// The planner's answer: no path, with the reason.
+    /// The planner's answer: no path, with the reason; or the budget's
+    /// deadline or cancel flag stopped a later stage (the reason says which,
+    /// the stats are the planner's).
     #[error("no path: {}", .0.reason)]
     NoPath(NoPath),
     /// The planner returned a path that fails the exact check. This is a bug
@@ -91,22 +96,22 @@ pub fn plan_path(
 ) -> Result<PlannedPath, PlanFailure> {
     let plan = planner.plan(scene, start, goal, budget).map_err(PlanFailure::NoPath)?;
     let name = planner.name();
+    let stopped = |reason| PlanFailure::NoPath(NoPath { reason, stats: plan.stats });
     let t = Instant::now();
-    verify_polyline(scene, &plan.waypoints).map_err(|violation| PlanFailure::Rejected {
-        planner: name,
-        stage: "raw waypoints",
-        violation,
-    })?;
+    verify_polyline_within(scene, &plan.waypoints, budget)
+        .map_err(stopped)?
+        .map_err(|violation| PlanFailure::Rejected { planner: name, stage: "raw waypoints", violation })?;
     let mut verify_time = t.elapsed();
     let t = Instant::now();
-    let smoothed = smoothing.map(|params| smooth(scene, &plan.waypoints, params));
+    let smoothed = match smoothing {
+        Some(params) => Some(smooth_within(scene, &plan.waypoints, params, budget).map_err(stopped)?),
+        None => None,
+    };
     let smooth_time = t.elapsed();
     if let Some(s) = &smoothed {
         let t = Instant::now();
-        verify_polyline(scene, &s.polyline).map_err(|violation| PlanFailure::Rejected {
-            planner: name,
-            stage: "smoothed polyline",
-            violation,
+        verify_polyline_within(scene, &s.polyline, budget).map_err(stopped)?.map_err(|violation| {
+            PlanFailure::Rejected { planner: name, stage: "smoothed polyline", violation }
         })?;
         verify_time += t.elapsed();
     }

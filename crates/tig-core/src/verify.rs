@@ -10,7 +10,12 @@
 use crate::geometry::boxes::{segment_runs, Aabb, BoxSweep};
 use crate::geometry::tolerance::COLLISION_DEPTH_M;
 use crate::geometry::{Point, SegmentHit};
+use crate::planner::{Budget, Meter, NoPathReason};
 use crate::scene::Scene;
+
+/// Box or exact tests between two looks at the deadline and the cancel
+/// flag: some hundred microseconds of work.
+const TESTS_PER_CHECK: u32 = 4096;
 
 /// Why a polyline fails verification.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -47,14 +52,36 @@ pub enum Violation {
 /// assert!(matches!(verify_polyline(&scene, &through), Err(Violation::Collision { segment: 0, .. })));
 /// ```
 pub fn verify_polyline(scene: &Scene, path: &[Point]) -> Result<(), Violation> {
+    match verify_metered(scene, path, &mut Meter::unlimited()) {
+        Ok(verdict) => verdict,
+        Err(reason) => unreachable!("a meter without a budget stopped: {reason}"),
+    }
+}
+
+/// [`verify_polyline`] within `budget`: the outer `Err` when its deadline
+/// passes or its cancel flag is set before the check is done (the work
+/// stops within about a millisecond of it), else the verdict.
+pub fn verify_polyline_within(
+    scene: &Scene,
+    path: &[Point],
+    budget: &Budget,
+) -> Result<Result<(), Violation>, NoPathReason> {
+    verify_metered(scene, path, &mut budget.meter(TESTS_PER_CHECK))
+}
+
+fn verify_metered(
+    scene: &Scene,
+    path: &[Point],
+    meter: &mut Meter,
+) -> Result<Result<(), Violation>, NoPathReason> {
     let b = scene.map().bounds;
     for (vertex, p) in path.iter().enumerate() {
         if !(p.x.is_finite() && p.y.is_finite()) {
-            return Err(Violation::NotFinite { vertex });
+            return Ok(Err(Violation::NotFinite { vertex }));
         }
         let tol = COLLISION_DEPTH_M;
         if p.x < b.min.x - tol || p.x > b.max.x + tol || p.y < b.min.y - tol || p.y > b.max.y + tol {
-            return Err(Violation::OutOfBounds { vertex, x: p.x, y: p.y });
+            return Ok(Err(Violation::OutOfBounds { vertex, x: p.x, y: p.y }));
         }
     }
     // Shrinking both semi-axes by the allowed depth is the inflated ellipse
@@ -68,9 +95,11 @@ pub fn verify_polyline(scene: &Scene, path: &[Point]) -> Result<(), Violation> {
     let sweep = BoxSweep::of_ellipses(&shrunk);
     let (mut near, mut hits) = (Vec::new(), Vec::new());
     for (first, points, run_box) in segment_runs(path) {
+        meter.spend(sweep.window(run_box.min_x, run_box.max_x, 0.0).len() as u32)?;
         near.clear();
         near.extend(sweep.overlapping(&run_box));
         for (k, w) in points.windows(2).enumerate() {
+            meter.spend(near.len() as u32 + 1)?;
             let segment = first + k;
             let seg_box = Aabb::of_segment(w[0].x, w[0].y, w[1].x, w[1].y);
             // Lowest index first, so the obstacle named is the one a plain
@@ -81,18 +110,18 @@ pub fn verify_polyline(scene: &Scene, path: &[Point]) -> Result<(), Violation> {
             for &obstacle_idx in &hits {
                 let e = &shrunk[obstacle_idx];
                 if let SegmentHit::Enters { t_in, t_out } = e.segment_hit(&w[0], &w[1]) {
-                    return Err(Violation::Collision {
+                    return Ok(Err(Violation::Collision {
                         segment,
                         obstacle_idx,
                         obstacle_id: scene.obstacle_id(obstacle_idx).to_string(),
                         t_in,
                         t_out,
-                    });
+                    }));
                 }
             }
         }
     }
-    Ok(())
+    Ok(Ok(()))
 }
 
 #[cfg(test)]

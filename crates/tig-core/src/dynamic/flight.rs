@@ -11,7 +11,7 @@
 
 use crate::geometry::Point;
 use crate::map::{validate_obstacle, Map, MapError, Obstacle, ObstacleId};
-use crate::planner::{shortcut_polyline, Budget, NoPathReason, Planner, STig, STigParams};
+use crate::planner::{shortcut_polyline, Budget, NoPath, NoPathReason, Planner, STig, STigParams};
 use crate::scene::Scene;
 use crate::smoothing::{resmooth, smooth, SmoothParams, SmoothedPath};
 use crate::verify::verify_polyline;
@@ -246,15 +246,16 @@ impl Flight {
             ..self.params.budget.clone()
         };
         let splice = |from: usize, to: usize| {
-            local.plan(&self.scene, self.raw[from], self.raw[to], &local_budget).map(|plan| {
+            local.plan(&self.scene, self.raw[from], self.raw[to], &local_budget).and_then(|plan| {
                 let mut new_raw = self.raw[..from].to_vec();
                 new_raw.extend_from_slice(&plan.waypoints);
                 new_raw.extend_from_slice(&self.raw[to + 1..]);
                 // The kept vertices at the junctions may now be detours (the
                 // detour can pass beyond them and double back): drop them
                 // where their neighbours see each other.
-                shortcut_polyline(&self.scene, &mut new_raw);
-                (from, to, plan.waypoints, new_raw)
+                shortcut_polyline(&self.scene, &mut new_raw, &local_budget)
+                    .map_err(|reason| NoPath { reason, stats: plan.stats })?;
+                Ok((from, to, plan.waypoints, new_raw))
             })
         };
         // The vertices next to a pop-up are often poor junctions: the old

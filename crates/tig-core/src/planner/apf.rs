@@ -11,10 +11,15 @@
 //! step that would enter an obstacle is shortened, and if even a short step
 //! would, that is a local minimum too. The walk is bounded by `max_steps`.
 
-use super::{Budget, NoPath, NoPathReason, Plan, PlanStats, Planner};
+use super::{Budget, Meter, NoPath, NoPathReason, Plan, PlanStats, Planner};
 use crate::geometry::{Point, Vector};
 use crate::scene::Scene;
 use std::time::Instant;
+
+/// Obstacle terms of the force (or steps) between two looks at the
+/// deadline and the cancel flag: a step sums the repulsion of every
+/// obstacle within the influence distance, thousands on a crowded map.
+const TERMS_PER_CHECK: u32 = 64;
 
 /// Parameters of [`Apf`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,11 +57,18 @@ pub struct Apf {
 }
 
 impl Apf {
-    fn force(&self, scene: &Scene, p: &Point, goal: &Point) -> Vector {
+    fn force(
+        &self,
+        scene: &Scene,
+        p: &Point,
+        goal: &Point,
+        meter: &mut Meter,
+    ) -> Result<Vector, NoPathReason> {
         let to_goal = goal - p;
         let mut f = to_goal / to_goal.norm().max(1e-12);
         let d0 = self.params.influence_m;
         for idx in scene.near(p, d0) {
+            meter.check()?;
             let e = &scene.inflated()[idx];
             let d = e.signed_distance(p);
             if d >= d0 {
@@ -68,7 +80,7 @@ impl Apf {
             let n = if away.norm() > 1e-12 { away / away.norm() } else { (p - e.center).normalize() };
             f += n * (self.params.repulsion * (1.0 / d - 1.0 / d0) / (d * d));
         }
-        f
+        Ok(f)
     }
 }
 
@@ -87,7 +99,11 @@ impl Planner for Apf {
         let mut path = vec![start];
         let mut dist_hist = vec![(goal - start).norm()];
         let mut cur = start;
+        let mut meter = budget.meter(TERMS_PER_CHECK);
         for step in 0..max_steps {
+            let stopped = |reason| NoPath { reason, stats: stats(step) };
+            // A step's own segment queries count as a few terms.
+            meter.spend(8).map_err(stopped)?;
             if step.is_multiple_of(64) {
                 if let Some(reason) = budget.exhausted(0) {
                     return Err(NoPath { reason, stats: stats(step) });
@@ -101,7 +117,7 @@ impl Planner for Apf {
                 reason: NoPathReason::LocalMinimum { x: at.x, y: at.y },
                 stats: stats(step),
             };
-            let f = self.force(scene, &cur, &goal);
+            let f = self.force(scene, &cur, &goal, &mut meter).map_err(stopped)?;
             if f.norm() < 1e-9 {
                 return Err(local_min(cur));
             }

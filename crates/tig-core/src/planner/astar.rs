@@ -18,12 +18,16 @@
 //! Grid building and search are timed apart ([`AStar::plan_timed`]): on the
 //! paper's maps most of A*'s time is the grid.
 
-use super::{Budget, NoPath, NoPathReason, Plan, PlanStats, Planner};
+use super::{Budget, Meter, NoPath, NoPathReason, Plan, PlanStats, Planner};
 use crate::geometry::Point;
 use crate::scene::Scene;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::time::{Duration, Instant};
+
+/// Grid rows of one obstacle marked, or cells tried when joining an end
+/// to the grid, between two looks at the deadline and the cancel flag.
+const ROWS_PER_CHECK: u32 = 8;
 
 /// Parameters of [`AStar`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,7 +74,7 @@ struct Grid {
 }
 
 impl Grid {
-    fn build(scene: &Scene, h: f64, max_cells: usize) -> Result<Grid, NoPathReason> {
+    fn build(scene: &Scene, h: f64, max_cells: usize, budget: &Budget) -> Result<Grid, NoPathReason> {
         let b = scene.map().bounds;
         let nx = (b.width() / h).floor().max(1.0) as usize;
         let ny = (b.height() / h).floor().max(1.0) as usize;
@@ -81,7 +85,9 @@ impl Grid {
         let mut grid = Grid { origin: b.min, h, nx, ny, blocked: vec![false; cells] };
         // Half the diagonal, plus a hair so a move that only grazes counts as blocked.
         let reach = h * std::f64::consts::FRAC_1_SQRT_2 * (1.0 + 1e-9) + 1e-9;
+        let mut meter = budget.meter(ROWS_PER_CHECK);
         for e in scene.inflated() {
+            meter.check()?;
             let (lo, hi) = e.bounding_box();
             let min_axis = e.a.min(e.b);
             let ix0 = ((lo.x - reach - b.min.x) / h - 0.5).floor().max(0.0) as usize;
@@ -89,6 +95,7 @@ impl Grid {
             let ix1 = (((hi.x + reach - b.min.x) / h - 0.5).ceil().max(0.0) as usize).min(nx - 1);
             let iy1 = (((hi.y + reach - b.min.y) / h - 0.5).ceil().max(0.0) as usize).min(ny - 1);
             for iy in iy0..=iy1 {
+                meter.check()?;
                 for ix in ix0..=ix1 {
                     let k = iy * nx + ix;
                     if grid.blocked[k] {
@@ -120,7 +127,13 @@ impl Grid {
 
     /// The free cell nearest `p` that `p` sees in a clear line, searched in
     /// growing square rings up to `max_ring` cells out.
-    fn attach(&self, scene: &Scene, p: &Point, max_ring: usize) -> Option<usize> {
+    fn attach(
+        &self,
+        scene: &Scene,
+        p: &Point,
+        max_ring: usize,
+        meter: &mut Meter,
+    ) -> Result<Option<usize>, NoPathReason> {
         let cx = (((p.x - self.origin.x) / self.h - 0.5).round().max(0.0) as usize).min(self.nx - 1);
         let cy = (((p.y - self.origin.y) / self.h - 0.5).round().max(0.0) as usize).min(self.ny - 1);
         for ring in 0..=max_ring {
@@ -134,6 +147,7 @@ impl Grid {
                     if !on_ring || self.blocked[k] {
                         continue;
                     }
+                    meter.check()?;
                     let d = (self.center(ix, iy) - p).norm();
                     if best.is_none_or(|(bd, _)| d < bd) && scene.is_clear(p, &self.center(ix, iy)) {
                         best = Some((d, k));
@@ -141,10 +155,10 @@ impl Grid {
                 }
             }
             if let Some((_, k)) = best {
-                return Some(k);
+                return Ok(Some(k));
             }
         }
-        None
+        Ok(None)
     }
 }
 
@@ -173,7 +187,7 @@ impl AStar {
     /// `plan.stats.plan_time` of a success is their sum.
     pub fn plan_timed(&self, scene: &Scene, start: Point, goal: Point, budget: &Budget) -> GridPlan {
         let t0 = Instant::now();
-        let grid = Grid::build(scene, self.params.resolution_m, self.params.max_cells);
+        let grid = Grid::build(scene, self.params.resolution_m, self.params.max_cells, budget);
         let grid_time = t0.elapsed();
         let t1 = Instant::now();
         let result = match grid {
@@ -210,9 +224,13 @@ impl AStar {
             return Ok(Plan { waypoints: vec![start, goal], stats: PlanStats::default() });
         }
         let max_ring = 4 + (2.0 * scene.map().safety_margin / grid.h).ceil() as usize;
-        let (Some(ks), Some(kg)) =
-            (grid.attach(scene, &start, max_ring), grid.attach(scene, &goal, max_ring))
-        else {
+        let mut meter = budget.meter(ROWS_PER_CHECK);
+        let mut attach = |p: &Point| grid.attach(scene, p, max_ring, &mut meter);
+        let (ks, kg) = match (attach(&start), attach(&goal)) {
+            (Err(reason), _) | (_, Err(reason)) => return fail(reason, 0),
+            (Ok(ks), Ok(kg)) => (ks, kg),
+        };
+        let (Some(ks), Some(kg)) = (ks, kg) else {
             return fail(NoPathReason::Infeasible("the start or the goal sees no free grid cell".into()), 0);
         };
         let (nx, ny) = (grid.nx as isize, grid.ny as isize);

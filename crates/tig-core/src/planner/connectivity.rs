@@ -8,17 +8,31 @@
 //! The proof is one-sided: a wall thinner than a cell is never seen as
 //! blocked, so "not separated" means only "not proven separated".
 
+use super::{Budget, NoPathReason};
 use crate::geometry::{Point, Vector};
 use crate::map::ObstacleId;
 use crate::scene::Scene;
 use std::collections::VecDeque;
 
+/// Cells classified between two looks at the budget: each is a
+/// [`Scene::near`] query and a containment test per obstacle near it.
+const CELLS_PER_CHECK: u32 = 16;
+/// Cells of the flood fill between two looks at the budget.
+const FILL_PER_CHECK: u32 = 4096;
+
 /// About this many cells; 400 x 400 on a square map.
 const TARGET_CELLS: f64 = 160_000.0;
 
 /// If the grid proves `start` and `goal` separated, the ids of the obstacles
-/// forming the wall around the start's region (sorted by map order).
-pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec<ObstacleId>> {
+/// forming the wall around the start's region (sorted by map order). `Err`
+/// when the budget's deadline passes or its cancel flag is set first.
+pub fn separating_wall(
+    scene: &Scene,
+    start: &Point,
+    goal: &Point,
+    budget: &Budget,
+) -> Result<Option<Vec<ObstacleId>>, NoPathReason> {
+    let mut meter = budget.meter(CELLS_PER_CHECK);
     let b = scene.map().bounds;
     let cell = ((b.width() * b.height()) / TARGET_CELLS).sqrt();
     let nx = ((b.width() / cell).ceil() as usize).max(1);
@@ -30,6 +44,7 @@ pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec
     let mut blocker: Vec<Option<u32>> = vec![None; nx * ny];
     for iy in 0..ny {
         for ix in 0..nx {
+            meter.check()?;
             let corners = [corner(ix, iy), corner(ix + 1, iy), corner(ix, iy + 1), corner(ix + 1, iy + 1)];
             let center = corners[0] + Vector::new(0.5 * cw, 0.5 * ch);
             blocker[iy * nx + ix] = scene
@@ -49,9 +64,11 @@ pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec
     let mut wall: Vec<u32> = Vec::new();
     let mut queue = VecDeque::from([s]);
     reached[s] = true;
+    let mut meter = budget.meter(FILL_PER_CHECK);
     while let Some(c) = queue.pop_front() {
+        meter.check()?;
         if c == g {
-            return None;
+            return Ok(None);
         }
         let (ix, iy) = (c % nx, c / nx);
         let neighbours = [
@@ -75,7 +92,7 @@ pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec
     }
     wall.sort_unstable();
     wall.dedup();
-    Some(wall.into_iter().map(|i| scene.obstacle_id(i as usize).clone()).collect())
+    Ok(Some(wall.into_iter().map(|i| scene.obstacle_id(i as usize).clone()).collect()))
 }
 
 #[cfg(test)]
@@ -112,13 +129,15 @@ mod tests {
     #[test]
     fn a_closed_ring_separates_and_names_its_obstacles() {
         let s = ring_scene(false);
-        let wall = separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0)).unwrap();
+        let wall = separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0), &Budget::default());
+        let wall = wall.unwrap().unwrap();
         assert_eq!(wall, (0..12).map(ObstacleId::Int).collect::<Vec<_>>());
     }
 
     #[test]
     fn an_open_ring_is_not_separated() {
         let s = ring_scene(true);
-        assert_eq!(separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0)), None);
+        let budget = Budget::default();
+        assert_eq!(separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0), &budget), Ok(None));
     }
 }

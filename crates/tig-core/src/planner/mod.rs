@@ -81,6 +81,13 @@ impl Budget {
         if expansions >= self.max_expansions {
             return Some(NoPathReason::ExpansionLimit { max_expansions: self.max_expansions });
         }
+        self.interrupted()
+    }
+
+    /// Whether the work must stop whatever it has done: the cancel flag is
+    /// set ([`NoPathReason::Cancelled`]) or the deadline has passed
+    /// ([`NoPathReason::DeadlineExceeded`]).
+    pub fn interrupted(&self) -> Option<NoPathReason> {
         if self.cancel.as_ref().is_some_and(|c| c.load(Ordering::Relaxed)) {
             return Some(NoPathReason::Cancelled);
         }
@@ -88,6 +95,70 @@ impl Budget {
             return Some(NoPathReason::DeadlineExceeded);
         }
         None
+    }
+
+    /// A [`Meter`] over this budget that looks every `every` calls.
+    pub fn meter(&self, every: u32) -> Meter<'_> {
+        Meter::new(self, every)
+    }
+}
+
+/// Looks at a [`Budget`]'s deadline and cancel flag once every `every` calls
+/// of [`Meter::check`], so that a loop can ask on every iteration for the
+/// price of a counter (reading the clock costs some tens of nanoseconds).
+/// Each loop picks `every` so that that many of its iterations take well
+/// under a millisecond on the worst maps it meets: then the work stops within
+/// about a millisecond of the deadline or the cancellation. The first call
+/// looks, so an already expired budget stops a loop at once; once stopped, a
+/// meter stays stopped.
+#[derive(Debug, Clone)]
+pub struct Meter<'a> {
+    budget: Option<&'a Budget>,
+    every: u32,
+    count: u32,
+    stopped: Option<NoPathReason>,
+}
+
+impl<'a> Meter<'a> {
+    pub fn new(budget: &'a Budget, every: u32) -> Meter<'a> {
+        let every = every.max(1);
+        Meter { budget: Some(budget), every, count: every - 1, stopped: None }
+    }
+
+    /// A meter that never stops, for the callers without a budget.
+    pub fn unlimited() -> Meter<'static> {
+        Meter { budget: None, every: u32::MAX, count: 0, stopped: None }
+    }
+
+    /// `Err` with the reason once the deadline has passed or the cancel flag
+    /// is set, and on every call after that.
+    pub fn check(&mut self) -> Result<(), NoPathReason> {
+        self.spend(1)
+    }
+
+    /// [`Meter::check`] for a step worth `units` calls: for loops whose
+    /// steps vary in cost, with `every` counted in units.
+    pub fn spend(&mut self, units: u32) -> Result<(), NoPathReason> {
+        if let Some(reason) = &self.stopped {
+            return Err(reason.clone());
+        }
+        self.count = self.count.saturating_add(units);
+        if self.count < self.every {
+            return Ok(());
+        }
+        self.count = 0;
+        match self.budget.and_then(Budget::interrupted) {
+            Some(reason) => {
+                self.stopped = Some(reason.clone());
+                Err(reason)
+            }
+            None => Ok(()),
+        }
+    }
+
+    /// Why the meter stopped, if it has.
+    pub fn stopped(&self) -> Option<&NoPathReason> {
+        self.stopped.as_ref()
     }
 }
 
@@ -138,6 +209,14 @@ pub enum NoPathReason {
     /// APPATT's tangent lines that do not intersect, paper Fig. 3).
     #[error("{0}")]
     Infeasible(String),
+}
+
+impl NoPathReason {
+    /// Whether the work was cut short by the deadline or a cancellation,
+    /// which makes the answer an error rather than a "no path".
+    pub fn is_interruption(&self) -> bool {
+        matches!(self, NoPathReason::DeadlineExceeded | NoPathReason::Cancelled)
+    }
 }
 
 fn join_ids(ids: &[ObstacleId]) -> String {

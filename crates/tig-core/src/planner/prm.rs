@@ -18,6 +18,12 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::time::Instant;
 
+/// Sample draws, roadmap edge tests or Dijkstra pops between two looks at
+/// the deadline and the cancel flag: each draw is a containment query, each
+/// edge a segment query, which cost up to milliseconds on a map of
+/// thousands of overlapping obstacles.
+const STEPS_PER_CHECK: u32 = 8;
+
 /// Parameters of [`Prm`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PrmParams {
@@ -83,7 +89,10 @@ impl Planner for Prm {
         let mut nodes = vec![start, goal];
         // Bounded draws: a map almost all under obstacles cannot loop forever.
         let mut draws = 0usize;
+        let mut meter = budget.meter(STEPS_PER_CHECK);
+        let stopped = |reason, expansions| NoPath { reason, stats: stats(expansions) };
         while nodes.len() < self.params.n_samples + 2 && draws < 50 * self.params.n_samples {
+            meter.check().map_err(|r| stopped(r, 0))?;
             draws += 1;
             let p = Point::new(rng.range(b.min.x, b.max.x), rng.range(b.min.y, b.max.y));
             if scene.containing(&p).is_none() {
@@ -101,6 +110,7 @@ impl Planner for Prm {
                 (0..n).filter(|&j| j != i).map(|j| ((nodes[j] - nodes[i]).norm_squared(), j)).collect();
             near.select_nth_unstable_by(k - 1, |x, y| x.0.total_cmp(&y.0));
             for &(d2, j) in &near[..k] {
+                meter.check().map_err(|r| stopped(r, 0))?;
                 // Each undirected edge is tested once, by its smaller end.
                 if adj[i].iter().any(|&(m, _)| m == j) {
                     continue;
@@ -120,6 +130,7 @@ impl Planner for Prm {
         heap.push(Entry(0.0, 0));
         let mut expansions = 0;
         while let Some(Entry(d, u)) = heap.pop() {
+            meter.check().map_err(|r| stopped(r, expansions))?;
             if d > dist[u] {
                 continue;
             }
@@ -149,7 +160,8 @@ impl Planner for Prm {
         }
         waypoints.reverse();
         if self.params.shortcut {
-            shortcut_polyline(scene, &mut waypoints);
+            shortcut_polyline(scene, &mut waypoints, budget)
+                .map_err(|reason| NoPath { reason, stats: stats(expansions) })?;
         }
         Ok(Plan { waypoints, stats: stats(expansions) })
     }

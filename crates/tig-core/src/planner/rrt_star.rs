@@ -14,6 +14,11 @@ use crate::numeric::rng::SplitMix64;
 use crate::scene::Scene;
 use std::time::Instant;
 
+/// Segment queries between two looks at the deadline and the cancel flag:
+/// an iteration makes one for its new node and one per neighbour, and each
+/// costs up to milliseconds on a map of thousands of overlapping obstacles.
+const QUERIES_PER_CHECK: u32 = 8;
+
 /// Parameters of [`RrtStar`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RrtStarParams {
@@ -83,12 +88,15 @@ impl Planner for RrtStar {
         let mut children: Vec<Vec<usize>> = vec![Vec::new()];
         // Best (cost through node + straight clear hop to the goal, node).
         let mut best: Option<(f64, usize)> = None;
+        let mut meter = budget.meter(QUERIES_PER_CHECK);
         for it in 0..p.iterations {
             if it.is_multiple_of(256) {
                 if let Some(reason) = budget.exhausted(0) {
                     return Err(NoPath { reason, stats: stats(it) });
                 }
             }
+            let stopped = |reason| NoPath { reason, stats: stats(it) };
+            meter.check().map_err(stopped)?;
             let sample = if rng.unit() < p.goal_bias {
                 goal
             } else {
@@ -113,6 +121,7 @@ impl Planner for RrtStar {
             let mut par = nearest;
             let mut c_new = cost[nearest] + (new - pos[nearest]).norm();
             for &i in &near {
+                meter.check().map_err(stopped)?;
                 let c = cost[i] + (new - pos[i]).norm();
                 if c < c_new && scene.is_clear(&pos[i], &new) {
                     par = i;
@@ -126,6 +135,7 @@ impl Planner for RrtStar {
             children.push(Vec::new());
             children[par].push(idx);
             for &i in &near {
+                meter.check().map_err(stopped)?;
                 let c = c_new + (pos[i] - new).norm();
                 if c + 1e-9 < cost[i] && i != par && scene.is_clear(&new, &pos[i]) {
                     let delta = cost[i] - c;
@@ -162,7 +172,8 @@ impl Planner for RrtStar {
         }
         waypoints.reverse();
         if p.shortcut {
-            shortcut_polyline(scene, &mut waypoints);
+            shortcut_polyline(scene, &mut waypoints, budget)
+                .map_err(|reason| NoPath { reason, stats: stats(p.iterations) })?;
         }
         Ok(Plan { waypoints, stats: stats(p.iterations) })
     }

@@ -54,7 +54,7 @@
 //! turn. Each change is kept only if it is clear and shorter, so the result is
 //! never worse than the search's path.
 
-use super::{connectivity, Budget, NoPath, NoPathReason, Open, Plan, PlanStats, Planner};
+use super::{connectivity, Budget, Meter, NoPath, NoPathReason, Open, Plan, PlanStats, Planner};
 use crate::geometry::tolerance::TANGENT_GROWTH;
 use crate::geometry::{cross, Ellipse, LineIntersection, Point, Vector};
 use crate::scene::Scene;
@@ -73,6 +73,13 @@ const TIGHTEN_PASSES: usize = 12;
 
 /// How many earlier nodes on the same wrap a new node is tested against.
 const DOMINANCE_CHECKS: usize = 8;
+
+/// Scene queries (or candidates, each up to [`DOMINANCE_CHECKS`] queries)
+/// between two looks at the deadline and the cancel flag, within one
+/// expansion and in the tightening passes. A query costs about a
+/// microsecond on the paper's maps and far more on a map of thousands of
+/// overlapping obstacles; the look costs a few tens of nanoseconds.
+const QUERIES_PER_CHECK: u32 = 8;
 
 /// How S-TIG orders its candidates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -225,11 +232,14 @@ impl Planner for STig {
             // obstacles and the bounds) the other often finds.
             let (found, used) = self.search_back(scene, lifted_start, lifted_goal, budget, expansions);
             expansions += used;
-            if let Ok(path) = found {
-                outcome = Ok(path);
+            match found {
+                Ok(path) => outcome = Ok(path),
+                Err(reason) if reason.is_interruption() => outcome = Err(reason),
+                Err(_) => {}
             }
         }
-        let finish = |mut path: Route| {
+        let mut meter = budget.meter(QUERIES_PER_CHECK);
+        let mut finish = |mut path: Route| -> Result<Route, NoPathReason> {
             if lifted_start != start {
                 path.insert(0, (start, None));
             }
@@ -237,21 +247,24 @@ impl Planner for STig {
                 path.push((goal, None));
             }
             if self.params.tighten {
-                tighten(scene, &mut path);
+                tighten(scene, &mut path, &mut meter)?;
             }
-            path
+            Ok(path)
         };
-        let mut outcome = outcome.map(finish);
+        let mut outcome = outcome.and_then(&mut finish);
         // The other direction, unless it already ran because this one failed.
         let both = self.params.both_directions && self.params.variant == Variant::CostSoFar && !exhausted;
         if let (true, Ok(forward)) = (both, &outcome) {
-            // Only a shorter path matters here, not why there is none.
+            // Only a shorter path matters here, not why there is none; but
+            // a search cut short by the deadline or a cancellation is an
+            // error, never the path found before it.
             let quiet = STig { params: STigParams { prove_no_path: false, ..self.params.clone() } };
             let (found, used) = quiet.search_back(scene, lifted_start, lifted_goal, budget, expansions);
             expansions += used;
-            if let Some(back) = found.ok().map(finish).filter(|back| path_length(back) < path_length(forward))
-            {
-                outcome = Ok(back);
+            match found.and_then(&mut finish) {
+                Ok(back) if path_length(&back) < path_length(forward) => outcome = Ok(back),
+                Err(reason) if reason.is_interruption() => outcome = Err(reason),
+                _ => {}
             }
         }
         let stats = |t0: Instant| PlanStats { expansions, plan_time: t0.elapsed() };
@@ -324,6 +337,7 @@ impl<'a> Search<'a> {
     fn run(&mut self, start: Point, budget: &Budget) -> Result<Route, NoPathReason> {
         self.push(Node { pos: start, parent: None, g: 0.0, wrap: None }, 0.0);
         let mut checked_connectivity = false;
+        let mut meter = budget.meter(QUERIES_PER_CHECK);
         while let Some(Open { node, .. }) = self.open.pop() {
             if self.closed[node as usize] {
                 continue;
@@ -333,31 +347,34 @@ impl<'a> Search<'a> {
                 return Ok(self.path_to(node));
             }
             if let Some(reason) = budget.exhausted(self.expansions) {
-                return Err(self.explain(start, reason));
+                return Err(self.explain(start, reason, budget));
             }
             if self.params.prove_no_path
                 && !checked_connectivity
                 && self.expansions >= self.params.connectivity_after
             {
                 checked_connectivity = true;
-                if let Some(wall) = connectivity::separating_wall(self.scene, &start, &self.goal) {
+                if let Some(wall) = connectivity::separating_wall(self.scene, &start, &self.goal, budget)? {
                     return Err(NoPathReason::Separated { wall });
                 }
             }
             self.expansions += 1;
-            self.expand(node);
+            self.expand(node, &mut meter)?;
         }
-        Err(self.explain(start, NoPathReason::SearchExhausted))
+        Err(self.explain(start, NoPathReason::SearchExhausted, budget))
     }
 
     /// Prefers the proof of separation, which names the wall, over "gave up".
-    fn explain(&self, start: Point, reason: NoPathReason) -> NoPathReason {
-        if !self.params.prove_no_path {
+    /// A search cut short by the deadline or a cancellation has no time left
+    /// for the proof, and one the budget stops answers why it stopped.
+    fn explain(&self, start: Point, reason: NoPathReason, budget: &Budget) -> NoPathReason {
+        if !self.params.prove_no_path || reason.is_interruption() {
             return reason;
         }
-        match connectivity::separating_wall(self.scene, &start, &self.goal) {
-            Some(wall) => NoPathReason::Separated { wall },
-            None => reason,
+        match connectivity::separating_wall(self.scene, &start, &self.goal, budget) {
+            Ok(Some(wall)) => NoPathReason::Separated { wall },
+            Ok(None) => reason,
+            Err(stopped) => stopped,
         }
     }
 
@@ -393,11 +410,12 @@ impl<'a> Search<'a> {
     }
 
     /// One pass of Alg. 1 lines 7-19 from `node`.
-    fn expand(&mut self, node: u32) {
+    fn expand(&mut self, node: u32, meter: &mut Meter) -> Result<(), NoPathReason> {
         let n = self.nodes[node as usize].clone();
         let p = n.pos;
         let incoming = n.parent.map(|q| p - self.nodes[q as usize].pos);
-        for c in self.explore_from(p, n.wrap) {
+        for c in self.explore_from(p, n.wrap, meter)? {
+            meter.check()?;
             if let Some(dir) = incoming.filter(|_| self.params.max_turn_rad < PI) {
                 let out = c.pos - p;
                 if cross(&dir, &out).atan2(dir.dot(&out)).abs() > self.params.max_turn_rad {
@@ -433,6 +451,7 @@ impl<'a> Search<'a> {
                 }
             }
         }
+        Ok(())
     }
 
     /// Whether a node already wrapping the same obstacle on the same side can
@@ -449,7 +468,12 @@ impl<'a> Search<'a> {
 
     /// The `to_Explore` recursion (Alg. 1 lines 8-18): every clear candidate
     /// waypoint reachable from `p` by wrapping first-hit obstacles.
-    fn explore_from(&mut self, p: Point, wrapped: Option<Wrap>) -> Vec<Candidate> {
+    fn explore_from(
+        &mut self,
+        p: Point,
+        wrapped: Option<Wrap>,
+        meter: &mut Meter,
+    ) -> Result<Vec<Candidate>, NoPathReason> {
         let mut out = Vec::new();
         // Temporary targets: (point, its wrap, recursion depth).
         let mut to_explore: Vec<(Point, Option<Wrap>, u32)> = vec![(self.goal, None, 0)];
@@ -460,6 +484,7 @@ impl<'a> Search<'a> {
             // being wrapped are where such corridors begin.
             let e = self.scene.inflated()[w.obstacle as usize];
             for m in self.scene.near(&p, e.a.max(e.b)) {
+                meter.check()?;
                 let m = m as u32;
                 if m != w.obstacle && !explored_obstacles.contains(&m) {
                     explored_obstacles.push(m);
@@ -468,6 +493,7 @@ impl<'a> Search<'a> {
             }
         }
         while let Some((target, wrap, depth)) = to_explore.pop() {
+            meter.check()?;
             let Some(hit) = self.scene.first_hit(&p, &target) else {
                 out.push(Candidate { pos: target, wrap, depth });
                 continue;
@@ -490,7 +516,7 @@ impl<'a> Search<'a> {
             explored_obstacles.push(blocker);
             self.push_tangent_targets(&p, blocker, depth + 1, &mut to_explore);
         }
-        out
+        Ok(out)
     }
 
     /// The two virtual waypoints (Eq. 2) on the tangents from `p` to
@@ -587,51 +613,63 @@ fn path_length(path: &[(Point, Option<Wrap>)]) -> f64 {
 }
 
 /// Pulls the path taut: shortcuts and re-wrapping until neither shortens it.
-fn tighten(scene: &Scene, path: &mut Route) {
+fn tighten(scene: &Scene, path: &mut Route, meter: &mut Meter) -> Result<(), NoPathReason> {
     let mut len = path_length(path);
     for _ in 0..TIGHTEN_PASSES {
-        shortcut(scene, path, |v| v.0);
-        rewrap(scene, path);
+        shortcut(scene, path, |v| v.0, meter)?;
+        rewrap(scene, path, meter)?;
         let new_len = path_length(path);
         if new_len > len - 1e-7 * len.max(1.0) {
             break;
         }
         len = new_len;
     }
-    shortcut(scene, path, |v| v.0);
+    shortcut(scene, path, |v| v.0, meter)
 }
 
 /// Drops vertices greedily: from each kept vertex, jump to the last vertex of
 /// the longest run ahead that it sees directly.
-fn shortcut<T: Copy>(scene: &Scene, path: &mut Vec<T>, pos: impl Fn(&T) -> Point) {
+fn shortcut<T: Copy>(
+    scene: &Scene,
+    path: &mut Vec<T>,
+    pos: impl Fn(&T) -> Point,
+    meter: &mut Meter,
+) -> Result<(), NoPathReason> {
     if path.len() <= 2 {
-        return;
+        return Ok(());
     }
     let mut out = vec![path[0]];
     let mut i = 0;
     while i + 1 < path.len() {
         let mut j = i + 1;
-        while j + 1 < path.len() && scene.is_clear(&pos(&path[i]), &pos(&path[j + 1])) {
+        while j + 1 < path.len() && {
+            meter.check()?;
+            scene.is_clear(&pos(&path[i]), &pos(&path[j + 1]))
+        } {
             j += 1;
         }
         out.push(path[j]);
         i = j;
     }
     *path = out;
+    Ok(())
 }
 
 /// `shortcut` on a plain polyline: a vertex goes when the kept vertex
-/// before it sees the one after it. The ends stay.
-pub fn shortcut_polyline(scene: &Scene, path: &mut Vec<Point>) {
-    shortcut(scene, path, |p| *p);
+/// before it sees the one after it. The ends stay. `Err` (the path
+/// unchanged) when the budget's deadline passes or its cancel flag is set
+/// first.
+pub fn shortcut_polyline(scene: &Scene, path: &mut Vec<Point>, budget: &Budget) -> Result<(), NoPathReason> {
+    shortcut(scene, path, |p| *p, &mut budget.meter(QUERIES_PER_CHECK))
 }
 
 /// Replaces each run of vertices wrapping one obstacle on one side by the
 /// circumscribed polygon between its neighbours' tangents, when that is clear
 /// and shorter.
-fn rewrap(scene: &Scene, path: &mut Route) {
+fn rewrap(scene: &Scene, path: &mut Route, meter: &mut Meter) -> Result<(), NoPathReason> {
     let mut i = 1;
     while i + 1 < path.len() {
+        meter.check()?;
         let Some(wrap) = path[i].1 else {
             i += 1;
             continue;
@@ -666,6 +704,7 @@ fn rewrap(scene: &Scene, path: &mut Route) {
         }
         i = j + 1;
     }
+    Ok(())
 }
 
 /// The polygon circumscribed about `e` from the tangent line through `prev`

@@ -15,7 +15,13 @@ use crate::geometry::triangle::{triangle_is_clear, triangle_touches};
 #[cfg(test)]
 use crate::geometry::Vector;
 use crate::geometry::{Ellipse, Point, QuadBezier, SegmentHit};
+use crate::planner::Meter;
 use crate::scene::Scene;
+
+/// Exact ellipse tests (a chord or a subdivided piece against each obstacle
+/// touching the candidate) between two looks at the deadline and the cancel
+/// flag: some hundred microseconds of work.
+pub(super) const TESTS_PER_CHECK: u32 = 4096;
 
 /// De Casteljau subdivision depth beyond which a triangle that is still not
 /// clear counts as a collision: `2^-30` of the curve is far below any
@@ -85,17 +91,26 @@ pub(super) fn chords_are_clear(scene: &Scene, points: &[Point]) -> bool {
 /// against the whole scene gives, at the cost of a few direct ellipse tests.
 /// With none near, the largest cut is clear and the search would take it at
 /// its first call.
-pub(super) fn solve_turn(scene: &Scene, turn: &Turn, spacing: f64, scratch: &mut Scratch) -> f64 {
+///
+/// Once `meter` stops, every further candidate counts as colliding, so the
+/// search ends at once; the caller discards the result.
+pub(super) fn solve_turn(
+    scene: &Scene,
+    turn: &Turn,
+    spacing: f64,
+    scratch: &mut Scratch,
+    meter: &mut Meter,
+) -> f64 {
     if turn.max_cut.is_nan() || turn.max_cut <= 0.0 {
         return 0.0;
     }
     let Scratch { nearby, candidate } = scratch;
-    collect_nearby(scene, &turn.curve(turn.max_cut), nearby);
-    if nearby.is_empty() {
+    let examined = collect_nearby(scene, &turn.curve(turn.max_cut), nearby);
+    if meter.spend(examined as u32).is_err() || nearby.is_empty() {
         return turn.max_cut;
     }
     search_cut_guided(turn.max_cut, turn.required_cut, CUT_TOL_SPACINGS * spacing, |c| {
-        candidate.check(&turn.curve(c), spacing, nearby)
+        candidate.check(&turn.curve(c), spacing, nearby, meter)
     })
 }
 
@@ -125,7 +140,8 @@ impl Scratch {
     /// the same tests as a candidate of the cut search.
     pub(super) fn curve_is_clear(&mut self, scene: &Scene, curve: &QuadBezier, spacing: f64) -> bool {
         collect_nearby(scene, curve, &mut self.nearby);
-        self.nearby.is_empty() || self.candidate.check(curve, spacing, &self.nearby).clear
+        self.nearby.is_empty()
+            || self.candidate.check(curve, spacing, &self.nearby, &mut Meter::unlimited()).clear
     }
 }
 
@@ -176,26 +192,29 @@ impl Nearby {
 /// Collects into `out` the inflated obstacles that may touch the closed
 /// control triangle of `hull`: a [`Scene::near`] query over its box, then a
 /// box and an exact triangle test against each ellipse grown by the margin.
-/// A triangle with a non-finite corner keeps every obstacle.
-fn collect_nearby(scene: &Scene, hull: &QuadBezier, out: &mut Vec<Nearby>) {
+/// A triangle with a non-finite corner keeps every obstacle. Returns how
+/// many obstacles it tested.
+fn collect_nearby(scene: &Scene, hull: &QuadBezier, out: &mut Vec<Nearby>) -> usize {
     out.clear();
     let ellipses = scene.inflated();
     let b = hull.control_box();
     let corners = [b.min_x, b.min_y, b.max_x, b.max_y];
     if !corners.iter().all(|v| v.is_finite()) {
         out.extend(ellipses.iter().map(|e| Nearby::new(e, 0.0)));
-        return;
+        return ellipses.len();
     }
     let scale = corners.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let margin = HULL_MARGIN_REL * (1.0 + scale);
     let centre = b.center();
     let radius = 0.5 * (b.max_x - b.min_x).max(b.max_y - b.min_y) + margin;
-    for idx in scene.near(&centre, radius) {
+    let candidates = scene.near(&centre, radius);
+    for &idx in &candidates {
         let near = Nearby::new(&ellipses[idx], margin);
         if near.may_touch(hull) {
             out.push(near);
         }
     }
+    candidates.len()
 }
 
 /// The checks of one candidate cut, with scratch space kept across calls.
@@ -212,7 +231,12 @@ impl CandidateCheck {
     /// Whether the curve is clear (exactly, by subdivision) and so is every
     /// chord of its sampling at `spacing`, given every obstacle that may touch
     /// its control triangle among `nearby`; with the chords' margin.
-    fn check(&mut self, curve: &QuadBezier, spacing: f64, nearby: &[Nearby]) -> Verdict {
+    /// A stopped `meter` makes it answer "colliding".
+    fn check(&mut self, curve: &QuadBezier, spacing: f64, nearby: &[Nearby], meter: &mut Meter) -> Verdict {
+        const STOPPED: Verdict = Verdict { clear: false, margin: None };
+        if meter.spend(nearby.len() as u32).is_err() {
+            return STOPPED;
+        }
         self.touching.clear();
         self.touching.extend(nearby.iter().filter(|n| n.may_touch(curve)));
         if self.touching.is_empty() {
@@ -220,13 +244,16 @@ impl CandidateCheck {
         }
         let n_chords = curve_chords(curve, spacing);
         let curve_first = n_chords > CHORDS_FIRST_MAX;
-        if curve_first && !curve_is_clear_among(&self.touching, curve, &mut self.stack) {
+        if curve_first && !curve_is_clear_among(&self.touching, curve, &mut self.stack, meter) {
             return Verdict { clear: false, margin: None };
         }
         curve.sample_into(n_chords, &mut self.bufs, &mut self.points);
         let mut clear = true;
         let mut margin: Option<f64> = None;
         for w in self.points.windows(2) {
+            if meter.spend(self.touching.len() as u32).is_err() {
+                return STOPPED;
+            }
             for near in &self.touching {
                 if let Some((blocked, m)) = near.segment_check(&w[0], &w[1]) {
                     clear &= !blocked;
@@ -237,7 +264,7 @@ impl CandidateCheck {
         if !clear || curve_first {
             return Verdict { clear, margin };
         }
-        if curve_is_clear_among(&self.touching, curve, &mut self.stack) {
+        if curve_is_clear_among(&self.touching, curve, &mut self.stack, meter) {
             Verdict { clear, margin }
         } else {
             Verdict { clear: false, margin: None }
@@ -256,11 +283,13 @@ const CHORDS_FIRST_MAX: usize = 16;
 /// Whether the curve stays outside every ellipse of `obstacles` (touching
 /// allowed). Sufficient, never sampled: see the module docs. A piece is
 /// tested against an obstacle whose grown box its box overlaps, which
-/// includes every obstacle it can touch.
+/// includes every obstacle it can touch. A stopped `meter` makes it answer
+/// "not clear".
 fn curve_is_clear_among(
     obstacles: &[Nearby],
     curve: &QuadBezier,
     stack: &mut Vec<(QuadBezier, u32)>,
+    meter: &mut Meter,
 ) -> bool {
     stack.clear();
     // Depth first, left to right: a blocked piece's left half is examined at
@@ -269,7 +298,7 @@ fn curve_is_clear_among(
     let mut nodes = 0usize;
     while let Some((c, depth)) = next.take().or_else(|| stack.pop()) {
         nodes += 1;
-        if nodes > MAX_SUBDIVISION_NODES {
+        if nodes > MAX_SUBDIVISION_NODES || meter.spend(obstacles.len() as u32).is_err() {
             return false;
         }
         let piece_box = c.control_box();
@@ -323,7 +352,7 @@ mod tests {
         let mut scratch = Scratch::default();
         collect_nearby(&s, &turn.curve(turn.max_cut), &mut scratch.nearby);
         assert!(scratch.nearby.is_empty());
-        assert_eq!(solve_turn(&s, &turn, 1.0, &mut scratch), turn.max_cut);
+        assert_eq!(solve_turn(&s, &turn, 1.0, &mut scratch, &mut Meter::unlimited()), turn.max_cut);
         // An obstacle inside the triangle, touching neither leg nor the curve,
         // is still collected: the chords or a smaller curve might meet it.
         let s = scene([0.0, 0.0, 300.0, 300.0], 1.0, &[(100.0, 20.0, 3.0, 3.0, 0.0)]);
@@ -365,17 +394,17 @@ mod tests {
                 cuts.extend(fractions.iter().map(|f| turn.max_cut * f));
                 for c in cuts.into_iter().filter(|c| *c > 0.0) {
                     let curve = turn.curve(c);
-                    let fast = scratch.nearby.is_empty() || scratch.candidate.check(&curve, spacing, &scratch.nearby).clear;
+                    let fast = scratch.nearby.is_empty() || scratch.candidate.check(&curve, spacing, &scratch.nearby, &mut Meter::unlimited()).clear;
                     prop_assert_eq!(fast, reference_is_clear(&s, &curve, spacing), "turn {} cut {}", k, c);
                 }
                 // The search on the direct verdicts equals the search on the
                 // scene-wide ones (the margins only guide; give both the same).
-                let cut = solve_turn(&s, &turn, spacing, &mut scratch);
+                let cut = solve_turn(&s, &turn, spacing, &mut scratch, &mut Meter::unlimited());
                 let Scratch { nearby, candidate } = &mut scratch;
                 collect_nearby(&s, &hull, nearby);
                 let reference = search_cut_guided(turn.max_cut, turn.required_cut, CUT_TOL_SPACINGS * spacing, |c| {
                     let curve = turn.curve(c);
-                    let margin = if nearby.is_empty() { None } else { candidate.check(&curve, spacing, nearby).margin };
+                    let margin = if nearby.is_empty() { None } else { candidate.check(&curve, spacing, nearby, &mut Meter::unlimited()).margin };
                     Verdict { clear: reference_is_clear(&s, &curve, spacing), margin }
                 });
                 prop_assert_eq!(cut, reference);

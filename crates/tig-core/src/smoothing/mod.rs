@@ -80,8 +80,9 @@ pub use params::{SmoothParams, SmoothParamsError, DEFAULT_SAMPLE_SPACING_M};
 pub use turns::required_cut_m;
 
 use crate::geometry::Point;
+use crate::planner::{Budget, Meter, NoPathReason};
 use crate::scene::Scene;
-use clearance::{solve_turn, Scratch};
+use clearance::{solve_turn, Scratch, TESTS_PER_CHECK};
 use std::collections::HashMap;
 use turns::{RawPath, TurnsBuilder};
 
@@ -179,15 +180,43 @@ pub struct SmoothedPath {
 /// worst), each a triangle test per such obstacle and, where one touches the
 /// candidate, the exact curve check and a chord check against it.
 pub fn smooth(scene: &Scene, waypoints: &[Point], params: &SmoothParams) -> SmoothedPath {
+    match smooth_metered(scene, waypoints, params, &mut Meter::unlimited()) {
+        Ok(path) => path,
+        Err(reason) => unreachable!("a meter without a budget stopped: {reason}"),
+    }
+}
+
+/// [`smooth`] within `budget`: `Err` when its deadline passes or its cancel
+/// flag is set first (the work stops within about a millisecond of it).
+/// The expansion cap does not apply.
+pub fn smooth_within(
+    scene: &Scene,
+    waypoints: &[Point],
+    params: &SmoothParams,
+    budget: &Budget,
+) -> Result<SmoothedPath, NoPathReason> {
+    smooth_metered(scene, waypoints, params, &mut budget.meter(TESTS_PER_CHECK))
+}
+
+fn smooth_metered(
+    scene: &Scene,
+    waypoints: &[Point],
+    params: &SmoothParams,
+    meter: &mut Meter,
+) -> Result<SmoothedPath, NoPathReason> {
     let raw = RawPath::new(waypoints);
     let mut scratch = Scratch::default();
     let mut turns = TurnsBuilder::with_capacity(raw.n_turns());
     for k in 0..raw.n_turns() {
+        meter.check()?;
         let turn = raw.turn(k, params.radius());
-        let cut = solve_turn(scene, &turn, params.spacing(), &mut scratch);
+        let cut = solve_turn(scene, &turn, params.spacing(), &mut scratch, meter);
+        if let Some(reason) = meter.stopped() {
+            return Err(reason.clone());
+        }
         turns.push(&raw, k, &turn, cut, params.radius());
     }
-    raw.finish(turns, params.spacing(), params.sample_lines, &mut scratch.candidate.bufs)
+    Ok(raw.finish(turns, params.spacing(), params.sample_lines, &mut scratch.candidate.bufs))
 }
 
 /// Smooths `waypoints` again after a replan, reusing what still holds of
@@ -256,7 +285,8 @@ fn resmooth_reusing(
                     && (cut == 0.0 || scratch.curve_is_clear(scene, &turn.curve(cut), spacing))
             })
             .map(|prev| prev.cut_m);
-        let cut = kept.unwrap_or_else(|| solve_turn(scene, &turn, spacing, &mut scratch));
+        let cut =
+            kept.unwrap_or_else(|| solve_turn(scene, &turn, spacing, &mut scratch, &mut Meter::unlimited()));
         reused.push(kept.is_some());
         turns.push(&raw, k, &turn, cut, radius);
     }

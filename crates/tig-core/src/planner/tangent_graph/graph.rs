@@ -7,13 +7,17 @@ use super::MIN_ARC_TOLERANCE_M;
 use crate::geometry::bitangent::{bitangents, BitangentShape};
 use crate::geometry::tolerance::TANGENT_GROWTH;
 use crate::geometry::{Ellipse, Point};
-use crate::planner::{Budget, NoPathReason};
+use crate::planner::{Budget, Meter, NoPathReason};
 use crate::scene::Scene;
 use std::f64::consts::TAU;
 
 /// Pairs of obstacles processed between two looks at the deadline and the
-/// cancel flag while the graph is built.
-const PAIRS_PER_BUDGET_CHECK: usize = 64;
+/// cancel flag while the graph is built: each is up to four segment
+/// queries, which cost up to milliseconds on a map of thousands of
+/// overlapping obstacles.
+const PAIRS_PER_BUDGET_CHECK: usize = 8;
+/// Tangents from an end point, or arcs, between two looks at the budget.
+const STEPS_PER_CHECK: u32 = 8;
 /// How an edge of the graph runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum EdgeKind {
@@ -66,8 +70,10 @@ impl<'a> Graph<'a> {
         if scene.is_clear(&start, &goal) {
             g.add_segment(START, GOAL);
         }
+        let mut meter = budget.meter(STEPS_PER_CHECK);
         for (node, p) in [(START, start), (GOAL, goal)] {
             for i in 0..n {
+                meter.check()?;
                 g.add_point_tangents(node, p, i);
             }
         }
@@ -87,7 +93,7 @@ impl<'a> Graph<'a> {
             if let Some(reason) = budget.exhausted(0) {
                 return Err(reason);
             }
-            g.add_arcs(i, tol_m);
+            g.add_arcs(i, tol_m, &mut meter)?;
         }
         Ok(g)
     }
@@ -149,12 +155,13 @@ impl<'a> Graph<'a> {
 
     /// The arcs between consecutive tangent nodes on obstacle `i` (both arcs
     /// when there are two nodes), where clear.
-    pub(super) fn add_arcs(&mut self, i: usize, tol_m: f64) {
+    pub(super) fn add_arcs(&mut self, i: usize, tol_m: f64, meter: &mut Meter) -> Result<(), NoPathReason> {
         let mut on = std::mem::take(&mut self.on_obstacle[i]);
         on.sort_by(|x, y| x.0.total_cmp(&y.0));
         if on.len() >= 2 {
             let e = self.shapes[i].ellipse;
             for k in 0..on.len() {
+                meter.check()?;
                 let (phi0, a) = on[k];
                 let (phi1, b) = on[(k + 1) % on.len()];
                 let sweep = if k + 1 < on.len() { phi1 - phi0 } else { phi1 + TAU - phi0 };
@@ -172,6 +179,7 @@ impl<'a> Graph<'a> {
             }
         }
         self.on_obstacle[i] = on;
+        Ok(())
     }
 
     /// The tolerance at which the arc's circumscribed polygon from node `a`

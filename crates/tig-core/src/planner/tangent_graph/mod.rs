@@ -148,10 +148,13 @@ impl TangentGraph {
         let (found, expansions) = graph.search(budget);
         let route = found.map_err(|reason| {
             let reason = match reason {
-                NoPathReason::SearchExhausted => match connectivity::separating_wall(scene, &start, &goal) {
-                    Some(wall) => NoPathReason::Separated { wall },
-                    None => NoPathReason::SearchExhausted,
-                },
+                NoPathReason::SearchExhausted => {
+                    match connectivity::separating_wall(scene, &start, &goal, budget) {
+                        Ok(Some(wall)) => NoPathReason::Separated { wall },
+                        Ok(None) => NoPathReason::SearchExhausted,
+                        Err(stopped) => stopped,
+                    }
+                }
                 other => other,
             };
             fail(reason, expansions)
