@@ -18,6 +18,7 @@
 mod support;
 
 mod bounds;
+mod budget;
 mod flights;
 mod health_load;
 mod lifecycle;

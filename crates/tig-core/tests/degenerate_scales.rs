@@ -74,7 +74,7 @@ proptest! {
             }
         }
         // The no-path proof alone, whatever it says, in bounded memory.
-        let _ = separating_wall(&scene, &start, &goal);
+        let _ = separating_wall(&scene, &start, &goal, &Budget::default());
         let budget = Budget { max_expansions: 20_000, ..Budget::default() };
         let smoothing = SmoothParams::default();
         match plan_path(&scene, &STig::default(), start, goal, Some(&smoothing), &budget) {

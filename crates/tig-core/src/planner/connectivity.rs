@@ -13,10 +13,17 @@
 //! cells stretch along the long side instead of multiplying (which the proof
 //! allows: any cell whose four corners one ellipse contains is inside it).
 
+use super::{Budget, NoPathReason};
 use crate::geometry::{Point, Vector};
 use crate::map::ObstacleId;
 use crate::scene::Scene;
 use std::collections::VecDeque;
+
+/// Cells classified between two looks at the budget: each is a
+/// [`Scene::near`] query and a containment test per obstacle near it.
+const CELLS_PER_CHECK: u32 = 16;
+/// Cells of the flood fill between two looks at the budget.
+const FILL_PER_CHECK: u32 = 4096;
 
 /// About this many cells; 400 x 400 on a square map.
 pub const TARGET_CELLS: f64 = 160_000.0;
@@ -25,8 +32,15 @@ pub const TARGET_CELLS: f64 = 160_000.0;
 pub const MAX_CELLS: usize = 320_000;
 
 /// If the grid proves `start` and `goal` separated, the ids of the obstacles
-/// forming the wall around the start's region (sorted by map order).
-pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec<ObstacleId>> {
+/// forming the wall around the start's region (sorted by map order). `Err`
+/// when the budget's deadline passes or its cancel flag is set first.
+pub fn separating_wall(
+    scene: &Scene,
+    start: &Point,
+    goal: &Point,
+    budget: &Budget,
+) -> Result<Option<Vec<ObstacleId>>, NoPathReason> {
+    let mut meter = budget.meter(CELLS_PER_CHECK);
     let b = scene.map().bounds;
     let (nx, ny) = grid_cells(scene);
     let (cw, ch) = (b.width() / nx as f64, b.height() / ny as f64);
@@ -36,6 +50,7 @@ pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec
     let mut blocker: Vec<Option<u32>> = vec![None; nx * ny];
     for iy in 0..ny {
         for ix in 0..nx {
+            meter.check()?;
             let corners = [corner(ix, iy), corner(ix + 1, iy), corner(ix, iy + 1), corner(ix + 1, iy + 1)];
             let center = corners[0] + Vector::new(0.5 * cw, 0.5 * ch);
             blocker[iy * nx + ix] = scene
@@ -55,9 +70,11 @@ pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec
     let mut wall: Vec<u32> = Vec::new();
     let mut queue = VecDeque::from([s]);
     reached[s] = true;
+    let mut meter = budget.meter(FILL_PER_CHECK);
     while let Some(c) = queue.pop_front() {
+        meter.check()?;
         if c == g {
-            return None;
+            return Ok(None);
         }
         let (ix, iy) = (c % nx, c / nx);
         let neighbours = [
@@ -81,7 +98,7 @@ pub fn separating_wall(scene: &Scene, start: &Point, goal: &Point) -> Option<Vec
     }
     wall.sort_unstable();
     wall.dedup();
-    Some(wall.into_iter().map(|i| scene.obstacle_id(i as usize).clone()).collect())
+    Ok(Some(wall.into_iter().map(|i| scene.obstacle_id(i as usize).clone()).collect()))
 }
 
 /// The grid's columns and rows: cells about square, at most [`MAX_CELLS`].
@@ -127,7 +144,8 @@ mod tests {
     #[test]
     fn a_closed_ring_separates_and_names_its_obstacles() {
         let s = ring_scene(false);
-        let wall = separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0)).unwrap();
+        let wall = separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0), &Budget::default());
+        let wall = wall.unwrap().unwrap();
         assert_eq!(wall, (0..12).map(ObstacleId::Int).collect::<Vec<_>>());
     }
 
@@ -145,14 +163,15 @@ mod tests {
         let (below, above) = (Point::new(0.5, -1e9 + 1.0), Point::new(0.5, 1e9 - 1.0));
         assert_eq!(grid_cells(&s), (1, MAX_CELLS));
         // The wall is 6 m tall, thinner than a stretched cell: not proven, but answered.
-        assert_eq!(separating_wall(&s, &below, &above), None);
+        assert_eq!(separating_wall(&s, &below, &above, &Budget::default()), Ok(None));
         let empty = Scene::new(Map { obstacles: Vec::new(), ..s.map().clone() }).unwrap();
-        assert_eq!(separating_wall(&empty, &below, &above), None);
+        assert_eq!(separating_wall(&empty, &below, &above, &Budget::default()), Ok(None));
     }
 
     #[test]
     fn an_open_ring_is_not_separated() {
         let s = ring_scene(true);
-        assert_eq!(separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0)), None);
+        let budget = Budget::default();
+        assert_eq!(separating_wall(&s, &Point::new(100.0, 100.0), &Point::new(5.0, 5.0), &budget), Ok(None));
     }
 }
