@@ -1,6 +1,7 @@
 //! The `tig` command line: plan on a map file, generate seeded maps, and run
 //! the planner benchmark. All file I/O and process exit codes live here; the
-//! library stays pure.
+//! library stays pure. The exit codes and the `--json` statuses are one table
+//! in `cli::report` (docs/cli.md).
 
 mod cli;
 
@@ -16,7 +17,8 @@ struct Args {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Plan a path on a map file (exit 0: path, 2: no path, 1: invalid map).
+    /// Plan a path on a map file (exit 0: path, 1: invalid input, 2: no path,
+    /// 70: path withheld by the exact check).
     Plan(cli::plan::PlanArgs),
     /// Generate a seeded random map like the paper's experiments.
     Gen(cli::gen::GenArgs),
@@ -34,15 +36,20 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let args = Args::parse();
+    let args = match Args::try_parse() {
+        Ok(args) => args,
+        Err(e) => return cli::report::usage(&e, cli::report::json_requested(std::env::args_os())),
+    };
+    // The subcommands with --json report every failure themselves; the
+    // others end here with exit 1 and the message on stderr.
     let result = match args.command {
-        Command::Plan(a) => cli::plan::run(&a),
+        Command::Plan(a) => Ok(cli::plan::run(&a)),
         Command::Gen(a) => cli::gen::run(&a),
-        Command::Simulate(a) => cli::simulate::run(&a),
+        Command::Simulate(a) => Ok(cli::simulate::run(&a)),
         Command::Bench(a) => cli::bench::run(&a),
         Command::Serve(a) => cli::serve::run(&a),
-        Command::Health(a) => cli::health::run(&a),
-        Command::Loadgen(a) => cli::loadgen::run(&a),
+        Command::Health(a) => Ok(cli::health::run(&a)),
+        Command::Loadgen(a) => Ok(cli::loadgen::run(&a)),
     };
     match result {
         Ok(code) => code,

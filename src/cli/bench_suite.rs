@@ -1,7 +1,9 @@
 //! `tig bench suite`: runs the extended seeded suite ([`tig_bench::suite`]),
 //! prints its text and writes `suite.txt` and `suite.csv` into `--out`; exit
-//! 1 when a returned path failed the exact check.
+//! 70 (like a path `tig plan` withholds) when a returned path failed the
+//! exact check.
 
+use super::report::Status;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -12,5 +14,5 @@ pub fn run(maps: u64, out_dir: &Path) -> anyhow::Result<ExitCode> {
     std::fs::write(out_dir.join("suite.txt"), &report.text)?;
     std::fs::write(out_dir.join("suite.csv"), &report.csv)?;
     outln!("wrote {}/suite.txt and suite.csv", out_dir.display());
-    Ok(if report.no_rejected_path { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if report.no_rejected_path { Status::Ok.exit() } else { Status::Withheld.exit() })
 }

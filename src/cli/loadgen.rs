@@ -3,6 +3,7 @@
 //! in time and count; point it only at your own server).
 
 use super::connect::{endpoint, ClientTlsArgs};
+use super::report::{Failure, Status};
 use std::process::ExitCode;
 use tig_planner::loadgen::{self, Scenario};
 
@@ -26,22 +27,41 @@ pub struct LoadgenArgs {
     /// Obstacle updates in the fleet phase (each waits for its replan).
     #[arg(long, default_value_t = 300)]
     updates: usize,
-    /// Print one JSON object instead of a table.
+    /// Print exactly one JSON object instead of a table, whatever happens
+    /// (docs/cli.md lists its statuses).
     #[arg(long)]
     json: bool,
     #[command(flatten)]
     tls: ClientTlsArgs,
 }
 
-pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
-    anyhow::ensure!(args.clients >= 1 && args.connections >= 1 && args.flights >= 1, "counts must be >= 1");
-    anyhow::ensure!(args.duration_s > 0.0 && args.duration_s <= 600.0, "--duration-s must be in (0, 600]");
-    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+pub fn run(args: &LoadgenArgs) -> ExitCode {
+    match load(args) {
+        Ok(status) => status.exit(),
+        Err(f) => f.report(args.json),
+    }
+}
+
+fn load(args: &LoadgenArgs) -> Result<Status, Failure> {
+    if !(args.clients >= 1 && args.connections >= 1 && args.flights >= 1) {
+        return Err(Failure::invalid("--clients, --connections and --flights must be >= 1"));
+    }
+    if !(args.duration_s > 0.0 && args.duration_s <= 600.0) {
+        return Err(Failure::invalid(format!("--duration-s must be in (0, 600], got {}", args.duration_s)));
+    }
+    let endpoint =
+        endpoint(&args.addr, &args.tls).map_err(|e| Failure::invalid(format!("{e:#}")))?.tcp_nodelay(true);
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| Failure::new(Status::Unavailable, format!("cannot start the runtime: {e}")))?;
     runtime.block_on(async {
-        let endpoint = endpoint(&args.addr, &args.tls)?.tcp_nodelay(true);
         let mut channels = Vec::new();
         for _ in 0..args.connections {
-            channels.push(endpoint.clone().connect().await?);
+            let channel = endpoint.clone().connect().await.map_err(|e| {
+                Failure::new(Status::Unavailable, format!("cannot connect to {}: {e:#}", args.addr))
+            })?;
+            channels.push(channel);
         }
         let run_id = format!("loadgen-{}", std::process::id());
         let scenario = Scenario {
@@ -50,21 +70,37 @@ pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
             flights: args.flights,
             updates: args.updates,
         };
-        let phases = loadgen::run(channels, &run_id, &scenario).await?;
+        let phases = loadgen::run(channels, &run_id, &scenario)
+            .await
+            .map_err(|e| Failure::new(Status::Failed, format!("{e:#}")))?;
+        let errors: usize = phases.iter().map(|p| p.errors).sum();
+        let status = if errors == 0 { Status::Ok } else { Status::Failed };
 
         if args.json {
-            println!("{}", loadgen::summary_json(&scenario, args.connections, &phases));
+            let mut summary = loadgen::summary_json(&scenario, args.connections, &phases);
+            summary["status"] = status.as_str().into();
+            outln!("{summary}");
         } else {
-            println!(
+            outln!(
                 "{} clients on {} connections, {} s per phase; fleet: {} flights, {} updates",
-                args.clients, args.connections, args.duration_s, args.flights, args.updates
+                args.clients,
+                args.connections,
+                args.duration_s,
+                args.flights,
+                args.updates
             );
-            println!(
+            outln!(
                 "{:<26} {:>9} {:>7} {:>9} {:>12} {:>10} {:>10}",
-                "phase", "ok", "errors", "cached", "per second", "p50 ms", "p99 ms"
+                "phase",
+                "ok",
+                "errors",
+                "cached",
+                "per second",
+                "p50 ms",
+                "p99 ms"
             );
             for p in &phases {
-                println!(
+                outln!(
                     "{:<26} {:>9} {:>7} {:>9} {:>12.0} {:>10.3} {:>10.3}",
                     p.name,
                     p.ok,
@@ -76,7 +112,6 @@ pub fn run(args: &LoadgenArgs) -> anyhow::Result<ExitCode> {
                 );
             }
         }
-        let errors: usize = phases.iter().map(|p| p.errors).sum();
-        anyhow::Ok(if errors == 0 { ExitCode::SUCCESS } else { ExitCode::from(2) })
+        Ok(status)
     })
 }

@@ -1,12 +1,12 @@
 //! `tig plan`: one query on a map file, as JSON or text, with an optional SVG.
 
 use super::points_json;
-use anyhow::Context;
+use super::report::{guarded, plan_failure, read_text, write_file, Failure, Status};
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tig_core::map::MapFile;
-use tig_core::pipeline::{plan_path, PlanFailure, PlannedPath};
+use tig_core::pipeline::{plan_path, PlannedPath};
 use tig_core::planner::{Budget, Planner, PlannerKind, STig, STigParams};
 use tig_core::scene::Scene;
 use tig_core::smoothing::SmoothParams;
@@ -14,7 +14,8 @@ use tig_core::svg::{Style, Svg};
 
 #[derive(clap::Args)]
 pub struct PlanArgs {
-    /// The map file (JSON map format, see docs/map-format.md).
+    /// The map file (JSON map format, see docs/map-format.md); `-` reads it
+    /// from standard input.
     map: PathBuf,
     /// Return the raw waypoints without Bezier smoothing.
     #[arg(long)]
@@ -53,30 +54,23 @@ pub struct PlanArgs {
     /// Write an SVG picture of the map and the path.
     #[arg(long, value_name = "OUT.svg")]
     svg: Option<PathBuf>,
-    /// Print exactly one JSON object on standard output.
+    /// Print exactly one JSON object on standard output, whatever happens
+    /// (docs/cli.md lists its statuses).
     #[arg(long)]
     json: bool,
 }
 
-pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
-    let fail = |status: &str, key: &str, message: String, code: u8| {
-        if args.json {
-            outln!("{}", json!({ "status": status, key: message }));
-        } else {
-            eprintln!("{status}: {message}");
-        }
-        Ok(ExitCode::from(code))
-    };
-    let text =
-        std::fs::read_to_string(&args.map).with_context(|| format!("reading {}", args.map.display()))?;
-    let file = match MapFile::from_json(&text) {
-        Ok(f) => f,
-        Err(e) => return fail("invalid", "error", e.to_string(), 1),
-    };
-    let kind = match args.planner.parse::<PlannerKind>() {
-        Ok(kind) => kind,
-        Err(e) => return fail("invalid", "error", e.to_string(), 1),
-    };
+pub fn run(args: &PlanArgs) -> ExitCode {
+    match guarded(|| plan(args)) {
+        Ok(()) => Status::Ok.exit(),
+        Err(f) => f.report(args.json),
+    }
+}
+
+fn plan(args: &PlanArgs) -> Result<(), Failure> {
+    let text = read_text(&args.map)?;
+    let file = MapFile::from_json(&text).map_err(|e| Failure::invalid(e).with_file(&args.map))?;
+    let kind = args.planner.parse::<PlannerKind>().map_err(Failure::invalid)?;
     let stig = stig_from_args(args, kind);
     let planner: Box<dyn Planner> = match &stig {
         Some(stig) => Box::new(stig.clone()),
@@ -84,17 +78,15 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
     };
     let params = stig.map(|s| s.params).unwrap_or_default();
     if let Some(r) = args.min_turn_radius.filter(|r| !(r.is_finite() && *r > 0.0)) {
-        return fail("invalid", "error", format!("--min-turn-radius must be a positive number, got {r}"), 1);
+        return Err(Failure::invalid(format!("--min-turn-radius must be a positive number, got {r}")));
     }
     if !(args.sample_spacing.is_finite() && args.sample_spacing > 0.0) {
-        return fail(
-            "invalid",
-            "error",
-            format!("--sample-spacing must be a positive number, got {}", args.sample_spacing),
-            1,
-        );
+        return Err(Failure::invalid(format!(
+            "--sample-spacing must be a positive number, got {}",
+            args.sample_spacing
+        )));
     }
-    let scene = Scene::new(file.map.clone()).expect("validated by from_json");
+    let scene = Scene::new(file.map.clone()).map_err(|e| Failure::invalid(e).with_file(&args.map))?;
     let smoothing = (!args.no_smooth).then_some(SmoothParams {
         min_turn_radius_m: args.min_turn_radius,
         sample_spacing_m: args.sample_spacing,
@@ -104,28 +96,17 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<ExitCode> {
     if let Some(m) = args.max_expansions {
         budget.max_expansions = m;
     }
-    match plan_path(&scene, planner.as_ref(), file.start, file.goal, smoothing.as_ref(), &budget) {
-        Ok(path) => {
-            if let Some(out) = &args.svg {
-                std::fs::write(out, picture(&file, &params, Some(&path)))
-                    .with_context(|| format!("writing {}", out.display()))?;
-            }
-            if args.json {
-                outln!("{}", ok_json(&path));
-            } else {
-                print_text(&path);
-            }
-            Ok(ExitCode::SUCCESS)
-        }
-        Err(PlanFailure::NoPath(no)) => {
-            if let Some(out) = &args.svg {
-                std::fs::write(out, picture(&file, &params, None))
-                    .with_context(|| format!("writing {}", out.display()))?;
-            }
-            fail("no_path", "reason", no.reason.to_string(), 2)
-        }
-        Err(e @ PlanFailure::Rejected { .. }) => fail("error", "error", e.to_string(), 1),
+    let result = plan_path(&scene, planner.as_ref(), file.start, file.goal, smoothing.as_ref(), &budget);
+    if let Some(out) = &args.svg {
+        write_file(out, &picture(&file, &params, result.as_ref().ok()))?;
     }
+    let path = result.map_err(|e| plan_failure(&e))?;
+    if args.json {
+        outln!("{}", ok_json(&path));
+    } else {
+        print_text(&path);
+    }
+    Ok(())
 }
 
 fn stig_from_args(args: &PlanArgs, kind: PlannerKind) -> Option<STig> {

@@ -1,18 +1,21 @@
 //! `tig simulate`: fly a map with D-TIG, in partial (pop-ups) or unknown mode.
 
 use super::points_json;
-use anyhow::Context;
+use super::report::{guarded, is_stdin, read_text, write_file, Failure, Status};
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use tig_core::dynamic::{parse_popups_json, simulate, Mode, Outcome, Popup, SimParams, SimResult};
+use tig_core::dynamic::{
+    parse_popups_json, simulate, FlightError, Mode, Outcome, Popup, SimError, SimParams, SimResult,
+};
 use tig_core::map::{MapFile, Obstacle};
 use tig_core::smoothing::SmoothParams;
 use tig_core::svg::{Style, Svg};
 
 #[derive(clap::Args)]
 pub struct SimulateArgs {
-    /// The map file. In unknown mode its obstacles are sensed, not known.
+    /// The map file (`-`: standard input). In unknown mode its obstacles are
+    /// sensed, not known.
     map: PathBuf,
     /// partial: the map is known, pop-ups are not (Algorithm 2); unknown: only
     /// start and goal are known (Algorithm 3).
@@ -34,7 +37,8 @@ pub struct SimulateArgs {
     /// Fly the raw waypoints instead of the smoothed path.
     #[arg(long)]
     no_smooth: bool,
-    /// Print one JSON object on standard output.
+    /// Print exactly one JSON object on standard output, whatever happens
+    /// (docs/cli.md lists its statuses).
     #[arg(long)]
     json: bool,
     /// Write an SVG of the initial path, corrected paths, pop-ups, sensor
@@ -49,29 +53,22 @@ enum ModeArg {
     Unknown,
 }
 
-pub fn run(args: &SimulateArgs) -> anyhow::Result<ExitCode> {
-    let invalid = |message: String| {
-        if args.json {
-            outln!("{}", json!({ "status": "invalid", "error": message }));
-        } else {
-            eprintln!("invalid: {message}");
-        }
-        Ok(ExitCode::from(1))
-    };
-    let text =
-        std::fs::read_to_string(&args.map).with_context(|| format!("reading {}", args.map.display()))?;
-    let file = match MapFile::from_json(&text) {
-        Ok(f) => f,
-        Err(e) => return invalid(e.to_string()),
-    };
+pub fn run(args: &SimulateArgs) -> ExitCode {
+    match guarded(|| fly(args)) {
+        Ok(status) => status.exit(),
+        Err(f) => f.report(args.json),
+    }
+}
+
+fn fly(args: &SimulateArgs) -> Result<Status, Failure> {
+    if args.popups.as_deref().is_some_and(is_stdin) && is_stdin(&args.map) {
+        return Err(Failure::invalid("the map and --popups cannot both be read from standard input"));
+    }
+    let text = read_text(&args.map)?;
+    let file = MapFile::from_json(&text).map_err(|e| Failure::invalid(e).with_file(&args.map))?;
     let popups = match &args.popups {
         Some(path) => {
-            let text =
-                std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            match parse_popups_json(&text) {
-                Ok(p) => p,
-                Err(e) => return invalid(e),
-            }
+            parse_popups_json(&read_text(path)?).map_err(|e| Failure::invalid(e).with_file(path))?
         }
         None => Vec::new(),
     };
@@ -86,21 +83,13 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<ExitCode> {
         ..SimParams::default()
     };
     params.flight.smoothing = (!args.no_smooth).then(SmoothParams::default);
-    let result = match simulate(&file, &popups, &params) {
-        Ok(r) => r,
-        Err(e) => return invalid(e.to_string()),
-    };
+    let result = simulate(&file, &popups, &params).map_err(|e| sim_failure(&e))?;
     if let Some(out) = &args.svg {
-        std::fs::write(out, picture(&file, &popups, &params, &result))
-            .with_context(|| format!("writing {}", out.display()))?;
+        write_file(out, &picture(&file, &popups, &params, &result))?;
     }
-    let (outcome, code) = match &result.outcome {
-        Outcome::Reached => ("reached", 0),
-        Outcome::Unreachable { .. } => ("unreachable", 2),
-        Outcome::Collision { .. } => ("collision", 3),
-    };
+    let (outcome, status) = outcome_status(&result.outcome);
     if args.json {
-        outln!("{}", result_json(outcome, &result));
+        outln!("{}", result_json(outcome, status, &result));
     } else {
         outln!("outcome      {outcome}");
         match &result.outcome {
@@ -131,12 +120,32 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<ExitCode> {
             );
         }
     }
-    Ok(ExitCode::from(code))
+    Ok(status)
 }
 
-fn result_json(outcome: &str, r: &SimResult) -> serde_json::Value {
+/// The `outcome` word and the status of a flight that took off.
+fn outcome_status(outcome: &Outcome) -> (&'static str, Status) {
+    match outcome {
+        Outcome::Reached => ("reached", Status::Ok),
+        Outcome::Unreachable { .. } => ("unreachable", Status::Unreachable),
+        Outcome::Collision { .. } => ("collision", Status::Collision),
+    }
+}
+
+/// A flight that could not take off: no initial path is an unreachable goal
+/// (exit 2, like `tig plan`'s no path), anything else is invalid input.
+fn sim_failure(e: &SimError) -> Failure {
+    match e {
+        SimError::Flight(FlightError::NoInitialPath(reason)) => Failure::no_path(Status::Unreachable, reason),
+        SimError::Flight(FlightError::Map(_) | FlightError::UnknownObstacle(_))
+        | SimError::BadPopup(..)
+        | SimError::BadParam(_) => Failure::invalid(e),
+    }
+}
+
+fn result_json(outcome: &str, status: Status, r: &SimResult) -> serde_json::Value {
     let mut v = json!({
-        "status": "ok",
+        "status": status.as_str(),
         "outcome": outcome,
         "trajectory": points_json(&r.trajectory),
         "initial_path": points_json(&r.initial_path),

@@ -1,0 +1,324 @@
+//! The `tig` binary's contract (docs/cli.md, "Exit codes and statuses"): for
+//! every input, the documented exit code, and with `--json` exactly one JSON
+//! object on stdout with a documented status. Runs the built binary.
+
+use serde_json::Value;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// What one run of `tig` gave.
+struct Run {
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+}
+
+impl Run {
+    /// Stdout as exactly one JSON object (serde_json rejects trailing data).
+    fn json(&self) -> Value {
+        let v: Value = serde_json::from_str(&self.stdout).unwrap_or_else(|e| {
+            panic!("stdout is not one JSON value ({e}): {:?}\nstderr: {}", self.stdout, self.stderr)
+        });
+        assert!(v.is_object(), "stdout is not a JSON object: {v}");
+        v
+    }
+
+    /// Asserts the exit code and the status of the one JSON object; returns it.
+    fn expect(&self, code: i32, status: &str) -> Value {
+        let v = self.json();
+        assert_eq!(
+            (self.code, v["status"].as_str()),
+            (Some(code), Some(status)),
+            "{v}\nstderr: {}",
+            self.stderr
+        );
+        v
+    }
+}
+
+/// Runs `tig ARGS` with `stdin` on standard input, giving up after 120 s
+/// (a debug build on a loaded machine).
+fn tig_with_stdin(args: &[&str], stdin: &[u8]) -> Run {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tig"))
+        .args(args)
+        .env_remove("TIG_HEALTH_ADDR")
+        .env_remove("TIG_LOADGEN_ADDR")
+        .env_remove("TIG_CLIENT_TLS_CA")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut input = child.stdin.take().unwrap();
+    // A command that never reads its input closes the pipe: ignore that.
+    let _ = input.write_all(stdin);
+    drop(input);
+    let t = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t.elapsed() > Duration::from_secs(120) {
+            let _ = child.kill();
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let out = child.wait_with_output().unwrap();
+    Run {
+        code: out.status.code(),
+        stdout: String::from_utf8(out.stdout).expect("stdout is UTF-8"),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    }
+}
+
+fn tig(args: &[&str]) -> Run {
+    tig_with_stdin(args, b"")
+}
+
+fn example(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/maps").join(name).to_string_lossy().into_owned()
+}
+
+/// A file of `bytes` in this test binary's scratch directory.
+fn scratch(name: &str, bytes: &[u8]) -> String {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("tig-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, bytes).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+/// Not UTF-8: a Latin-1 map name.
+const NOT_UTF8: &[u8] = b"{\"name\": \"caf\xe9\", \"bounds\": [0, 0, 100, 100]}";
+const MISSING: &str = "/nonexistent-dir/missing-map.json";
+
+/// A port nothing listens on (bound, then released).
+fn closed_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// The input failures every map-reading subcommand shares: a missing file, a
+/// non-UTF-8 file and an invalid map are `invalid` (exit 1) naming the file.
+fn map_input_failures(subcommand: &[&str]) {
+    let with = |map: &str| {
+        let mut args = subcommand.to_vec();
+        args.extend([map, "--json"]);
+        tig(&args)
+    };
+    let v = with(MISSING).expect(1, "invalid");
+    assert!(v["error"].as_str().unwrap().contains("missing-map.json"), "{v}");
+    assert_eq!(v["file"], MISSING);
+
+    let bad = scratch(&format!("{}-latin1.json", subcommand[0]), NOT_UTF8);
+    let v = with(&bad).expect(1, "invalid");
+    let error = v["error"].as_str().unwrap();
+    assert!(error.contains("not UTF-8") && error.contains("latin1.json"), "{v}");
+
+    let v = with(&example("invalid_a.json")).expect(1, "invalid");
+    assert!(v["error"].as_str().unwrap().contains("start"), "{v}");
+    assert!(v["file"].as_str().unwrap().ends_with("invalid_a.json"), "{v}");
+
+    let garbage = scratch(&format!("{}-garbage.json", subcommand[0]), b"{\"bounds\": [0, 0, \"x\"");
+    let v = with(&garbage).expect(1, "invalid");
+    assert!(v["error"].as_str().unwrap().contains("malformed map file"), "{v}");
+
+    // Without --json: nothing on stdout, the message on stderr.
+    let mut args = subcommand.to_vec();
+    args.push(MISSING);
+    let run = tig(&args);
+    assert_eq!(run.code, Some(1));
+    assert!(run.stdout.is_empty() && run.stderr.contains("missing-map.json"), "{}", run.stderr);
+}
+
+#[test]
+fn plan_reports_every_input_failure_as_invalid_with_exit_1() {
+    map_input_failures(&["plan"]);
+    let short = example("short_a.json");
+    for (flag, value, needle) in [
+        ("--sample-spacing", "-0.5", "--sample-spacing"),
+        ("--min-turn-radius", "0", "--min-turn-radius"),
+        ("--planner", "dijkstra", "dijkstra"),
+        ("--svg", "/nonexistent-dir/out.svg", "out.svg"),
+    ] {
+        // `--flag=value`: clap takes a bare `-0.5` for a flag (a usage error).
+        let v = tig(&["plan", &short, "--json", &format!("{flag}={value}")]).expect(1, "invalid");
+        assert!(v["error"].as_str().unwrap().contains(needle), "{flag}: {v}");
+    }
+    let v = tig(&["plan", &short, "--json", "--svg", "/nonexistent-dir/out.svg"]).expect(1, "invalid");
+    assert_eq!(v["file"], "/nonexistent-dir/out.svg");
+}
+
+#[test]
+fn plan_answers_ok_and_no_path_with_exit_0_and_2() {
+    let v = tig(&["plan", &example("short_a.json"), "--json"]).expect(0, "ok");
+    assert!(v["waypoints"].as_array().unwrap().len() >= 2, "{v}");
+    let v = tig(&["plan", &example("unreachable_a.json"), "--json"]).expect(2, "no_path");
+    assert!(!v["reason"].as_str().unwrap().is_empty(), "{v}");
+    // The expansion limit is a no-path answer too, not an error.
+    let v = tig(&["plan", &example("dense_a.json"), "--json", "--max-expansions", "1"]).expect(2, "no_path");
+    assert!(v["reason"].as_str().unwrap().contains("expansion"), "{v}");
+}
+
+#[test]
+fn plan_reads_the_map_from_standard_input_for_a_dash() {
+    let text = std::fs::read(example("short_a.json")).unwrap();
+    let from_file = tig(&["plan", &example("short_a.json"), "--json"]).expect(0, "ok");
+    let from_stdin = tig_with_stdin(&["plan", "-", "--json"], &text).expect(0, "ok");
+    assert_eq!(from_stdin["waypoints"], from_file["waypoints"]);
+    let v = tig_with_stdin(&["plan", "-", "--json"], NOT_UTF8).expect(1, "invalid");
+    assert_eq!(v["file"], "standard input");
+    assert!(v["error"].as_str().unwrap().contains("standard input is not UTF-8"), "{v}");
+    tig_with_stdin(&["plan", "-", "--json"], b"").expect(1, "invalid");
+}
+
+#[test]
+fn simulate_reports_invalid_input_and_never_says_ok_unless_reached() {
+    map_input_failures(&["simulate", "--mode", "partial"]);
+    let short = example("short_a.json");
+    let v = tig(&["simulate", &short, "--json", "--popups", MISSING]).expect(1, "invalid");
+    assert_eq!(v["file"], MISSING);
+    tig(&["simulate", &short, "--json", "--speed", "0"]).expect(1, "invalid");
+    let v = tig(&["simulate", &short, "--json"]).expect(0, "ok");
+    assert_eq!(v["outcome"], "reached");
+
+    // Partial mode: the known map already walls the goal off, so there is
+    // no initial path: unreachable (exit 2), not an invalid map.
+    let unreachable = example("unreachable_a.json");
+    let v = tig(&["simulate", &unreachable, "--json"]).expect(2, "unreachable");
+    assert!(!v["reason"].as_str().unwrap().is_empty(), "{v}");
+    // Unknown mode: the vehicle takes off and finds the wall in flight.
+    let v = tig(&["simulate", &unreachable, "--mode", "unknown", "--json"]).expect(2, "unreachable");
+    assert_eq!(v["outcome"], "unreachable");
+}
+
+#[test]
+fn simulate_reports_a_collision_with_exit_3() {
+    // A pop-up appearing on the vehicle at take-off cannot be avoided.
+    let popups = scratch(
+        "popup-on-start.json",
+        br#"{"popups": [{"id": "drop", "x": 5, "y": 5, "a": 4, "b": 4, "theta": 0, "appear_at_s": 0}]}"#,
+    );
+    let map = scratch(
+        "open-field.json",
+        br#"{"name": "open", "bounds": [0, 0, 100, 100], "safety_margin": 1,
+             "start": [5, 5], "goal": [95, 95], "obstacles": []}"#,
+    );
+    let v = tig(&["simulate", &map, "--popups", &popups, "--json"]).expect(3, "collision");
+    assert_eq!(v["collision"]["obstacle"], "drop");
+}
+
+/// A usage error is exit 64 with clap's message on stderr, and with `--json`
+/// also one JSON object with status `usage`; `--help` and `--version` are
+/// exit 0.
+#[test]
+fn usage_errors_exit_64_and_help_exits_0() {
+    let short = example("short_a.json");
+    let cases: &[&[&str]] = &[
+        &["plan", &short, "--json", "--no-smoth"],
+        &["plann", &short, "--json"],
+        &["plan", "--json"],
+        &["plan", &short, "--json", "--max-expansions", "many"],
+        &["simulate", &short, "--json", "--mode", "sideways"],
+        &["simulate", &short, "--json", "--rnage", "5"],
+        &["health", "--json", "--timeout", "5"],
+        &["loadgen", "--json", "--clients", "-3"],
+        &["plan", &short, "--json", "--sample-spacing", "-1"],
+    ];
+    for args in cases {
+        let run = tig(args);
+        let v = run.expect(64, "usage");
+        assert!(!v["error"].as_str().unwrap().is_empty(), "{args:?}: {v}");
+        assert!(run.stderr.contains("error:"), "{args:?}: {}", run.stderr);
+    }
+    for args in [
+        &["plan", &short, "--no-smoth"][..],
+        &["plann"],
+        &[],
+        &["gen", "--family", "huge", "--seed", "1"],
+        &["bench", "nope"],
+    ] {
+        let run = tig(args);
+        assert_eq!(run.code, Some(64), "{args:?}: {}", run.stderr);
+        assert!(run.stdout.is_empty(), "{args:?}: {}", run.stdout);
+    }
+    for args in [
+        &["--help"][..],
+        &["plan", "--help"],
+        &["simulate", "--json", "--help"],
+        &["health", "--help"],
+        &["loadgen", "--help"],
+        &["--version"],
+    ] {
+        let run = tig(args);
+        assert_eq!(run.code, Some(0), "{args:?}: {}", run.stderr);
+        assert!(run.stdout.contains("Usage") || run.stdout.starts_with("tig "), "{args:?}: {}", run.stdout);
+    }
+}
+
+#[test]
+fn health_reports_invalid_flags_and_an_absent_server() {
+    let addr = format!("127.0.0.1:{}", closed_port());
+    let v = tig(&["health", "--addr", &addr, "--timeout-ms", "2000", "--json"]).expect(1, "unavailable");
+    assert!(!v["error"].as_str().unwrap().is_empty(), "{v}");
+    let run = tig(&["health", "--addr", &addr, "--timeout-ms", "2000"]);
+    assert_eq!(run.code, Some(1));
+    assert!(run.stdout.starts_with("UNREACHABLE"), "{}", run.stdout);
+
+    let v = tig(&["health", "--addr", &addr, "--json", "--tls-domain", "x"]).expect(1, "invalid");
+    assert!(v["error"].as_str().unwrap().contains("--tls-ca"), "{v}");
+    let v = tig(&["health", "--addr", &addr, "--json", "--tls-ca", MISSING]).expect(1, "invalid");
+    assert!(v["error"].as_str().unwrap().contains("missing-map.json"), "{v}");
+}
+
+#[test]
+fn health_reports_a_serving_server_ok_and_an_unknown_service_not_serving() {
+    let port = closed_port();
+    let addr = format!("127.0.0.1:{port}");
+    let mut server = Command::new(env!("CARGO_BIN_EXE_tig"))
+        .args(["serve", "--addr", &addr])
+        .env_remove("TIG_TLS_CERT")
+        .env_remove("TIG_TLS_KEY")
+        .env_remove("TIG_TLS_CLIENT_CA")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    let up = loop {
+        let run = tig(&["health", "--addr", &addr, "--json"]);
+        if run.code == Some(0) || t.elapsed() > Duration::from_secs(60) {
+            break run;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let unknown = tig(&["health", "--addr", &addr, "--service", "no.such.Service", "--json"]);
+    let _ = server.kill();
+    let _ = server.wait();
+    let v = up.expect(0, "ok");
+    assert_eq!(v["serving_status"], "SERVING");
+    let v = unknown.expect(1, "not_serving");
+    assert_eq!(v["serving_status"], "SERVICE_UNKNOWN");
+}
+
+#[test]
+fn loadgen_reports_invalid_flags_and_an_absent_server() {
+    let addr = format!("127.0.0.1:{}", closed_port());
+    let v = tig(&["loadgen", "--addr", &addr, "--json", "--duration-s", "0.1"]).expect(1, "unavailable");
+    assert!(v["error"].as_str().unwrap().contains(&addr), "{v}");
+    let v = tig(&["loadgen", "--addr", &addr, "--json", "--clients", "0"]).expect(1, "invalid");
+    assert!(v["error"].as_str().unwrap().contains("--clients"), "{v}");
+    let v = tig(&["loadgen", "--addr", &addr, "--json", "--duration-s", "NaN"]).expect(1, "invalid");
+    assert!(v["error"].as_str().unwrap().contains("--duration-s"), "{v}");
+}
+
+#[test]
+fn gen_reports_an_unwritable_output_with_exit_1() {
+    let run = tig(&["gen", "--family", "short", "--seed", "1", "--out", "/nonexistent-dir/map.json"]);
+    assert_eq!(run.code, Some(1), "{}", run.stderr);
+    assert!(run.stderr.contains("/nonexistent-dir/map.json"), "{}", run.stderr);
+    // Its output is a map `tig plan -` reads.
+    let map = tig(&["gen", "--family", "short", "--seed", "1"]);
+    assert_eq!(map.code, Some(0));
+    let v = tig_with_stdin(&["plan", "-", "--json"], map.stdout.as_bytes()).json();
+    assert!(matches!(v["status"].as_str(), Some("ok" | "no_path")), "{v}");
+}
