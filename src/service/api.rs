@@ -5,7 +5,7 @@
 //! ([`super::store`], [`super::flights`], [`super::planning`]), off the async
 //! threads when it costs CPU, and convert the answer back.
 //!
-//! Writes run inside a second frame, [`Api::write`]: the domain call
+//! Writes run inside a second frame, `Api::write`: the domain call
 //! commits only while the caller still waits (see [`Caller`]), and an
 //! answer given to a request with a `request_id` is remembered for its
 //! retries ([`RequestIds`]).

@@ -3,7 +3,7 @@
 //! per-request timeout, a tracing span per RPC and HTTP/2 keep-alive pings.
 //!
 //! Only the planner service sits behind the global concurrency limit
-//! ([`Shed`]): a request that finds all `--concurrency-limit` slots taken is
+//! (`Shed`): a request that finds all `--concurrency-limit` slots taken is
 //! shed at once with RESOURCE_EXHAUSTED. Health and reflection answer from
 //! memory in microseconds and are not counted, so a saturated planner still
 //! answers its liveness probe SERVING (when they shared the limit, a busy
