@@ -215,8 +215,11 @@ pub fn plan_options(o: Option<&pb::PlanOptions>, map: &Map) -> Result<PlanSetup,
     let default = pb::PlanOptions::default();
     let o = o.unwrap_or(&default);
     let kind = planner_kind(o.planner)?;
-    let variant = kind.stig_variant().unwrap_or(Variant::CostSoFar);
-    let baseline = kind.stig_variant().is_none().then_some(kind);
+    // A baseline still carries an S-TIG setup: flights always fly S-TIG.
+    let (variant, baseline) = match kind.stig_variant() {
+        Some(variant) => (variant, None),
+        None => (Variant::CostSoFar, Some(kind)),
+    };
     if baseline.is_some() {
         let stig_only = [
             ("options.alpha", o.alpha.is_some()),
