@@ -40,6 +40,9 @@ pub struct ServeArgs {
     /// Events buffered per watch stream before a slow watcher gets RESYNC.
     #[arg(long, env = "TIG_WATCH_BUFFER", default_value_t = ServiceConfig::default().watch_buffer)]
     watch_buffer: usize,
+    /// Events kept per map for watches that resume with after_seq; from further back they get RESYNC and snapshots.
+    #[arg(long, env = "TIG_EVENT_HISTORY", default_value_t = ServiceConfig::default().event_history)]
+    event_history: usize,
     /// Longest a request may take, milliseconds (caps the client's deadline).
     #[arg(long, env = "TIG_REQUEST_TIMEOUT_MS", default_value_t = 30_000)]
     request_timeout_ms: u64,
@@ -92,6 +95,7 @@ impl ServeArgs {
             max_message_bytes: self.max_message_bytes,
             max_versions: self.max_versions,
             watch_buffer: self.watch_buffer,
+            event_history: self.event_history,
             request_timeout: Duration::from_millis(self.request_timeout_ms),
             concurrency_limit: self.concurrency_limit,
             flight_max_expansions: self.flight_max_expansions,

@@ -285,7 +285,8 @@ async fn fleet_phase(
             })
             .await?;
     }
-    let mut stream = client.watch_map(pb::WatchMapRequest { map_id: map_id.clone() }).await?.into_inner();
+    let mut stream =
+        client.watch_map(pb::WatchMapRequest { map_id: map_id.clone(), after_seq: None }).await?.into_inner();
     // The snapshots first.
     for _ in 0..n {
         stream.message().await?;

@@ -297,6 +297,9 @@ impl PlannerService for Api {
                 let (maps, s) = (api.maps.clone(), session.clone());
                 let expected = req.expected_version;
                 let version = blocking(move || maps.update_obstacles(&s, expected, &changes, &gate)).await?;
+                // On the map's stream before the answer: a watcher that
+                // resumes after it finds MAP_UPDATED.
+                api.flights.note_version(&session);
                 Ok(pb::UpdateObstaclesResponse {
                     map_id: session.id().to_string(),
                     version: version.version(),
@@ -406,10 +409,12 @@ impl PlannerService for Api {
             let flight = self.flights.get(&req.flight_id)?;
             let map = self.maps.map(flight.map_id())?;
             let maps = self.maps.clone();
+            let registry = self.flights.clone();
             self.write(deadline, &request_id, fingerprint, move |gate| async move {
-                let f = flight.clone();
+                let (f, m) = (flight.clone(), map.clone());
                 let (event, map_version) =
-                    blocking(move || f.report(&maps, &map, position, &sensed, &gate)).await?;
+                    blocking(move || f.report(&maps, &m, position, &sensed, &gate)).await?;
+                registry.note_version(&map);
                 Ok(pb::ReportProgressResponse {
                     flight: Some(flight.view(convert::pb_flight)),
                     event: event.map(|e| convert::pb_flight_event(&e)),
@@ -450,9 +455,10 @@ impl PlannerService for Api {
             if *self.stop.borrow() {
                 return Err(ServiceError::ShuttingDown);
             }
-            let flight = self.flights.get(&request.into_inner().flight_id)?;
+            let req = request.into_inner();
+            let flight = self.flights.get(&req.flight_id)?;
             let slot = self.watchers.reserve()?;
-            Ok(ReceiverStream::new(watch_flight(slot, flight, self.stop.clone())))
+            Ok(ReceiverStream::new(watch_flight(slot, flight, req.after_seq, self.stop.clone())?))
         })
         .await
     }
@@ -467,10 +473,11 @@ impl PlannerService for Api {
             if *self.stop.borrow() {
                 return Err(ServiceError::ShuttingDown);
             }
-            let map = self.maps.map(&request.into_inner().map_id)?;
+            let req = request.into_inner();
+            let map = self.maps.map(&req.map_id)?;
             let flights = self.flights.of_map(&map)?;
             let slot = self.watchers.reserve()?;
-            Ok(ReceiverStream::new(watch_map(slot, map, flights, self.stop.clone())))
+            Ok(ReceiverStream::new(watch_map(slot, map, flights, req.after_seq, self.stop.clone())?))
         })
         .await
     }

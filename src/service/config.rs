@@ -22,6 +22,9 @@ pub struct ServiceConfig {
     pub max_versions: usize,
     /// Events buffered per watch stream before the watcher is told to resync.
     pub watch_buffer: usize,
+    /// Events kept per map for watchers that resume (`after_seq`); a resume
+    /// from further back gets RESYNC and snapshots.
+    pub event_history: usize,
     /// Longest a unary request may take (the planner's deadline when the
     /// client sets none or a later one).
     pub request_timeout: Duration,
@@ -69,6 +72,7 @@ impl Default for ServiceConfig {
             max_message_bytes: 4 * 1024 * 1024,
             max_versions: 16,
             watch_buffer: 256,
+            event_history: 1024,
             request_timeout: Duration::from_secs(30),
             concurrency_limit: 256,
             flight_max_expansions: 50_000,

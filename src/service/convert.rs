@@ -3,7 +3,7 @@
 //! name the request field), and every answer and event of the domain is
 //! turned back into proto here. The domain modules never see a proto type.
 
-use super::events::{Blocked, EventKind, FlightEvent, FlightView, Mode, Phase};
+use super::events::{Blocked, EventKind, FlightEvent, FlightView, MapEvent, Mode, Phase};
 use super::flights::FlightSpec;
 use super::pb;
 use super::planning::{named_obstacles, PlanAnswer, PlanSetup};
@@ -542,6 +542,22 @@ pub fn pb_flight_event(ev: &FlightEvent) -> pb::FlightEvent {
         EventKind::Started | EventKind::Cleared | EventKind::Ended => {}
     }
     out
+}
+
+/// An event of map `map_id`'s stream.
+pub fn pb_map_event(map_id: &str, ev: &MapEvent) -> pb::FlightEvent {
+    let (kind, seq, version) = match ev {
+        MapEvent::Flight(ev) => return pb_flight_event(ev),
+        MapEvent::Updated { seq, version } => (pb::EventKind::MapUpdated, *seq, *version),
+        MapEvent::Deleted { seq, version } => (pb::EventKind::MapDeleted, *seq, *version),
+    };
+    pb::FlightEvent {
+        kind: kind as i32,
+        map_id: map_id.to_string(),
+        seq,
+        map_version: version,
+        ..Default::default()
+    }
 }
 
 #[cfg(test)]

@@ -93,7 +93,8 @@ pub struct FlightEvent {
     pub kind: EventKind,
     pub flight_id: String,
     pub map_id: String,
-    /// Per flight, +1 per published event.
+    /// The map stream's number of the event (one sequence per map, shared
+    /// by map changes and every flight on it; see [`super::feed`]).
     pub seq: u64,
     /// The map version the event was computed on.
     pub map_version: u64,
@@ -103,13 +104,25 @@ pub struct FlightEvent {
     pub paths: Option<Paths>,
 }
 
-/// What a map's watchers receive.
+/// One event of a map's stream, numbered in the map's sequence.
 #[derive(Debug, Clone)]
 pub enum MapEvent {
     /// An event of one of the map's flights.
     Flight(Arc<FlightEvent>),
-    /// The map was deleted: its watch streams end.
-    Deleted,
+    /// The map reached `version` (an obstacle update or sensed obstacles).
+    Updated { seq: u64, version: u64 },
+    /// The map was deleted at `version`: the last event of its stream.
+    Deleted { seq: u64, version: u64 },
+}
+
+impl MapEvent {
+    /// The event's number in the map's sequence.
+    pub fn seq(&self) -> u64 {
+        match self {
+            MapEvent::Flight(ev) => ev.seq,
+            MapEvent::Updated { seq, .. } | MapEvent::Deleted { seq, .. } => *seq,
+        }
+    }
 }
 
 /// A flight as it is now, borrowed under its lock (see
@@ -127,7 +140,7 @@ pub struct FlightView<'a> {
     pub raw_path: &'a [Point],
     pub flyable_path: &'a [Point],
     pub map_version: u64,
-    /// The number of the last event.
+    /// The map-sequence number of the flight's last event.
     pub seq: u64,
     pub n_known_obstacles: usize,
 }

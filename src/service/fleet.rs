@@ -1,11 +1,11 @@
 //! The registry of a server's flights: every flight by id and, per map
-//! session, its flights and their event channel; starting, ending and
-//! forgetting flights, deleting a map with its flights, and the per-map
+//! session, its flights and its event stream ([`MapFeed`]); starting, ending
+//! and forgetting flights, deleting a map with its flights, and the per-map
 //! worker that syncs a map's flights after each new version.
 
 use super::config::ServiceConfig;
 use super::deadline::CommitGate;
-use super::events::MapEvent;
+use super::feed::MapFeed;
 use super::flights::{take_off, FlightSession, FlightSpec};
 use super::status::{Limit, ServiceError};
 use super::store::{MapSession, Store};
@@ -14,13 +14,14 @@ use std::collections::BTreeMap;
 use std::future::Future;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
-use tokio::sync::{broadcast, watch};
+use tokio::sync::watch;
 
-/// The flights of one map session, and whether the map is gone.
+/// The flights of one map session, whether the map is gone, and its stream.
 pub struct MapFlights {
     members: Mutex<Members>,
-    /// Every event of every flight on the map, for `WatchMap`.
-    events: broadcast::Sender<MapEvent>,
+    /// The map's versions and every event of every flight on it, for
+    /// `WatchMap` (and the resume of `WatchFlight`).
+    feed: Arc<MapFeed>,
 }
 
 #[derive(Default)]
@@ -39,9 +40,9 @@ impl MapFlights {
         self.members().by_id.values().cloned().collect()
     }
 
-    /// Every later event of the map's flights.
-    pub fn subscribe(&self) -> broadcast::Receiver<MapEvent> {
-        self.events.subscribe()
+    /// The map's event stream.
+    pub fn feed(&self) -> &Arc<MapFeed> {
+        &self.feed
     }
 }
 
@@ -55,6 +56,7 @@ impl MapFlights {
 pub struct Flights {
     max_flights: usize,
     watch_buffer: usize,
+    event_history: usize,
     flight_max_expansions: usize,
     by_id: DashMap<String, Arc<FlightSession>>,
     /// By the map session's creation number, made when first needed.
@@ -70,6 +72,7 @@ impl Flights {
         Flights {
             max_flights: config.max_flights,
             watch_buffer: config.watch_buffer.max(1),
+            event_history: config.event_history,
             flight_max_expansions: config.flight_max_expansions,
             by_id: DashMap::new(),
             by_map: DashMap::new(),
@@ -91,11 +94,22 @@ impl Flights {
             dashmap::Entry::Vacant(slot) => slot
                 .insert(Arc::new(MapFlights {
                     members: Mutex::new(Members::default()),
-                    events: broadcast::channel(self.watch_buffer).0,
+                    // Version 1 is the map's creation, not an event: every
+                    // later version is (see `note_version`).
+                    feed: Arc::new(MapFeed::new(1, self.event_history, self.watch_buffer)),
                 }))
                 .clone(),
         };
         Ok(found)
+    }
+
+    /// Logs `map`'s versions up to its latest on its stream (a writer calls
+    /// it after each commit; versions are logged once each, in order).
+    pub fn note_version(&self, map: &MapSession) {
+        // A map deleted meanwhile has no stream to log on.
+        if let Ok(flights) = self.of_map(map) {
+            flights.feed.note_version(map.latest().version());
+        }
     }
 
     /// How many flights `map` has.
@@ -133,8 +147,8 @@ impl Flights {
     }
 
     /// Deletes the map (if still at `expected`) and ends its flights, then
-    /// closes the map's watch streams, so map watchers see every ENDED
-    /// first. Returns how many flights ended.
+    /// ends the map's stream with MAP_DELETED, so map watchers see every
+    /// ENDED first. Returns how many flights ended.
     pub fn delete_map(
         &self,
         store: &Store,
@@ -143,6 +157,7 @@ impl Flights {
         gate: &CommitGate,
     ) -> Result<usize, ServiceError> {
         let session = store.delete_map(map_id, expected, gate)?;
+        let version = session.latest().version();
         let Some((_, map_flights)) = self.by_map.remove(&session.created()) else { return Ok(0) };
         let flights: Vec<Arc<FlightSession>> = {
             let mut members = map_flights.members();
@@ -153,8 +168,7 @@ impl Flights {
             f.end();
             self.forget(None, f);
         }
-        // A send fails only when nobody watches.
-        let _ = map_flights.events.send(MapEvent::Deleted);
+        map_flights.feed.deleted(version);
         Ok(flights.len())
     }
 
@@ -201,7 +215,7 @@ impl Flights {
             flight,
             latest.version(),
             self.watch_buffer,
-            map_flights.events.clone(),
+            map_flights.feed.clone(),
         );
         match self.by_id.entry(id.clone()) {
             dashmap::Entry::Occupied(_) => {
@@ -276,6 +290,8 @@ impl Flights {
                     _ = stop.wait_for(|s| *s) => return,
                 }
                 let (Some(session), Some(registry)) = (map.upgrade(), flights.upgrade()) else { return };
+                // Writers note their versions; this catches any they did not.
+                registry.note_version(&session);
                 let on_map = registry.list_map(&session);
                 if on_map.is_empty() {
                     continue;

@@ -18,7 +18,9 @@
 //! that syncs them after each new version, are [`super::fleet`]'s.
 
 use super::deadline::CommitGate;
-use super::events::{Blocked, EventKind, FlightEvent, FlightView, MapEvent, Mode, Paths, Phase};
+use super::event_log::Gap;
+use super::events::{Blocked, EventKind, FlightEvent, FlightView, Mode, Paths, Phase};
+use super::feed::MapFeed;
 use super::planning::PlanSetup;
 use super::status::ServiceError;
 use super::store::{MapSession, MapVersion, ObstacleEdit, Store};
@@ -51,7 +53,7 @@ struct Inner {
     flight: Flight,
     /// The obstacles the flight knows, by id (the same as its scene's map).
     known: HashMap<ObstacleId, Obstacle>,
-    /// The number of the last event.
+    /// The map-sequence number of the last event.
     seq: u64,
     /// The map version the flight's path was last checked against.
     map_version: u64,
@@ -76,8 +78,8 @@ pub struct FlightSession {
     inner: Mutex<Inner>,
     /// The flight's own events, for `WatchFlight`.
     events: broadcast::Sender<Arc<FlightEvent>>,
-    /// The map's channel, for `WatchMap`.
-    map_events: broadcast::Sender<MapEvent>,
+    /// The map's stream, which numbers the flight's events.
+    feed: Arc<MapFeed>,
 }
 
 /// What `StartFlight` asked for, checked.
@@ -122,7 +124,7 @@ impl FlightSession {
         TakeOff { flight, cancel }: TakeOff,
         map_version: u64,
         watch_buffer: usize,
-        map_events: broadcast::Sender<MapEvent>,
+        feed: Arc<MapFeed>,
     ) -> Arc<FlightSession> {
         Arc::new(FlightSession {
             id,
@@ -140,7 +142,7 @@ impl FlightSession {
                 state: State::Active,
             }),
             events: broadcast::channel(watch_buffer).0,
-            map_events,
+            feed,
         })
     }
 
@@ -167,9 +169,17 @@ impl FlightSession {
         &self.map_id
     }
 
-    /// Every later event of this flight.
-    pub fn subscribe(&self) -> broadcast::Receiver<Arc<FlightEvent>> {
-        self.events.subscribe()
+    /// Every later event of this flight and, with `after`, its logged
+    /// events after that map-sequence number (or why the map's log cannot
+    /// give them all), in one step under the flight's lock.
+    #[allow(clippy::type_complexity)]
+    pub fn subscribe_after(
+        &self,
+        after: Option<u64>,
+    ) -> (Result<Vec<Arc<FlightEvent>>, Gap>, broadcast::Receiver<Arc<FlightEvent>>) {
+        let _inner = self.lock();
+        let replay = after.map_or(Ok(Vec::new()), |seq| self.feed.flight_events_after(&self.id, seq));
+        (replay, self.events.subscribe())
     }
 
     /// Calls `f` with the flight as it is now, under the flight's lock (so
@@ -196,26 +206,27 @@ impl FlightSession {
         })
     }
 
-    /// Bumps the sequence number and sends the event to both channels.
+    /// Numbers the event in the map's sequence, logs it on the map's
+    /// stream and sends it to the flight's watchers.
     fn publish(&self, inner: &mut Inner, kind: EventKind) -> Arc<FlightEvent> {
-        inner.seq += 1;
         let with_paths = matches!(kind, EventKind::Started | EventKind::Replanned(_) | EventKind::Cleared);
-        let ev = Arc::new(FlightEvent {
+        let now: &Inner = inner;
+        let ev = self.feed.publish_flight(now.map_version, |seq| FlightEvent {
             kind,
             flight_id: self.id.clone(),
             map_id: self.map_id.clone(),
-            seq: inner.seq,
-            map_version: inner.map_version,
-            phase: inner.state.phase(),
-            position: inner.flight.position(),
+            seq,
+            map_version: now.map_version,
+            phase: now.state.phase(),
+            position: now.flight.position(),
             paths: with_paths.then(|| Paths {
-                raw: inner.flight.raw_path().to_vec(),
-                flyable: inner.flight.flyable_path().to_vec(),
+                raw: now.flight.raw_path().to_vec(),
+                flyable: now.flight.flyable_path().to_vec(),
             }),
         });
+        inner.seq = ev.seq;
         // A send fails only when nobody watches; that is fine.
         let _ = self.events.send(ev.clone());
-        let _ = self.map_events.send(MapEvent::Flight(ev.clone()));
         ev
     }
 

@@ -12,8 +12,8 @@
 //! edge    server -> api, health                 the only modules that name pb:
 //!         api -> watch, convert, plan_cache     server, health, api, watch,
 //!         watch -> convert                      convert, plan_cache
-//! domain  fleet -> flights -> events -> planning
-//!         fleet, flights -> store
+//! domain  fleet -> flights -> feed -> event_log; feed, flights -> events
+//!         events -> planning;  fleet, flights -> store
 //! base    status, config, tls, deadline, page, cpu, request_ids
 //!         (used from any layer)
 //! ```
@@ -33,6 +33,9 @@
 //!   map deletion, the per-map background worker.
 //! - [`flights`]: one flight: its knowledge by mode, incremental replans,
 //!   the events it publishes.
+//! - [`feed`]: a map's event stream: one sequence for its versions and
+//!   every flight event on it, its bounded log, the live fan-out.
+//! - [`event_log`]: a bounded log of numbered events, for resuming watches.
 //! - [`events`]: flight events, blocked reasons and flight views, as
 //!   domain values.
 //! - [`store`]: map sessions as chains of immutable `Arc` versions.
@@ -53,7 +56,9 @@ pub mod config;
 pub mod convert;
 pub mod cpu;
 pub mod deadline;
+pub mod event_log;
 pub mod events;
+pub mod feed;
 pub mod fleet;
 pub mod flights;
 pub mod health;

@@ -123,8 +123,12 @@ pub enum ServiceError {
     /// A request with the same `request_id` is still being answered.
     #[error("request_id: the first request with this id is still in progress; retry shortly")]
     InProgress,
+    /// A position past the end of what exists (`after_seq` beyond a map's
+    /// last event); `field` is its path in the request.
+    #[error("{field}: {message}")]
+    OutOfRange { field: &'static str, message: String },
     /// The server is shutting down.
-    #[error("the server is shutting down")]
+    #[error("the server is shutting down: retry later or on another server")]
     ShuttingDown,
     /// A blocking task failed (panicked): a bug.
     #[error("internal error: {0}")]
@@ -166,6 +170,8 @@ impl ServiceError {
             ServiceError::NotCommitted { deadline: false } => Code::Cancelled,
             // gRPC's code for a concurrency conflict the client retries.
             ServiceError::InProgress => Code::Aborted,
+            // gRPC's code for "past the end": the client seeks too far.
+            ServiceError::OutOfRange { .. } => Code::OutOfRange,
             ServiceError::ShuttingDown => Code::Unavailable,
             ServiceError::Internal(_) => Code::Internal,
         }

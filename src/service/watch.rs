@@ -14,12 +14,22 @@
 //! events whose `seq` its snapshot already covers: events are published
 //! under the flight's lock, so nothing falls between the two.
 //!
+//! A watcher that resumes (`after_seq`) reads the map's event log and
+//! subscribes in one step ([`super::feed`]), so it gets the events after its
+//! number exactly once and no snapshot; when the log no longer holds them
+//! all, RESYNC and snapshots, as a watcher that fell behind.
+//!
+//! Streams end loudly: at shutdown every open stream ends with UNAVAILABLE
+//! ([`ServiceError::ShuttingDown`]), so a client knows to reconnect and
+//! resume instead of taking the end for the end of its flight or map.
+//!
 //! The channels carry the domain's `Arc<FlightEvent>`; each watcher converts
 //! an event to proto as it sends it, which costs what cloning the proto
 //! event did before (the paths are copied once per watcher either way).
 
-use super::convert::{pb_flight_event, pb_snapshot_event};
-use super::events::{EventKind, MapEvent};
+use super::convert::{pb_flight_event, pb_map_event, pb_snapshot_event};
+use super::event_log::Gap;
+use super::events::{EventKind, FlightEvent, MapEvent, Phase};
 use super::fleet::MapFlights;
 use super::flights::FlightSession;
 use super::pb;
@@ -64,28 +74,99 @@ impl Drop for WatcherSlot {
     }
 }
 
-/// Streams one flight. The stream ends after ENDED, or when the server
-/// stops, or as soon as the client goes away (its slot is free again at
-/// once, event or no event).
+/// How a stream starts.
+enum Start<E> {
+    /// SNAPSHOTs of the current state (a fresh watch).
+    Snapshot,
+    /// The logged events after the client's number, then live ones.
+    Replay(Vec<E>),
+    /// RESYNC (`missed` events) and SNAPSHOTs: the log no longer holds them.
+    Resync(u64),
+}
+
+/// How a watch with `after` starts, given what the log answered; a number
+/// never given out is OUT_OF_RANGE naming `after_seq`.
+fn start<E>(map_id: &str, after: Option<u64>, replay: Result<Vec<E>, Gap>) -> Result<Start<E>, ServiceError> {
+    match (after, replay) {
+        (None, _) => Ok(Start::Snapshot),
+        (Some(_), Ok(events)) => Ok(Start::Replay(events)),
+        (Some(seq), Err(Gap::Compacted { last, .. })) => Ok(Start::Resync(last - seq)),
+        (Some(seq), Err(Gap::Ahead { last })) => Err(ServiceError::OutOfRange {
+            field: "after_seq",
+            message: format!(
+                "{seq} is past the last event of map {map_id} ({last}): a number of another map, or \
+                 of an earlier map of this id; watch without after_seq"
+            ),
+        }),
+    }
+}
+
+/// Resolves when the server begins to shut down.
+async fn stopped(stop: &mut watch::Receiver<bool>) {
+    // The guard `wait_for` returns is not `Send`: drop it here, not across
+    // the stream's next await.
+    let _ = stop.wait_for(|s| *s).await;
+}
+
+/// Ends a stream at shutdown: UNAVAILABLE, so the client reconnects and
+/// resumes (a clean end would read as the end of the flight or map).
+async fn shutting_down(tx: &mpsc::Sender<WatchItem>) {
+    // A send fails only when the client is gone already.
+    let _ = tx.send(Err(ServiceError::ShuttingDown.into())).await;
+}
+
+/// Streams one flight: after `after` when given, else from a SNAPSHOT. The
+/// stream ends after ENDED (OK), when the server stops (UNAVAILABLE), or as
+/// soon as the client goes away (its slot is free again at once, event or
+/// no event).
 pub fn watch_flight(
     slot: WatcherSlot,
     flight: Arc<FlightSession>,
+    after: Option<u64>,
     mut stop: watch::Receiver<bool>,
-) -> mpsc::Receiver<WatchItem> {
+) -> Result<mpsc::Receiver<WatchItem>, ServiceError> {
+    let (replay, mut events) = flight.subscribe_after(after);
+    let begin = start(flight.map_id(), after, replay)?;
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
-    let mut events = flight.subscribe();
     tokio::spawn(async move {
         let _slot = slot;
-        let first = flight.view(pb_snapshot_event);
-        let mut seen = first.seq;
-        let ended = first.state == pb::FlightState::Ended as i32;
-        if tx.send(Ok(first)).await.is_err() || ended {
-            return;
+        let send_event = |ev: &FlightEvent| {
+            let ended = matches!(ev.kind, EventKind::Ended);
+            (pb_flight_event(ev), ended)
+        };
+        let mut seen = after.unwrap_or(0);
+        match begin {
+            Start::Snapshot | Start::Resync(_) => {
+                let snap = flight.view(pb_snapshot_event);
+                seen = snap.seq;
+                let ended = snap.state == pb::FlightState::Ended as i32;
+                if let Start::Resync(missed) = begin {
+                    if tx.send(Ok(resync(&snap, missed))).await.is_err() {
+                        return;
+                    }
+                }
+                if tx.send(Ok(snap)).await.is_err() || ended {
+                    return;
+                }
+            }
+            Start::Replay(logged) => {
+                for ev in logged {
+                    seen = ev.seq;
+                    let (out, ended) = send_event(&ev);
+                    if tx.send(Ok(out)).await.is_err() || ended {
+                        return;
+                    }
+                }
+                // Ended before the client's number: it saw ENDED already.
+                if flight.view(|v| v.phase == Phase::Ended && v.seq <= seen) {
+                    return;
+                }
+            }
         }
         loop {
             let next = tokio::select! {
                 r = events.recv() => r,
-                _ = stop.wait_for(|s| *s) => return,
+                _ = stopped(&mut stop) => return shutting_down(&tx).await,
                 // The client went away (its stream was reset or its
                 // connection closed): free the slot now, not at the next
                 // event, which on an idle flight or map may never come.
@@ -95,8 +176,8 @@ pub fn watch_flight(
                 Ok(ev) if ev.seq <= seen => {}
                 Ok(ev) => {
                     seen = ev.seq;
-                    let ended = matches!(ev.kind, EventKind::Ended);
-                    if tx.send(Ok(pb_flight_event(&ev))).await.is_err() || ended {
+                    let (out, ended) = send_event(&ev);
+                    if tx.send(Ok(out)).await.is_err() || ended {
                         return;
                     }
                 }
@@ -115,50 +196,95 @@ pub fn watch_flight(
             }
         }
     });
-    rx
+    Ok(rx)
 }
 
-/// Streams every flight of a map. The stream ends when the map is deleted,
-/// the server stops, or as soon as the client goes away.
+/// What a map watcher does with one event of the map's stream.
+enum Forward {
+    Sent,
+    /// The client is gone, or the event was the stream's last.
+    Stop,
+}
+
+/// Sends `ev` unless `seen` (the last seq sent per flight) says its
+/// flight's snapshot covers it.
+async fn forward(
+    tx: &mpsc::Sender<WatchItem>,
+    map_id: &str,
+    seen: &mut HashMap<String, u64>,
+    ev: &MapEvent,
+) -> Forward {
+    let last = match ev {
+        MapEvent::Flight(ev) => {
+            let last = seen.entry(ev.flight_id.clone()).or_insert(0);
+            if ev.seq <= *last {
+                return Forward::Sent;
+            }
+            *last = ev.seq;
+            if matches!(ev.kind, EventKind::Ended) {
+                seen.remove(&ev.flight_id);
+            }
+            false
+        }
+        MapEvent::Updated { .. } => false,
+        MapEvent::Deleted { .. } => true,
+    };
+    if tx.send(Ok(pb_map_event(map_id, ev))).await.is_err() || last {
+        Forward::Stop
+    } else {
+        Forward::Sent
+    }
+}
+
+/// Streams a map: after `after` when given, else from SNAPSHOTs. The stream
+/// ends after MAP_DELETED (OK), when the server stops (UNAVAILABLE), or as
+/// soon as the client goes away.
 pub fn watch_map(
     slot: WatcherSlot,
     map: Arc<MapSession>,
     flights: Arc<MapFlights>,
+    after: Option<u64>,
     mut stop: watch::Receiver<bool>,
-) -> mpsc::Receiver<WatchItem> {
+) -> Result<mpsc::Receiver<WatchItem>, ServiceError> {
+    let sub = flights.feed().subscribe_after(after);
+    let begin = start(map.id(), after, sub.replay)?;
+    let mut events = sub.live;
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
-    let mut events = flights.subscribe();
     tokio::spawn(async move {
         let _slot = slot;
         // Last seq sent per flight.
         let mut seen: HashMap<String, u64> = HashMap::new();
-        if send_snapshots(&tx, &map, &flights, &mut seen, None).await.is_err() {
+        let begun = match begin {
+            Start::Snapshot => send_snapshots(&tx, &map, &flights, &mut seen, None).await,
+            Start::Resync(missed) => send_snapshots(&tx, &map, &flights, &mut seen, Some(missed)).await,
+            Start::Replay(logged) => {
+                for ev in &logged {
+                    if let Forward::Stop = forward(&tx, map.id(), &mut seen, ev).await {
+                        return;
+                    }
+                }
+                Ok(())
+            }
+        };
+        if begun.is_err() {
             return;
         }
         loop {
             let next = tokio::select! {
                 r = events.recv() => r,
-                _ = stop.wait_for(|s| *s) => return,
+                _ = stopped(&mut stop) => return shutting_down(&tx).await,
                 // The client went away (its stream was reset or its
                 // connection closed): free the slot now, not at the next
                 // event, which on an idle flight or map may never come.
                 _ = tx.closed() => return,
             };
             match next {
-                Ok(MapEvent::Flight(ev)) => {
-                    let last = seen.entry(ev.flight_id.clone()).or_insert(0);
-                    if ev.seq <= *last {
-                        continue;
-                    }
-                    *last = ev.seq;
-                    if matches!(ev.kind, EventKind::Ended) {
-                        seen.remove(&ev.flight_id);
-                    }
-                    if tx.send(Ok(pb_flight_event(&ev))).await.is_err() {
+                Ok(ev) => {
+                    if let Forward::Stop = forward(&tx, map.id(), &mut seen, &ev).await {
                         return;
                     }
                 }
-                Ok(MapEvent::Deleted) | Err(broadcast::error::RecvError::Closed) => return,
+                Err(broadcast::error::RecvError::Closed) => return,
                 Err(broadcast::error::RecvError::Lagged(missed)) => {
                     if send_snapshots(&tx, &map, &flights, &mut seen, Some(missed)).await.is_err() {
                         return;
@@ -167,7 +293,7 @@ pub fn watch_map(
             }
         }
     });
-    rx
+    Ok(rx)
 }
 
 /// A RESYNC (when `missed` is given), then a SNAPSHOT of each of the map's

@@ -41,9 +41,13 @@ async fn an_obstacle_update_replans_blocked_flights_and_streams_the_subpath() {
     assert_eq!(low.state, pb::FlightState::Active as i32);
     assert_eq!((low.seq, low.map_version), (1, 1));
     c.start_flight(flight("high", 170.0)).await.unwrap();
-    let mut map_watch = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
-    let mut low_watch =
-        c.watch_flight(pb::WatchFlightRequest { flight_id: "low".into() }).await.unwrap().into_inner();
+    let mut map_watch =
+        c.watch_map(pb::WatchMapRequest { map_id: "m".into(), after_seq: None }).await.unwrap().into_inner();
+    let mut low_watch = c
+        .watch_flight(pb::WatchFlightRequest { flight_id: "low".into(), after_seq: None })
+        .await
+        .unwrap()
+        .into_inner();
     let snap = next_event(&mut low_watch).await;
     assert_eq!(snap.kind, pb::EventKind::Snapshot as i32);
     assert_eq!(snap.flyable_path, low.flyable_path);
@@ -60,7 +64,9 @@ async fn an_obstacle_update_replans_blocked_flights_and_streams_the_subpath() {
     let r = change(&mut c, "m", None, vec![add(circle(name("popup"), 300.0, 30.0, 8.0))]).await.unwrap();
     assert_eq!((r.version, r.n_flights), (2, 2));
     let ev = wait_for(&mut low_watch, "low", pb::EventKind::Replanned).await;
-    assert_eq!((ev.map_version, ev.seq), (2, 2));
+    // One sequence for the map: STARTED low 1, STARTED high 2, version 2 is
+    // 3, so the replan on it is 4.
+    assert_eq!((ev.map_version, ev.seq), (2, 4));
     assert_eq!(ev.blocked_by, vec![name("popup")]);
     assert!(ev.subpath.len() >= 2);
     assert!(ev.replaced.as_ref().unwrap().from_s_m < ev.replaced.as_ref().unwrap().to_s_m);
@@ -68,12 +74,17 @@ async fn an_obstacle_update_replans_blocked_flights_and_streams_the_subpath() {
     let v2 = scene_at(&mut c, "m", 2).await;
     verify_polyline(&v2, &core_points(&ev.flyable_path)).unwrap();
     verify_polyline(&v2, &core_points(&ev.subpath)).unwrap();
+    let updated = next_event(&mut map_watch).await;
+    assert_eq!((updated.kind, updated.seq, updated.map_version), (pb::EventKind::MapUpdated as i32, 3, 2));
+    assert!(updated.flight_id.is_empty());
     let from_map = next_event(&mut map_watch).await;
     assert_eq!(from_map, ev, "the map stream carries the same event");
 
-    // The next event on the map stream is the high flight's, at version 3:
-    // the first pop-up did not touch it.
+    // The next events on the map stream are version 3 and the high flight's
+    // replan on it: the first pop-up did not touch it.
     change(&mut c, "m", None, vec![add(circle(name("popup2"), 100.0, 170.0, 8.0))]).await.unwrap();
+    let updated = next_event(&mut map_watch).await;
+    assert_eq!((updated.kind, updated.seq, updated.map_version), (pb::EventKind::MapUpdated as i32, 5, 3));
     let ev = next_event(&mut map_watch).await;
     assert_eq!(
         (ev.flight_id.as_str(), ev.kind, ev.map_version),
@@ -124,7 +135,8 @@ async fn sensed_obstacles_reach_the_map_and_every_flight_by_its_mode() {
     c.start_flight(start("scout", pb::FlightMode::Unknown, 100.0)).await.unwrap();
     c.start_flight(start("known", pb::FlightMode::Known, 110.0)).await.unwrap();
     let partial = c.start_flight(start("partial", pb::FlightMode::Partial, 90.0)).await.unwrap().into_inner();
-    let mut map_watch = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
+    let mut map_watch =
+        c.watch_map(pb::WatchMapRequest { map_id: "m".into(), after_seq: None }).await.unwrap().into_inner();
     for _ in 0..3 {
         next_event(&mut map_watch).await;
     }

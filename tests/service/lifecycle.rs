@@ -89,9 +89,12 @@ async fn configured_limits_answer_resource_exhausted() {
         (k, msg.as_str()),
         (Code::ResourceExhausted, "limit of 1 active flights reached (raise it with --max-flights)")
     );
-    let _watch =
-        c.watch_flight(pb::WatchFlightRequest { flight_id: "f1".into() }).await.unwrap().into_inner();
-    let (k, _) = code(c.watch_map(pb::WatchMapRequest { map_id: "a".into() }).await);
+    let _watch = c
+        .watch_flight(pb::WatchFlightRequest { flight_id: "f1".into(), after_seq: None })
+        .await
+        .unwrap()
+        .into_inner();
+    let (k, _) = code(c.watch_map(pb::WatchMapRequest { map_id: "a".into(), after_seq: None }).await);
     assert_eq!(k, Code::ResourceExhausted);
     // Ending the flight frees its slot.
     c.end_flight(pb::EndFlightRequest { flight_id: "f1".into(), ..Default::default() }).await.unwrap();
@@ -134,7 +137,7 @@ async fn excess_concurrent_requests_are_shed() {
 }
 
 #[tokio::test]
-async fn shutdown_turns_health_not_serving_and_ends_streams_cleanly() {
+async fn shutdown_turns_health_not_serving_and_ends_watches_with_unavailable() {
     use tonic_health::pb::health_client::HealthClient;
     use tonic_health::pb::HealthCheckRequest;
 
@@ -142,8 +145,13 @@ async fn shutdown_turns_health_not_serving_and_ends_streams_cleanly() {
     let mut c = server.client().await;
     create(&mut c, "m", corridor()).await;
     low_lane_flight(&mut c, "m", "f").await;
-    let mut wf = c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
-    let mut wm = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
+    let mut wf = c
+        .watch_flight(pb::WatchFlightRequest { flight_id: "f".into(), after_seq: None })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut wm =
+        c.watch_map(pb::WatchMapRequest { map_id: "m".into(), after_seq: None }).await.unwrap().into_inner();
     next_event(&mut wf).await;
     next_event(&mut wm).await;
     let channel =
@@ -169,9 +177,13 @@ async fn shutdown_turns_health_not_serving_and_ends_streams_cleanly() {
         let status = next.expect("a status within 5 s").unwrap().map(|r| r.status);
         assert_eq!(status, Some(2), "{s:?} turned NOT_SERVING before the end");
     }
+    // Not a clean end, which a client would take for the end of its flight
+    // or map: UNAVAILABLE, "reconnect and resume".
     for w in [&mut wf, &mut wm] {
         let end = tokio::time::timeout(Duration::from_secs(5), w.message()).await.unwrap();
-        assert!(matches!(end, Ok(None)), "the stream ends with OK: {end:?}");
+        let status = end.expect_err("the watch ends with an error status");
+        assert_eq!(status.code(), Code::Unavailable, "{status:?}");
+        assert!(status.message().contains("shutting down"), "{status:?}");
     }
     let refused = tonic::transport::Endpoint::from_shared(addr).unwrap().connect().await;
     assert!(refused.is_err(), "the listener is closed");
@@ -188,7 +200,8 @@ async fn open_streams_do_not_hold_shutdown_to_the_drain_timeout() {
     let mut c = server.client().await;
     create(&mut c, "m", corridor()).await;
     low_lane_flight(&mut c, "m", "f").await;
-    let mut wm = c.watch_map(pb::WatchMapRequest { map_id: "m".into() }).await.unwrap().into_inner();
+    let mut wm =
+        c.watch_map(pb::WatchMapRequest { map_id: "m".into(), after_seq: None }).await.unwrap().into_inner();
     next_event(&mut wm).await;
     // The health watch on a connection of its own, as a load balancer's.
     let channel =
@@ -212,5 +225,5 @@ async fn open_streams_do_not_hold_shutdown_to_the_drain_timeout() {
     }
     assert_eq!(statuses, vec![2], "NOT_SERVING, then the end");
     let end = tokio::time::timeout(Duration::from_secs(5), wm.message()).await.unwrap();
-    assert!(matches!(end, Ok(None)), "the map watch ends with OK: {end:?}");
+    assert_eq!(end.expect_err("UNAVAILABLE").code(), Code::Unavailable, "the map watch ends loudly");
 }

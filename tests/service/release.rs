@@ -17,9 +17,9 @@ use crate::support::{code, config, corridor, create, low_lane_flight, next_event
 /// its first event (the stream is live on the server).
 async fn watch(c: &mut Client, flight: bool) -> Result<tonic::Streaming<pb::FlightEvent>, tonic::Status> {
     let mut stream = if flight {
-        c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into() }).await?.into_inner()
+        c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into(), after_seq: None }).await?.into_inner()
     } else {
-        c.watch_map(pb::WatchMapRequest { map_id: "idle".into() }).await?.into_inner()
+        c.watch_map(pb::WatchMapRequest { map_id: "idle".into(), after_seq: None }).await?.into_inner()
     };
     next_event(&mut stream).await;
     Ok(stream)
