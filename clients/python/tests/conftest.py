@@ -72,10 +72,12 @@ def _listening_addr(line: str) -> str | None:
     return None
 
 
-def start_server(binary: Path, *extra_args: str, timeout_s: float = 30.0, tls: TlsConfig | None = None) -> Server:
-    """Starts ``tig serve EXTRA_ARGS``; ``tls`` is how to reach it when the arguments turn TLS on."""
+def start_server(
+    binary: Path, *extra_args: str, timeout_s: float = 30.0, tls: TlsConfig | None = None, addr: str = "127.0.0.1:0"
+) -> Server:
+    """Starts ``tig serve EXTRA_ARGS`` on ``addr``; ``tls`` is how to reach it when the arguments turn TLS on."""
     proc = subprocess.Popen(
-        [str(binary), "serve", "--addr", "127.0.0.1:0", "--log-format", "json", *extra_args],
+        [str(binary), "serve", "--addr", addr, "--log-format", "json", *extra_args],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -122,8 +124,8 @@ def server_factory(tig_binary: Path) -> Iterator:
     """Starts servers with extra ``tig serve`` flags; stops them after the test."""
     started: list[Server] = []
 
-    def factory(*args: str, tls: TlsConfig | None = None) -> Server:
-        srv = start_server(tig_binary, *args, tls=tls)
+    def factory(*args: str, tls: TlsConfig | None = None, addr: str = "127.0.0.1:0") -> Server:
+        srv = start_server(tig_binary, *args, tls=tls, addr=addr)
         started.append(srv)
         return srv
 

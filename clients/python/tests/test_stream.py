@@ -128,5 +128,8 @@ def test_deleting_the_map_ends_flight_and_map_streams(client, unique_id):
     # The map's watcher gets the flight's ENDED too, then its stream closes.
     map_ended = map_col.next()
     assert map_ended is not None and map_ended.kind == EventKind.ENDED and map_ended.flight_id == flight.flight_id
+    # Then MAP_DELETED, the map stream's last event, and the stream closes.
+    deleted = map_col.next()
+    assert deleted is not None and deleted.kind == EventKind.MAP_DELETED and deleted.seq == map_ended.seq + 1
     assert map_col.next() is None
     assert map_col.error == [] and flight_col.error == []

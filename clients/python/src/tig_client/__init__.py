@@ -12,7 +12,7 @@ Layout:
 """
 
 from .aio import AsyncEventStream, AsyncPlannerClient
-from .client import DEFAULT, EventStream, PlannerClient
+from .client import DEFAULT, EventStream, PlannerClient, ResumingEventStream
 from .errors import (
     Aborted,
     AlreadyExists,
@@ -29,7 +29,7 @@ from .errors import (
     Unavailable,
     VersionMismatch,
 )
-from .options import ConnectionOptions, RetryPolicy, TlsConfig
+from .options import ConnectionOptions, ReconnectPolicy, RetryPolicy, TlsConfig
 from .types import (
     AddObstacle,
     Bounds,

@@ -266,14 +266,20 @@ class AsyncPlannerClient:
         req = pb.EndFlightRequest(flight_id=flight_id, request_id=request_id)
         await self._unary("EndFlight", req, idempotent=bool(request_id), timeout=timeout)
 
-    def watch_flight(self, flight_id: str, *, timeout: float | None = None) -> AsyncEventStream:
+    def watch_flight(
+        self, flight_id: str, *, after_seq: int | None = None, timeout: float | None = None
+    ) -> AsyncEventStream:
+        """As :meth:`PlannerClient.watch_flight` (``after_seq`` resumes; no ``reconnect=`` here yet)."""
         call = self._stub.WatchFlight(
-            pb.WatchFlightRequest(flight_id=flight_id), timeout=timeout, metadata=self.options.metadata or None
+            pb.WatchFlightRequest(flight_id=flight_id, after_seq=after_seq),
+            timeout=timeout,
+            metadata=self.options.metadata or None,
         )
         return AsyncEventStream(call, "WatchFlight")
 
-    def watch_map(self, map_id: str, *, timeout: float | None = None) -> AsyncEventStream:
+    def watch_map(self, map_id: str, *, after_seq: int | None = None, timeout: float | None = None) -> AsyncEventStream:
+        """As :meth:`PlannerClient.watch_map` (``after_seq`` resumes; no ``reconnect=`` here yet)."""
         call = self._stub.WatchMap(
-            pb.WatchMapRequest(map_id=map_id), timeout=timeout, metadata=self.options.metadata or None
+            pb.WatchMapRequest(map_id=map_id, after_seq=after_seq), timeout=timeout, metadata=self.options.metadata or None
         )
         return AsyncEventStream(call, "WatchMap")

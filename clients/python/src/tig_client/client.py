@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 import grpc
@@ -14,8 +15,9 @@ from . import _convert as cv
 from ._gen import planner_pb2 as pb
 from ._gen import planner_pb2_grpc as pb_grpc
 from .errors import TigError, from_rpc_error
-from .options import NO_RETRY, ConnectionOptions
+from .options import NO_RETRY, ConnectionOptions, ReconnectPolicy
 from .types import (
+    EventKind,
     Flight,
     FlightEvent,
     FlightMode,
@@ -59,8 +61,10 @@ def resolve_options(address: str | None, options: ConnectionOptions | None, over
 
 class EventStream(Iterator[FlightEvent]):
     """The events of a watch stream, as an iterator. Iteration ends when the server closes the
-    stream (the flight or map ended) or after :meth:`cancel`; a failure raises a
-    :class:`~tig_client.TigError`. Use it as a context manager to cancel on exit."""
+    stream (the flight ended, the map was deleted) or after :meth:`cancel`; a failure raises a
+    :class:`~tig_client.TigError`: when the server shuts down, an
+    :class:`~tig_client.Unavailable` (reconnect and resume with ``after_seq``, or use
+    ``reconnect=``, which does it). Use it as a context manager to cancel on exit."""
 
     def __init__(self, call: Any, method: str) -> None:
         self._call = call
@@ -85,6 +89,114 @@ class EventStream(Iterator[FlightEvent]):
         self._call.cancel()
 
     def __enter__(self) -> EventStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.cancel()
+
+
+class ResumingEventStream(Iterator[FlightEvent]):
+    """A watch stream that reconnects by itself and resumes from its last sequence number.
+
+    It iterates like :class:`EventStream`. When the stream breaks with a code of the
+    :class:`ReconnectPolicy` (UNAVAILABLE: the server shut down or restarted, the connection
+    broke), it waits (bounded exponential backoff) and opens the stream again with
+    ``after_seq`` = :attr:`last_seq`, so the server sends exactly the events it missed; when
+    the server no longer holds them, the server's RESYNC and SNAPSHOTs come instead. Without a
+    number yet (only SNAPSHOTs seen) it watches afresh and yields a RESYNC of its own
+    (``missed == 0``) before the new SNAPSHOTs, so a consumer always knows when its state is
+    replaced; the same when the server answers OUT_OF_RANGE (the number is not of this map: it
+    was deleted and created again). Events a SNAPSHOT already covers (a flight's events up to
+    its snapshot's ``seq``) are skipped. When the policy's attempts or time are used up, the
+    last error is raised; any other error (e.g. :class:`~tig_client.NotFound`: the flight ended
+    or the map is gone, as after a restart of a server with an in-memory store) is raised at
+    once. :attr:`reconnects` counts the streams opened again.
+    """
+
+    def __init__(
+        self, open_call: Callable[[int | None], Any], method: str, policy: ReconnectPolicy, after_seq: int | None
+    ) -> None:
+        self._open = open_call
+        self._method = method
+        self._policy = policy
+        #: The ``seq`` of the last event handled that was not a SNAPSHOT or RESYNC: where a
+        #: reconnect resumes (``None``: watch afresh).
+        self.last_seq: int | None = after_seq
+        #: How many times the stream was opened again after a break.
+        self.reconnects = 0
+        self._snapshot_seq: dict[str, int] = {}
+        self._cancelled = threading.Event()
+        self._attempt = 0
+        self._outage_since: float | None = None
+        self._fresh = False
+        self._pending: list[FlightEvent] = []
+        self._call = open_call(after_seq)
+
+    def __iter__(self) -> ResumingEventStream:
+        return self
+
+    def __next__(self) -> FlightEvent:
+        while True:
+            if self._pending:
+                return self._pending.pop(0)
+            try:
+                msg = next(self._call)
+            except grpc.RpcError as e:
+                if self._cancelled.is_set():
+                    raise StopIteration from None
+                self._recover(from_rpc_error(e, self._method), e)
+                continue
+            self._attempt, self._outage_since = 0, None
+            event = cv.read_event(msg)
+            if self._fresh:
+                self._fresh = False
+                self._pending.append(event)
+                return FlightEvent(EventKind.RESYNC, "", event.map_id, 0, event.map_version, event.state)
+            if self._handled(event):
+                return event
+
+    def _handled(self, event: FlightEvent) -> bool:
+        """Notes ``event``'s number; false when a SNAPSHOT already covers it."""
+        if event.kind == EventKind.RESYNC:
+            self.last_seq = None
+            self._snapshot_seq.clear()
+            return True
+        if event.kind == EventKind.SNAPSHOT:
+            self._snapshot_seq[event.flight_id] = event.seq
+            return True
+        self.last_seq = event.seq if self.last_seq is None else max(self.last_seq, event.seq)
+        return not (event.flight_id and event.seq <= self._snapshot_seq.get(event.flight_id, 0))
+
+    def _recover(self, err: TigError, cause: grpc.RpcError) -> None:
+        """Opens the stream again, or raises ``err``."""
+        if err.code == grpc.StatusCode.OUT_OF_RANGE and self.last_seq is not None:
+            self.last_seq = None
+        elif err.code in self._policy.reconnect_on:
+            now = time.monotonic()
+            if self._outage_since is None:
+                self._outage_since = now
+            self._attempt += 1
+            wait = self._policy.backoff_s(self._attempt)
+            timeout = self._policy.timeout_s
+            if self._attempt > self._policy.max_attempts or (
+                timeout is not None and now + wait - self._outage_since > timeout
+            ):
+                raise err from cause
+            if self._cancelled.wait(wait):
+                raise StopIteration from None
+        else:
+            raise err from cause
+        self._fresh = self.last_seq is None
+        self._snapshot_seq.clear()
+        self.reconnects += 1
+        self._call = self._open(self.last_seq)
+
+    def cancel(self) -> None:
+        """Closes the stream; a blocked ``next`` in another thread ends the iteration."""
+        self._cancelled.set()
+        self._call.cancel()
+
+    def __enter__(self) -> ResumingEventStream:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -314,17 +426,48 @@ class PlannerClient:
 
     # ---- streams ----------------------------------------------------------
 
-    def watch_flight(self, flight_id: str, *, timeout: float | None = None) -> EventStream:
-        """Streams one flight: a SNAPSHOT, then every event until it ends."""
-        call = self._stub.WatchFlight(
-            pb.WatchFlightRequest(flight_id=flight_id), timeout=timeout, metadata=self.options.metadata or None
-        )
-        return EventStream(call, "WatchFlight")
+    def _watch(
+        self, name: str, make: Callable[[int | None], Any], after_seq: int | None, reconnect: Any, timeout: Any
+    ) -> Any:
+        def open_call(seq: int | None) -> Any:
+            return getattr(self._stub, name)(make(seq), timeout=timeout, metadata=self.options.metadata or None)
 
-    def watch_map(self, map_id: str, *, timeout: float | None = None) -> EventStream:
-        """Streams every flight of a map: a SNAPSHOT per flight, then every event (new flights
-        arrive as STARTED)."""
-        call = self._stub.WatchMap(
-            pb.WatchMapRequest(map_id=map_id), timeout=timeout, metadata=self.options.metadata or None
-        )
-        return EventStream(call, "WatchMap")
+        if reconnect is None:
+            return EventStream(open_call(after_seq), name)
+        return ResumingEventStream(open_call, name, reconnect, after_seq)
+
+    def watch_flight(
+        self,
+        flight_id: str,
+        *,
+        after_seq: int | None = None,
+        reconnect: ReconnectPolicy | None = None,
+        timeout: float | None = None,
+    ) -> EventStream | ResumingEventStream:
+        """Streams one flight: a SNAPSHOT, then every event until it ends. With ``after_seq``
+        (the ``seq`` of the last event handled), the events after it instead of the SNAPSHOT
+        (or RESYNC and a SNAPSHOT when the server no longer holds them). With ``reconnect=``
+        (a :class:`ReconnectPolicy`), a :class:`ResumingEventStream` that reconnects and
+        resumes by itself."""
+
+        def make(seq: int | None) -> Any:
+            return pb.WatchFlightRequest(flight_id=flight_id, after_seq=seq)
+
+        return self._watch("WatchFlight", make, after_seq, reconnect, timeout)
+
+    def watch_map(
+        self,
+        map_id: str,
+        *,
+        after_seq: int | None = None,
+        reconnect: ReconnectPolicy | None = None,
+        timeout: float | None = None,
+    ) -> EventStream | ResumingEventStream:
+        """Streams a map: a SNAPSHOT per flight, then every event of the map's stream (its new
+        versions as MAP_UPDATED, its flights' events, new flights as STARTED, MAP_DELETED at
+        the end). ``after_seq`` and ``reconnect`` as for :meth:`watch_flight`."""
+
+        def make(seq: int | None) -> Any:
+            return pb.WatchMapRequest(map_id=map_id, after_seq=seq)
+
+        return self._watch("WatchMap", make, after_seq, reconnect, timeout)

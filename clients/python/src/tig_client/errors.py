@@ -14,7 +14,7 @@ catching it.
 exception             status codes (what the server means by it)
 ===================== ==============================================================
 InvalidArgument       INVALID_ARGUMENT (bad field; NaN, axes <= 0, malformed ids)
-OutOfRange            OUT_OF_RANGE (e.g. a request over the size limit)
+OutOfRange            OUT_OF_RANGE (e.g. a request over the size limit, an after_seq past a map's last event)
 NotFound              NOT_FOUND (unknown map, flight, version or obstacle)
 AlreadyExists         ALREADY_EXISTS (a taken map, flight or obstacle id)
 FailedPrecondition    FAILED_PRECONDITION (start, goal or position inside an obstacle)

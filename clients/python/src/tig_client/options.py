@@ -69,6 +69,35 @@ NO_RETRY = RetryPolicy(max_attempts=1)
 
 
 @dataclass(frozen=True, slots=True)
+class ReconnectPolicy:
+    """How a resuming watch (``watch_flight`` / ``watch_map`` with ``reconnect=``) reconnects
+    when its stream breaks with one of the codes in ``reconnect_on`` (by default UNAVAILABLE:
+    the server shut down or restarted, or the connection broke).
+
+    Each outage gets at most ``max_attempts`` tries to open the stream again, and at most
+    ``timeout_s`` seconds (``None``: no time bound), waiting ``initial_backoff_s``, growing by
+    ``multiplier`` up to ``max_backoff_s``, before each. An attempt succeeds once the new
+    stream delivers an event; then the count starts again. When they are used up the last
+    error is raised (an :class:`~tig_client.Unavailable`).
+    """
+
+    max_attempts: int = 10
+    timeout_s: float | None = 60.0
+    initial_backoff_s: float = 0.1
+    max_backoff_s: float = 5.0
+    multiplier: float = 2.0
+    reconnect_on: frozenset[grpc.StatusCode] = frozenset({grpc.StatusCode.UNAVAILABLE})
+
+    def __post_init__(self) -> None:
+        if self.max_attempts < 1:
+            raise ValueError("max_attempts must be >= 1")
+
+    def backoff_s(self, attempt: int) -> float:
+        """The wait before reconnect attempt number ``attempt`` (1-based)."""
+        return min(self.max_backoff_s, self.initial_backoff_s * self.multiplier ** (attempt - 1))
+
+
+@dataclass(frozen=True, slots=True)
 class ConnectionOptions:
     """How a client reaches the server.
 

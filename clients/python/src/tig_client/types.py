@@ -98,10 +98,15 @@ class EventKind(enum.IntEnum):
     #: The known obstacles block every way to the goal (``no_path``).
     BLOCKED = 4
     ENDED = 5
-    #: This watcher fell behind (``missed`` events); SNAPSHOTs follow.
+    #: This watcher fell behind or resumed after events no longer kept (``missed`` events);
+    #: SNAPSHOTs follow.
     RESYNC = 6
     #: A BLOCKED flight's path is clear again.
     CLEARED = 7
+    #: The map reached ``map_version`` (map streams; no ``flight_id``).
+    MAP_UPDATED = 8
+    #: The map was deleted: the last event of a map stream.
+    MAP_DELETED = 9
 
 
 class ReplanKind(enum.IntEnum):

@@ -67,6 +67,8 @@ class EventKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     EVENT_KIND_ENDED: _ClassVar[EventKind]
     EVENT_KIND_RESYNC: _ClassVar[EventKind]
     EVENT_KIND_CLEARED: _ClassVar[EventKind]
+    EVENT_KIND_MAP_UPDATED: _ClassVar[EventKind]
+    EVENT_KIND_MAP_DELETED: _ClassVar[EventKind]
 
 class ReplanKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -114,6 +116,8 @@ EVENT_KIND_BLOCKED: EventKind
 EVENT_KIND_ENDED: EventKind
 EVENT_KIND_RESYNC: EventKind
 EVENT_KIND_CLEARED: EventKind
+EVENT_KIND_MAP_UPDATED: EventKind
+EVENT_KIND_MAP_DELETED: EventKind
 REPLAN_KIND_UNSPECIFIED: ReplanKind
 REPLAN_KIND_SPLICE: ReplanKind
 REPLAN_KIND_FROM_POSITION: ReplanKind
@@ -521,16 +525,20 @@ class EndFlightResponse(_message.Message):
     def __init__(self) -> None: ...
 
 class WatchFlightRequest(_message.Message):
-    __slots__ = ("flight_id",)
+    __slots__ = ("flight_id", "after_seq")
     FLIGHT_ID_FIELD_NUMBER: _ClassVar[int]
+    AFTER_SEQ_FIELD_NUMBER: _ClassVar[int]
     flight_id: str
-    def __init__(self, flight_id: _Optional[str] = ...) -> None: ...
+    after_seq: int
+    def __init__(self, flight_id: _Optional[str] = ..., after_seq: _Optional[int] = ...) -> None: ...
 
 class WatchMapRequest(_message.Message):
-    __slots__ = ("map_id",)
+    __slots__ = ("map_id", "after_seq")
     MAP_ID_FIELD_NUMBER: _ClassVar[int]
+    AFTER_SEQ_FIELD_NUMBER: _ClassVar[int]
     map_id: str
-    def __init__(self, map_id: _Optional[str] = ...) -> None: ...
+    after_seq: int
+    def __init__(self, map_id: _Optional[str] = ..., after_seq: _Optional[int] = ...) -> None: ...
 
 class Replaced(_message.Message):
     __slots__ = ("from_idx", "to_idx", "from_s_m", "to_s_m")

@@ -129,7 +129,8 @@ class PlannerServiceServicer:
         raise NotImplementedError('Method not implemented!')
 
     def DeleteMap(self, request, context):
-        """Deletes a map; its flights end (their watchers get an ENDED event).
+        """Deletes a map; its flights end (their watchers get an ENDED event), and
+        its map watchers get MAP_DELETED, the last event of the map's stream.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -188,15 +189,19 @@ class PlannerServiceServicer:
         raise NotImplementedError('Method not implemented!')
 
     def WatchFlight(self, request, context):
-        """Streams one flight: a SNAPSHOT of its current path, then every event.
+        """Streams one flight: a SNAPSHOT of its current path, then every event
+        (or, with `after_seq`, the events after it, then every event). See
+        "Watch streams" below.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
     def WatchMap(self, request, context):
-        """Streams every flight of a map: a SNAPSHOT per flight, then every event of
-        every flight (new flights arrive as STARTED).
+        """Streams a map: a SNAPSHOT per flight, then every event of the map's
+        stream: its new versions (MAP_UPDATED), every event of every flight (new
+        flights arrive as STARTED), and MAP_DELETED at the end (or, with
+        `after_seq`, the events after it, then every event).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
