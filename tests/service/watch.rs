@@ -437,3 +437,86 @@ async fn an_after_seq_past_the_last_event_is_out_of_range_naming_it() {
 fn num_id(k: i64) -> pb::ObstacleId {
     pb::ObstacleId { kind: Some(pb::obstacle_id::Kind::Num(100 + k)) }
 }
+
+#[tokio::test]
+async fn a_watcher_that_keeps_dropping_and_resuming_under_concurrent_writers_misses_nothing() {
+    let server = Server::start(config()).await;
+    let mut c = server.client().await;
+    create(&mut c, "m", corridor()).await;
+    low_lane_flight(&mut c, "m", "low").await;
+    // Writers: map versions from three clients at once, and flights that
+    // start and end (STARTED, ENDED), all on one map's sequence.
+    let mut writers = Vec::new();
+    for w in 0..3i64 {
+        let mut c = server.client().await;
+        writers.push(tokio::spawn(async move {
+            for k in 0..25i64 {
+                let id = num_id(1000 * (w + 1) + k);
+                change(
+                    &mut c,
+                    "m",
+                    None,
+                    vec![add(circle(id, 20.0 + 15.0 * k as f64, 150.0 + 10.0 * w as f64, 2.0))],
+                )
+                .await
+                .unwrap();
+                if k % 8 == 0 {
+                    let f = format!("w{w}-{k}");
+                    c.start_flight(pb::StartFlightRequest {
+                        map_id: "m".into(),
+                        flight_id: f.clone(),
+                        start: Some(p(10.0, 40.0)),
+                        goal: Some(p(390.0, 40.0)),
+                        ..Default::default()
+                    })
+                    .await
+                    .unwrap();
+                    c.end_flight(pb::EndFlightRequest { flight_id: f, ..Default::default() }).await.unwrap();
+                }
+            }
+        }));
+    }
+    // The watcher reads a few events, goes away, resumes after the last.
+    let mut got: Vec<pb::FlightEvent> = vec![];
+    let mut last = 0;
+    let mut resumes = 0;
+    while writers.iter().any(|w| !w.is_finished()) || resumes < 3 {
+        let mut w = watch_map(&mut c, Some(last)).await;
+        for _ in 0..(1 + resumes % 5) {
+            match tokio::time::timeout(Duration::from_millis(200), w.message()).await {
+                Ok(Ok(Some(ev))) => {
+                    assert_ne!(ev.kind, pb::EventKind::Snapshot as i32, "a resume sends no snapshot");
+                    assert_ne!(ev.kind, pb::EventKind::Resync as i32, "nothing was compacted");
+                    last = ev.seq;
+                    got.push(ev);
+                }
+                Ok(other) => panic!("{other:?}"),
+                Err(_) => break,
+            }
+        }
+        resumes += 1;
+    }
+    for w in writers {
+        w.await.unwrap();
+    }
+    // Drain the rest, then compare with the map's whole log.
+    let mut w = watch_map(&mut c, Some(last)).await;
+    while let Ok(Ok(Some(ev))) = tokio::time::timeout(Duration::from_millis(300), w.message()).await {
+        got.push(ev);
+    }
+    let mut all = watch_map(&mut c, Some(0)).await;
+    let mut whole = vec![];
+    while let Ok(Ok(Some(ev))) = tokio::time::timeout(Duration::from_millis(300), all.message()).await {
+        whole.push(ev);
+    }
+    // STARTED low, 75 versions, 12 flights started and ended.
+    assert_eq!(whole.len(), 1 + 75 + 24, "{:?}", kinds(&whole));
+    assert_eq!(whole.iter().map(|e| e.seq).collect::<Vec<_>>(), (1..=whole.len() as u64).collect::<Vec<_>>());
+    assert!(resumes > 10, "{resumes} resumes");
+    assert_eq!(got, whole, "resumed {resumes} times: every event once, in order");
+    // Each version appears once, in order.
+    let versions: Vec<u64> =
+        whole.iter().filter(|e| e.kind == pb::EventKind::MapUpdated as i32).map(|e| e.map_version).collect();
+    assert_eq!(versions, (2..=76).collect::<Vec<_>>());
+    server.shutdown().await;
+}
