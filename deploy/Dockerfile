@@ -33,11 +33,15 @@ FROM ${RUNTIME_IMAGE} AS runtime
 # A passwd/group naming the unprivileged user (uid 10001), for tools that
 # look the user up; the process needs nothing else from the filesystem.
 COPY deploy/rootfs/etc/passwd deploy/rootfs/etc/group /etc/
+# The durable store's directory, owned by the server's user: a named volume
+# mounted here starts with this owner (docker-compose.yml).
+COPY --chown=10001:10001 deploy/rootfs/data/ /data/
 USER 10001:10001
 # Configuration is by environment variable (every `tig serve` flag has one,
 # see `tig serve --help`). Listen on all interfaces inside the container;
 # the health probe asks the server over loopback.
 ENV TIG_ADDR=0.0.0.0:50051 \
+    TIG_DATA_DIR=/data \
     TIG_HEALTH_ADDR=127.0.0.1:50051 \
     TIG_LOG_FORMAT=json \
     TIG_LOG=info

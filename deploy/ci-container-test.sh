@@ -158,9 +158,10 @@ import sys
 from tig_client import PlannerClient
 with PlannerClient(sys.argv[1], timeout_s=5) as c:
     c.wait_until_serving(30)
-    # The store is in memory: a restarted planner starts empty.
-    assert c.list_maps() == [], "expected an empty store after restart"
-    print("python client: serving after restart, store empty as documented")
+    # The store is durable (redb in the tig-data volume): the map is still there.
+    ids = [m.map_id for m in c.list_maps()]
+    assert ids == ["ci-map"], ids
+    print("python client: serving after restart, maps kept:", ids)
 EOF
 
 printf '\n==> container: passed in %ss\n' "$((SECONDS - t0))"

@@ -31,6 +31,10 @@ services:
       TIG_REQUEST_TIMEOUT_MS: ${TIG_REQUEST_TIMEOUT_MS:-30000}
       TIG_CONCURRENCY_LIMIT: ${TIG_CONCURRENCY_LIMIT:-256}
       TIG_DRAIN_TIMEOUT_MS: ${TIG_DRAIN_TIMEOUT_MS:-10000}
+      # Maps, versions and flights survive restarts in the named volume below.
+      TIG_STORE: ${TIG_STORE:-redb}
+      TIG_DATA_DIR: /data
+      TIG_MAX_VERSIONS: ${TIG_MAX_VERSIONS:-16}
     ports:
       - "${TIG_HOST_ADDR:-127.0.0.1}:${TIG_PORT:-50051}:50051"
     healthcheck:
@@ -45,7 +49,10 @@ services:
     restart: unless-stopped
     # Longer than TIG_DRAIN_TIMEOUT_MS, so the graceful drain finishes before SIGKILL.
     stop_grace_period: 15s
+    # Read-only but for the data volume.
     read_only: true
+    volumes:
+      - tig-data:/data
     cap_drop: [ALL]
     security_opt: ["no-new-privileges:true"]
 
@@ -68,3 +75,8 @@ services:
     read_only: true
     cap_drop: [ALL]
     security_opt: ["no-new-privileges:true"]
+
+volumes:
+  # The planner's durable store (redb). `docker-compose down` keeps it;
+  # `down -v` deletes it.
+  tig-data:

@@ -275,7 +275,7 @@ fn health_reports_a_serving_server_ok_and_an_unknown_service_not_serving() {
     let port = closed_port();
     let addr = format!("127.0.0.1:{port}");
     let mut server = Command::new(env!("CARGO_BIN_EXE_tig"))
-        .args(["serve", "--addr", &addr])
+        .args(["serve", "--store", "memory", "--addr", &addr])
         .env_remove("TIG_TLS_CERT")
         .env_remove("TIG_TLS_KEY")
         .env_remove("TIG_TLS_CLIENT_CA")

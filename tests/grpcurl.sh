@@ -23,7 +23,7 @@ command -v grpcurl >/dev/null || fail "grpcurl is not on PATH after pip install"
 cargo build --quiet --bin tig
 tig="${CARGO_TARGET_DIR:-target}/debug/tig"
 work="$(mktemp -d)"
-"$tig" serve --addr 127.0.0.1:0 --log-format json >"$work/serve.log" 2>&1 &
+"$tig" serve --store memory --addr 127.0.0.1:0 --log-format json >"$work/serve.log" 2>&1 &
 server=$!
 cleanup() {
     kill "$server" 2>/dev/null || true

@@ -1,10 +1,12 @@
-//! `tig serve`: the gRPC server with its in-memory store. Every flag has an
-//! environment variable (`TIG_*`), for containers.
+//! `tig serve`: the gRPC server, its state durable in `--data-dir` (redb, the
+//! default) or in memory (`--store memory`). Every flag has an environment
+//! variable (`TIG_*`), for containers.
 
 use super::connect::read_pem;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
+use tig_planner::service::storage::StoreChoice;
 use tig_planner::service::tls::TlsPem;
 use tig_planner::service::{self, ServiceConfig};
 
@@ -19,6 +21,13 @@ pub struct ServeArgs {
     /// Log filter (tracing-subscriber EnvFilter syntax), e.g. info or tig_planner=debug.
     #[arg(long, env = "TIG_LOG", default_value = "info")]
     log: String,
+    /// Where maps, versions, flights and request ids are kept: redb (on disk in --data-dir, every
+    /// acknowledged write fsynced) or memory (lost when the server stops).
+    #[arg(long, env = "TIG_STORE", default_value = "redb", value_parser = ["redb", "memory"])]
+    store: String,
+    /// The directory of the redb store (created if missing; one server at a time: it is locked).
+    #[arg(long, env = "TIG_DATA_DIR", default_value = "tig-data")]
+    data_dir: PathBuf,
     /// Map sessions at most.
     #[arg(long, env = "TIG_MAX_MAPS", default_value_t = ServiceConfig::default().max_maps)]
     max_maps: usize,
@@ -34,7 +43,7 @@ pub struct ServeArgs {
     /// Largest request message, bytes.
     #[arg(long, env = "TIG_MAX_MESSAGE_BYTES", default_value_t = ServiceConfig::default().max_message_bytes)]
     max_message_bytes: usize,
-    /// Versions of each map kept for planning at an older version.
+    /// Versions of each map kept for planning at an older version (also what a restart restores).
     #[arg(long, env = "TIG_MAX_VERSIONS", default_value_t = ServiceConfig::default().max_versions)]
     max_versions: usize,
     /// Events buffered per watch stream before a slow watcher gets RESYNC.
@@ -104,6 +113,10 @@ impl ServeArgs {
                 .then(|| Duration::from_millis(self.http2_keepalive_interval_ms)),
             http2_keepalive_timeout: Duration::from_millis(self.http2_keepalive_timeout_ms),
             tls: self.tls()?,
+            store: match self.store.as_str() {
+                "memory" => StoreChoice::Memory,
+                _ => StoreChoice::Redb(self.data_dir.clone()),
+            },
         })
     }
 

@@ -20,13 +20,13 @@ use super::pb;
 use super::pb::planner_service_server::PlannerService;
 use super::plan_cache::PlanCache;
 use super::planning::{check_endpoints, Planning};
-use super::request_ids::{Begin, RequestIds};
+use super::request_ids::{fingerprint as fnv_fingerprint, Begin, RequestIds};
 use super::status::ServiceError;
+use super::storage::{Storage, StorageError};
 use super::store::Store;
 use super::watch::{watch_flight, watch_map, WatchItem, Watchers};
 use prost::Message;
 use std::future::Future;
-use std::hash::{Hash, Hasher};
 use std::sync::Arc;
 use std::time::Instant;
 use tig_core::scene::Scene;
@@ -69,16 +69,45 @@ enum Resolved {
 }
 
 impl Api {
-    pub fn new(config: ServiceConfig, stop: watch::Receiver<bool>) -> Api {
-        Api {
-            flights: Arc::new(Flights::new(&config)),
+    /// Opens the store `config.store` names and restores what it holds:
+    /// maps at their latest version with their retained history, flights
+    /// (their map workers start at once and check every restored flight on
+    /// the latest map in the background: the server may answer before every
+    /// flight has been checked again), and the request-id log. Must run
+    /// inside a tokio runtime (it spawns the map workers). CPU and I/O:
+    /// call it before serving.
+    pub fn open(config: ServiceConfig, stop: watch::Receiver<bool>) -> Result<Api, OpenError> {
+        let storage = Arc::new(Storage::open(&config.store)?);
+        let loaded = storage.load()?;
+        let (n_maps, n_flights, n_requests) =
+            (loaded.maps.len(), loaded.flights.len(), loaded.requests.len());
+        let maps = Arc::new(Store::new(config.clone(), storage.clone()));
+        maps.restore(loaded.maps, loaded.next_created)?;
+        let flights = Arc::new(Flights::new(&config, storage.clone()));
+        let restored = flights.restore(&maps, loaded.flights, loaded.next_flight);
+        let request_ids =
+            Arc::new(RequestIds::new(config.request_id_ttl, config.request_id_cache_bytes, storage.clone()));
+        request_ids.restore(loaded.requests);
+        for session in maps.list_maps() {
+            tokio::spawn(flights.worker(&session, stop.clone()));
+        }
+        tracing::info!(
+            store = %storage.describe(),
+            maps = n_maps,
+            flights = restored,
+            flights_dropped = n_flights - restored,
+            request_ids = n_requests,
+            "store opened"
+        );
+        Ok(Api {
+            flights,
             watchers: Arc::new(Watchers::new(config.max_watchers)),
             planning: Planning::new(config.plan_workers),
             plan_cache: Arc::new(PlanCache::new(config.plan_cache_bytes)),
-            request_ids: Arc::new(RequestIds::new(config.request_id_ttl, config.request_id_cache_bytes)),
-            maps: Arc::new(Store::new(config)),
+            request_ids,
+            maps,
             stop,
-        }
+        })
     }
 
     /// The instant `request` must be answered by, counted from its arrival.
@@ -112,11 +141,16 @@ impl Api {
             Begin::Fresh(ticket) => ticket,
         };
         let caller = Caller::new(deadline);
-        let run = work(caller.gate());
+        let run = work(caller.gate().with_request(ticket.key()));
         let mut task = tokio::spawn(async move {
             let result = run.await;
             if let Ok(answer) = &result {
-                ticket.finish(answer.encode_to_vec());
+                if let Some(saving) = ticket.finish(answer.encode_to_vec()) {
+                    // Saved before the answer leaves, so a retry after a
+                    // restart gets it; only a crash between the write's
+                    // commit and this one loses it (see `request_ids`).
+                    let _ = tokio::task::spawn_blocking(move || saving.run()).await;
+                }
             }
             result
         });
@@ -184,12 +218,21 @@ fn fit<T: prost::Message>(answer: T, max: usize) -> Result<T, ServiceError> {
 
 /// What a retry must match to be answered from the request-id log: the RPC
 /// and the request's encoding (its `request_id` already taken out). A 64-bit
-/// hash, so the log keeps 8 bytes per request rather than a copy of it.
+/// hash ([`super::request_ids::fingerprint`], fixed since it is stored), so
+/// the log keeps 8 bytes per request rather than a copy of it.
 fn fingerprint(rpc: &str, request: &impl Message) -> u64 {
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    rpc.hash(&mut h);
-    request.encode_to_vec().hash(&mut h);
-    h.finish()
+    fnv_fingerprint(rpc, &request.encode_to_vec())
+}
+
+/// Why the service could not start on its store.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    #[error(transparent)]
+    Storage(#[from] StorageError),
+    /// A stored map did not rebuild (it was valid when stored: a bug, or a
+    /// file edited by hand).
+    #[error("restoring the store: {0}")]
+    Restore(#[from] ServiceError),
 }
 
 /// The frame of every handler: runs `work`, logs its outcome and time inside
@@ -273,7 +316,10 @@ impl PlannerService for Api {
             let fingerprint = fingerprint("DeleteMap", &req);
             let api = self.clone();
             self.write(deadline, &request_id, fingerprint, move |gate| async move {
-                let ended = api.flights.delete_map(&api.maps, &req.map_id, req.expected_version, &gate)?;
+                let (flights, maps) = (api.flights.clone(), api.maps.clone());
+                let ended =
+                    blocking(move || flights.delete_map(&maps, &req.map_id, req.expected_version, &gate))
+                        .await?;
                 Ok(pb::DeleteMapResponse { n_flights_ended: ended as u32 })
             })
             .await
@@ -432,7 +478,8 @@ impl PlannerService for Api {
             let fingerprint = fingerprint("EndFlight", &req);
             let api = self.clone();
             self.write(deadline, &request_id, fingerprint, move |gate| async move {
-                api.flights.end(&api.maps, &req.flight_id, &gate)?;
+                let (flights, maps) = (api.flights.clone(), api.maps.clone());
+                blocking(move || flights.end(&maps, &req.flight_id, &gate)).await?;
                 Ok(pb::EndFlightResponse {})
             })
             .await

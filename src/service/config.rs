@@ -1,6 +1,7 @@
 //! The service's limits and tunables. `tig serve` fills them from flags and
 //! environment variables; tests build them directly.
 
+use super::storage::StoreChoice;
 use super::tls::TlsPem;
 use std::time::Duration;
 
@@ -57,6 +58,10 @@ pub struct ServiceConfig {
     pub http2_keepalive_timeout: Duration,
     /// Serve TLS (mutual with a client CA) instead of plaintext.
     pub tls: Option<TlsPem>,
+    /// Where maps, versions, flights and request ids are kept. The library
+    /// default is memory (tests); `tig serve` defaults to redb in
+    /// `./tig-data`.
+    pub store: StoreChoice,
 }
 
 impl Default for ServiceConfig {
@@ -80,6 +85,7 @@ impl Default for ServiceConfig {
             http2_keepalive_interval: Some(Duration::from_secs(20)),
             http2_keepalive_timeout: Duration::from_secs(10),
             tls: None,
+            store: StoreChoice::Memory,
         }
     }
 }

@@ -10,6 +10,7 @@
 //! [`Budget`]: tig_core::planner::Budget
 
 use super::status::ServiceError;
+use super::storage::Write;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -106,7 +107,7 @@ impl Caller {
 
     /// The gate the write checks at its commit point.
     pub fn gate(&self) -> CommitGate {
-        CommitGate { state: Some(self.state.clone()), deadline: Some(self.deadline) }
+        CommitGate { state: Some(self.state.clone()), deadline: Some(self.deadline), request: None }
     }
 
     /// Gives up because the deadline passed. True when the write had not
@@ -133,13 +134,46 @@ impl Drop for Caller {
 pub struct CommitGate {
     state: Option<Arc<AtomicU8>>,
     deadline: Option<Instant>,
+    /// The write's `request_id`, whose record goes into the store in the
+    /// same transaction as the write ([`CommitGate::record`]).
+    request: Option<Arc<RequestKey>>,
+}
+
+/// A write's `request_id` and what a retry must match.
+#[derive(Debug)]
+pub struct RequestKey {
+    pub id: String,
+    pub fingerprint: u64,
+    /// When the request arrived, Unix milliseconds (the log's time to live
+    /// counts from it after a restart).
+    pub at_unix_ms: u64,
 }
 
 impl CommitGate {
     /// A gate that always opens: for writes no client waits on (tests, and
     /// steps of a write whose gate was already passed).
     pub fn open() -> CommitGate {
-        CommitGate { state: None, deadline: None }
+        CommitGate { state: None, deadline: None, request: None }
+    }
+
+    /// The same gate, answering for the write sent with `request`.
+    pub fn with_request(mut self, request: Option<Arc<RequestKey>>) -> CommitGate {
+        self.request = request;
+        self
+    }
+
+    /// The same gate without the request id: for a first part of a write
+    /// whose last part records it.
+    pub fn without_request(&self) -> CommitGate {
+        CommitGate { request: None, ..self.clone() }
+    }
+
+    /// Adds the write's `request_id` record (without its answer, which the
+    /// edge builds after the commit) to `write`.
+    pub fn record(&self, write: &mut Write) {
+        if let Some(r) = &self.request {
+            write.request(&r.id, r.fingerprint, r.at_unix_ms, None);
+        }
     }
 
     /// Commits: Ok when the caller still waits (and from then on, for

@@ -8,6 +8,7 @@ use super::deadline::CommitGate;
 use super::events::MapEvent;
 use super::flights::{take_off, FlightSession, FlightSpec};
 use super::status::{Limit, ServiceError};
+use super::storage::{LoadedFlight, Storage};
 use super::store::{MapSession, Store};
 use dashmap::DashMap;
 use std::collections::BTreeMap;
@@ -63,11 +64,13 @@ pub struct Flights {
     /// starts cannot overshoot the limit.
     n_flights: AtomicUsize,
     next_flight: AtomicU64,
+    storage: Arc<Storage>,
 }
 
 impl Flights {
-    pub fn new(config: &ServiceConfig) -> Flights {
+    pub fn new(config: &ServiceConfig, storage: Arc<Storage>) -> Flights {
         Flights {
+            storage,
             max_flights: config.max_flights,
             watch_buffer: config.watch_buffer.max(1),
             flight_max_expansions: config.flight_max_expansions,
@@ -96,6 +99,50 @@ impl Flights {
                 .clone(),
         };
         Ok(found)
+    }
+
+    /// Registers the flights loaded from the store on their maps. A flight
+    /// whose map is gone (deleted before the restart) is dropped from the
+    /// store; one that cannot be rebuilt is logged and dropped too. Returns
+    /// how many flights were restored. CPU: builds each flight's scene.
+    pub fn restore(&self, store: &Store, loaded: Vec<LoadedFlight>, next_flight: u64) -> usize {
+        self.next_flight.fetch_max(next_flight.max(1), Ordering::Relaxed);
+        let mut dropped = self.storage.write();
+        let mut restored = 0;
+        for f in loaded {
+            let id = f.id.clone();
+            let map = store.map(&f.record.map_id).ok().filter(|m| m.created() == f.record.map_created);
+            let Some(map) = map else {
+                dropped.end_flight(&id);
+                continue;
+            };
+            let map_flights = match self.of_map(&map) {
+                Ok(m) => m,
+                Err(_) => continue,
+            };
+            match FlightSession::restore(
+                f,
+                &map,
+                self.watch_buffer,
+                map_flights.events.clone(),
+                self.storage.clone(),
+            ) {
+                Ok(session) => {
+                    self.n_flights.fetch_add(1, Ordering::AcqRel);
+                    self.by_id.insert(id.clone(), session.clone());
+                    map_flights.members().by_id.insert(id, session);
+                    restored += 1;
+                }
+                Err(e) => {
+                    tracing::error!(flight = %id, error = %e, "a stored flight could not be restored; dropped");
+                    dropped.end_flight(&id);
+                }
+            }
+        }
+        if let Err(e) = self.storage.commit(dropped) {
+            tracing::warn!(error = %e, "could not drop the stored flights of deleted maps");
+        }
+        restored
     }
 
     /// How many flights `map` has.
@@ -153,6 +200,15 @@ impl Flights {
             f.end();
             self.forget(None, f);
         }
+        // The map's deletion is durable already; a flight record left behind
+        // by a failure here belongs to no map and is dropped at the next start.
+        let mut w = self.storage.write();
+        for f in &flights {
+            w.end_flight(f.id());
+        }
+        if let Err(e) = self.storage.commit(w) {
+            tracing::warn!(map = %map_id, error = %e, "could not drop the stored flights of a deleted map");
+        }
         // A send fails only when nobody watches.
         let _ = map_flights.events.send(MapEvent::Deleted);
         Ok(flights.len())
@@ -190,18 +246,24 @@ impl Flights {
             }
         };
         let id = if spec.flight_id.is_empty() {
-            format!("flight-{}", self.next_flight.fetch_add(1, Ordering::Relaxed))
+            loop {
+                let id = format!("flight-{}", self.next_flight.fetch_add(1, Ordering::Relaxed));
+                if !self.by_id.contains_key(&id) {
+                    break id;
+                }
+            }
         } else {
             spec.flight_id.clone()
         };
         let session = FlightSession::new(
             id.clone(),
-            map.id(),
+            map,
             spec,
             flight,
             latest.version(),
             self.watch_buffer,
             map_flights.events.clone(),
+            self.storage.clone(),
         );
         match self.by_id.entry(id.clone()) {
             dashmap::Entry::Occupied(_) => {
@@ -211,7 +273,11 @@ impl Flights {
             dashmap::Entry::Vacant(slot) => {
                 // The commit point: a caller that gave up while the path
                 // was planned gets no flight.
-                if let Err(e) = gate.commit() {
+                // Durable before it is visible, under the entry's lock.
+                let mut w = self.storage.write();
+                session.start_record(&mut w, self.next_flight.load(Ordering::Relaxed));
+                gate.record(&mut w);
+                if let Err(e) = gate.commit().and_then(|()| Ok(self.storage.commit(w)?)) {
                     release();
                     return Err(e);
                 }
@@ -232,7 +298,7 @@ impl Flights {
             session.publish_started();
         }
         // The map may have changed while the initial path was planned.
-        session.sync(map, None, &[])?;
+        session.sync_and_save(map)?;
         Ok(session)
     }
 
@@ -240,6 +306,10 @@ impl Flights {
     pub fn end(&self, store: &Store, flight_id: &str, gate: &CommitGate) -> Result<(), ServiceError> {
         let flight = self.get(flight_id)?;
         gate.commit()?;
+        let mut w = self.storage.write();
+        w.end_flight(flight.id());
+        gate.record(&mut w);
+        self.storage.commit(w)?;
         if !flight.end() {
             return Err(ServiceError::not_found("flight", flight.id()));
         }
@@ -270,10 +340,15 @@ impl Flights {
         let (flights, map, mut changed) =
             (Arc::downgrade(self), Arc::downgrade(map), map.subscribe_versions());
         async move {
+            // The first pass runs at once: flights restored from the store
+            // check their paths on the latest map.
+            let mut first = true;
             loop {
-                tokio::select! {
-                    r = changed.changed() => if r.is_err() { return },
-                    _ = stop.wait_for(|s| *s) => return,
+                if !std::mem::take(&mut first) {
+                    tokio::select! {
+                        r = changed.changed() => if r.is_err() { return },
+                        _ = stop.wait_for(|s| *s) => return,
+                    }
                 }
                 let (Some(session), Some(registry)) = (map.upgrade(), flights.upgrade()) else { return };
                 let on_map = registry.list_map(&session);
@@ -282,7 +357,7 @@ impl Flights {
                 }
                 let pass = tokio::task::spawn_blocking(move || {
                     for f in on_map {
-                        if let Err(e) = f.sync(&session, None, &[]) {
+                        if let Err(e) = f.sync_and_save(&session) {
                             if !matches!(e, ServiceError::NotFound { .. }) {
                                 tracing::warn!(flight = %f.id(), error = %e, "flight sync failed");
                             }

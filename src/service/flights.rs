@@ -21,6 +21,7 @@ use super::deadline::CommitGate;
 use super::events::{Blocked, EventKind, FlightEvent, FlightView, MapEvent, Mode, Paths, Phase};
 use super::planning::PlanSetup;
 use super::status::ServiceError;
+use super::storage::{FlightPlanning, FlightRecord, LoadedFlight, Storage};
 use super::store::{MapSession, MapVersion, ObstacleEdit, Store};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -28,6 +29,7 @@ use std::sync::{Arc, Mutex};
 use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, Sensor, Update};
 use tig_core::geometry::Point;
 use tig_core::map::{Map, Obstacle, ObstacleId};
+use tig_core::planner::Budget;
 use tokio::sync::broadcast;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -59,12 +61,22 @@ struct Inner {
     /// `map_version`: changes far from the path are learnt lazily).
     known_version: u64,
     state: State,
+    /// `known` changed since the store last saved it.
+    known_dirty: bool,
+    /// Restored from the store: the next sync checks the whole remaining
+    /// path (whether it was blocked was not stored).
+    recheck: bool,
 }
 
 /// A flight and its event channel.
 pub struct FlightSession {
     id: String,
     map_id: String,
+    /// The map session's creation number (see [`FlightRecord::map_created`]).
+    map_created: u64,
+    /// How it replans, as the store keeps it.
+    planning: FlightPlanning,
+    storage: Arc<Storage>,
     vehicle_id: String,
     mode: Mode,
     sensor_range_m: f64,
@@ -95,6 +107,7 @@ pub struct FlightSpec {
 pub struct TakeOff {
     flight: Flight,
     cancel: Arc<AtomicBool>,
+    planning: FlightPlanning,
 }
 
 /// Plans the initial path of `spec` on `world`, knowing what its mode lets
@@ -106,27 +119,37 @@ pub fn take_off(world: &Map, spec: &FlightSpec, max_expansions: usize) -> Result
     let mut budget = spec.setup.budget.clone();
     budget.max_expansions = budget.max_expansions.min(max_expansions);
     budget.cancel = Some(cancel.clone());
+    let planning = FlightPlanning {
+        stig: spec.setup.stig.params.clone(),
+        smoothing: spec.setup.smoothing,
+        max_expansions: budget.max_expansions,
+    };
     let params =
         FlightParams { stig: spec.setup.stig.params.clone(), smoothing: spec.setup.smoothing, budget };
-    Ok(TakeOff { flight: Flight::new(known_map, spec.start, spec.goal, params)?, cancel })
+    Ok(TakeOff { flight: Flight::new(known_map, spec.start, spec.goal, params)?, cancel, planning })
 }
 
 impl FlightSession {
     /// A flight that took off on version `map_version` of `map_id`, its
     /// own events buffered `watch_buffer` deep; the caller registers it and
     /// publishes STARTED.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         id: String,
-        map_id: &str,
+        map: &MapSession,
         spec: FlightSpec,
-        TakeOff { flight, cancel }: TakeOff,
+        TakeOff { flight, cancel, planning }: TakeOff,
         map_version: u64,
         watch_buffer: usize,
         map_events: broadcast::Sender<MapEvent>,
+        storage: Arc<Storage>,
     ) -> Arc<FlightSession> {
         Arc::new(FlightSession {
             id,
-            map_id: map_id.to_string(),
+            map_id: map.id().to_string(),
+            map_created: map.created(),
+            planning,
+            storage,
             vehicle_id: spec.vehicle_id,
             mode: spec.mode,
             sensor_range_m: spec.sensor_range_m,
@@ -138,10 +161,107 @@ impl FlightSession {
                 map_version,
                 known_version: map_version,
                 state: State::Active,
+                known_dirty: false,
+                recheck: false,
             }),
             events: broadcast::channel(watch_buffer).0,
             map_events,
         })
+    }
+
+    /// A flight loaded from the store, on its map's session `map`: its
+    /// known obstacles and remaining path as saved, its flyable path smoothed
+    /// again; the first sync checks the whole path on the latest map. CPU:
+    /// builds the flight's scene.
+    pub fn restore(
+        loaded: LoadedFlight,
+        map: &MapSession,
+        watch_buffer: usize,
+        map_events: broadcast::Sender<MapEvent>,
+        storage: Arc<Storage>,
+    ) -> Result<Arc<FlightSession>, ServiceError> {
+        let LoadedFlight { id, record, known } = loaded;
+        let world = map.latest();
+        let known_map = Map { obstacles: known, ..world.map().clone() };
+        let cancel = Arc::new(AtomicBool::new(false));
+        let budget = Budget {
+            max_expansions: record.planning.max_expansions,
+            deadline: None,
+            cancel: Some(cancel.clone()),
+        };
+        let params =
+            FlightParams { stig: record.planning.stig.clone(), smoothing: record.planning.smoothing, budget };
+        let flight = Flight::resume(known_map, record.raw_path, params)?;
+        Ok(Arc::new(FlightSession {
+            id,
+            map_id: record.map_id,
+            map_created: record.map_created,
+            planning: record.planning,
+            storage,
+            vehicle_id: record.vehicle_id,
+            mode: record.mode,
+            sensor_range_m: record.sensor_range_m,
+            cancel,
+            inner: Mutex::new(Inner {
+                known: flight.scene().map().obstacles.iter().map(|o| (o.id.clone(), o.clone())).collect(),
+                flight,
+                seq: record.seq,
+                map_version: record.map_version,
+                known_version: record.known_version,
+                state: State::Active,
+                known_dirty: false,
+                recheck: true,
+            }),
+            events: broadcast::channel(watch_buffer).0,
+            map_events,
+        }))
+    }
+
+    /// What the store keeps of the flight now.
+    fn record(&self, inner: &Inner) -> FlightRecord {
+        FlightRecord {
+            map_id: self.map_id.clone(),
+            map_created: self.map_created,
+            vehicle_id: self.vehicle_id.clone(),
+            mode: self.mode,
+            sensor_range_m: self.sensor_range_m,
+            raw_path: inner.flight.raw_path().to_vec(),
+            seq: inner.seq,
+            map_version: inner.map_version,
+            known_version: inner.known_version,
+            planning: self.planning.clone(),
+        }
+    }
+
+    /// Adds the flight as it is now to `w` (and what it knows, when that
+    /// changed since the last save, or `all_known`).
+    fn save(&self, inner: &mut Inner, w: &mut super::storage::Write, all_known: bool) {
+        let known: Option<Vec<&Obstacle>> =
+            (all_known || inner.known_dirty).then(|| inner.known.values().collect());
+        w.put_flight(&self.id, &self.record(inner), known.as_deref());
+    }
+
+    /// The records that start this flight in the store, with the id counter
+    /// `next_flight`.
+    pub fn start_record(&self, w: &mut super::storage::Write, next_flight: u64) {
+        let inner = self.lock();
+        let known: Vec<&Obstacle> = inner.known.values().collect();
+        w.start_flight(&self.id, &self.record(&inner), &known, next_flight);
+    }
+
+    /// Syncs (see [`FlightSession::sync`]) and, when that published an
+    /// event, saves the flight: for background syncs, where a failed save
+    /// loses nothing acknowledged (the next sync computes the same again).
+    pub fn sync_and_save(&self, map: &MapSession) -> Result<Option<Arc<FlightEvent>>, ServiceError> {
+        let mut inner = self.lock();
+        let ev = self.sync_locked(&mut inner, map, None, &[])?;
+        if ev.is_some() {
+            let mut w = self.storage.write();
+            self.save(&mut inner, &mut w, false);
+            self.storage.commit(w)?;
+            inner.known_dirty = false;
+        }
+        Ok(ev)
     }
 
     /// Publishes STARTED (once, when the flight joins its map).
@@ -260,9 +380,16 @@ impl FlightSession {
         } else {
             // Lock order: flight, then the map's writer. Map writers never
             // take a flight lock, so this cannot deadlock.
-            store.update_obstacles(map, None, sensed, gate)?.version()
+            // The request id is recorded with the flight below, the last
+            // part of the report.
+            store.update_obstacles(map, None, sensed, &gate.without_request())?.version()
         };
         let ev = self.sync_locked(&mut inner, map, position, &own)?;
+        let mut w = self.storage.write();
+        self.save(&mut inner, &mut w, false);
+        gate.record(&mut w);
+        self.storage.commit(w)?;
+        inner.known_dirty = false;
         Ok((ev, version.max(inner.map_version)))
     }
 
@@ -288,6 +415,7 @@ impl FlightSession {
         // an update's cost proportional to the flights it touches.
         if position.is_none()
             && own_sensed.is_empty()
+            && !inner.recheck
             && inner.state == State::Active
             && latest.version() > inner.known_version
         {
@@ -306,10 +434,11 @@ impl FlightSession {
         };
         inner.map_version = inner.map_version.max(latest.version());
         inner.known_version = inner.known_version.max(latest.version());
-        if changes.is_empty() && position.is_none() {
+        let recheck = std::mem::take(&mut inner.recheck);
+        if changes.is_empty() && position.is_none() && !recheck {
             return Ok(None);
         }
-        if changes.is_empty() && matches!(inner.state, State::Blocked(_)) {
+        if changes.is_empty() && (recheck || matches!(inner.state, State::Blocked(_))) {
             // Without a change `Flight::update` checks only the segments
             // leaving the new position; a blocked flight needs the whole
             // remaining path checked, which re-stating a known obstacle forces.
@@ -318,6 +447,7 @@ impl FlightSession {
             }
         }
         let update = inner.flight.update(position, &changes)?;
+        inner.known_dirty |= !changes.is_empty();
         for change in &changes {
             match change {
                 ObstacleChange::Upsert(o) => {

@@ -63,6 +63,7 @@ pub mod planning;
 pub mod request_ids;
 pub mod server;
 pub mod status;
+pub mod storage;
 pub mod store;
 pub mod tls;
 pub mod watch;

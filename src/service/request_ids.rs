@@ -11,13 +11,42 @@
 //! default, `--request-id-ttl-s`) or until `budget_bytes` of newer answers
 //! push it out (64 MiB, `--request-id-cache-mb`), whichever comes first.
 //!
-//! A domain structure of plain bytes, with no proto type in it, so the
-//! store can make it durable (a later issue) without knowing the API.
+//! A domain structure of plain bytes, with no proto type in it, kept in the
+//! store too: the id's record (its fingerprint) is written in the same
+//! transaction as the write it answers ([`super::deadline::CommitGate::record`]),
+//! and the answer right after the write is answered, in a transaction of its
+//! own. So after a crash a retry never applies a write twice; if the crash
+//! came between the two transactions, the retry is told the write was
+//! applied and its answer lost (FAILED_PRECONDITION: read the state instead).
+//! Fingerprints are [`fingerprint`] (64-bit FNV-1a), fixed because they are
+//! stored: a hash that changed between builds would refuse every retry after
+//! an upgrade.
 
+use super::deadline::RequestKey;
 use super::status::ServiceError;
+use super::storage::{LoadedRequest, Storage};
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
+
+/// The fingerprint of a request: 64-bit FNV-1a over `rpc`, a 0 byte and the
+/// request's encoding. FNV-1a is fixed by its definition (offset basis
+/// 0xcbf29ce484222325, prime 0x100000001b3), so a stored fingerprint means
+/// the same in every build. It is not a keyed hash: a client can make two of
+/// its own requests collide, which only lets it fool its own retries.
+pub fn fingerprint(rpc: &str, encoded: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in rpc.as_bytes().iter().chain(&[0]).chain(encoded) {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Now, Unix milliseconds.
+pub fn unix_ms() -> u64 {
+    SystemTime::now().duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
+}
 
 /// Longest request id, bytes: the one id rule's limit.
 pub const MAX_REQUEST_ID_BYTES: usize = tig_core::map::MAX_ID_BYTES;
@@ -43,6 +72,7 @@ pub struct RequestIds {
     ttl: Duration,
     budget_bytes: usize,
     inner: Mutex<Inner>,
+    storage: Arc<Storage>,
 }
 
 #[derive(Default)]
@@ -53,13 +83,23 @@ struct Inner {
     order: VecDeque<(String, u64)>,
     bytes: usize,
     next_serial: u64,
+    /// Ids that left the log and are still in the store: deleted with the
+    /// next answer saved.
+    forgotten: Vec<String>,
 }
 
 struct Entry {
     fingerprint: u64,
     serial: u64,
     /// `None` while the first request is in progress.
-    answer: Option<(Arc<[u8]>, Instant)>,
+    answer: Option<(Answer, Instant)>,
+}
+
+#[derive(Clone)]
+enum Answer {
+    Given(Arc<[u8]>),
+    /// Applied before a restart, its answer not saved.
+    Lost,
 }
 
 /// What [`RequestIds::begin`] found.
@@ -74,20 +114,62 @@ pub enum Begin {
 /// failed), it forgets the id, so a retry runs again.
 pub struct Ticket {
     held: Option<(Arc<RequestIds>, String, u64)>,
+    key: Option<Arc<RequestKey>>,
 }
 
 impl RequestIds {
     /// Ids remembered for `ttl` within `budget_bytes` (0 turns replay off;
     /// ids are still checked).
-    pub fn new(ttl: Duration, budget_bytes: usize) -> RequestIds {
-        RequestIds { ttl, budget_bytes, inner: Mutex::new(Inner::default()) }
+    pub fn new(ttl: Duration, budget_bytes: usize, storage: Arc<Storage>) -> RequestIds {
+        RequestIds { ttl, budget_bytes, inner: Mutex::new(Inner::default()), storage }
+    }
+
+    /// Takes in the ids loaded from the store (oldest first); those past the
+    /// time to live, or over the budget, are dropped from the store.
+    pub fn restore(&self, mut loaded: Vec<LoadedRequest>) {
+        loaded.sort_by_key(|r| r.at_unix_ms);
+        let (now, now_ms) = (Instant::now(), unix_ms());
+        let mut inner = self.lock();
+        for r in loaded {
+            let age = Duration::from_millis(now_ms.saturating_sub(r.at_unix_ms));
+            let size = charge(&r.id, r.answer.as_deref().unwrap_or_default());
+            if age >= self.ttl || size > self.budget_bytes {
+                inner.forgotten.push(r.id);
+                continue;
+            }
+            while inner.bytes + size > self.budget_bytes && !inner.order.is_empty() {
+                inner.evict_front();
+            }
+            let answer = match r.answer {
+                Some(a) => Answer::Given(a.into()),
+                None => Answer::Lost,
+            };
+            let serial = inner.next_serial;
+            inner.next_serial += 1;
+            let at = now.checked_sub(age).unwrap_or(now);
+            inner.entries.insert(
+                r.id.clone(),
+                Entry { fingerprint: r.fingerprint, serial, answer: Some((answer, at)) },
+            );
+            inner.bytes += size;
+            inner.order.push_back((r.id, serial));
+        }
+        let forgotten = std::mem::take(&mut inner.forgotten);
+        drop(inner);
+        let mut w = self.storage.write();
+        for id in &forgotten {
+            w.forget_request(id);
+        }
+        if let Err(e) = self.storage.commit(w) {
+            tracing::warn!(error = %e, "could not drop expired request ids from the store");
+        }
     }
 
     /// Looks `id` up for a request whose fingerprint is `fingerprint`. An
     /// empty id is no id: the request runs and nothing is remembered.
     pub fn begin(self: &Arc<Self>, id: &str, fingerprint: u64) -> Result<Begin, ServiceError> {
         if id.is_empty() {
-            return Ok(Begin::Fresh(Ticket { held: None }));
+            return Ok(Begin::Fresh(Ticket { held: None, key: None }));
         }
         validate_request_id(id)?;
         let mut inner = self.lock();
@@ -104,14 +186,20 @@ impl RequestIds {
                 ));
             }
             return match &e.answer {
-                Some((answer, _)) => Ok(Begin::Replay(answer.clone())),
+                Some((Answer::Given(answer), _)) => Ok(Begin::Replay(answer.clone())),
+                Some((Answer::Lost, _)) => Err(ServiceError::FailedPrecondition(
+                    "request_id: the write with this id was applied before the server restarted, but its \
+                     answer was not saved; read the current state instead of retrying"
+                        .into(),
+                )),
                 None => Err(ServiceError::InProgress),
             };
         }
         let serial = inner.next_serial;
         inner.next_serial += 1;
         inner.entries.insert(id.to_string(), Entry { fingerprint, serial, answer: None });
-        Ok(Begin::Fresh(Ticket { held: Some((self.clone(), id.to_string(), serial)) }))
+        let key = Arc::new(RequestKey { id: id.to_string(), fingerprint, at_unix_ms: unix_ms() });
+        Ok(Begin::Fresh(Ticket { held: Some((self.clone(), id.to_string(), serial)), key: Some(key) }))
     }
 
     /// Ids remembered and the bytes they are charged.
@@ -146,7 +234,12 @@ impl Inner {
         let Some((id, serial)) = self.order.pop_front() else { return };
         if self.entries.get(&id).is_some_and(|e| e.serial == serial) {
             if let Some(Entry { answer: Some((answer, _)), .. }) = self.entries.remove(&id) {
-                self.bytes -= charge(&id, &answer);
+                let bytes = match &answer {
+                    Answer::Given(a) => a,
+                    Answer::Lost => &[][..],
+                };
+                self.bytes -= charge(&id, bytes);
+                self.forgotten.push(id);
             }
         }
     }
@@ -157,22 +250,54 @@ fn charge(id: &str, answer: &[u8]) -> usize {
 }
 
 impl Ticket {
-    /// Remembers `answer` as the answer to this id.
-    pub fn finish(mut self, answer: Vec<u8>) {
-        let Some((log, id, serial)) = self.held.take() else { return };
+    /// The id and fingerprint, for the write's commit gate.
+    pub fn key(&self) -> Option<Arc<RequestKey>> {
+        self.key.clone()
+    }
+
+    /// Remembers `answer` as the answer to this id. Returns the save of the
+    /// answer (and the deletion of ids that left the log) for the caller
+    /// to run off the async threads: the write itself is durable already.
+    pub fn finish(mut self, answer: Vec<u8>) -> Option<Saving> {
+        let (log, id, serial) = self.held.take()?;
+        let key = self.key.take()?;
         let mut inner = log.lock();
         let size = charge(&id, &answer);
+        let mut w = log.storage.write();
         if size > log.budget_bytes {
             inner.entries.remove(&id);
-            return;
+            w.forget_request(&id);
+        } else {
+            while inner.bytes + size > log.budget_bytes && !inner.order.is_empty() {
+                inner.evict_front();
+            }
+            w.request(&id, key.fingerprint, key.at_unix_ms, Some(&answer));
+            if let Some(e) = inner.entries.get_mut(&id).filter(|e| e.serial == serial) {
+                e.answer = Some((Answer::Given(answer.into()), Instant::now()));
+                inner.bytes += size;
+                inner.order.push_back((id, serial));
+            }
         }
-        while inner.bytes + size > log.budget_bytes && !inner.order.is_empty() {
-            inner.evict_front();
+        for gone in std::mem::take(&mut inner.forgotten) {
+            w.forget_request(&gone);
         }
-        if let Some(e) = inner.entries.get_mut(&id).filter(|e| e.serial == serial) {
-            e.answer = Some((answer.into(), Instant::now()));
-            inner.bytes += size;
-            inner.order.push_back((id, serial));
+        drop(inner);
+        Some(Saving { storage: log.storage.clone(), write: w })
+    }
+}
+
+/// An answer (and evictions) to save to the store.
+pub struct Saving {
+    storage: Arc<Storage>,
+    write: super::storage::Write,
+}
+
+impl Saving {
+    /// Saves; a failure only costs a restarted server this id's answer
+    /// (its retry is then told the write was applied), so it is logged.
+    pub fn run(self) {
+        if let Err(e) = self.storage.commit(self.write) {
+            tracing::warn!(error = %e, "could not save a request id's answer");
         }
     }
 }
@@ -191,6 +316,28 @@ impl Drop for Ticket {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::service::storage::StoreChoice;
+
+    fn storage() -> Arc<Storage> {
+        Arc::new(Storage::open(&StoreChoice::Memory).unwrap())
+    }
+
+    #[test]
+    fn the_fingerprint_is_fnv_1a() {
+        // Published FNV-1a 64 values: "" and "a".
+        let fnv = |bytes: &[u8]| {
+            let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+            for &b in bytes {
+                h ^= u64::from(b);
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+            h
+        };
+        assert_eq!(fnv(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fingerprint("A", b"x"), fnv(b"A\0x"));
+        assert_ne!(fingerprint("A", b"x"), fingerprint("B", b"x"));
+    }
 
     fn fresh(b: Result<Begin, ServiceError>) -> Ticket {
         match b {
@@ -210,7 +357,7 @@ mod tests {
 
     #[test]
     fn an_answered_id_replays_a_failed_one_runs_again_a_reused_one_is_refused() {
-        let log = Arc::new(RequestIds::new(Duration::from_secs(600), 1 << 20));
+        let log = Arc::new(RequestIds::new(Duration::from_secs(600), 1 << 20, storage()));
         let t = fresh(log.begin("a", 1));
         assert_eq!(log.begin("a", 1).err(), Some(ServiceError::InProgress));
         t.finish(b"first".to_vec());
@@ -229,7 +376,7 @@ mod tests {
 
     #[test]
     fn ids_are_checked() {
-        let log = Arc::new(RequestIds::new(Duration::from_secs(1), 1 << 20));
+        let log = Arc::new(RequestIds::new(Duration::from_secs(1), 1 << 20, storage()));
         for bad in ["x".repeat(129), "a\nb".to_string(), "\u{7f}".to_string()] {
             let e = log.begin(&bad, 1).err().expect("refused");
             assert_eq!(e.code(), tonic::Code::InvalidArgument);
@@ -241,7 +388,7 @@ mod tests {
     #[test]
     fn memory_and_time_are_bounded() {
         let one = charge("id-0", &[0; 100]);
-        let log = Arc::new(RequestIds::new(Duration::from_secs(600), 3 * one));
+        let log = Arc::new(RequestIds::new(Duration::from_secs(600), 3 * one, storage()));
         for i in 0..5 {
             fresh(log.begin(&format!("id-{i}"), 1)).finish(vec![0; 100]);
         }
@@ -252,7 +399,7 @@ mod tests {
         fresh(log.begin("huge", 1)).finish(vec![0; 10 * one]);
         assert!(matches!(log.begin("huge", 1), Ok(Begin::Fresh(_))));
 
-        let log = Arc::new(RequestIds::new(Duration::ZERO, 1 << 20));
+        let log = Arc::new(RequestIds::new(Duration::ZERO, 1 << 20, storage()));
         fresh(log.begin("old", 1)).finish(b"x".to_vec());
         assert!(matches!(log.begin("old", 1), Ok(Begin::Fresh(_))), "expired after the ttl");
     }

@@ -47,6 +47,8 @@ pub enum ServeError {
     Transport(#[from] tonic::transport::Error),
     #[error(transparent)]
     Tls(#[from] TlsError),
+    #[error(transparent)]
+    Store(#[from] super::api::OpenError),
 }
 
 /// The planner service's full name, as health checks and reflection list it.
@@ -59,7 +61,7 @@ pub async fn run(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
     let (stop_tx, stop_rx) = watch::channel(false);
-    let api = Api::new(config.clone(), stop_rx.clone());
+    let api = Api::open(config.clone(), stop_rx.clone())?;
     let planner = PlannerServiceServer::new(api.clone())
         // Over-size requests are answered RESOURCE_EXHAUSTED (see
         // `oversize_is_exhausted`).

@@ -14,6 +14,7 @@
 //! `tig-error-reason: VERSION_MISMATCH` ([`REASON_KEY`]), so a client can
 //! tell it from the other FAILED_PRECONDITIONs without parsing the message.
 
+use super::storage::StorageError;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use tig_core::dynamic::FlightError;
 use tig_core::map::MapError;
@@ -126,6 +127,10 @@ pub enum ServiceError {
     /// The server is shutting down.
     #[error("the server is shutting down")]
     ShuttingDown,
+    /// The store could not write (or read) what the request needs; nothing
+    /// the request asked for changed.
+    #[error(transparent)]
+    Storage(#[from] StorageError),
     /// A blocking task failed (panicked): a bug.
     #[error("internal error: {0}")]
     Internal(String),
@@ -167,6 +172,14 @@ impl ServiceError {
             // gRPC's code for a concurrency conflict the client retries.
             ServiceError::InProgress => Code::Aborted,
             ServiceError::ShuttingDown => Code::Unavailable,
+            ServiceError::Storage(e) => match e {
+                StorageError::Full(_) => Code::ResourceExhausted,
+                StorageError::Conflict(_) => Code::Aborted,
+                StorageError::Corrupt { .. } => Code::DataLoss,
+                StorageError::Unavailable(_) | StorageError::Locked(_) | StorageError::Schema { .. } => {
+                    Code::Unavailable
+                }
+            },
             ServiceError::Internal(_) => Code::Internal,
         }
     }

@@ -24,6 +24,7 @@
 use super::config::ServiceConfig;
 use super::deadline::CommitGate;
 use super::status::{Limit, ServiceError};
+use super::storage::{LoadedMap, Storage};
 use dashmap::DashMap;
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
@@ -117,10 +118,7 @@ impl ObstacleEdit {
 
     /// The obstacle it changes.
     pub fn id(&self) -> &ObstacleId {
-        match &self.change {
-            ObstacleChange::Upsert(o) => &o.id,
-            ObstacleChange::Remove(id) => id,
-        }
+        change_id(&self.change)
     }
 }
 
@@ -140,6 +138,9 @@ pub struct MapSession {
     deleted: AtomicBool,
     /// The latest version number; wakes the map's flight worker.
     changed: watch::Sender<u64>,
+    /// The version the store keeps in full (later ones as deltas); changed
+    /// only under `writer`.
+    stored_base: AtomicU64,
 }
 
 impl MapSession {
@@ -198,6 +199,8 @@ impl MapSession {
 /// All map sessions of one server.
 pub struct Store {
     config: ServiceConfig,
+    /// Every write commits here before it is visible or answered.
+    storage: Arc<Storage>,
     maps: DashMap<String, Arc<MapSession>>,
     /// Maps created and not deleted, counted before insertion so that
     /// concurrent creates cannot overshoot the limit.
@@ -207,9 +210,10 @@ pub struct Store {
 }
 
 impl Store {
-    pub fn new(config: ServiceConfig) -> Store {
+    pub fn new(config: ServiceConfig, storage: Arc<Storage>) -> Store {
         Store {
             config,
+            storage,
             maps: DashMap::new(),
             n_maps: AtomicUsize::new(0),
             next_map: AtomicU64::new(1),
@@ -219,6 +223,64 @@ impl Store {
 
     pub fn config(&self) -> &ServiceConfig {
         &self.config
+    }
+
+    pub fn storage(&self) -> &Arc<Storage> {
+        &self.storage
+    }
+
+    /// Rebuilds the sessions of maps loaded from the store: each at its
+    /// latest version, with the last `max_versions` versions retained. CPU:
+    /// builds one scene per retained version.
+    pub fn restore(&self, maps: Vec<LoadedMap>, next_created: u64) -> Result<(), ServiceError> {
+        let keep = self.config.max_versions.max(1) as u64;
+        for loaded in maps {
+            let head = loaded.base_version + loaded.deltas.len() as u64;
+            let first_kept = head.saturating_sub(keep - 1).max(loaded.base_version);
+            let mut map = loaded.base;
+            let mut index: HashMap<ObstacleId, usize> =
+                map.obstacles.iter().enumerate().map(|(i, o)| (o.id.clone(), i)).collect();
+            let mut history = VecDeque::new();
+            if first_kept == loaded.base_version {
+                history.push_back(Arc::new(MapVersion::new(
+                    &loaded.id,
+                    first_kept,
+                    Scene::new(map.clone())?,
+                    vec![],
+                )));
+            }
+            for (version, changes) in loaded.deltas {
+                for change in &changes {
+                    let requires = match change {
+                        ObstacleChange::Upsert(_) => Presence::Either,
+                        ObstacleChange::Remove(_) => Presence::Present,
+                    };
+                    apply(&mut map, &mut index, change, requires)?;
+                }
+                if version >= first_kept {
+                    let changed = changes.iter().map(|c| change_id(c).clone()).collect();
+                    let scene = Scene::new(map.clone())?;
+                    history.push_back(Arc::new(MapVersion::new(&loaded.id, version, scene, changed)));
+                }
+            }
+            let latest = history.back().cloned().ok_or_else(|| {
+                ServiceError::Internal(format!("map {} restored without a version", loaded.id))
+            })?;
+            let session = Arc::new(MapSession {
+                id: loaded.id.clone(),
+                created: loaded.created,
+                writer: Mutex::new(()),
+                history: RwLock::new(history),
+                latest: RwLock::new(latest),
+                deleted: AtomicBool::new(false),
+                changed: watch::channel(head).0,
+                stored_base: AtomicU64::new(loaded.base_version),
+            });
+            self.n_maps.fetch_add(1, Ordering::Relaxed);
+            self.maps.insert(loaded.id, session);
+        }
+        self.next_created.fetch_max(next_created, Ordering::Relaxed);
+        Ok(())
     }
 
     /// Validates `map` and stores it as version 1, if `gate` still lets it
@@ -256,6 +318,7 @@ impl Store {
             latest: RwLock::new(first),
             deleted: AtomicBool::new(false),
             changed: watch::channel(1).0,
+            stored_base: AtomicU64::new(1),
         });
         match self.maps.entry(id.clone()) {
             dashmap::Entry::Occupied(_) => {
@@ -265,7 +328,12 @@ impl Store {
             dashmap::Entry::Vacant(slot) => {
                 // The commit point, under the entry's lock: a caller that
                 // gave up while the scene was built gets no map.
-                if let Err(e) = gate.commit() {
+                // Durable before it is visible: the entry's lock keeps the id
+                // reserved while the store commits.
+                let mut w = self.storage.write();
+                w.create_map(&id, session.created, session.latest().map());
+                gate.record(&mut w);
+                if let Err(e) = gate.commit().and_then(|()| Ok(self.storage.commit(w)?)) {
                     self.n_maps.fetch_sub(1, Ordering::Relaxed);
                     return Err(e);
                 }
@@ -302,11 +370,19 @@ impl Store {
         // Under the writer lock no update can slip in between the version
         // check and the removal.
         let writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
+        if session.is_deleted() {
+            // Another deletion won while this one waited for the writer.
+            return Err(ServiceError::not_found("map", map_id));
+        }
         let actual = session.latest().version;
         if let Some(expected) = expected.filter(|&e| e != actual) {
             return Err(ServiceError::VersionMismatch { map_id: map_id.to_string(), expected, actual });
         }
         gate.commit()?;
+        let mut w = self.storage.write();
+        w.delete_map(map_id);
+        gate.record(&mut w);
+        self.storage.commit(w)?;
         if self.maps.remove_if(map_id, |_, s| Arc::ptr_eq(s, &session)).is_none() {
             return Err(ServiceError::not_found("map", map_id));
         }
@@ -345,38 +421,7 @@ impl Store {
         let mut map = latest.map().clone();
         let mut index = latest.index.clone();
         for edit in changes {
-            match &edit.change {
-                ObstacleChange::Upsert(o) => {
-                    validate_obstacle(o)?;
-                    match (edit.requires, index.get(&o.id)) {
-                        (Presence::Absent, Some(_)) => {
-                            return Err(ServiceError::AlreadyExists {
-                                kind: "obstacle",
-                                id: o.id.to_string(),
-                            })
-                        }
-                        (Presence::Present, None) => {
-                            return Err(ServiceError::not_found("obstacle", o.id.to_string()))
-                        }
-                        (_, Some(&i)) => map.obstacles[i] = o.clone(),
-                        (_, None) => {
-                            index.insert(o.id.clone(), map.obstacles.len());
-                            map.obstacles.push(o.clone());
-                        }
-                    }
-                }
-                ObstacleChange::Remove(id) => {
-                    let Some(i) = index.remove(id) else {
-                        return Err(ServiceError::not_found("obstacle", id.to_string()));
-                    };
-                    map.obstacles.remove(i);
-                    for v in index.values_mut() {
-                        if *v > i {
-                            *v -= 1;
-                        }
-                    }
-                }
-            }
+            apply(&mut map, &mut index, &edit.change, edit.requires)?;
         }
         self.check_obstacles(map.obstacles.len())?;
         let changed = changes.iter().map(|c| c.id().clone()).collect();
@@ -384,6 +429,26 @@ impl Store {
         // The commit point, under the writer lock: a caller that gave up
         // while the scene was built leaves the map at its version.
         gate.commit()?;
+        let mut w = self.storage.write();
+        let core_changes: Vec<ObstacleChange> = changes.iter().map(|e| e.change.clone()).collect();
+        w.append_version(&session.id, next.version, &core_changes);
+        // Retention: once twice the retained versions are stored as deltas,
+        // the oldest retained version becomes the stored base (one full map
+        // written per `max_versions` updates, never one per update).
+        let keep = self.config.max_versions.max(1) as u64;
+        let base = session.stored_base.load(Ordering::Relaxed);
+        let new_base = (next.version + 1).saturating_sub(keep).min(next.version - 1);
+        let rebase = (next.version - base >= 2 * keep && new_base > base)
+            .then(|| session.version(new_base).ok())
+            .flatten();
+        if let Some(v) = &rebase {
+            w.rebase(&session.id, session.created, base + 1, v.version, v.map());
+        }
+        gate.record(&mut w);
+        self.storage.commit(w)?;
+        if let Some(v) = rebase {
+            session.stored_base.store(v.version, Ordering::Relaxed);
+        }
         {
             let mut history = session.history.write().unwrap_or_else(|e| e.into_inner());
             history.push_back(next.clone());
@@ -407,6 +472,52 @@ impl Store {
     }
 }
 
+/// Applies one change to `map` (and its id index) if `requires` holds.
+fn apply(
+    map: &mut Map,
+    index: &mut HashMap<ObstacleId, usize>,
+    change: &ObstacleChange,
+    requires: Presence,
+) -> Result<(), ServiceError> {
+    match change {
+        ObstacleChange::Upsert(o) => {
+            validate_obstacle(o)?;
+            match (requires, index.get(&o.id)) {
+                (Presence::Absent, Some(_)) => {
+                    return Err(ServiceError::AlreadyExists { kind: "obstacle", id: o.id.to_string() })
+                }
+                (Presence::Present, None) => {
+                    return Err(ServiceError::not_found("obstacle", o.id.to_string()))
+                }
+                (_, Some(&i)) => map.obstacles[i] = o.clone(),
+                (_, None) => {
+                    index.insert(o.id.clone(), map.obstacles.len());
+                    map.obstacles.push(o.clone());
+                }
+            }
+        }
+        ObstacleChange::Remove(id) => {
+            let Some(i) = index.remove(id) else {
+                return Err(ServiceError::not_found("obstacle", id.to_string()));
+            };
+            map.obstacles.remove(i);
+            for v in index.values_mut() {
+                if *v > i {
+                    *v -= 1;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn change_id(c: &ObstacleChange) -> &ObstacleId {
+    match c {
+        ObstacleChange::Upsert(o) => &o.id,
+        ObstacleChange::Remove(id) => id,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -418,7 +529,8 @@ mod tests {
 
     #[test]
     fn edits_apply_in_order_all_or_nothing_with_their_preconditions() {
-        let store = Store::new(ServiceConfig::default());
+        let storage = Arc::new(Storage::open(&super::super::storage::StoreChoice::Memory).unwrap());
+        let store = Store::new(ServiceConfig::default(), storage);
         let map = Map {
             name: "t".into(),
             bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),

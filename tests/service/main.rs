@@ -19,6 +19,8 @@ mod support;
 
 mod bounds;
 mod budget;
+mod crash;
+mod durable;
 mod flights;
 mod health_load;
 mod lifecycle;

@@ -75,7 +75,7 @@ def _listening_addr(line: str) -> str | None:
 def start_server(binary: Path, *extra_args: str, timeout_s: float = 30.0, tls: TlsConfig | None = None) -> Server:
     """Starts ``tig serve EXTRA_ARGS``; ``tls`` is how to reach it when the arguments turn TLS on."""
     proc = subprocess.Popen(
-        [str(binary), "serve", "--addr", "127.0.0.1:0", "--log-format", "json", *extra_args],
+        [str(binary), "serve", "--store", "memory", "--addr", "127.0.0.1:0", "--log-format", "json", *extra_args],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,

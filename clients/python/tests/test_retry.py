@@ -81,7 +81,7 @@ def start_server_on(binary, addr):
     import subprocess
 
     proc = subprocess.Popen(
-        [str(binary), "serve", "--addr", addr], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        [str(binary), "serve", "--store", "memory", "--addr", addr], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
 
     class _S:

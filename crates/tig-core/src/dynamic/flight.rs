@@ -147,6 +147,25 @@ impl Flight {
         Ok(flight)
     }
 
+    /// A flight that already flew part of its way, from what a store kept
+    /// of it: its known `map` and its remaining raw path (`raw[0]` is the
+    /// position, the last point the goal). The flyable path is smoothed
+    /// again from `raw`; the path is not checked here (a blocked flight is
+    /// restored blocked, and its next [`Flight::update`] says so).
+    pub fn resume(map: Map, raw: Vec<Point>, params: FlightParams) -> Result<Flight, FlightError> {
+        let Some(&goal) = raw.last() else {
+            return Err(FlightError::Map(MapError::Malformed("a resumed flight needs a raw path".into())));
+        };
+        if let Some(p) = raw.iter().find(|p| !map.bounds.contains(p)) {
+            return Err(FlightError::Map(MapError::OutsideBounds { which: "waypoint", x: p.x, y: p.y }));
+        }
+        let scene = Arc::new(Scene::new(map)?);
+        let mut flight =
+            Flight { scene, goal, raw, flyable: Vec::new(), heads: Vec::new(), last_smoothing: None, params };
+        flight.resmooth();
+        Ok(flight)
+    }
+
     pub fn scene(&self) -> &Arc<Scene> {
         &self.scene
     }

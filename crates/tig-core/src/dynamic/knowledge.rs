@@ -16,7 +16,8 @@ use crate::scene::Scene;
 use std::collections::{HashMap, HashSet};
 
 /// What the vehicle knows at take-off, and what it learns later.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Mode {
     /// Every obstacle and every change at once, wherever it is (the
     /// service's KNOWN flights).

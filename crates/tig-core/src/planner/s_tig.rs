@@ -82,7 +82,7 @@ const DOMINANCE_CHECKS: usize = 8;
 const QUERIES_PER_CHECK: u32 = 8;
 
 /// How S-TIG orders its candidates.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum Variant {
     /// Cost so far plus Eq. 3: `g(w) + alpha * P + D(w, T)`. Shorter paths.
     #[default]
@@ -91,8 +91,10 @@ pub enum Variant {
     Paper,
 }
 
-/// S-TIG's parameters.
-#[derive(Debug, Clone, PartialEq)]
+/// S-TIG's parameters. Serde form with defaults for missing fields, so a
+/// stored flight's parameters survive new fields.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct STigParams {
     /// Weight of the obstacle count `P` in Eq. 3, metres per obstacle.
     /// Default 0; sane range 0 to a few metres (larger values trade length for

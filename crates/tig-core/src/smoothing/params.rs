@@ -1,8 +1,10 @@
 //! The smoother's parameters: their meaning, units, defaults and the
 //! substitutions [`smooth`](super::smooth) makes for bad values.
 
-/// Parameters of [`smooth`](super::smooth).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Parameters of [`smooth`](super::smooth) (serde form with defaults for
+/// missing fields).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct SmoothParams {
     /// The smallest turning radius the vehicle can fly, metres. `None`
     /// (the default) means no constraint. With `Some(r)`, a turn whose clear

@@ -1,0 +1,69 @@
+//! The in-memory backend (`tig serve --store memory`): an ordered map under
+//! one lock, with the same transaction rule as the durable one. Nothing
+//! survives the process; tests share one between servers to restart a
+//! server on the "same" store without a disk.
+
+use super::{Backend, Entry, StorageError, Txn};
+use std::collections::BTreeMap;
+use std::sync::Mutex;
+
+#[derive(Default)]
+pub struct MemoryBackend {
+    data: Mutex<BTreeMap<Vec<u8>, Vec<u8>>>,
+}
+
+impl MemoryBackend {
+    pub fn new() -> MemoryBackend {
+        MemoryBackend::default()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, BTreeMap<Vec<u8>, Vec<u8>>> {
+        // Every critical section applies a whole transaction or nothing.
+        self.data.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Backend for MemoryBackend {
+    fn commit(&self, txn: &Txn) -> Result<(), StorageError> {
+        let mut data = self.lock();
+        for check in &txn.checks {
+            if !check.holds(data.get(check.key()).map(Vec::as_slice)) {
+                return Err(StorageError::Conflict(super::keys::show(check.key())));
+            }
+        }
+        for p in &txn.delete_prefixes {
+            let doomed: Vec<Vec<u8>> = data
+                .range(p.clone()..)
+                .take_while(|(k, _)| k.starts_with(p))
+                .map(|(k, _)| k.clone())
+                .collect();
+            for k in doomed {
+                data.remove(&k);
+            }
+        }
+        for k in &txn.deletes {
+            data.remove(k);
+        }
+        for (k, v) in &txn.puts {
+            data.insert(k.clone(), v.clone());
+        }
+        Ok(())
+    }
+
+    fn scan(&self, prefix: &[u8]) -> Result<Vec<Entry>, StorageError> {
+        let data = self.lock();
+        Ok(data
+            .range(prefix.to_vec()..)
+            .take_while(|(k, _)| k.starts_with(prefix))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect())
+    }
+
+    fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError> {
+        Ok(self.lock().get(key).cloned())
+    }
+
+    fn describe(&self) -> String {
+        "memory (nothing survives a restart)".into()
+    }
+}

@@ -1,0 +1,653 @@
+//! Durable state: what the service must find again after a restart (maps and
+//! their versions, flights, the answers of writes sent with a `request_id`),
+//! behind one small interface with two backends: redb on disk (the default
+//! of `tig serve`) and memory (`--store memory`).
+//!
+//! # The interface
+//!
+//! A [`Backend`] is an ordered key-value map with one write operation, an
+//! atomic [`Txn`]: checks (a key is absent, or holds a value), then deletes
+//! and puts, all or nothing, durable when `commit` returns. That is what an
+//! etcd transaction is too (compare, then put/delete), so a third backend is
+//! one more file. [`Storage`] builds the service's records on it:
+//!
+//! | key (`keys.rs`) | value |
+//! |---|---|
+//! | `\0schema` | the schema version, 4 bytes big-endian |
+//! | `(tenant, map, id)` | the creation number and the oldest retained version in full, in the core's map JSON form |
+//! | `(tenant, head, id)` | the latest version, 8 bytes: the compare-and-set key of updates |
+//! | `(tenant, delta, id, version)` | one version's obstacle changes (what changed, never the whole map) |
+//! | `(tenant, flight, id)` | a flight: map, mode, sensor range, parameters, remaining raw path, last position, seq |
+//! | `(tenant, known, id)` | the obstacles the flight knows, written when they change |
+//! | `(tenant, request, id)` | a write's `request_id`: fingerprint, time and (once built) the answer |
+//! | `(tenant, meta, name)` | counters that must not go back after a restart |
+//!
+//! Invariants: a map's versions are contiguous (the deltas after its base
+//! are exactly `base + 1 ..= head`, checked at every load); an update is one
+//! transaction whose check is "head is still `version - 1`", so two writers
+//! can never both make version N; a write's `request_id` record is in the
+//! same transaction as the write, so a retry after a crash never applies it
+//! twice. A map's deltas are its ordered sequence of changes, keyed by
+//! version; a per-map event log (flight changes too) is one more kind
+//! `(tenant, event, map id, seq)` with the same layout.
+//!
+//! Values are JSON with defaults for missing fields, so later issues can add
+//! fields (a clearance model, zones) without a migration; a change that needs
+//! one bumps [`SCHEMA_VERSION`] and adds a step to [`migrate`].
+
+pub mod keys;
+pub mod memory;
+pub mod redb;
+
+use keys::Kind;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::sync::Arc;
+use tig_core::dynamic::{Mode, ObstacleChange};
+use tig_core::geometry::Point;
+use tig_core::map::{Map, Obstacle, ObstacleId};
+use tig_core::planner::STigParams;
+use tig_core::smoothing::SmoothParams;
+
+/// The layout this build writes and reads.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// The tenant of a single-tenant server.
+pub const DEFAULT_TENANT: &str = "default";
+
+/// Why the store could not do what it was asked.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StorageError {
+    /// A transaction's check failed: another writer got there first.
+    #[error("the store changed under this write at {0}")]
+    Conflict(String),
+    /// The write failed (I/O error, read-only file system): nothing changed.
+    #[error("the store cannot write: {0}")]
+    Unavailable(String),
+    /// The disk is full: nothing changed.
+    #[error("the store's disk is full: {0}")]
+    Full(String),
+    /// The data file is damaged or not a store.
+    #[error("{file} is corrupt or not a tig store ({detail}); the server will not start on it")]
+    Corrupt { file: String, detail: String },
+    /// Another process holds the store.
+    #[error("{0} is in use by another process (a running tig serve holds its lock)")]
+    Locked(String),
+    /// Written by a newer build, or missing its schema record.
+    #[error("{what} has schema version {found}; this build reads versions up to {SCHEMA_VERSION}")]
+    Schema { what: String, found: String },
+}
+
+impl StorageError {
+    pub fn from_io(path: &Path, e: std::io::Error) -> StorageError {
+        let at = format!("{}: {e}", path.display());
+        match e.kind() {
+            std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded => StorageError::Full(at),
+            _ => StorageError::Unavailable(at),
+        }
+    }
+}
+
+/// A key and its value.
+pub type Entry = (Vec<u8>, Vec<u8>);
+
+/// One key-value backend (see the module docs).
+pub trait Backend: Send + Sync + 'static {
+    /// Applies `txn` if every check holds, atomically; durable when it
+    /// returns Ok. A failed commit changes nothing.
+    fn commit(&self, txn: &Txn) -> Result<(), StorageError>;
+    /// Every entry whose key starts with `prefix`, in key order.
+    fn scan(&self, prefix: &[u8]) -> Result<Vec<Entry>, StorageError>;
+    fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError>;
+    /// What and where it is, for logs and messages.
+    fn describe(&self) -> String;
+}
+
+/// A precondition of a transaction.
+#[derive(Debug, Clone)]
+pub enum Check {
+    Absent(Vec<u8>),
+    Equals(Vec<u8>, Vec<u8>),
+}
+
+impl Check {
+    pub fn key(&self) -> &[u8] {
+        match self {
+            Check::Absent(k) | Check::Equals(k, _) => k,
+        }
+    }
+
+    /// Whether the check holds when the key has `found`.
+    pub fn holds(&self, found: Option<&[u8]>) -> bool {
+        match self {
+            Check::Absent(_) => found.is_none(),
+            Check::Equals(_, want) => found == Some(want.as_slice()),
+        }
+    }
+}
+
+/// One atomic write: checks, then deletes (by prefix, then by key), then puts.
+#[derive(Debug, Clone, Default)]
+pub struct Txn {
+    pub checks: Vec<Check>,
+    pub delete_prefixes: Vec<Vec<u8>>,
+    pub deletes: Vec<Vec<u8>>,
+    pub puts: Vec<(Vec<u8>, Vec<u8>)>,
+}
+
+impl Txn {
+    pub fn is_empty(&self) -> bool {
+        self.checks.is_empty()
+            && self.delete_prefixes.is_empty()
+            && self.deletes.is_empty()
+            && self.puts.is_empty()
+    }
+}
+
+/// Where the service keeps its state.
+#[derive(Clone)]
+pub enum StoreChoice {
+    /// In memory only: lost at exit.
+    Memory,
+    /// A redb file in this directory.
+    Redb(std::path::PathBuf),
+    /// A backend made by the caller (tests: a shared memory backend to
+    /// restart on, or one that injects failures).
+    Backend(Arc<dyn Backend>),
+}
+
+impl std::fmt::Debug for StoreChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StoreChoice::Memory => write!(f, "Memory"),
+            StoreChoice::Redb(dir) => write!(f, "Redb({})", dir.display()),
+            StoreChoice::Backend(b) => write!(f, "Backend({})", b.describe()),
+        }
+    }
+}
+
+/// A map as stored: the oldest retained version in full.
+#[derive(Serialize, Deserialize)]
+struct MapRecord {
+    created: u64,
+    base_version: u64,
+    map: Map,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum ChangeRecord {
+    Upsert(Obstacle),
+    Remove(ObstacleId),
+}
+
+/// How a flight plans, as stored.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FlightPlanning {
+    pub stig: STigParams,
+    pub smoothing: Option<SmoothParams>,
+    pub max_expansions: usize,
+}
+
+/// A flight as stored: enough to fly on after a restart. Whether it is
+/// blocked is not stored: the first sync after the restart finds out again.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FlightRecord {
+    pub map_id: String,
+    /// The map session's creation number: a flight of a deleted map whose id
+    /// was taken again is not the new map's.
+    pub map_created: u64,
+    pub vehicle_id: String,
+    pub mode: Mode,
+    pub sensor_range_m: f64,
+    /// The remaining raw path; the first point is the last position, the
+    /// last the goal.
+    #[serde(with = "points")]
+    pub raw_path: Vec<Point>,
+    pub seq: u64,
+    pub map_version: u64,
+    pub known_version: u64,
+    #[serde(default)]
+    pub planning: FlightPlanning,
+}
+
+#[derive(Serialize, Deserialize)]
+struct RequestRecord {
+    fingerprint: u64,
+    at_unix_ms: u64,
+    /// Hex of the encoded answer; absent until the answer is built.
+    #[serde(default)]
+    answer: Option<String>,
+}
+
+mod points {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    use tig_core::geometry::Point;
+
+    pub fn serialize<S: Serializer>(p: &[Point], s: S) -> Result<S::Ok, S::Error> {
+        p.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>().serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Point>, D::Error> {
+        Ok(Vec::<[f64; 2]>::deserialize(d)?.into_iter().map(|[x, y]| Point::new(x, y)).collect())
+    }
+}
+
+/// A map as loaded: its base version and the changes of every later one.
+pub struct LoadedMap {
+    pub id: String,
+    pub created: u64,
+    pub base_version: u64,
+    pub base: Map,
+    /// `(version, changes)`, versions `base_version + 1 ..` in order.
+    pub deltas: Vec<(u64, Vec<ObstacleChange>)>,
+}
+
+pub struct LoadedFlight {
+    pub id: String,
+    pub record: FlightRecord,
+    pub known: Vec<Obstacle>,
+}
+
+pub struct LoadedRequest {
+    pub id: String,
+    pub fingerprint: u64,
+    pub at_unix_ms: u64,
+    /// `None`: the write was applied but its answer was not saved.
+    pub answer: Option<Vec<u8>>,
+}
+
+/// Everything a server starts from.
+#[derive(Default)]
+pub struct Loaded {
+    pub maps: Vec<LoadedMap>,
+    pub flights: Vec<LoadedFlight>,
+    pub requests: Vec<LoadedRequest>,
+    pub next_created: u64,
+    pub next_flight: u64,
+}
+
+/// The service's records on a [`Backend`].
+pub struct Storage {
+    backend: Arc<dyn Backend>,
+    tenant: String,
+}
+
+impl Storage {
+    /// Opens the store `choice` names, checking (and migrating) its schema.
+    pub fn open(choice: &StoreChoice) -> Result<Storage, StorageError> {
+        let backend: Arc<dyn Backend> = match choice {
+            StoreChoice::Memory => Arc::new(memory::MemoryBackend::new()),
+            StoreChoice::Redb(dir) => Arc::new(redb::RedbBackend::open(dir)?),
+            StoreChoice::Backend(b) => b.clone(),
+        };
+        let storage = Storage { backend, tenant: DEFAULT_TENANT.to_string() };
+        storage.check_schema()?;
+        Ok(storage)
+    }
+
+    pub fn describe(&self) -> String {
+        self.backend.describe()
+    }
+
+    fn check_schema(&self) -> Result<(), StorageError> {
+        let what = self.describe();
+        match self.backend.get(keys::SCHEMA)? {
+            None => {
+                if !self.backend.scan(b"")?.is_empty() {
+                    return Err(StorageError::Schema { what, found: "none (not a tig store?)".into() });
+                }
+                let mut txn = Txn::default();
+                txn.checks.push(Check::Absent(keys::SCHEMA.to_vec()));
+                txn.puts.push((keys::SCHEMA.to_vec(), SCHEMA_VERSION.to_be_bytes().to_vec()));
+                self.backend.commit(&txn)
+            }
+            Some(v) => {
+                let found = <[u8; 4]>::try_from(v.as_slice()).map(u32::from_be_bytes).map_err(|_| {
+                    StorageError::Schema { what: what.clone(), found: format!("{} bytes", v.len()) }
+                })?;
+                if found > SCHEMA_VERSION {
+                    return Err(StorageError::Schema { what, found: found.to_string() });
+                }
+                migrate(&*self.backend, found)
+            }
+        }
+    }
+
+    /// A new write on this store.
+    pub fn write(&self) -> Write {
+        Write { tenant: self.tenant.clone(), txn: Txn::default() }
+    }
+
+    /// Commits `w` (nothing to do when it is empty).
+    pub fn commit(&self, w: Write) -> Result<(), StorageError> {
+        if w.txn.is_empty() {
+            return Ok(());
+        }
+        self.backend.commit(&w.txn)
+    }
+
+    /// Everything stored, checked: versions contiguous, records readable.
+    pub fn load(&self) -> Result<Loaded, StorageError> {
+        let t = &self.tenant;
+        let what = self.describe();
+        let corrupt = |key: &[u8], detail: String| StorageError::Corrupt {
+            file: what.clone(),
+            detail: format!("{}: {detail}", keys::show(key)),
+        };
+        let mut loaded = Loaded::default();
+        let map_prefix = keys::prefix(t, Kind::Map);
+        for (k, v) in self.backend.scan(&map_prefix)? {
+            let id = keys::id_of(&map_prefix, &k).ok_or_else(|| corrupt(&k, "bad key".into()))?;
+            let rec: MapRecord = serde_json::from_slice(&v).map_err(|e| corrupt(&k, e.to_string()))?;
+            let head_key = keys::key(t, Kind::Head, &id);
+            let head = self.backend.get(&head_key)?.ok_or_else(|| corrupt(&head_key, "missing".into()))?;
+            let head =
+                u64::from_be_bytes(head.try_into().map_err(|_| corrupt(&head_key, "not 8 bytes".into()))?);
+            let delta_prefix = keys::seq_prefix(t, Kind::Delta, &id);
+            let mut deltas = Vec::new();
+            for (dk, dv) in self.backend.scan(&delta_prefix)? {
+                let version =
+                    keys::seq_of(&delta_prefix, &dk).ok_or_else(|| corrupt(&dk, "bad key".into()))?;
+                let expected = rec.base_version + 1 + deltas.len() as u64;
+                if version != expected {
+                    return Err(corrupt(&dk, format!("version {version} where {expected} was due")));
+                }
+                let changes: Vec<ChangeRecord> =
+                    serde_json::from_slice(&dv).map_err(|e| corrupt(&dk, e.to_string()))?;
+                deltas.push((version, changes.into_iter().map(ChangeRecord::into_change).collect()));
+            }
+            let last = rec.base_version + deltas.len() as u64;
+            if last != head {
+                return Err(corrupt(&head_key, format!("head {head}, stored versions end at {last}")));
+            }
+            loaded.next_created = loaded.next_created.max(rec.created + 1);
+            loaded.maps.push(LoadedMap {
+                id,
+                created: rec.created,
+                base_version: rec.base_version,
+                base: rec.map,
+                deltas,
+            });
+        }
+        let flight_prefix = keys::prefix(t, Kind::Flight);
+        for (k, v) in self.backend.scan(&flight_prefix)? {
+            let id = keys::id_of(&flight_prefix, &k).ok_or_else(|| corrupt(&k, "bad key".into()))?;
+            let record: FlightRecord = serde_json::from_slice(&v).map_err(|e| corrupt(&k, e.to_string()))?;
+            let known_key = keys::key(t, Kind::Known, &id);
+            let known = match self.backend.get(&known_key)? {
+                Some(v) => serde_json::from_slice(&v).map_err(|e| corrupt(&known_key, e.to_string()))?,
+                None => Vec::new(),
+            };
+            loaded.flights.push(LoadedFlight { id, record, known });
+        }
+        let request_prefix = keys::prefix(t, Kind::Request);
+        for (k, v) in self.backend.scan(&request_prefix)? {
+            let id = keys::id_of(&request_prefix, &k).ok_or_else(|| corrupt(&k, "bad key".into()))?;
+            let rec: RequestRecord = serde_json::from_slice(&v).map_err(|e| corrupt(&k, e.to_string()))?;
+            let answer = rec
+                .answer
+                .map(|h| from_hex(&h).ok_or_else(|| corrupt(&k, "bad answer".into())))
+                .transpose()?;
+            loaded.requests.push(LoadedRequest {
+                id,
+                fingerprint: rec.fingerprint,
+                at_unix_ms: rec.at_unix_ms,
+                answer,
+            });
+        }
+        for (name, slot) in
+            [("next_created", &mut loaded.next_created), ("next_flight", &mut loaded.next_flight)]
+        {
+            let key = keys::key(t, Kind::Meta, name);
+            if let Some(v) = self.backend.get(&key)? {
+                let n = u64::from_be_bytes(v.try_into().map_err(|_| corrupt(&key, "not 8 bytes".into()))?);
+                *slot = (*slot).max(n);
+            }
+        }
+        Ok(loaded)
+    }
+}
+
+/// Brings a store written with schema `found` to [`SCHEMA_VERSION`]. There
+/// is one version so far; a new one adds a step here (rewrite the records it
+/// changes, then the schema key, in one transaction).
+fn migrate(_backend: &dyn Backend, found: u32) -> Result<(), StorageError> {
+    debug_assert!(found <= SCHEMA_VERSION);
+    Ok(())
+}
+
+impl ChangeRecord {
+    fn from_change(c: &ObstacleChange) -> ChangeRecord {
+        match c {
+            ObstacleChange::Upsert(o) => ChangeRecord::Upsert(o.clone()),
+            ObstacleChange::Remove(id) => ChangeRecord::Remove(id.clone()),
+        }
+    }
+
+    fn into_change(self) -> ObstacleChange {
+        match self {
+            ChangeRecord::Upsert(o) => ObstacleChange::Upsert(o),
+            ChangeRecord::Remove(id) => ObstacleChange::Remove(id),
+        }
+    }
+}
+
+fn json<T: Serialize>(v: &T) -> Vec<u8> {
+    // Only maps, numbers, strings and finite floats are stored: they always
+    // serialise (validated geometry is finite).
+    serde_json::to_vec(v).unwrap_or_default()
+}
+
+fn to_hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn from_hex(s: &str) -> Option<Vec<u8>> {
+    if !s.len().is_multiple_of(2) {
+        return None;
+    }
+    (0..s.len()).step_by(2).map(|i| u8::from_str_radix(s.get(i..i + 2)?, 16).ok()).collect()
+}
+
+/// The records of one write, committed together by [`Storage::commit`].
+pub struct Write {
+    tenant: String,
+    txn: Txn,
+}
+
+impl Write {
+    /// A new map at version 1.
+    pub fn create_map(&mut self, id: &str, created: u64, map: &Map) -> &mut Self {
+        let t = &self.tenant;
+        self.txn.checks.push(Check::Absent(keys::key(t, Kind::Head, id)));
+        self.txn.puts.push((
+            keys::key(t, Kind::Map, id),
+            json(&MapRecord { created, base_version: 1, map: map.clone() }),
+        ));
+        self.txn.puts.push((keys::key(t, Kind::Head, id), 1u64.to_be_bytes().to_vec()));
+        self.txn.puts.push((keys::key(t, Kind::Meta, "next_created"), (created + 1).to_be_bytes().to_vec()));
+        self
+    }
+
+    /// Version `version` of map `id`, made by `changes` from `version - 1`:
+    /// refused (a conflict) unless the stored head is `version - 1`.
+    pub fn append_version(&mut self, id: &str, version: u64, changes: &[ObstacleChange]) -> &mut Self {
+        let t = &self.tenant;
+        let head = keys::key(t, Kind::Head, id);
+        self.txn.checks.push(Check::Equals(head.clone(), (version - 1).to_be_bytes().to_vec()));
+        let records: Vec<ChangeRecord> = changes.iter().map(ChangeRecord::from_change).collect();
+        self.txn.puts.push((keys::seq_key(t, Kind::Delta, id, version), json(&records)));
+        self.txn.puts.push((head, version.to_be_bytes().to_vec()));
+        self
+    }
+
+    /// Makes `map` (version `base_version` of `id`) the stored base and drops
+    /// the deltas from `from` up to it: retention, so a map's records stay
+    /// bounded by the versions kept.
+    pub fn rebase(&mut self, id: &str, created: u64, from: u64, base_version: u64, map: &Map) -> &mut Self {
+        let t = &self.tenant;
+        self.txn.puts.push((
+            keys::key(t, Kind::Map, id),
+            json(&MapRecord { created, base_version, map: map.clone() }),
+        ));
+        for v in from..=base_version {
+            self.txn.deletes.push(keys::seq_key(t, Kind::Delta, id, v));
+        }
+        self
+    }
+
+    /// Removes map `id` with all its versions.
+    pub fn delete_map(&mut self, id: &str) -> &mut Self {
+        let t = &self.tenant;
+        self.txn.deletes.push(keys::key(t, Kind::Map, id));
+        self.txn.deletes.push(keys::key(t, Kind::Head, id));
+        self.txn.delete_prefixes.push(keys::seq_prefix(t, Kind::Delta, id));
+        self
+    }
+
+    /// Stores flight `id`; `known` when what it knows changed.
+    pub fn put_flight(&mut self, id: &str, record: &FlightRecord, known: Option<&[&Obstacle]>) -> &mut Self {
+        let t = &self.tenant;
+        self.txn.puts.push((keys::key(t, Kind::Flight, id), json(record)));
+        if let Some(known) = known {
+            self.txn.puts.push((keys::key(t, Kind::Known, id), json(&known)));
+        }
+        self
+    }
+
+    /// A new flight: as [`Write::put_flight`], and the id counter.
+    pub fn start_flight(
+        &mut self,
+        id: &str,
+        record: &FlightRecord,
+        known: &[&Obstacle],
+        next: u64,
+    ) -> &mut Self {
+        let t = self.tenant.clone();
+        self.txn.checks.push(Check::Absent(keys::key(&t, Kind::Flight, id)));
+        self.txn.puts.push((keys::key(&t, Kind::Meta, "next_flight"), next.to_be_bytes().to_vec()));
+        self.put_flight(id, record, Some(known))
+    }
+
+    /// Removes flight `id`.
+    pub fn end_flight(&mut self, id: &str) -> &mut Self {
+        let t = &self.tenant;
+        self.txn.deletes.push(keys::key(t, Kind::Flight, id));
+        self.txn.deletes.push(keys::key(t, Kind::Known, id));
+        self
+    }
+
+    /// The `request_id` record of this write (`answer` once it is built).
+    pub fn request(
+        &mut self,
+        id: &str,
+        fingerprint: u64,
+        at_unix_ms: u64,
+        answer: Option<&[u8]>,
+    ) -> &mut Self {
+        let rec = RequestRecord { fingerprint, at_unix_ms, answer: answer.map(to_hex) };
+        self.txn.puts.push((keys::key(&self.tenant, Kind::Request, id), json(&rec)));
+        self
+    }
+
+    /// Forgets a `request_id` (expired or pushed out of the log's budget).
+    pub fn forget_request(&mut self, id: &str) -> &mut Self {
+        self.txn.deletes.push(keys::key(&self.tenant, Kind::Request, id));
+        self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tig_core::map::Bounds;
+
+    fn map(n: i64) -> Map {
+        Map {
+            name: "m".into(),
+            bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
+            safety_margin: 1.0,
+            obstacles: (0..n)
+                .map(|i| Obstacle {
+                    id: ObstacleId::Int(i),
+                    x: 10.0 + i as f64,
+                    y: 50.0,
+                    a: 1.0,
+                    b: 1.0,
+                    theta: 0.0,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn versions_are_one_compare_and_set_and_load_back_contiguous() {
+        let s = Storage::open(&StoreChoice::Memory).unwrap();
+        let mut w = s.write();
+        w.create_map("m/1", 0, &map(1));
+        s.commit(w).unwrap();
+        let change = [ObstacleChange::Remove(ObstacleId::Int(0))];
+        let mut w = s.write();
+        w.append_version("m/1", 2, &change);
+        s.commit(w).unwrap();
+        // A second writer that also read version 1 loses.
+        let mut w = s.write();
+        w.append_version("m/1", 2, &change);
+        assert!(matches!(s.commit(w), Err(StorageError::Conflict(_))));
+        let mut w = s.write();
+        w.create_map("m/1", 1, &map(2));
+        assert!(matches!(s.commit(w), Err(StorageError::Conflict(_))), "an id is created once");
+        let loaded = s.load().unwrap();
+        assert_eq!(loaded.maps.len(), 1);
+        let m = &loaded.maps[0];
+        assert_eq!((m.id.as_str(), m.base_version, m.deltas.len()), ("m/1", 1, 1));
+        assert_eq!(m.deltas[0], (2, change.to_vec()));
+        assert_eq!(loaded.next_created, 1);
+    }
+
+    #[test]
+    fn a_gap_in_the_versions_is_corruption_naming_the_map() {
+        let backend = Arc::new(memory::MemoryBackend::new());
+        let s = Storage::open(&StoreChoice::Backend(backend.clone())).unwrap();
+        for v in 1..=3 {
+            let mut w = s.write();
+            if v == 1 {
+                w.create_map("m", 0, &map(1));
+            } else {
+                w.append_version("m", v, &[]);
+            }
+            s.commit(w).unwrap();
+        }
+        let mut txn = Txn::default();
+        txn.deletes.push(keys::seq_key(DEFAULT_TENANT, Kind::Delta, "m", 2));
+        backend.commit(&txn).unwrap();
+        let e = s.load().err().unwrap();
+        assert!(matches!(e, StorageError::Corrupt { .. }), "{e}");
+        assert!(e.to_string().contains("default/delta/m"), "{e}");
+    }
+
+    #[test]
+    fn a_newer_schema_or_a_foreign_store_is_refused() {
+        let backend = Arc::new(memory::MemoryBackend::new());
+        let mut txn = Txn::default();
+        txn.puts.push((keys::SCHEMA.to_vec(), (SCHEMA_VERSION + 1).to_be_bytes().to_vec()));
+        backend.commit(&txn).unwrap();
+        let e = Storage::open(&StoreChoice::Backend(backend)).err().unwrap();
+        assert!(matches!(e, StorageError::Schema { .. }), "{e}");
+        let backend = Arc::new(memory::MemoryBackend::new());
+        let mut txn = Txn::default();
+        txn.puts.push((b"other".to_vec(), b"x".to_vec()));
+        backend.commit(&txn).unwrap();
+        assert!(Storage::open(&StoreChoice::Backend(backend)).is_err());
+    }
+
+    #[test]
+    fn hex_round_trips() {
+        let bytes: Vec<u8> = (0..=255).collect();
+        assert_eq!(from_hex(&to_hex(&bytes)), Some(bytes));
+        assert_eq!(from_hex("abc"), None);
+        assert_eq!(from_hex("zz"), None);
+    }
+}

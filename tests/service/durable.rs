@@ -1,0 +1,228 @@
+//! The store behind the service: a server restarted on the same store finds
+//! every acknowledged map, version, flight and request id again (on the
+//! in-memory backend shared between two servers, and on redb in a temporary
+//! directory), and a store that cannot write turns writes into UNAVAILABLE
+//! or RESOURCE_EXHAUSTED without changing anything.
+
+use crate::support::*;
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::Arc;
+use tig_planner::service::pb;
+use tig_planner::service::storage::memory::MemoryBackend;
+use tig_planner::service::storage::{Backend, Entry, StorageError, StoreChoice, Txn};
+use tonic::Code;
+
+/// A fresh directory under the system's temporary directory, removed on drop.
+pub struct TempDir(pub std::path::PathBuf);
+
+impl TempDir {
+    pub fn new(tag: &str) -> TempDir {
+        static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = N.fetch_add(1, Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("tig-test-{tag}-{}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        TempDir(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Waits until the last server on `store` has let go of it: in one process
+/// the redb file's lock lasts as long as the last task holding the store.
+async fn released(store: &StoreChoice) {
+    for _ in 0..200 {
+        match tig_planner::service::storage::Storage::open(store) {
+            Err(StorageError::Locked(_)) => tokio::time::sleep(std::time::Duration::from_millis(25)).await,
+            _ => return,
+        }
+    }
+    panic!("the store stayed locked for 5 s after its server stopped");
+}
+
+fn on(store: StoreChoice) -> tig_planner::service::ServiceConfig {
+    tig_planner::service::ServiceConfig { store, max_versions: 3, ..config() }
+}
+
+/// Writes a map with five versions, a flight that reported progress (with a
+/// request id) and a second, ended flight; restarts on the same store and
+/// checks all of it.
+async fn survives_a_restart(store: StoreChoice) {
+    let server = Server::start(on(store.clone())).await;
+    let mut c = server.client().await;
+    create(&mut c, "m/1 é", corridor()).await;
+    for i in 0..4 {
+        change(
+            &mut c,
+            "m/1 é",
+            Some(i + 1),
+            vec![add(circle(num(10 + i as i64), 100.0 + 40.0 * i as f64, 170.0, 5.0))],
+        )
+        .await
+        .unwrap();
+    }
+    low_lane_flight(&mut c, "m/1 é", "f1").await;
+    low_lane_flight(&mut c, "m/1 é", "f2").await;
+    c.end_flight(pb::EndFlightRequest { flight_id: "f2".into(), ..Default::default() }).await.unwrap();
+    let report = pb::ReportProgressRequest {
+        flight_id: "f1".into(),
+        position: Some(p(60.0, 20.0)),
+        sensed: vec![circle(num(99), 300.0, 170.0, 4.0)],
+        request_id: "report-1".into(),
+    };
+    let first = c.report_progress(report.clone()).await.unwrap().into_inner();
+    assert_eq!(first.map_version, 6);
+    let before = c.get_flight(pb::GetFlightRequest { flight_id: "f1".into() }).await.unwrap().into_inner();
+    drop(c);
+    server.shutdown().await;
+    released(&store).await;
+
+    let server = Server::start(on(store)).await;
+    let mut c = server.client().await;
+    let m = c.get_map(pb::GetMapRequest { map_id: "m/1 é".into(), version: 0 }).await.unwrap().into_inner();
+    assert_eq!((m.version, m.spec.unwrap().obstacles.len()), (6, 6));
+    // The retained history (--max-versions 3): 4, 5 and 6.
+    for v in 4..=6 {
+        scene_at(&mut c, "m/1 é", v).await;
+    }
+    let (code_, msg) = code(c.get_map(pb::GetMapRequest { map_id: "m/1 é".into(), version: 3 }).await);
+    assert_eq!(code_, Code::NotFound, "{msg}");
+    let after = c.get_flight(pb::GetFlightRequest { flight_id: "f1".into() }).await.unwrap().into_inner();
+    assert_eq!(after.position, before.position);
+    assert_eq!(after.raw_path, before.raw_path);
+    assert_eq!(
+        (after.mode, after.seq, after.n_known_obstacles),
+        (before.mode, before.seq, before.n_known_obstacles)
+    );
+    let (gone, _) = code(c.get_flight(pb::GetFlightRequest { flight_id: "f2".into() }).await);
+    assert_eq!(gone, Code::NotFound, "an ended flight stays ended");
+    // The retry of the report is answered from the stored log, not applied again.
+    let replay = c.report_progress(report).await.unwrap().into_inner();
+    assert_eq!(replay, first);
+    let m = c.get_map(pb::GetMapRequest { map_id: "m/1 é".into(), version: 0 }).await.unwrap().into_inner();
+    assert_eq!(m.version, 6, "the retry changed nothing");
+    // Versions go on from where they were, and the compare-and-set holds.
+    let (stale, _) = code(change(&mut c, "m/1 é", Some(5), vec![remove(num(10))]).await);
+    assert_eq!(stale, Code::FailedPrecondition);
+    assert_eq!(change(&mut c, "m/1 é", Some(6), vec![remove(num(10))]).await.unwrap().version, 7);
+    // The restored flight still flies: it takes a report and its path is clear.
+    let r = c
+        .report_progress(pb::ReportProgressRequest {
+            flight_id: "f1".into(),
+            position: Some(p(80.0, 20.0)),
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let flight = r.flight.unwrap();
+    let scene = scene_at(&mut c, "m/1 é", 7).await;
+    assert!(tig_core::verify::verify_polyline(&scene, &core_points(&flight.flyable_path)).is_ok());
+    c.delete_map(pb::DeleteMapRequest { map_id: "m/1 é".into(), ..Default::default() }).await.unwrap();
+    drop(c);
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn the_memory_backend_shared_by_two_servers_keeps_everything() {
+    survives_a_restart(StoreChoice::Backend(Arc::new(MemoryBackend::new()))).await;
+}
+
+#[tokio::test]
+async fn redb_keeps_everything_across_a_restart() {
+    let dir = TempDir::new("redb-restart");
+    survives_a_restart(StoreChoice::Redb(dir.0.clone())).await;
+    released(&StoreChoice::Redb(dir.0.clone())).await;
+    // After the deletion above, a third server starts empty.
+    let server = Server::start(on(StoreChoice::Redb(dir.0.clone()))).await;
+    let mut c = server.client().await;
+    let maps = c.list_maps(pb::ListMapsRequest::default()).await.unwrap().into_inner();
+    assert!(maps.maps.is_empty());
+    let flights = c.list_flights(pb::ListFlightsRequest::default()).await.unwrap().into_inner();
+    assert!(flights.flights.is_empty(), "the deleted map's flights are gone too");
+    drop(c);
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_second_server_on_a_locked_store_is_refused_naming_the_file() {
+    let dir = TempDir::new("redb-lock");
+    let server = Server::start(on(StoreChoice::Redb(dir.0.clone()))).await;
+    server.client().await;
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let e = tig_planner::service::run(listener, on(StoreChoice::Redb(dir.0.clone())), async {})
+        .await
+        .unwrap_err();
+    assert!(e.to_string().contains("tig.redb") && e.to_string().contains("in use"), "{e}");
+    server.shutdown().await;
+}
+
+/// A memory backend whose writes fail while `mode` is 1 (I/O error) or 2
+/// (disk full).
+struct Faulty {
+    inner: MemoryBackend,
+    mode: AtomicU8,
+}
+
+impl Backend for Faulty {
+    fn commit(&self, txn: &Txn) -> Result<(), StorageError> {
+        match self.mode.load(Ordering::SeqCst) {
+            1 => Err(StorageError::Unavailable("injected write failure".into())),
+            2 => Err(StorageError::Full("injected: no space left on device".into())),
+            _ => self.inner.commit(txn),
+        }
+    }
+    fn scan(&self, prefix: &[u8]) -> Result<Vec<Entry>, StorageError> {
+        self.inner.scan(prefix)
+    }
+    fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError> {
+        self.inner.get(key)
+    }
+    fn describe(&self) -> String {
+        "faulty memory".into()
+    }
+}
+
+#[tokio::test]
+async fn a_store_that_cannot_write_refuses_writes_and_changes_nothing() {
+    let backend = Arc::new(Faulty { inner: MemoryBackend::new(), mode: AtomicU8::new(0) });
+    let server = Server::start(on(StoreChoice::Backend(backend.clone()))).await;
+    let mut c = server.client().await;
+    create(&mut c, "m", corridor()).await;
+    low_lane_flight(&mut c, "m", "f").await;
+    for (mode, want) in [(1, Code::Unavailable), (2, Code::ResourceExhausted)] {
+        backend.mode.store(mode, Ordering::SeqCst);
+        let (got, msg) = code(change(&mut c, "m", Some(1), vec![remove(num(1))]).await);
+        assert_eq!(got, want, "{msg}");
+        assert!(msg.contains("injected"), "{msg}");
+        let create_again = c
+            .create_map(pb::CreateMapRequest {
+                map_id: "m2".into(),
+                spec: Some(corridor()),
+                ..Default::default()
+            })
+            .await;
+        assert_eq!(code(create_again).0, want);
+        let (got, _) =
+            code(c.end_flight(pb::EndFlightRequest { flight_id: "f".into(), ..Default::default() }).await);
+        assert_eq!(got, want);
+        let (got, _) =
+            code(c.delete_map(pb::DeleteMapRequest { map_id: "m".into(), ..Default::default() }).await);
+        assert_eq!(got, want);
+        // Nothing changed: same version, no new map, the flight still there.
+        let m = c.get_map(pb::GetMapRequest { map_id: "m".into(), version: 0 }).await.unwrap().into_inner();
+        assert_eq!(m.version, 1);
+        assert_eq!(
+            code(c.get_map(pb::GetMapRequest { map_id: "m2".into(), version: 0 }).await).0,
+            Code::NotFound
+        );
+        c.get_flight(pb::GetFlightRequest { flight_id: "f".into() }).await.unwrap();
+    }
+    backend.mode.store(0, Ordering::SeqCst);
+    assert_eq!(change(&mut c, "m", Some(1), vec![remove(num(1))]).await.unwrap().version, 2);
+    drop(c);
+    server.shutdown().await;
+}
