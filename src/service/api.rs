@@ -163,6 +163,10 @@ impl Api {
         joined.map_err(|e| ServiceError::Internal(format!("task failed: {e}")))?
     }
 
+    pub fn storage(&self) -> &Arc<Storage> {
+        self.maps.storage()
+    }
+
     /// Stops every flight replan in progress (the server is shutting down).
     pub fn cancel_flights(&self) {
         self.flights.cancel_all();

@@ -297,8 +297,17 @@ impl Flights {
             // either lists this flight in its snapshot or receives STARTED.
             session.publish_started();
         }
-        // The map may have changed while the initial path was planned.
-        session.sync_and_save(map)?;
+        // The map may have changed while the initial path was planned. The
+        // start is durable already: a failed save of this sync is only
+        // logged (the next sync computes the same again).
+        match session.sync_and_save(map) {
+            Err(ServiceError::Storage(e)) => {
+                tracing::warn!(flight = %session.id(), error = %e, "could not save a flight's first sync")
+            }
+            other => {
+                other?;
+            }
+        }
         Ok(session)
     }
 

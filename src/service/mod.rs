@@ -14,7 +14,7 @@
 //!         watch -> convert                      convert, plan_cache
 //! domain  fleet -> flights -> events -> planning
 //!         fleet, flights -> store
-//! base    status, config, tls, deadline, page, cpu, request_ids
+//! base    status, config, tls, deadline, page, cpu, request_ids, storage
 //!         (used from any layer)
 //! ```
 //!
@@ -40,6 +40,8 @@
 //!   number of slots.
 //! - [`request_ids`]: the answers of writes sent with a `request_id`, for
 //!   their retries (AIP-155), within a time window and a byte budget.
+//! - [`storage`]: the durable state (maps as deltas, flights, request ids)
+//!   behind one key-value interface; redb on disk, or memory.
 //! - [`page`]: pagination of the List RPCs (page size, page tokens).
 //! - [`status`]: the service's errors and the one mapping to gRPC codes.
 //! - [`deadline`]: `grpc-timeout` and client cancellation as planner budget,

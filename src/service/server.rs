@@ -71,6 +71,7 @@ pub async fn run(
 
     let health = tonic_health::server::HealthReporter::new();
     health.set_serving::<PlannerServiceServer<Api>>().await;
+    tokio::spawn(follow_store(api.storage().clone(), health.clone(), stop_rx.clone()));
     let health_service = health_server(&health, stop_rx);
 
     let reflection_v1 = tonic_reflection::server::Builder::configure()
@@ -218,4 +219,44 @@ fn oversize_is_exhausted(
         headers.insert("grpc-status", http::HeaderValue::from_static("8"));
     }
     response
+}
+
+/// Health follows the store: NOT_SERVING while it cannot write (a failing
+/// disk, a full disk), with a probe write every second until it can again,
+/// then SERVING. Ends at shutdown, which sets NOT_SERVING itself.
+async fn follow_store(
+    storage: Arc<super::storage::Storage>,
+    health: tonic_health::server::HealthReporter,
+    mut stop: watch::Receiver<bool>,
+) {
+    let mut writable = storage.writable();
+    loop {
+        tokio::select! {
+            r = writable.changed() => if r.is_err() { return },
+            _ = stop.wait_for(|s| *s) => return,
+        }
+        if *writable.borrow_and_update() {
+            continue;
+        }
+        tracing::error!("the store cannot write: health NOT_SERVING until a probe write succeeds");
+        health.set_not_serving::<PlannerServiceServer<Api>>().await;
+        health.set_service_status("", tonic_health::ServingStatus::NotServing).await;
+        loop {
+            tokio::select! {
+                _ = tokio::time::sleep(std::time::Duration::from_secs(1)) => {}
+                _ = stop.wait_for(|s| *s) => return,
+            }
+            let s = storage.clone();
+            if matches!(tokio::task::spawn_blocking(move || s.probe()).await, Ok(Ok(()))) {
+                break;
+            }
+        }
+        if *stop.borrow() {
+            return;
+        }
+        tracing::info!("the store writes again: health SERVING");
+        health.set_serving::<PlannerServiceServer<Api>>().await;
+        health.set_service_status("", tonic_health::ServingStatus::Serving).await;
+        writable.borrow_and_update();
+    }
 }

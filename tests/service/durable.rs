@@ -7,6 +7,7 @@
 use crate::support::*;
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::Arc;
+use std::time::Duration;
 use tig_planner::service::pb;
 use tig_planner::service::storage::memory::MemoryBackend;
 use tig_planner::service::storage::{Backend, Entry, StorageError, StoreChoice, Txn};
@@ -186,6 +187,24 @@ impl Backend for Faulty {
     }
 }
 
+/// The planner service's health status (1 SERVING, 2 NOT_SERVING) once it is
+/// `want`, or the last one seen after `limit`.
+async fn health_within(server: &Server, want: i32, limit: Duration) -> i32 {
+    use tonic_health::pb::{health_client::HealthClient, HealthCheckRequest};
+    let channel =
+        tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
+    let mut health = HealthClient::new(channel);
+    let t = std::time::Instant::now();
+    loop {
+        let req = HealthCheckRequest { service: tig_planner::service::SERVICE_NAME.into() };
+        let status = health.check(req).await.unwrap().into_inner().status;
+        if status == want || t.elapsed() > limit {
+            return status;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 #[tokio::test]
 async fn a_store_that_cannot_write_refuses_writes_and_changes_nothing() {
     let backend = Arc::new(Faulty { inner: MemoryBackend::new(), mode: AtomicU8::new(0) });
@@ -220,9 +239,49 @@ async fn a_store_that_cannot_write_refuses_writes_and_changes_nothing() {
             Code::NotFound
         );
         c.get_flight(pb::GetFlightRequest { flight_id: "f".into() }).await.unwrap();
+        // Health says so while the store cannot write.
+        assert_eq!(health_within(&server, 2, Duration::from_secs(5)).await, 2, "NOT_SERVING");
     }
     backend.mode.store(0, Ordering::SeqCst);
+    // A probe write finds the store writable again within a few seconds.
+    assert_eq!(health_within(&server, 1, Duration::from_secs(10)).await, 1, "SERVING again");
     assert_eq!(change(&mut c, "m", Some(1), vec![remove(num(1))]).await.unwrap().version, 2);
     drop(c);
     server.shutdown().await;
+}
+
+/// What `tig serve` says about a data file that is damaged: it refuses to
+/// start, naming the file, and never serves an empty or partial store.
+async fn refused(dir: &std::path::Path) -> String {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    match tig_planner::service::run(listener, on(StoreChoice::Redb(dir.to_path_buf())), async {}).await {
+        Err(e) => e.to_string(),
+        Ok(()) => String::from("started"),
+    }
+}
+
+#[tokio::test]
+async fn a_corrupt_or_truncated_data_file_stops_the_server_naming_the_file() {
+    let dir = TempDir::new("redb-garbage");
+    std::fs::create_dir_all(&dir.0).unwrap();
+    std::fs::write(dir.0.join("tig.redb"), vec![0xab; 64 * 1024]).unwrap();
+    let e = refused(&dir.0).await;
+    assert!(e.contains("tig.redb") && e.contains("corrupt"), "{e}");
+
+    let dir = TempDir::new("redb-truncated");
+    let store = StoreChoice::Redb(dir.0.clone());
+    let server = Server::start(on(store.clone())).await;
+    let mut c = server.client().await;
+    for i in 0..20 {
+        create(&mut c, &format!("m{i}"), lattice(8)).await;
+    }
+    drop(c);
+    server.shutdown().await;
+    released(&store).await;
+    let file = dir.0.join("tig.redb");
+    let len = std::fs::metadata(&file).unwrap().len();
+    std::fs::OpenOptions::new().write(true).open(&file).unwrap().set_len(len / 2).unwrap();
+    let e = refused(&dir.0).await;
+    eprintln!("truncated to {} of {len} bytes: {e}", len / 2);
+    assert!(e.contains("tig.redb") && e.contains("corrupt"), "{e}");
 }

@@ -272,6 +272,9 @@ pub struct Loaded {
 pub struct Storage {
     backend: Arc<dyn Backend>,
     tenant: String,
+    /// Whether the last commit went through (false after an I/O failure or
+    /// a full disk): health follows it.
+    writable: tokio::sync::watch::Sender<bool>,
 }
 
 impl Storage {
@@ -282,7 +285,11 @@ impl Storage {
             StoreChoice::Redb(dir) => Arc::new(redb::RedbBackend::open(dir)?),
             StoreChoice::Backend(b) => b.clone(),
         };
-        let storage = Storage { backend, tenant: DEFAULT_TENANT.to_string() };
+        let storage = Storage {
+            backend,
+            tenant: DEFAULT_TENANT.to_string(),
+            writable: tokio::sync::watch::channel(true).0,
+        };
         storage.check_schema()?;
         Ok(storage)
     }
@@ -325,7 +332,30 @@ impl Storage {
         if w.txn.is_empty() {
             return Ok(());
         }
-        self.backend.commit(&w.txn)
+        self.observe(self.backend.commit(&w.txn))
+    }
+
+    fn observe(&self, r: Result<(), StorageError>) -> Result<(), StorageError> {
+        let ok = match &r {
+            Ok(()) => true,
+            Err(StorageError::Unavailable(_) | StorageError::Full(_)) => false,
+            // A lost compare-and-set says nothing about the disk.
+            Err(_) => return r,
+        };
+        self.writable.send_if_modified(|w| std::mem::replace(w, ok) != ok);
+        r
+    }
+
+    /// Whether the store can write, now and on every change.
+    pub fn writable(&self) -> tokio::sync::watch::Receiver<bool> {
+        self.writable.subscribe()
+    }
+
+    /// A small write that tells whether the store can write again.
+    pub fn probe(&self) -> Result<(), StorageError> {
+        let mut txn = Txn::default();
+        txn.puts.push((keys::key(&self.tenant, Kind::Meta, "probe"), unix_secs().to_be_bytes().to_vec()));
+        self.observe(self.backend.commit(&txn))
     }
 
     /// Everything stored, checked: versions contiguous, records readable.
@@ -432,6 +462,10 @@ impl ChangeRecord {
             ChangeRecord::Remove(id) => ObstacleChange::Remove(id),
         }
     }
+}
+
+fn unix_secs() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs())
 }
 
 fn json<T: Serialize>(v: &T) -> Vec<u8> {

@@ -29,6 +29,12 @@ impl RedbBackend {
         std::fs::create_dir_all(dir).map_err(|e| StorageError::from_io(dir, e))?;
         let db = Database::create(&path).map_err(|e| match e {
             redb::DatabaseError::DatabaseAlreadyOpen => StorageError::Locked(path.display().to_string()),
+            // redb reports a file that is not its format as invalid data.
+            redb::DatabaseError::Storage(redb::StorageError::Io(e))
+                if e.kind() == std::io::ErrorKind::InvalidData =>
+            {
+                StorageError::Corrupt { file: path.display().to_string(), detail: e.to_string() }
+            }
             redb::DatabaseError::Storage(redb::StorageError::Io(e)) => io(e),
             other => StorageError::Corrupt { file: path.display().to_string(), detail: other.to_string() },
         })?;
@@ -105,6 +111,7 @@ impl Backend for RedbBackend {
     }
 
     fn describe(&self) -> String {
-        format!("redb file {}", self.path.display())
+        let size = std::fs::metadata(&self.path).map_or(0, |m| m.len());
+        format!("redb file {} ({:.1} MiB)", self.path.display(), size as f64 / (1024.0 * 1024.0))
     }
 }
