@@ -8,6 +8,7 @@ use super::deadline::CommitGate;
 use super::feed::MapFeed;
 use super::flights::{take_off, FlightSession, FlightSpec};
 use super::status::{Limit, ServiceError};
+use super::storage::{LoadedFlight, Storage};
 use super::store::{MapSession, Store};
 use dashmap::DashMap;
 use std::collections::BTreeMap;
@@ -65,11 +66,13 @@ pub struct Flights {
     /// starts cannot overshoot the limit.
     n_flights: AtomicUsize,
     next_flight: AtomicU64,
+    storage: Arc<Storage>,
 }
 
 impl Flights {
-    pub fn new(config: &ServiceConfig) -> Flights {
+    pub fn new(config: &ServiceConfig, storage: Arc<Storage>) -> Flights {
         Flights {
+            storage,
             max_flights: config.max_flights,
             watch_buffer: config.watch_buffer.max(1),
             event_history: config.event_history,
@@ -110,6 +113,50 @@ impl Flights {
         if let Ok(flights) = self.of_map(map) {
             flights.feed.note_version(map.latest().version());
         }
+    }
+
+    /// Registers the flights loaded from the store on their maps. A flight
+    /// whose map is gone (deleted before the restart) is dropped from the
+    /// store; one that cannot be rebuilt is logged and dropped too. Returns
+    /// how many flights were restored. CPU: builds each flight's scene.
+    pub fn restore(&self, store: &Store, loaded: Vec<LoadedFlight>, next_flight: u64) -> usize {
+        self.next_flight.fetch_max(next_flight.max(1), Ordering::Relaxed);
+        let mut dropped = self.storage.write();
+        let mut restored = 0;
+        for f in loaded {
+            let id = f.id.clone();
+            let map = store.map(&f.record.map_id).ok().filter(|m| m.created() == f.record.map_created);
+            let Some(map) = map else {
+                dropped.end_flight(&id);
+                continue;
+            };
+            let map_flights = match self.of_map(&map) {
+                Ok(m) => m,
+                Err(_) => continue,
+            };
+            match FlightSession::restore(
+                f,
+                &map,
+                self.watch_buffer,
+                map_flights.feed.clone(),
+                self.storage.clone(),
+            ) {
+                Ok(session) => {
+                    self.n_flights.fetch_add(1, Ordering::AcqRel);
+                    self.by_id.insert(id.clone(), session.clone());
+                    map_flights.members().by_id.insert(id, session);
+                    restored += 1;
+                }
+                Err(e) => {
+                    tracing::error!(flight = %id, error = %e, "a stored flight could not be restored; dropped");
+                    dropped.end_flight(&id);
+                }
+            }
+        }
+        if let Err(e) = self.storage.commit(dropped) {
+            tracing::warn!(error = %e, "could not drop the stored flights of deleted maps");
+        }
+        restored
     }
 
     /// How many flights `map` has.
@@ -168,6 +215,15 @@ impl Flights {
             f.end();
             self.forget(None, f);
         }
+        // The map's deletion is durable already; a flight record left behind
+        // by a failure here belongs to no map and is dropped at the next start.
+        let mut w = self.storage.write();
+        for f in &flights {
+            w.end_flight(f.id());
+        }
+        if let Err(e) = self.storage.commit(w) {
+            tracing::warn!(map = %map_id, error = %e, "could not drop the stored flights of a deleted map");
+        }
         map_flights.feed.deleted(version);
         Ok(flights.len())
     }
@@ -204,18 +260,24 @@ impl Flights {
             }
         };
         let id = if spec.flight_id.is_empty() {
-            format!("flight-{}", self.next_flight.fetch_add(1, Ordering::Relaxed))
+            loop {
+                let id = format!("flight-{}", self.next_flight.fetch_add(1, Ordering::Relaxed));
+                if !self.by_id.contains_key(&id) {
+                    break id;
+                }
+            }
         } else {
             spec.flight_id.clone()
         };
         let session = FlightSession::new(
             id.clone(),
-            map.id(),
+            map,
             spec,
             flight,
             latest.version(),
             self.watch_buffer,
             map_flights.feed.clone(),
+            self.storage.clone(),
         );
         match self.by_id.entry(id.clone()) {
             dashmap::Entry::Occupied(_) => {
@@ -225,7 +287,11 @@ impl Flights {
             dashmap::Entry::Vacant(slot) => {
                 // The commit point: a caller that gave up while the path
                 // was planned gets no flight.
-                if let Err(e) = gate.commit() {
+                // Durable before it is visible, under the entry's lock.
+                let mut w = self.storage.write();
+                session.start_record(&mut w, self.next_flight.load(Ordering::Relaxed));
+                gate.record(&mut w);
+                if let Err(e) = gate.commit().and_then(|()| Ok(self.storage.commit(w)?)) {
                     release();
                     return Err(e);
                 }
@@ -245,8 +311,17 @@ impl Flights {
             // either lists this flight in its snapshot or receives STARTED.
             session.publish_started();
         }
-        // The map may have changed while the initial path was planned.
-        session.sync(map, None, &[])?;
+        // The map may have changed while the initial path was planned. The
+        // start is durable already: a failed save of this sync is only
+        // logged (the next sync computes the same again).
+        match session.sync_and_save(map) {
+            Err(ServiceError::Storage(e)) => {
+                tracing::warn!(flight = %session.id(), error = %e, "could not save a flight's first sync")
+            }
+            other => {
+                other?;
+            }
+        }
         Ok(session)
     }
 
@@ -254,6 +329,10 @@ impl Flights {
     pub fn end(&self, store: &Store, flight_id: &str, gate: &CommitGate) -> Result<(), ServiceError> {
         let flight = self.get(flight_id)?;
         gate.commit()?;
+        let mut w = self.storage.write();
+        w.end_flight(flight.id());
+        gate.record(&mut w);
+        self.storage.commit(w)?;
         if !flight.end() {
             return Err(ServiceError::not_found("flight", flight.id()));
         }
@@ -284,10 +363,15 @@ impl Flights {
         let (flights, map, mut changed) =
             (Arc::downgrade(self), Arc::downgrade(map), map.subscribe_versions());
         async move {
+            // The first pass runs at once: flights restored from the store
+            // check their paths on the latest map.
+            let mut first = true;
             loop {
-                tokio::select! {
-                    r = changed.changed() => if r.is_err() { return },
-                    _ = stop.wait_for(|s| *s) => return,
+                if !std::mem::take(&mut first) {
+                    tokio::select! {
+                        r = changed.changed() => if r.is_err() { return },
+                        _ = stop.wait_for(|s| *s) => return,
+                    }
                 }
                 let (Some(session), Some(registry)) = (map.upgrade(), flights.upgrade()) else { return };
                 // Writers note their versions; this catches any they did not.
@@ -298,7 +382,7 @@ impl Flights {
                 }
                 let pass = tokio::task::spawn_blocking(move || {
                     for f in on_map {
-                        if let Err(e) = f.sync(&session, None, &[]) {
+                        if let Err(e) = f.sync_and_save(&session) {
                             if !matches!(e, ServiceError::NotFound { .. }) {
                                 tracing::warn!(flight = %f.id(), error = %e, "flight sync failed");
                             }

@@ -77,7 +77,7 @@ def start_server(
 ) -> Server:
     """Starts ``tig serve EXTRA_ARGS`` on ``addr``; ``tls`` is how to reach it when the arguments turn TLS on."""
     proc = subprocess.Popen(
-        [str(binary), "serve", "--addr", addr, "--log-format", "json", *extra_args],
+        [str(binary), "serve", "--store", "memory", "--addr", addr, "--log-format", "json", *extra_args],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
