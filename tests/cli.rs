@@ -154,6 +154,9 @@ fn plan_answers_ok_and_no_path_with_exit_0_and_2() {
     assert!(v["waypoints"].as_array().unwrap().len() >= 2, "{v}");
     let v = tig(&["plan", &example("unreachable_a.json"), "--json"]).expect(2, "no_path");
     assert!(!v["reason"].as_str().unwrap().is_empty(), "{v}");
+    // The ring of ten round the goal, not the map's 53 obstacles.
+    let ring = serde_json::json!([0, 1, 2, 3, 4, 5, 6, 7, 8, 9]);
+    assert_eq!((&v["wall"], &v["wall_minimal"]), (&ring, &serde_json::json!(true)), "{v}");
     // The expansion limit is a no-path answer too, not an error.
     let v = tig(&["plan", &example("dense_a.json"), "--json", "--max-expansions", "1"]).expect(2, "no_path");
     assert!(v["reason"].as_str().unwrap().contains("expansion"), "{v}");
@@ -186,9 +189,12 @@ fn simulate_reports_invalid_input_and_never_says_ok_unless_reached() {
     let unreachable = example("unreachable_a.json");
     let v = tig(&["simulate", &unreachable, "--json"]).expect(2, "unreachable");
     assert!(!v["reason"].as_str().unwrap().is_empty(), "{v}");
-    // Unknown mode: the vehicle takes off and finds the wall in flight.
+    let ring = serde_json::json!([0, 1, 2, 3, 4, 5, 6, 7, 8, 9]);
+    assert_eq!(v["wall"], ring, "{v}");
+    // Unknown mode: the vehicle takes off and finds the same wall in flight.
     let v = tig(&["simulate", &unreachable, "--mode", "unknown", "--json"]).expect(2, "unreachable");
     assert_eq!(v["outcome"], "unreachable");
+    assert_eq!((&v["wall"], &v["wall_minimal"]), (&ring, &serde_json::json!(true)), "{v}");
 }
 
 #[test]

@@ -9,6 +9,8 @@ use std::io::Read as _;
 use std::path::Path;
 use std::process::ExitCode;
 use tig_core::pipeline::PlanFailure;
+use tig_core::planner::connectivity::Wall;
+use tig_core::planner::NoPathReason;
 
 /// How a run of a subcommand ended: the `status` of its JSON object.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,20 +99,24 @@ pub struct Failure {
     pub message: String,
     /// The input or output file at fault, as given on the command line.
     pub file: Option<String>,
+    /// The wall a no-path answer names, when the obstacles are proven to
+    /// separate the start from the goal.
+    pub wall: Option<Wall>,
 }
 
 impl Failure {
     pub fn new(status: Status, message: impl fmt::Display) -> Failure {
-        Failure { status, key: "error", message: message.to_string(), file: None }
+        Failure { status, key: "error", message: message.to_string(), file: None, wall: None }
     }
 
     pub fn invalid(message: impl fmt::Display) -> Failure {
         Failure::new(Status::Invalid, message)
     }
 
-    /// A no-path answer: `{"status": .., "reason": ..}`.
-    pub fn no_path(status: Status, reason: impl fmt::Display) -> Failure {
-        Failure { key: "reason", ..Failure::new(status, reason) }
+    /// A no-path answer: `{"status": .., "reason": ..}`, with `wall` and
+    /// `wall_minimal` when the reason names a wall.
+    pub fn no_path(status: Status, reason: &NoPathReason) -> Failure {
+        Failure { key: "reason", wall: reason.wall(), ..Failure::new(status, reason) }
     }
 
     pub fn with_file(mut self, path: &Path) -> Failure {
@@ -124,6 +130,7 @@ impl Failure {
         if let Some(file) = &self.file {
             v["file"] = json!(file);
         }
+        add_wall(&mut v, self.wall.as_ref());
         v
     }
 
@@ -136,6 +143,16 @@ impl Failure {
             eprintln!("{}: {}", self.status, self.message);
         }
         self.status.exit()
+    }
+}
+
+/// Adds a proven wall to a JSON answer: `wall`, the obstacle ids (sorted,
+/// numbers before names), and `wall_minimal`, false only when the deadline
+/// cut the reduction to a minimal wall short.
+pub fn add_wall(v: &mut Value, wall: Option<&Wall>) {
+    if let Some(wall) = wall {
+        v["wall"] = json!(wall.obstacles);
+        v["wall_minimal"] = json!(wall.minimal);
     }
 }
 

@@ -1,7 +1,7 @@
 //! `tig simulate`: fly a map with D-TIG, in partial (pop-ups) or unknown mode.
 
 use super::points_json;
-use super::report::{guarded, is_stdin, read_text, write_file, Failure, Status};
+use super::report::{add_wall, guarded, is_stdin, read_text, write_file, Failure, Status};
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -93,7 +93,7 @@ fn fly(args: &SimulateArgs) -> Result<Status, Failure> {
     } else {
         outln!("outcome      {outcome}");
         match &result.outcome {
-            Outcome::Unreachable { reason } => outln!("reason       {reason}"),
+            Outcome::Unreachable { reason, .. } => outln!("reason       {reason}"),
             Outcome::Collision { obstacle, popup_too_close } => {
                 outln!(
                     "obstacle     {obstacle}{}",
@@ -166,7 +166,10 @@ fn result_json(outcome: &str, status: Status, r: &SimResult) -> serde_json::Valu
         })).collect::<Vec<_>>(),
     });
     match &r.outcome {
-        Outcome::Unreachable { reason } => v["reason"] = json!(reason),
+        Outcome::Unreachable { reason, wall } => {
+            v["reason"] = json!(reason);
+            add_wall(&mut v, wall.as_ref());
+        }
         Outcome::Collision { obstacle, popup_too_close } => {
             v["collision"] = json!({ "obstacle": obstacle, "popup_too_close": popup_too_close })
         }

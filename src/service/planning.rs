@@ -60,7 +60,7 @@ pub fn check_endpoints(map: &Map, start: &Point, goal: &Point) -> Result<(), Ser
 /// and goal, or the obstacle over the goal.
 pub fn named_obstacles(reason: &NoPathReason) -> &[ObstacleId] {
     match reason {
-        NoPathReason::Separated { wall } => wall,
+        NoPathReason::Separated { wall, .. } => wall,
         NoPathReason::GoalCovered { obstacle } => std::slice::from_ref(obstacle),
         NoPathReason::SearchExhausted
         | NoPathReason::ExpansionLimit { .. }

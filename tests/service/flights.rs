@@ -6,8 +6,8 @@ use tig_planner::service::pb;
 use tonic::Code;
 
 use crate::support::{
-    add, change, circle, code, config, core_points, corridor, create, name, next_event, p, remove, scene_at,
-    Server,
+    add, change, circle, code, config, core_points, corridor, create, name, next_event, num, p, remove,
+    scene_at, Server,
 };
 
 /// Events until one of `kind` for `flight` arrives.
@@ -102,6 +102,48 @@ async fn an_obstacle_update_replans_blocked_flights_and_streams_the_subpath() {
         .into_inner()
         .flights;
     assert_eq!(listed.iter().map(|f| f.flight_id.as_str()).collect::<Vec<_>>(), vec!["high", "low"]);
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_ring_closing_round_the_goal_blocks_the_flight_naming_the_minimal_wall_sorted() {
+    let server = Server::start(config()).await;
+    let mut c = server.client().await;
+    create(&mut c, "m", corridor()).await;
+    let start = pb::StartFlightRequest {
+        map_id: "m".into(),
+        flight_id: "f".into(),
+        vehicle_id: "uav".into(),
+        start: Some(p(10.0, 100.0)),
+        goal: Some(p(330.0, 100.0)),
+        ..Default::default()
+    };
+    c.start_flight(start).await.unwrap();
+    let mut watch =
+        c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
+    // Ten overlapping circles round the goal, numbers and names mixed, with
+    // clutter inside the ring and across it that the answer must not name.
+    let member = |i: i64| if i % 2 == 0 { num(20 + i) } else { name(&format!("r{i}")) };
+    let mut ring: Vec<pb::ObstacleChange> = (0..10)
+        .map(|i| {
+            let phi = std::f64::consts::TAU * i as f64 / 10.0;
+            add(circle(member(i), 330.0 + 30.0 * phi.cos(), 100.0 + 30.0 * phi.sin(), 9.0))
+        })
+        .collect();
+    ring.push(add(circle(name("inside"), 330.0, 118.0, 3.0)));
+    ring.push(add(circle(num(5), 365.0, 100.0, 6.0)));
+    change(&mut c, "m", None, ring).await.unwrap();
+    let ev = wait_for(&mut watch, "f", pb::EventKind::Blocked).await;
+    assert_eq!(ev.state, pb::FlightState::Blocked as i32);
+    let why = ev.no_path.unwrap();
+    assert_eq!(why.code, pb::NoPathCode::Separated as i32, "{}", why.message);
+    let want: Vec<pb::ObstacleId> = [0, 2, 4, 6, 8].into_iter().chain([1, 3, 5, 7, 9]).map(member).collect();
+    assert_eq!(why.obstacles, want, "{}", why.message);
+    assert!(
+        why.message.ends_with("obstacles 20, 22, 24, 26, 28, \"r1\", \"r3\", \"r5\", \"r7\", \"r9\""),
+        "{}",
+        why.message
+    );
     server.shutdown().await;
 }
 

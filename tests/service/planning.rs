@@ -122,7 +122,8 @@ async fn plans_on_stored_and_inline_maps_carry_path_smoothing_and_metrics() {
     assert_eq!(none.status, pb::PlanStatus::NoPath as i32);
     let why = none.no_path.unwrap();
     assert_eq!(why.code, pb::NoPathCode::Separated as i32, "{}", why.message);
-    assert!(!why.obstacles.is_empty());
+    // The ring of ten round the goal, not the 43 other obstacles.
+    assert_eq!(why.obstacles, (0..10).map(num).collect::<Vec<_>>(), "{}", why.message);
     assert!(none.waypoints.is_empty());
     server.shutdown().await;
 }

@@ -169,7 +169,7 @@ fn cell(
 fn outcome_result(outcome: &Outcome, trajectory: &[Point]) -> Result<Vec<Point>, String> {
     match outcome {
         Outcome::Reached => Ok(trajectory.to_vec()),
-        Outcome::Unreachable { reason } => Err(reason.clone()),
+        Outcome::Unreachable { reason, .. } => Err(reason.clone()),
         Outcome::Collision { obstacle, .. } => Err(format!("collided with obstacle {obstacle}")),
     }
 }

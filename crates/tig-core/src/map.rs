@@ -99,8 +99,10 @@ pub fn validate_id(field: &str, value: &str) -> Result<(), MapError> {
 }
 
 /// An obstacle id as a map file spells it: an integer or a string. Integer 7
-/// and string "7" are different ids.
-#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+/// and string "7" are different ids. Ordered numbers before names, numbers by
+/// value and names by their characters (Rust's `str` order): the order every
+/// list of obstacles an answer names is sorted in.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum ObstacleId {
     Int(i64),
@@ -369,6 +371,28 @@ mod tests {
         "start": [5, 5], "goal": [95, 95], "family": "x",
         "obstacles": [{"id": 1, "x": 50, "y": 50, "a": 10, "b": 5, "theta": 0.3},
                       {"id": "tower", "x": 20, "y": 70, "a": 3, "b": 8, "theta": 0}]}"#;
+
+    #[test]
+    fn ids_sort_numbers_before_names_each_in_natural_order() {
+        let mut ids = vec![
+            ObstacleId::Str("b".into()),
+            ObstacleId::Int(10),
+            ObstacleId::Str("7".into()),
+            ObstacleId::Int(-3),
+            ObstacleId::Str("a".into()),
+            ObstacleId::Int(2),
+        ];
+        ids.sort();
+        let want = [
+            ObstacleId::Int(-3),
+            ObstacleId::Int(2),
+            ObstacleId::Int(10),
+            ObstacleId::Str("7".into()),
+            ObstacleId::Str("a".into()),
+            ObstacleId::Str("b".into()),
+        ];
+        assert_eq!(ids, want);
+    }
 
     #[test]
     fn parses_int_and_string_ids_and_ignores_extra_fields() {

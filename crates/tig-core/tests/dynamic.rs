@@ -41,7 +41,7 @@ fn partial_mode_avoids_popups_on_every_family() {
             match &r.outcome {
                 Outcome::Reached => assert!(!popups.is_empty() || r.replans.is_empty()),
                 // A pop-up may wall the goal off: then it must say so.
-                Outcome::Unreachable { reason } => assert!(!reason.is_empty()),
+                Outcome::Unreachable { reason, .. } => assert!(!reason.is_empty()),
                 Outcome::Collision { .. } => panic!("{family} seed {seed}: {:?}", r.outcome),
             }
             if !popups.is_empty() && r.outcome == Outcome::Reached {

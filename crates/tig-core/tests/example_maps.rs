@@ -51,7 +51,7 @@ fn example_maps_meet_their_expectations() {
             }
             (false, Err(no)) => {
                 assert!(
-                    matches!(no.reason, NoPathReason::Separated { ref wall } if !wall.is_empty()),
+                    matches!(no.reason, NoPathReason::Separated { ref wall, .. } if !wall.is_empty()),
                     "{name}: {:?}",
                     no.reason
                 );

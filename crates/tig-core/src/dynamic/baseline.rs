@@ -104,7 +104,7 @@ pub fn fly_with_planner(
                 }
                 Err(no) => {
                     out.plan_time += no.stats.plan_time;
-                    break Outcome::Unreachable { reason: no.reason.to_string() };
+                    break Outcome::Unreachable { wall: no.reason.wall(), reason: no.reason.to_string() };
                 }
             }
         }
@@ -114,6 +114,7 @@ pub fn fly_with_planner(
         if t >= max_time {
             break Outcome::Unreachable {
                 reason: format!("the goal was not reached within the flight time budget of {max_time:.0} s"),
+                wall: None,
             };
         }
         let (next, passed) = walk(&path, params.speed_mps * params.step_s);

@@ -28,6 +28,7 @@ use super::knowledge::Sensor;
 use crate::geometry::Point;
 use crate::map::{MapFile, Obstacle, ObstacleId};
 use crate::metrics;
+use crate::planner::connectivity::Wall;
 use crate::scene::Scene;
 use crate::verify::verify_polyline;
 use std::collections::HashSet;
@@ -88,6 +89,9 @@ pub enum Outcome {
     Reached,
     Unreachable {
         reason: String,
+        /// When the known obstacles prove the goal walled off: the
+        /// inclusion-minimal wall ([`crate::planner::connectivity`]).
+        wall: Option<Wall>,
     },
     /// The trajectory entered an inflated obstacle. `popup_too_close` says it
     /// appeared on or right next to the vehicle, where no turn could help.
@@ -215,7 +219,7 @@ impl Sim<'_> {
                     corrected: flight.flyable_path().to_vec(),
                 }),
                 Update::Unreachable { reason, .. } => {
-                    return Ok(Outcome::Unreachable { reason: reason.to_string() })
+                    return Ok(Outcome::Unreachable { wall: reason.wall(), reason: reason.to_string() })
                 }
                 Update::VehicleInside { obstacle } => {
                     return Ok(Outcome::Collision { obstacle, popup_too_close: true })
@@ -232,6 +236,7 @@ impl Sim<'_> {
                     reason: format!(
                         "the goal was not reached within the flight time budget of {max_time:.0} s"
                     ),
+                    wall: None,
                 });
             }
             let (next, passed) = walk(flight.flyable_path(), self.params.speed_mps * self.params.step_s);

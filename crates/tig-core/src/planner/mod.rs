@@ -180,9 +180,17 @@ pub struct Plan {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NoPathReason {
     /// Overlapping obstacles (and possibly the bounds) wall the start off from
-    /// the goal; the ids are the obstacles forming the wall.
-    #[error("the start and the goal are separated by a closed wall of obstacles {}", join_ids(.wall))]
-    Separated { wall: Vec<ObstacleId> },
+    /// the goal. `wall` names the obstacles forming the wall, sorted by
+    /// [`ObstacleId`]'s order; it is inclusion-minimal (no member can be
+    /// dropped with the rest still separating, on the connectivity grid's
+    /// test: [`connectivity`]) unless `minimal` is false, when the budget ran
+    /// out while reducing it and the message says so.
+    #[error(
+        "the start and the goal are separated by a closed wall of obstacles {}{}",
+        join_ids(.wall),
+        if *.minimal { "" } else { " (the deadline passed before the wall was reduced to a minimal one)" }
+    )]
+    Separated { wall: Vec<ObstacleId>, minimal: bool },
     /// An obstacle that appeared or moved covers the goal.
     #[error("the goal is inside obstacle {obstacle}")]
     GoalCovered { obstacle: ObstacleId },
@@ -212,6 +220,16 @@ pub enum NoPathReason {
 }
 
 impl NoPathReason {
+    /// The wall a [`NoPathReason::Separated`] names, `None` for the others.
+    pub fn wall(&self) -> Option<connectivity::Wall> {
+        match self {
+            NoPathReason::Separated { wall, minimal } => {
+                Some(connectivity::Wall { obstacles: wall.clone(), minimal: *minimal })
+            }
+            _ => None,
+        }
+    }
+
     /// Whether the work was cut short by the deadline or a cancellation,
     /// which makes the answer an error rather than a "no path".
     pub fn is_interruption(&self) -> bool {

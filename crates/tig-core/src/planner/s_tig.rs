@@ -355,7 +355,7 @@ impl<'a> Search<'a> {
             {
                 checked_connectivity = true;
                 if let Some(wall) = connectivity::separating_wall(self.scene, &start, &self.goal, budget)? {
-                    return Err(NoPathReason::Separated { wall });
+                    return Err(wall.into());
                 }
             }
             self.expansions += 1;
@@ -372,7 +372,7 @@ impl<'a> Search<'a> {
             return reason;
         }
         match connectivity::separating_wall(self.scene, &start, &self.goal, budget) {
-            Ok(Some(wall)) => NoPathReason::Separated { wall },
+            Ok(Some(wall)) => wall.into(),
             Ok(None) => reason,
             Err(stopped) => stopped,
         }
@@ -815,7 +815,10 @@ mod tests {
         let s = scene(&ring, 200.0);
         let err = plan(&s, (5.0, 5.0), (100.0, 100.0)).unwrap_err();
         match err.reason {
-            NoPathReason::Separated { wall } => assert_eq!(wall.len(), 10),
+            NoPathReason::Separated { wall, minimal } => {
+                assert_eq!(wall, (0..10).map(ObstacleId::Int).collect::<Vec<_>>());
+                assert!(minimal);
+            }
             other => panic!("expected a wall, got {other:?}"),
         }
     }

@@ -150,7 +150,7 @@ impl TangentGraph {
             let reason = match reason {
                 NoPathReason::SearchExhausted => {
                     match connectivity::separating_wall(scene, &start, &goal, budget) {
-                        Ok(Some(wall)) => NoPathReason::Separated { wall },
+                        Ok(Some(wall)) => wall.into(),
                         Ok(None) => NoPathReason::SearchExhausted,
                         Err(stopped) => stopped,
                     }

@@ -283,7 +283,9 @@ fn budget_and_no_path_answers() {
         .collect();
     let s = scene(&ring);
     match tg.plan(&s, Point::new(5.0, 5.0), Point::new(100.0, 100.0), &Budget::default()) {
-        Err(NoPath { reason: NoPathReason::Separated { wall }, .. }) => assert_eq!(wall.len(), 10),
+        Err(NoPath { reason: NoPathReason::Separated { wall, minimal: true }, .. }) => {
+            assert_eq!(wall.len(), 10)
+        }
         other => panic!("expected a wall, got {other:?}"),
     }
     assert_eq!(tg.name(), "tangent-graph");
