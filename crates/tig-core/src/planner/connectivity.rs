@@ -49,9 +49,18 @@ const FILL_PER_CHECK: u32 = 4096;
 
 /// About this many cells; 400 x 400 on a square map.
 pub const TARGET_CELLS: f64 = 160_000.0;
-/// At most this many cells (a few MB of cell lists and flags), however
+/// At most this many cells (at most [`MAX_SWALLOWERS`] entries of 8 bytes
+/// each, plus a few flags and labels), however
 /// thin the bounds: square cells on a 1 m x 2e9 m map would be 1.8e7 of them.
 pub const MAX_CELLS: usize = 320_000;
+
+/// A cell remembers at most this many of the obstacles swallowing it (the
+/// first in map order), so that a map of thousands of stacked copies of one
+/// obstacle costs no more memory than a few: the grid holds at most this
+/// many entries per cell. A cell whose remembered swallowers are all left
+/// out of a subset counts as free for it, which keeps [`separates`] sound
+/// (less is blocked) and the reduction minimal for that same test.
+const MAX_SWALLOWERS: usize = 4;
 
 /// No component: the cell is blocked.
 const BLOCKED: u32 = u32::MAX;
@@ -188,6 +197,7 @@ impl Grid {
                         .near(&center, half_diag)
                         .into_iter()
                         .filter(|&i| corners.iter().all(|p| scene.inflated()[i].contains(p)))
+                        .take(MAX_SWALLOWERS)
                         .map(|i| (i as u32, c)),
                 );
             }

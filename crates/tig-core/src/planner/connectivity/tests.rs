@@ -153,3 +153,20 @@ fn an_open_ring_is_not_separated() {
     let all: Vec<usize> = (0..s.n_obstacles()).collect();
     assert_eq!(separates(&s, &all, &inside(), &outside(), &budget), Ok(false));
 }
+
+#[test]
+fn stacked_copies_of_a_ring_member_keep_the_grid_small() {
+    // Member 5 three hundred times over: every cell it swallows remembers
+    // only MAX_SWALLOWERS of them, and the copies (names, so dropped before
+    // any number) are not named.
+    let phi = 2.0 * PI * 5.0 / 12.0;
+    let (x, y) = (100.0 + 40.0 * phi.cos(), 100.0 + 40.0 * phi.sin());
+    let copies = (0..300).map(|i| circle(ObstacleId::Str(format!("copy{i:03}")), x, y, 12.0)).collect();
+    let s = ring_scene(false, copies);
+    let grid = Grid::build(&s, &Budget::default()).unwrap();
+    // Member 5 and the first copies fill every cell's list; the rest hold none.
+    assert!(!grid.swallowed_by(12).is_empty());
+    assert!((12 + MAX_SWALLOWERS..s.n_obstacles()).all(|i| grid.swallowed_by(i).is_empty()));
+    let wall = separating_wall(&s, &inside(), &outside(), &Budget::default()).unwrap().unwrap();
+    assert_eq!(wall, Wall { obstacles: ints(0..12), minimal: true });
+}
