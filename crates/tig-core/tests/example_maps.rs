@@ -2,7 +2,7 @@
 //! invalid maps are rejected with a named error, unreachable goals get "no
 //! path" with the wall, and every returned path passes the exact check.
 
-use tig_core::map::MapFile;
+use tig_core::map::{Bounds, MapFile, MAX_COORD_M, MIN_BOUNDS_SIDE_M};
 use tig_core::planner::{Budget, NoPathReason, Planner, STig};
 use tig_core::scene::Scene;
 use tig_core::verify::verify_polyline;
@@ -59,4 +59,78 @@ fn example_maps_meet_their_expectations() {
             (want, got) => panic!("{name}: expected reachable={want}, got {got:?}"),
         }
     }
+}
+
+/// `map` with every length (bounds, centres, semi-axes, margin, endpoints)
+/// multiplied by `k`.
+fn scaled(file: &MapFile, k: f64) -> MapFile {
+    let mut out = file.clone();
+    out.map.bounds = Bounds { min: file.map.bounds.min * k, max: file.map.bounds.max * k };
+    out.map.safety_margin *= k;
+    for o in &mut out.map.obstacles {
+        (o.x, o.y, o.a, o.b) = (o.x * k, o.y * k, o.a * k, o.b * k);
+    }
+    (out.start, out.goal) = (out.start * k, out.goal * k);
+    out
+}
+
+fn length(plan: &tig_core::planner::Plan) -> f64 {
+    plan.waypoints.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+}
+
+/// The problem has no length scale of its own: the same map drawn a million
+/// times larger (or a thousand times smaller) is the same problem. Every
+/// reachable shipped map, scaled by each factor the documented coordinate
+/// ranges allow, still gets a verified path, about `k` times as long as at
+/// scale 1. (S-TIG once answered no_path on a clear 2,000 km map,
+/// `bigscale_a.json`: its 1 m virtual margin made every wrap step smaller
+/// than a treatedSet bin.) Below scale 1 the default 1 m virtual margin is
+/// large next to the obstacles and costs some length, hence the looser bound
+/// there.
+#[test]
+fn scaled_maps_get_paths_whose_length_scales() {
+    const FACTORS: [f64; 10] = [1e-3, 1e-2, 0.1, 1.0, 10.0, 1e2, 1e3, 1e4, 1e5, 1e6];
+    let mut planned = 0;
+    for (name, text) in example_maps() {
+        let expect: serde_json::Value =
+            serde_json::from_str::<serde_json::Value>(&text).unwrap()["expect"].clone();
+        // The dense maps take seconds per plan in a debug build at large
+        // scales; the sparse, short, large, narrow, U-trap and wall maps cover
+        // the geometry.
+        if expect["reachable"] != true || name.starts_with("dense") {
+            continue;
+        }
+        let file = MapFile::from_json(&text).unwrap();
+        let base = {
+            let scene = Scene::new(file.map.clone()).unwrap();
+            length(&STig::default().plan(&scene, file.start, file.goal, &Budget::default()).unwrap())
+        };
+        for k in FACTORS {
+            let at = scaled(&file, k);
+            let Ok(scene) = at.validate().and_then(|()| Scene::new(at.map.clone())) else {
+                // Outside the documented ranges (a side under 1 m, a
+                // coordinate over 1e9 m): validation's business, not this test's.
+                let b = at.map.bounds;
+                let side = b.width().min(b.height());
+                let obstacles = at.map.obstacles.iter().flat_map(|o| [o.x, o.y, o.a, o.b]);
+                let far = obstacles
+                    .chain([b.min.x, b.min.y, b.max.x, b.max.y, at.map.safety_margin])
+                    .fold(0.0f64, |m, v| m.max(v.abs()));
+                assert!(
+                    side < MIN_BOUNDS_SIDE_M || far > MAX_COORD_M,
+                    "{name} x{k}: refused inside the ranges"
+                );
+                continue;
+            };
+            let plan = STig::default()
+                .plan(&scene, at.start, at.goal, &Budget::default())
+                .unwrap_or_else(|e| panic!("{name} x{k}: {e:?}"));
+            verify_polyline(&scene, &plan.waypoints).unwrap_or_else(|v| panic!("{name} x{k}: {v}"));
+            let ratio = length(&plan) / k / base;
+            let (lo, hi) = if k >= 1.0 { (0.99, 1.01) } else { (0.95, 1.10) };
+            assert!((lo..=hi).contains(&ratio), "{name} x{k}: length {ratio} times the scaled length at 1");
+            planned += 1;
+        }
+    }
+    assert!(planned >= 40, "only {planned} scaled maps planned");
 }

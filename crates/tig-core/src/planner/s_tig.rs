@@ -71,6 +71,10 @@ pub const WRAP_STEP_RAD: f64 = 6.0 * PI / 180.0;
 /// 1e-7 of the length.
 const TIGHTEN_PASSES: usize = 12;
 
+/// The least step, in treatedSet bins, of a waypoint wrapping an obstacle
+/// (see `wrap_margin_floor`).
+const WRAP_STEP_BINS: f64 = 8.0;
+
 /// How many earlier nodes on the same wrap a new node is tested against.
 const DOMINANCE_CHECKS: usize = 8;
 
@@ -103,7 +107,9 @@ pub struct STigParams {
     pub max_turn_rad: f64,
     /// `d` of Eq. 2: the virtual ellipse's margin beyond the inflated
     /// obstacle, metres. Default 1. Larger values cost length on every
-    /// wrapped obstacle and close gaps narrower than `d`.
+    /// wrapped obstacle and close gaps narrower than `d`. Raised per obstacle
+    /// to a floor proportional to its size (`wrap_margin_floor`), so that
+    /// large obstacles are wrapped in steps wider than an angle bin.
     pub virtual_margin_m: f64,
     /// Width of the treatedSet's angle bins, radians. Default 0.5 degrees;
     /// bins above about 5 degrees make solvable dense maps fail.
@@ -402,10 +408,11 @@ impl<'a> Search<'a> {
 
     fn shapes(&mut self, obstacle: u32) -> (Ellipse, Ellipse) {
         let scene = self.scene;
-        let d = self.params.virtual_margin_m;
+        let (d, bin) = (self.params.virtual_margin_m, self.params.angle_bin_rad);
         *self.shapes.entry(obstacle).or_insert_with(|| {
             let e = scene.inflated()[obstacle as usize];
-            (e.grown(TANGENT_GROWTH), e.grown(TANGENT_GROWTH).inflated(d))
+            let grown = e.grown(TANGENT_GROWTH);
+            (grown, grown.inflated(d.max(wrap_margin_floor(&grown, bin))))
         })
     }
 
@@ -548,6 +555,24 @@ impl<'a> Search<'a> {
             to_explore.push((p + dir * t, Some(Wrap { obstacle, side }), depth));
         }
     }
+}
+
+/// The smallest virtual margin (Eq. 2's `d`) that moves a waypoint wrapping
+/// `e` by at least [`WRAP_STEP_BINS`] treatedSet bins per expansion.
+///
+/// From a waypoint on the virtual ellipse the next tangent meets that
+/// ellipse again about `2 * sqrt(2 d / a)` radians of eccentric angle further
+/// on (least at the ends of the major axis). A fixed `d` in metres is
+/// therefore a smaller and smaller step as obstacles grow: with the default
+/// 1 m, an obstacle of 200 km takes steps smaller than one 0.5 degree bin,
+/// each step lands in the bin of the waypoint before it with a longer path,
+/// the treatedSet drops it, and the search runs out of candidates on a clear
+/// map. Raising `d` to this floor keeps the step a fixed angle at every
+/// scale; on the paper's maps (axes up to about 100 m) the floor is below a
+/// centimetre and the 1 m default stands.
+fn wrap_margin_floor(e: &Ellipse, angle_bin_rad: f64) -> f64 {
+    let step = WRAP_STEP_BINS * angle_bin_rad;
+    e.a.max(e.b) * step * step / 8.0
 }
 
 /// `p` moved off any inflated boundary it hugs: a point within the
