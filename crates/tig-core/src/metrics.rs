@@ -20,6 +20,7 @@
 use crate::geometry::boxes::{segment_runs, Aabb, BoxSweep};
 use crate::geometry::{cross, Ellipse, Point, SegmentHit, Vector};
 use crate::numeric::golden::{GoldenSection, INV_PHI};
+use crate::planner::{Budget, Meter, NoPathReason};
 use crate::scene::Scene;
 
 /// Path length, Eq. 4: the sum of the segment lengths, metres.
@@ -100,11 +101,27 @@ const MAX_GOLDEN_ITERS: usize = 100;
 /// is the signed distance of a real point of the path (or 0 for a path that
 /// enters an ellipse by less than rounding).
 pub fn min_clearance(path: &[Point], ellipses: &[Ellipse]) -> f64 {
+    match min_clearance_metered(path, ellipses, &mut Meter::unlimited()) {
+        Ok(d) => d,
+        Err(reason) => unreachable!("a meter without a budget stopped: {reason}"),
+    }
+}
+
+/// (segment, ellipse) pairs measured between two looks at the deadline: a
+/// pair costs up to about a hundred distance evaluations (the golden
+/// section of a segment that enters), a few microseconds.
+const PAIRS_PER_CHECK: u32 = 64;
+
+fn min_clearance_metered(
+    path: &[Point],
+    ellipses: &[Ellipse],
+    meter: &mut Meter,
+) -> Result<f64, NoPathReason> {
     if path.is_empty() || ellipses.is_empty() {
-        return f64::INFINITY;
+        return Ok(f64::INFINITY);
     }
     if path.len() == 1 {
-        return ellipses.iter().map(|e| e.signed_distance(&path[0])).fold(f64::INFINITY, f64::min);
+        return Ok(ellipses.iter().map(|e| e.signed_distance(&path[0])).fold(f64::INFINITY, f64::min));
     }
     let cands = Candidates::new(ellipses);
 
@@ -126,6 +143,7 @@ pub fn min_clearance(path: &[Point], ellipses: &[Ellipse]) -> f64 {
             }
         }
         for w in points.windows(2) {
+            meter.check()?;
             let (ax, ay, bx, by) = (w[0].x, w[0].y, w[1].x, w[1].y);
             let seg_box = Aabb::of_segment(ax, ay, bx, by);
             for &ei in &near {
@@ -137,6 +155,7 @@ pub fn min_clearance(path: &[Point], ellipses: &[Ellipse]) -> f64 {
                 if plain_point_segment_distance(it.cx, it.cy, ax, ay, bx, by) - it.max_axis > best {
                     continue;
                 }
+                meter.check()?;
                 let e = &ellipses[ei];
                 let d = e
                     .segment_distance_within(&w[0], &w[1], best)
@@ -145,7 +164,7 @@ pub fn min_clearance(path: &[Point], ellipses: &[Ellipse]) -> f64 {
             }
         }
     }
-    best
+    Ok(best)
 }
 
 /// The ellipses in plain numbers for the pruning loops, which run for every
@@ -283,15 +302,37 @@ pub struct PathMetrics {
 impl PathMetrics {
     /// Measures `path` in `scene`.
     pub fn compute(scene: &Scene, path: &[Point]) -> PathMetrics {
+        match PathMetrics::compute_metered(scene, path, &mut Meter::unlimited()) {
+            Ok(m) => m,
+            Err(reason) => unreachable!("a meter without a budget stopped: {reason}"),
+        }
+    }
+
+    /// [`PathMetrics::compute`] within `budget`: `Err` when its deadline
+    /// passes or its cancel flag is set first (the clearances, the costly
+    /// part, stop within about a millisecond of it).
+    pub fn compute_within(
+        scene: &Scene,
+        path: &[Point],
+        budget: &Budget,
+    ) -> Result<PathMetrics, NoPathReason> {
+        PathMetrics::compute_metered(scene, path, &mut budget.meter(PAIRS_PER_CHECK))
+    }
+
+    fn compute_metered(
+        scene: &Scene,
+        path: &[Point],
+        meter: &mut Meter,
+    ) -> Result<PathMetrics, NoPathReason> {
         let real: Vec<Ellipse> = scene.map().obstacles.iter().map(|o| o.ellipse()).collect();
-        PathMetrics {
+        Ok(PathMetrics {
             length_m: length(path),
             turning_rad: turning(path),
             turning_paper_rad: turning_paper_eq6(path),
-            min_clearance_inflated_m: min_clearance(path, scene.inflated()),
-            min_clearance_real_m: min_clearance(path, &real),
+            min_clearance_inflated_m: min_clearance_metered(path, scene.inflated(), meter)?,
+            min_clearance_real_m: min_clearance_metered(path, &real, meter)?,
             n_waypoints: path.len(),
-        }
+        })
     }
 }
 

@@ -2,12 +2,12 @@
 //! path, smooth, verify the sampled smoothed path, and measure. The CLI and
 //! the service both call [`plan_path`], so no path reaches a user without
 //! passing the exact check of [`crate::verify`]. The budget's deadline and
-//! cancel flag bound every stage, not only the search: smoothing and both
-//! checks stop within about a millisecond of them, and a plan stopped at
+//! cancel flag bound every stage, not only the search: smoothing, both
+//! checks and the metrics stop within about a millisecond of them, and a plan stopped at
 //! any stage is a [`PlanFailure::NoPath`] with the reason, never a path.
 
 use crate::geometry::Point;
-use crate::metrics::{self, PathMetrics};
+use crate::metrics::PathMetrics;
 use crate::planner::{Budget, NoPath, Planner};
 use crate::scene::Scene;
 use crate::smoothing::{smooth_within, SmoothParams, SmoothedPath};
@@ -115,10 +115,15 @@ pub fn plan_path(
         })?;
         verify_time += t.elapsed();
     }
+    let raw = PathMetrics::compute_within(scene, &plan.waypoints, budget).map_err(stopped)?;
+    let smooth = match &smoothed {
+        Some(s) => Some(PathMetrics::compute_within(scene, &s.polyline, budget).map_err(stopped)?),
+        None => None,
+    };
     Ok(PlannedPath {
         planner: name,
-        raw: metrics::PathMetrics::compute(scene, &plan.waypoints),
-        smooth: smoothed.as_ref().map(|s| metrics::PathMetrics::compute(scene, &s.polyline)),
+        raw,
+        smooth,
         waypoints: plan.waypoints,
         smoothed,
         expansions: plan.stats.expansions,

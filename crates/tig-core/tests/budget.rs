@@ -11,12 +11,13 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tig_core::geometry::Point;
 use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+use tig_core::metrics::PathMetrics;
 use tig_core::numeric::rng::SplitMix64;
 use tig_core::pipeline::{plan_path, PlanFailure};
 use tig_core::planner::connectivity::separating_wall;
 use tig_core::planner::{Budget, NoPath, NoPathReason, Plan, PlanStats, Planner, PlannerKind};
 use tig_core::scene::Scene;
-use tig_core::smoothing::{smooth_within, SmoothParams};
+use tig_core::smoothing::{resmooth_within, smooth, smooth_within, SmoothParams};
 use tig_core::verify::verify_polyline_within;
 
 /// Far below what any of the stopped work would take unbudgeted.
@@ -133,10 +134,7 @@ fn the_connectivity_proof_stops_at_a_passed_deadline_and_at_a_cancellation() {
 fn the_smoother_and_the_verifier_stop_at_a_passed_deadline_and_at_a_cancellation() {
     let (scene, _, _) = tangle(3000);
     let path = long_polyline(200_001);
-    // A zigzag through the tangle: every turn has walls round it.
-    let zigzag: Vec<Point> = (0..400)
-        .map(|k| Point::new(100.0 + 2.0 * k as f64, if k % 2 == 0 { 300.0 } else { 700.0 }))
-        .collect();
+    let zigzag = zigzag(400);
     for (budget, want) in stopped_budgets() {
         let t = Instant::now();
         assert_eq!(verify_polyline_within(&scene, &path, &budget), Err(want.clone()));
@@ -146,6 +144,48 @@ fn the_smoother_and_the_verifier_stop_at_a_passed_deadline_and_at_a_cancellation
     }
     // Unbudgeted, the same check runs to its verdict.
     assert_eq!(verify_polyline_within(&scene, &path, &Budget::default()), Ok(Ok(())));
+}
+
+/// A zigzag of `n` points through the middle of the tangle: every segment
+/// crosses dozens of walls and every turn has walls round it.
+fn zigzag(n: usize) -> Vec<Point> {
+    (0..n)
+        .map(|k| Point::new(100.0 + 800.0 * k as f64 / n as f64, if k % 2 == 0 { 300.0 } else { 700.0 }))
+        .collect()
+}
+
+#[test]
+fn resmoothing_and_the_metrics_stop_at_a_passed_deadline_and_at_a_cancellation() {
+    let (scene, _, _) = tangle(3000);
+    let path = zigzag(400);
+    let params = SmoothParams::default();
+    // The previous smoothing shares only its first turns with the new path,
+    // so resmoothing has most of the turns to search afresh.
+    let previous = smooth(&scene, &path[..4], &params);
+    for (budget, want) in stopped_budgets() {
+        let t = Instant::now();
+        let again = resmooth_within(&scene, &path, &params, &previous, &path[..4], &budget);
+        assert_eq!(again.map(|s| s.polyline.len()), Err(want.clone()));
+        assert_eq!(PathMetrics::compute_within(&scene, &path, &budget), Err(want));
+        assert!(t.elapsed() < LOOSE, "took {:?}", t.elapsed());
+    }
+    // A deadline that passes during the work stops it: unbudgeted, the
+    // clearances of these (segment, crossed wall) pairs take about a minute
+    // in a debug build, and so does resmoothing the 398 turns.
+    for which in ["metrics", "resmooth"] {
+        let budget = Budget::with_timeout(Duration::from_millis(50));
+        let t = Instant::now();
+        let got = match which {
+            "metrics" => PathMetrics::compute_within(&scene, &path, &budget).map(|m| m.n_waypoints),
+            _ => resmooth_within(&scene, &path, &params, &previous, &path[..4], &budget)
+                .map(|s| s.polyline.len()),
+        };
+        assert_eq!(got, Err(NoPathReason::DeadlineExceeded), "{which}");
+        assert!(t.elapsed() < LOOSE + Duration::from_millis(50), "{which} took {:?}", t.elapsed());
+    }
+    // Unbudgeted, the same measure runs to its value: the zigzag enters walls.
+    let unbudgeted = PathMetrics::compute_within(&scene, &path[..3], &Budget::default()).unwrap();
+    assert!(unbudgeted.min_clearance_inflated_m < 0.0);
 }
 
 /// Returns a fixed path, and sets the cancel flag on its way out: as if the

@@ -13,7 +13,7 @@ use crate::geometry::Point;
 use crate::map::{validate_obstacle, Map, MapError, Obstacle, ObstacleId};
 use crate::planner::{shortcut_polyline, Budget, NoPath, NoPathReason, Planner, STig, STigParams};
 use crate::scene::Scene;
-use crate::smoothing::{resmooth, smooth, SmoothParams, SmoothedPath};
+use crate::smoothing::{resmooth_within, smooth_within, SmoothParams, SmoothedPath};
 use crate::verify::verify_polyline;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -92,8 +92,9 @@ pub enum Update {
     /// The remaining path is still clear.
     Clear,
     Replanned(Replan),
-    /// The goal cannot be reached on the known map; the flight keeps its old
-    /// path, which is blocked.
+    /// The goal cannot be reached on the known map, or the replan (search or
+    /// smoothing) was stopped by the budget's deadline or cancel flag (the
+    /// reason says which); the flight keeps its old path, which is blocked.
     Unreachable {
         reason: NoPathReason,
         blocked_by: Vec<ObstacleId>,
@@ -143,7 +144,7 @@ impl Flight {
             last_smoothing: None,
             params,
         };
-        flight.resmooth();
+        flight.resmooth(flight.raw.clone()).map_err(FlightError::NoInitialPath)?;
         Ok(flight)
     }
 
@@ -211,7 +212,12 @@ impl Flight {
                 return Ok(Update::Clear);
             }
             let n = self.raw.len() - 1;
-            self.resmooth();
+            if let Err(reason) = self.resmooth(self.raw.clone()) {
+                return Ok(Update::Unreachable {
+                    reason,
+                    blocked_by: self.blockers_of(&self.flyable.clone()),
+                });
+            }
             return Ok(Update::Replanned(Replan {
                 kind: ReplanKind::Resmooth,
                 replaced: self.replaced(0, n),
@@ -281,8 +287,9 @@ impl Flight {
             },
         };
         debug_assert!(verify_polyline(&self.scene, &new_raw).is_ok());
-        self.raw = new_raw;
-        self.resmooth();
+        if let Err(reason) = self.resmooth(new_raw) {
+            return Ok(Update::Unreachable { reason, blocked_by });
+        }
         Ok(Update::Replanned(Replan { kind, replaced, subpath, blocked_by, replan_time: t0.elapsed() }))
     }
 
@@ -310,22 +317,30 @@ impl Flight {
         (self.raw, self.flyable, self.heads) = (raw, flyable, heads);
     }
 
-    fn resmooth(&mut self) {
-        self.flyable = match &self.params.smoothing {
+    /// Makes `raw` the remaining raw path and smooths it within the flight's
+    /// budget. A smoothing stopped by the deadline or a cancellation changes
+    /// nothing and says why.
+    fn resmooth(&mut self, raw: Vec<Point>) -> Result<(), NoPathReason> {
+        let budget = &self.params.budget;
+        let flyable = match &self.params.smoothing {
             Some(params) => {
                 // Turns whose corner and neighbours did not change, and whose
                 // curve is still clear, are reused from the last smoothing.
-                let smoothed = match self.last_smoothing.take() {
-                    Some((prev, prev_raw)) => resmooth(&self.scene, &self.raw, params, &prev, &prev_raw),
-                    None => smooth(&self.scene, &self.raw, params),
+                let smoothed = match &self.last_smoothing {
+                    Some((prev, prev_raw)) => {
+                        resmooth_within(&self.scene, &raw, params, prev, prev_raw, budget)?
+                    }
+                    None => smooth_within(&self.scene, &raw, params, budget)?,
                 };
                 let polyline = smoothed.polyline.clone();
-                self.last_smoothing = Some((smoothed, self.raw.clone()));
+                self.last_smoothing = Some((smoothed, raw.clone()));
                 polyline
             }
-            None => self.raw.clone(),
+            None => raw.clone(),
         };
-        self.heads = heads(&self.raw, &self.flyable);
+        self.heads = heads(&raw, &flyable);
+        (self.raw, self.flyable) = (raw, flyable);
+        Ok(())
     }
 
     fn replaced(&self, from_idx: usize, to_idx: usize) -> Replaced {

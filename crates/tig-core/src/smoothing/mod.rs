@@ -250,6 +250,20 @@ pub fn resmooth(
     resmooth_reusing(scene, waypoints, params, previous, previous_waypoints).0
 }
 
+/// [`resmooth`] within `budget`, as [`smooth_within`] is [`smooth`]
+/// within it: `Err` when its deadline passes or its cancel flag is set first.
+pub fn resmooth_within(
+    scene: &Scene,
+    waypoints: &[Point],
+    params: &SmoothParams,
+    previous: &SmoothedPath,
+    previous_waypoints: &[Point],
+    budget: &Budget,
+) -> Result<SmoothedPath, NoPathReason> {
+    let mut meter = budget.meter(TESTS_PER_CHECK);
+    resmooth_metered(scene, waypoints, params, previous, previous_waypoints, &mut meter).map(|(path, _)| path)
+}
+
 /// [`resmooth`], with whether each turn was reused.
 fn resmooth_reusing(
     scene: &Scene,
@@ -258,6 +272,20 @@ fn resmooth_reusing(
     previous: &SmoothedPath,
     previous_waypoints: &[Point],
 ) -> (SmoothedPath, Vec<bool>) {
+    match resmooth_metered(scene, waypoints, params, previous, previous_waypoints, &mut Meter::unlimited()) {
+        Ok(out) => out,
+        Err(reason) => unreachable!("a meter without a budget stopped: {reason}"),
+    }
+}
+
+fn resmooth_metered(
+    scene: &Scene,
+    waypoints: &[Point],
+    params: &SmoothParams,
+    previous: &SmoothedPath,
+    previous_waypoints: &[Point],
+    meter: &mut Meter,
+) -> Result<(SmoothedPath, Vec<bool>), NoPathReason> {
     let (spacing, radius) = (params.spacing(), params.radius());
     let raw = RawPath::new(waypoints);
     let old = RawPath::new(previous_waypoints);
@@ -273,6 +301,7 @@ fn resmooth_reusing(
     let mut turns = TurnsBuilder::with_capacity(raw.n_turns());
     let mut reused = Vec::with_capacity(raw.n_turns());
     for k in 0..raw.n_turns() {
+        meter.check()?;
         let turn = raw.turn(k, radius);
         let kept = by_corner
             .get(&raw.corner_key(k))
@@ -286,10 +315,12 @@ fn resmooth_reusing(
                     && (cut == 0.0 || scratch.curve_is_clear(scene, &turn.curve(cut), spacing))
             })
             .map(|prev| prev.cut_m);
-        let cut =
-            kept.unwrap_or_else(|| solve_turn(scene, &turn, spacing, &mut scratch, &mut Meter::unlimited()));
+        let cut = kept.unwrap_or_else(|| solve_turn(scene, &turn, spacing, &mut scratch, meter));
+        if let Some(reason) = meter.stopped() {
+            return Err(reason.clone());
+        }
         reused.push(kept.is_some());
         turns.push(&raw, k, &turn, cut, radius);
     }
-    (raw.finish(turns, spacing, params.sample_lines, &mut scratch.candidate.bufs), reused)
+    Ok((raw.finish(turns, spacing, params.sample_lines, &mut scratch.candidate.bufs), reused))
 }
