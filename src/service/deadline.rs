@@ -13,6 +13,7 @@ use super::status::ServiceError;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use tig_core::planner::Budget;
 use tonic::metadata::MetadataMap;
 
 /// Parses a `grpc-timeout` value.
@@ -93,11 +94,18 @@ const GONE: u8 = 3;
 pub struct Caller {
     state: Arc<AtomicU8>,
     deadline: Instant,
+    /// Set when the caller gives up before the commit: the cancel flag of
+    /// the write's costly steps ([`CommitGate::budget`]).
+    gave_up: Arc<AtomicBool>,
 }
 
 impl Caller {
     pub fn new(deadline: Instant) -> Caller {
-        Caller { state: Arc::new(AtomicU8::new(RUNNING)), deadline }
+        Caller {
+            state: Arc::new(AtomicU8::new(RUNNING)),
+            deadline,
+            gave_up: Arc::new(AtomicBool::new(false)),
+        }
     }
 
     pub fn deadline(&self) -> Instant {
@@ -106,24 +114,35 @@ impl Caller {
 
     /// The gate the write checks at its commit point.
     pub fn gate(&self) -> CommitGate {
-        CommitGate { state: Some(self.state.clone()), deadline: Some(self.deadline) }
+        CommitGate {
+            state: Some(self.state.clone()),
+            deadline: Some(self.deadline),
+            gave_up: Some(self.gave_up.clone()),
+        }
     }
 
     /// Gives up because the deadline passed. True when the write had not
     /// committed (it never will now); false when it already has, and its
     /// answer must be awaited.
     pub fn time_out(&self) -> bool {
-        match self.state.compare_exchange(RUNNING, TIMED_OUT, Ordering::AcqRel, Ordering::Acquire) {
-            Ok(_) => true,
-            Err(now) => now != COMMITTED,
+        let gave_up =
+            match self.state.compare_exchange(RUNNING, TIMED_OUT, Ordering::AcqRel, Ordering::Acquire) {
+                Ok(_) => true,
+                Err(now) => now != COMMITTED,
+            };
+        if gave_up {
+            self.gave_up.store(true, Ordering::Relaxed);
         }
+        gave_up
     }
 }
 
 impl Drop for Caller {
     fn drop(&mut self) {
         // No effect once committed.
-        let _ = self.state.compare_exchange(RUNNING, GONE, Ordering::AcqRel, Ordering::Acquire);
+        if self.state.compare_exchange(RUNNING, GONE, Ordering::AcqRel, Ordering::Acquire).is_ok() {
+            self.gave_up.store(true, Ordering::Relaxed);
+        }
     }
 }
 
@@ -133,13 +152,29 @@ impl Drop for Caller {
 pub struct CommitGate {
     state: Option<Arc<AtomicU8>>,
     deadline: Option<Instant>,
+    gave_up: Option<Arc<AtomicBool>>,
 }
 
 impl CommitGate {
     /// A gate that always opens: for writes no client waits on (tests, and
     /// steps of a write whose gate was already passed).
     pub fn open() -> CommitGate {
-        CommitGate { state: None, deadline: None }
+        CommitGate { state: None, deadline: None, gave_up: None }
+    }
+
+    /// `base` bounded by the caller as well: its deadline is the earlier of
+    /// the two, and its cancel flag is set once the caller gives up (the
+    /// deadline passed, or the client went away). So the costly steps of a
+    /// write before its commit point, whose result could not be published
+    /// any more, stop within about a millisecond instead of running to the
+    /// gate. `base`'s own cancel flag is replaced: nothing else can cancel
+    /// a write that has not committed.
+    pub fn budget(&self, base: &Budget) -> Budget {
+        let deadline = match (base.deadline, self.deadline) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        Budget { deadline, cancel: self.gave_up.clone().or_else(|| base.cancel.clone()), ..base.clone() }
     }
 
     /// Commits: Ok when the caller still waits (and from then on, for
@@ -237,5 +272,43 @@ mod tests {
         assert_eq!(caller.gate().commit(), Err(ServiceError::NotCommitted { deadline: true }));
         assert!(caller.time_out());
         assert_eq!(CommitGate::open().commit(), Ok(()));
+    }
+
+    #[test]
+    fn a_writes_budget_stops_when_its_caller_gives_up_and_not_after_a_commit() {
+        let far = Instant::now() + Duration::from_secs(60);
+        let base = Budget { max_expansions: 7, ..Budget::default() };
+        let caller = Caller::new(far);
+        let budget = caller.gate().budget(&base);
+        assert_eq!((budget.max_expansions, budget.deadline), (7, Some(far)));
+        assert_eq!(budget.interrupted(), None);
+        drop(caller);
+        assert_eq!(
+            budget.interrupted(),
+            Some(tig_core::planner::NoPathReason::Cancelled),
+            "the client went away"
+        );
+        let caller = Caller::new(far);
+        let budget = caller.gate().budget(&base);
+        assert!(caller.time_out());
+        assert_eq!(
+            budget.interrupted(),
+            Some(tig_core::planner::NoPathReason::Cancelled),
+            "the deadline passed"
+        );
+        // Once committed, a caller going away cancels nothing.
+        let caller = Caller::new(far);
+        let gate = caller.gate();
+        gate.commit().unwrap();
+        drop(caller);
+        assert_eq!(gate.budget(&base).interrupted(), None);
+        // The earlier deadline wins; an open gate keeps the base budget.
+        let soon = Instant::now() + Duration::from_secs(1);
+        let caller = Caller::new(far);
+        assert_eq!(
+            caller.gate().budget(&Budget { deadline: Some(soon), ..base.clone() }).deadline,
+            Some(soon)
+        );
+        assert_eq!(CommitGate::open().budget(&base).deadline, None);
     }
 }

@@ -175,7 +175,7 @@ impl Flights {
         let release = || {
             self.n_flights.fetch_sub(1, Ordering::AcqRel);
         };
-        let flight = match take_off(world, &spec, self.flight_max_expansions) {
+        let flight = match take_off(world, &spec, self.flight_max_expansions, gate) {
             Ok(f) => f,
             Err(e) => {
                 release();

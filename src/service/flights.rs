@@ -25,7 +25,7 @@ use super::store::{MapSession, MapVersion, ObstacleEdit, Store};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use tig_core::dynamic::{Flight, FlightParams, ObstacleChange, Sensor, Update};
+use tig_core::dynamic::{Flight, FlightError, FlightParams, ObstacleChange, Sensor, Update};
 use tig_core::geometry::Point;
 use tig_core::map::{Map, Obstacle, ObstacleId};
 use tokio::sync::broadcast;
@@ -98,17 +98,32 @@ pub struct TakeOff {
 }
 
 /// Plans the initial path of `spec` on `world`, knowing what its mode lets
-/// it know at the start. CPU: plans.
-pub fn take_off(world: &Map, spec: &FlightSpec, max_expansions: usize) -> Result<TakeOff, ServiceError> {
+/// it know at the start, within the caller's deadline and presence
+/// (`gate`): a StartFlight whose caller gave up stops planning. CPU: plans.
+pub fn take_off(
+    world: &Map,
+    spec: &FlightSpec,
+    max_expansions: usize,
+    gate: &CommitGate,
+) -> Result<TakeOff, ServiceError> {
     let cancel = Arc::new(AtomicBool::new(false));
     let known_map =
         Sensor { mode: spec.mode, range_m: spec.sensor_range_m }.known_at_start(world, &spec.start);
     let mut budget = spec.setup.budget.clone();
     budget.max_expansions = budget.max_expansions.min(max_expansions);
+    let first = gate.budget(&budget);
     budget.cancel = Some(cancel.clone());
     let params =
         FlightParams { stig: spec.setup.stig.params.clone(), smoothing: spec.setup.smoothing, budget };
-    Ok(TakeOff { flight: Flight::new(known_map, spec.start, spec.goal, params)?, cancel })
+    match Flight::new_within(known_map, spec.start, spec.goal, params, &first) {
+        Ok(flight) => Ok(TakeOff { flight, cancel }),
+        // Stopped because the caller gave up: say so as the gate would.
+        Err(FlightError::NoInitialPath(reason)) if reason.is_interruption() => {
+            gate.check()?;
+            Err(FlightError::NoInitialPath(reason).into())
+        }
+        Err(e) => Err(e.into()),
+    }
 }
 
 impl FlightSession {

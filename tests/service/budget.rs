@@ -1,7 +1,7 @@
 //! A deadline stops the work: after PlanPath calls on a pathological map
 //! were answered DEADLINE_EXCEEDED, their planning slots are free again at
 //! once (a trivial plan sent right after succeeds) and the server burns no
-//! more CPU on them.
+//! more CPU on them; nor on a StartFlight whose caller gave up.
 //!
 //! The server runs on a runtime of its own whose threads (the async workers
 //! and the blocking pool the plans run on) carry one name, so the CPU time
@@ -61,8 +61,12 @@ fn tangle(n: usize) -> pb::MapSpec {
     }
 }
 
-#[test]
-fn after_deadlines_pass_the_slots_are_free_and_the_work_has_stopped() {
+/// Runs `body` against a server on a runtime of its own, whose threads are
+/// named [`SERVER_THREADS`] so that [`server_cpu_s`] counts them alone.
+fn with_measured_server<F: std::future::Future<Output = ()>>(
+    config: ServiceConfig,
+    body: impl FnOnce(crate::support::Client) -> F,
+) {
     let server_rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name(SERVER_THREADS)
@@ -70,11 +74,25 @@ fn after_deadlines_pass_the_slots_are_free_and_the_work_has_stopped() {
         .build()
         .unwrap();
     let client_rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let server = server_rt.block_on(async { Server::start(config).await });
+    client_rt.block_on(async { body(server.client().await).await });
+    client_rt.block_on(server.shutdown());
+    server_rt.shutdown_background();
+}
+
+/// Waits `window` and fails if the server used `max_cpu_s` CPU seconds or
+/// more in that time: work abandoned by its caller must have stopped.
+async fn assert_idle_after(what: &str, window: Duration, max_cpu_s: f64) {
+    let (t0, cpu0) = (Instant::now(), server_cpu_s());
+    tokio::time::sleep(window).await;
+    let burnt = server_cpu_s() - cpu0;
+    assert!(burnt < max_cpu_s, "the server used {burnt:.2} CPU s in the {:?} after {what}", t0.elapsed());
+}
+
+#[test]
+fn after_deadlines_pass_the_slots_are_free_and_the_work_has_stopped() {
     let workers = 4;
-    let server = server_rt
-        .block_on(async { Server::start(ServiceConfig { plan_workers: workers, ..config() }).await });
-    client_rt.block_on(async {
-        let mut c = server.client().await;
+    with_measured_server(ServiceConfig { plan_workers: workers, ..config() }, |mut c| async move {
         create(&mut c, "tangle", tangle(2000)).await;
         create(&mut c, "corridor", corridor()).await;
 
@@ -97,7 +115,7 @@ fn after_deadlines_pass_the_slots_are_free_and_the_work_has_stopped() {
             let (k, _) = code(call.await.unwrap());
             assert_eq!(k, Code::DeadlineExceeded);
         }
-        let (t0, cpu0) = (Instant::now(), server_cpu_s());
+        let t0 = Instant::now();
 
         // A trivial plan right after gets a slot and is answered at once.
         let mut trivial = tonic::Request::new(plan_on("corridor", 0, p(10.0, 100.0), p(390.0, 100.0)));
@@ -108,14 +126,56 @@ fn after_deadlines_pass_the_slots_are_free_and_the_work_has_stopped() {
 
         // And the abandoned plans burn nothing more: without the budget checks
         // in every stage each kept a core busy for many seconds.
-        tokio::time::sleep(Duration::from_millis(1500)).await;
-        let burnt = server_cpu_s() - cpu0;
-        assert!(
-            burnt < 1.0,
-            "the server used {burnt:.2} CPU s in the {:?} after the deadlines",
-            t0.elapsed()
-        );
+        assert_idle_after("the deadlines", Duration::from_millis(1500), 1.0).await;
     });
-    client_rt.block_on(server.shutdown());
-    server_rt.shutdown_background();
+}
+
+/// A StartFlight whose initial plan outlasts its caller stops planning when
+/// the caller gives up (the deadline passes, or the client goes away),
+/// rather than planning to its expansion cap only for the commit gate to
+/// throw the flight away: on this map that was seconds of CPU per call.
+#[test]
+fn an_abandoned_start_flight_stops_planning() {
+    // An expansion cap high enough that the cap does not end the plan first.
+    let config = ServiceConfig { flight_max_expansions: 1_000_000, ..config() };
+    with_measured_server(config, |mut c| async move {
+        create(&mut c, "tangle", tangle(2000)).await;
+        let start = |k: f64| pb::StartFlightRequest {
+            map_id: "tangle".into(),
+            start: Some(p(2.0 + k, 2.0)),
+            goal: Some(p(998.0, 998.0 - k)),
+            ..Default::default()
+        };
+        // Calls whose deadline passes during the plan. Unbudgeted, each
+        // plans for many seconds; three keep more than the machine's share
+        // of a core busy even on a loaded 2-core machine.
+        let calls: Vec<_> = (0..3)
+            .map(|k| {
+                let mut c = c.clone();
+                let mut req = tonic::Request::new(start(k as f64));
+                req.set_timeout(Duration::from_millis(300));
+                tokio::spawn(async move { code(c.start_flight(req).await) })
+            })
+            .collect();
+        for call in calls {
+            let (k, msg) = call.await.unwrap();
+            assert!(
+                k == Code::DeadlineExceeded || (k == Code::Cancelled && msg == "Timeout expired"),
+                "{k:?} {msg}"
+            );
+        }
+        assert_idle_after("the StartFlight deadlines", Duration::from_secs(2), 0.3).await;
+        // Clients that go away (their calls dropped mid-plan) stop it too.
+        let calls: Vec<_> = (3..6)
+            .map(|k| {
+                let mut c = c.clone();
+                tokio::spawn(async move { c.start_flight(start(k as f64)).await })
+            })
+            .collect();
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        calls.iter().for_each(|call| call.abort());
+        assert_idle_after("the clients went away", Duration::from_secs(2), 0.3).await;
+        let flights = c.list_flights(pb::ListFlightsRequest::default()).await.unwrap().into_inner();
+        assert!(flights.flights.is_empty(), "no abandoned flight started");
+    });
 }

@@ -128,13 +128,26 @@ pub struct Flight {
 impl Flight {
     /// Plans the initial path with S-TIG on the known `map`.
     pub fn new(map: Map, start: Point, goal: Point, params: FlightParams) -> Result<Flight, FlightError> {
+        let budget = params.budget.clone();
+        Flight::new_within(map, start, goal, params, &budget)
+    }
+
+    /// [`Flight::new`], planning and smoothing the initial path within
+    /// `first` instead of `params.budget` (which the replans use): for a
+    /// caller whose own deadline or presence bounds the start, not the
+    /// flight's life.
+    pub fn new_within(
+        map: Map,
+        start: Point,
+        goal: Point,
+        params: FlightParams,
+        first: &Budget,
+    ) -> Result<Flight, FlightError> {
         map.validate_endpoint("start", &start)?;
         map.validate_endpoint("goal", &goal)?;
         let scene = Arc::new(Scene::new(map)?);
         let stig = STig { params: params.stig.clone() };
-        let plan = stig
-            .plan(&scene, start, goal, &params.budget)
-            .map_err(|e| FlightError::NoInitialPath(e.reason))?;
+        let plan = stig.plan(&scene, start, goal, first).map_err(|e| FlightError::NoInitialPath(e.reason))?;
         let mut flight = Flight {
             scene,
             goal,
@@ -144,7 +157,7 @@ impl Flight {
             last_smoothing: None,
             params,
         };
-        flight.resmooth(flight.raw.clone()).map_err(FlightError::NoInitialPath)?;
+        flight.resmooth(flight.raw.clone(), first).map_err(FlightError::NoInitialPath)?;
         Ok(flight)
     }
 
@@ -212,7 +225,7 @@ impl Flight {
                 return Ok(Update::Clear);
             }
             let n = self.raw.len() - 1;
-            if let Err(reason) = self.resmooth(self.raw.clone()) {
+            if let Err(reason) = self.resmooth(self.raw.clone(), &self.params.budget.clone()) {
                 return Ok(Update::Unreachable {
                     reason,
                     blocked_by: self.blockers_of(&self.flyable.clone()),
@@ -287,7 +300,7 @@ impl Flight {
             },
         };
         debug_assert!(verify_polyline(&self.scene, &new_raw).is_ok());
-        if let Err(reason) = self.resmooth(new_raw) {
+        if let Err(reason) = self.resmooth(new_raw, &self.params.budget.clone()) {
             return Ok(Update::Unreachable { reason, blocked_by });
         }
         Ok(Update::Replanned(Replan { kind, replaced, subpath, blocked_by, replan_time: t0.elapsed() }))
@@ -317,11 +330,10 @@ impl Flight {
         (self.raw, self.flyable, self.heads) = (raw, flyable, heads);
     }
 
-    /// Makes `raw` the remaining raw path and smooths it within the flight's
-    /// budget. A smoothing stopped by the deadline or a cancellation changes
-    /// nothing and says why.
-    fn resmooth(&mut self, raw: Vec<Point>) -> Result<(), NoPathReason> {
-        let budget = &self.params.budget;
+    /// Makes `raw` the remaining raw path and smooths it within `budget`. A
+    /// smoothing stopped by the deadline or a cancellation changes nothing
+    /// and says why.
+    fn resmooth(&mut self, raw: Vec<Point>, budget: &Budget) -> Result<(), NoPathReason> {
         let flyable = match &self.params.smoothing {
             Some(params) => {
                 // Turns whose corner and neighbours did not change, and whose
