@@ -256,14 +256,26 @@ impl Scene {
         let mut cutoff = f64::INFINITY;
         // The large obstacles whose cells meet the segment's box: no other
         // can pass the box test. Each leaves the list when first tested.
-        let (lo, hi) = (Point::new(seg_box.min_x, seg_box.min_y), Point::new(seg_box.max_x, seg_box.max_y));
-        let mut large: Vec<Large> =
-            self.grid.large_meeting(self.grid.cell_of(&lo), self.grid.cell_of(&hi)).collect();
+        // Most maps have none, and queries are the planners' inner loop:
+        // then neither the box's cells nor the merge are computed (they
+        // cost S-TIG about a fifth of its instructions on the paper's maps).
+        let mut large: Vec<Large> = if self.grid.large.is_empty() {
+            Vec::new()
+        } else {
+            let (lo, hi) =
+                (Point::new(seg_box.min_x, seg_box.min_y), Point::new(seg_box.max_x, seg_box.max_y));
+            self.grid.large_meeting(self.grid.cell_of(&lo), self.grid.cell_of(&hi)).collect()
+        };
         self.grid.walk(p, q, |ix, iy, t_exit| {
-            for idx in self.grid.cell_merged(ix, iy, &mut large) {
+            let mut scan = |idx| {
                 if let Some(c) = test(idx, &mut f) {
                     cutoff = cutoff.min(c);
                 }
+            };
+            if large.is_empty() {
+                self.grid.cell(ix, iy).iter().copied().for_each(&mut scan);
+            } else {
+                self.grid.cell_merged(ix, iy, &mut large).for_each(&mut scan);
             }
             cutoff > t_exit
         });
@@ -278,7 +290,9 @@ impl Scene {
 struct SeenSet {
     inline: [u32; 32],
     len: usize,
-    spill: HashSet<u32>,
+    /// Made on the first spill: a `HashSet` seeds its hasher when it is
+    /// made, which costs every query more than the scan saves.
+    spill: Option<HashSet<u32>>,
 }
 
 impl SeenSet {
@@ -292,7 +306,7 @@ impl SeenSet {
             self.len += 1;
             true
         } else {
-            self.spill.insert(idx)
+            self.spill.get_or_insert_with(HashSet::new).insert(idx)
         }
     }
 }
