@@ -15,6 +15,7 @@ use super::convert;
 use super::cpu::blocking;
 use super::deadline::{request_deadline, Arrived, Caller, CommitGate};
 use super::fleet::Flights;
+use super::flights::FlightSession;
 use super::page::{page_request, page_token};
 use super::pb;
 use super::pb::planner_service_server::PlannerService;
@@ -72,7 +73,7 @@ impl Api {
     pub fn new(config: ServiceConfig, stop: watch::Receiver<bool>) -> Api {
         Api {
             flights: Arc::new(Flights::new(&config)),
-            watchers: Arc::new(Watchers::new(config.max_watchers)),
+            watchers: Arc::new(Watchers::new(config.max_watchers, config.max_message_bytes)),
             planning: Planning::new(config.plan_workers),
             plan_cache: Arc::new(PlanCache::new(config.plan_cache_bytes)),
             request_ids: Arc::new(RequestIds::new(config.request_id_ttl, config.request_id_cache_bytes)),
@@ -170,10 +171,10 @@ impl Api {
 
 /// `answer`, unless its encoding is over `max` bytes (`--max-message-bytes`):
 /// then RESOURCE_EXHAUSTED naming the limit. The answer is refused whole,
-/// never cut: a truncated path would not reach the goal. Only for answers
-/// to reads (PlanPath, GetFlight, ListFlights): a write's answer comes after
-/// its commit, and refusing it then would report a failure that changed
-/// something.
+/// never cut: a truncated path would not reach the goal. For the answers
+/// to reads (PlanPath, GetFlight, ListFlights), and for StartFlight's before
+/// its commit (refusing a write's answer after the commit would report a
+/// failure that changed something).
 fn fit<T: prost::Message>(answer: T, max: usize) -> Result<T, ServiceError> {
     let bytes = answer.encoded_len();
     if bytes > max {
@@ -348,8 +349,12 @@ impl PlannerService for Api {
             let session = self.maps.map(&checked.map_id)?;
             let spec = checked.spec(session.latest().map())?;
             let flights = self.flights.clone();
+            let max = self.maps.config().max_message_bytes;
             self.write(deadline, &request_id, fingerprint, move |gate| async move {
-                let flight = blocking(move || flights.start(&session, spec, &gate)).await?;
+                // The answer's size is checked before the commit: refused
+                // after it, the flight would exist though the call failed.
+                let fits = move |f: &FlightSession| fit(f.view(convert::pb_flight), max).map(drop);
+                let flight = blocking(move || flights.start(&session, spec, &gate, &fits)).await?;
                 Ok(flight.view(convert::pb_flight))
             })
             .await

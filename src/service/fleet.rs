@@ -159,12 +159,15 @@ impl Flights {
     }
 
     /// Plans the initial path and registers the flight on `map`, if `gate`
-    /// still lets it commit once the path is planned. CPU: plans.
+    /// still lets it commit once the path is planned and `answer_fits`
+    /// accepts the planned flight (the answer's size, checked before the
+    /// commit so that a refused answer changes nothing). CPU: plans.
     pub fn start(
         &self,
         map: &MapSession,
         spec: FlightSpec,
         gate: &CommitGate,
+        answer_fits: &dyn Fn(&FlightSession) -> Result<(), ServiceError>,
     ) -> Result<Arc<FlightSession>, ServiceError> {
         let latest = map.latest();
         let world = latest.map();
@@ -203,6 +206,10 @@ impl Flights {
             self.watch_buffer,
             map_flights.events.clone(),
         );
+        if let Err(e) = answer_fits(&session) {
+            release();
+            return Err(e);
+        }
         match self.by_id.entry(id.clone()) {
             dashmap::Entry::Occupied(_) => {
                 release();

@@ -25,6 +25,7 @@ use super::flights::FlightSession;
 use super::pb;
 use super::status::{Limit, ServiceError};
 use super::store::MapSession;
+use prost::Message;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -41,11 +42,13 @@ const CLIENT_QUEUE: usize = 16;
 pub struct Watchers {
     open: AtomicUsize,
     max: usize,
+    /// `--max-message-bytes`: no event sent may be larger.
+    max_event_bytes: usize,
 }
 
 impl Watchers {
-    pub fn new(max: usize) -> Watchers {
-        Watchers { open: AtomicUsize::new(0), max }
+    pub fn new(max: usize, max_event_bytes: usize) -> Watchers {
+        Watchers { open: AtomicUsize::new(0), max, max_event_bytes }
     }
 
     /// A slot for one more stream, or RESOURCE_EXHAUSTED.
@@ -57,6 +60,22 @@ impl Watchers {
 
 /// Releases a watcher's slot of `--max-watchers` when its task ends.
 pub struct WatcherSlot(Arc<Watchers>);
+
+impl WatcherSlot {
+    /// Sends `event`, unless its encoding is over `--max-message-bytes`:
+    /// then the stream ends with RESOURCE_EXHAUSTED naming the limit (an
+    /// event cut short, or skipped without a RESYNC, would mislead the
+    /// client; a stream the client could not decode would end anyway).
+    /// `Err` when the stream is over, either way.
+    async fn send(&self, tx: &mpsc::Sender<WatchItem>, event: pb::FlightEvent) -> Result<(), ()> {
+        let (bytes, max) = (event.encoded_len(), self.0.max_event_bytes);
+        if bytes > max {
+            let _ = tx.send(Err(ServiceError::ResponseTooLarge { bytes, max }.into())).await;
+            return Err(());
+        }
+        tx.send(Ok(event)).await.map_err(|_| ())
+    }
+}
 
 impl Drop for WatcherSlot {
     fn drop(&mut self) {
@@ -75,11 +94,10 @@ pub fn watch_flight(
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
     let mut events = flight.subscribe();
     tokio::spawn(async move {
-        let _slot = slot;
         let first = flight.view(pb_snapshot_event);
         let mut seen = first.seq;
         let ended = first.state == pb::FlightState::Ended as i32;
-        if tx.send(Ok(first)).await.is_err() || ended {
+        if slot.send(&tx, first).await.is_err() || ended {
             return;
         }
         loop {
@@ -96,7 +114,7 @@ pub fn watch_flight(
                 Ok(ev) => {
                     seen = ev.seq;
                     let ended = matches!(ev.kind, EventKind::Ended);
-                    if tx.send(Ok(pb_flight_event(&ev))).await.is_err() || ended {
+                    if slot.send(&tx, pb_flight_event(&ev)).await.is_err() || ended {
                         return;
                     }
                 }
@@ -104,8 +122,8 @@ pub fn watch_flight(
                     let snap = flight.view(pb_snapshot_event);
                     seen = snap.seq;
                     let ended = snap.state == pb::FlightState::Ended as i32;
-                    if tx.send(Ok(resync(&snap, missed))).await.is_err()
-                        || tx.send(Ok(snap)).await.is_err()
+                    if slot.send(&tx, resync(&snap, missed)).await.is_err()
+                        || slot.send(&tx, snap).await.is_err()
                         || ended
                     {
                         return;
@@ -129,10 +147,9 @@ pub fn watch_map(
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
     let mut events = flights.subscribe();
     tokio::spawn(async move {
-        let _slot = slot;
         // Last seq sent per flight.
         let mut seen: HashMap<String, u64> = HashMap::new();
-        if send_snapshots(&tx, &map, &flights, &mut seen, None).await.is_err() {
+        if send_snapshots(&slot, &tx, &map, &flights, &mut seen, None).await.is_err() {
             return;
         }
         loop {
@@ -154,13 +171,13 @@ pub fn watch_map(
                     if matches!(ev.kind, EventKind::Ended) {
                         seen.remove(&ev.flight_id);
                     }
-                    if tx.send(Ok(pb_flight_event(&ev))).await.is_err() {
+                    if slot.send(&tx, pb_flight_event(&ev)).await.is_err() {
                         return;
                     }
                 }
                 Ok(MapEvent::Deleted) | Err(broadcast::error::RecvError::Closed) => return,
                 Err(broadcast::error::RecvError::Lagged(missed)) => {
-                    if send_snapshots(&tx, &map, &flights, &mut seen, Some(missed)).await.is_err() {
+                    if send_snapshots(&slot, &tx, &map, &flights, &mut seen, Some(missed)).await.is_err() {
                         return;
                     }
                 }
@@ -173,6 +190,7 @@ pub fn watch_map(
 /// A RESYNC (when `missed` is given), then a SNAPSHOT of each of the map's
 /// flights.
 async fn send_snapshots(
+    slot: &WatcherSlot,
     tx: &mpsc::Sender<WatchItem>,
     map: &MapSession,
     flights: &MapFlights,
@@ -188,14 +206,14 @@ async fn send_snapshots(
             missed,
             ..Default::default()
         };
-        tx.send(Ok(marker)).await.map_err(|_| ())?;
+        slot.send(tx, marker).await?;
         // Flights that ended while this watcher lagged are no longer listed;
         // their ENDED events may be among the missed ones.
         seen.clear();
     }
     for snap in snaps {
         seen.insert(snap.flight_id.clone(), snap.seq);
-        tx.send(Ok(snap)).await.map_err(|_| ())?;
+        slot.send(tx, snap).await?;
     }
     Ok(())
 }

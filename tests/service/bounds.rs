@@ -6,7 +6,7 @@
 use tig_planner::service::{pb, ServiceConfig};
 use tonic::Code;
 
-use crate::support::{circle, code, config, corridor, create, name, num, p, Server};
+use crate::support::{add, change, circle, code, config, corridor, create, name, next_event, num, p, Server};
 
 fn inline_plan(bounds: pb::Bounds, start: pb::Point, goal: pb::Point) -> pb::PlanPathRequest {
     pb::PlanPathRequest {
@@ -189,6 +189,76 @@ async fn an_answer_over_the_message_limit_is_resource_exhausted_naming_it() {
     req.goal = Some(p(499.0, 499.0));
     let r = c.plan_path(req).await.unwrap().into_inner();
     assert_eq!(r.status, pb::PlanStatus::Ok as i32);
+    still_serving(&mut c).await;
+    server.shutdown().await;
+}
+
+/// A 2 km square with one small obstacle in a corner: a flight across its
+/// middle flies straight, and its answer is small.
+fn open_square() -> pb::MapSpec {
+    pb::MapSpec {
+        name: "open".into(),
+        bounds: Some(pb::Bounds { xmin: 0.0, ymin: 0.0, xmax: 2000.0, ymax: 2000.0 }),
+        safety_margin: 1.0,
+        obstacles: vec![circle(name("corner"), 1900.0, 100.0, 5.0)],
+    }
+}
+
+/// A flight across [`open_square`] whose smoothed path is sampled every
+/// 15 cm: round a 400 m circle that is some 2,000 points, about 40 kB.
+fn fine_flight(id: &str, start: pb::Point) -> pb::StartFlightRequest {
+    pb::StartFlightRequest {
+        map_id: "open".into(),
+        flight_id: id.into(),
+        start: Some(start),
+        goal: Some(p(1990.0, 1000.0)),
+        options: Some(pb::PlanOptions { sample_spacing_m: Some(0.15), ..Default::default() }),
+        ..Default::default()
+    }
+}
+
+#[tokio::test]
+async fn start_flight_answers_and_watch_events_over_the_message_limit_are_refused_naming_it() {
+    let max = 16 * 1024;
+    let server = Server::start(ServiceConfig { max_message_bytes: max, ..config() }).await;
+    let mut c = server.client().await;
+    create(&mut c, "open", open_square()).await;
+    let big_circle = || circle(name("hill"), 1000.0, 1000.0, 400.0);
+    // A flight round the circle would not fit its answer: refused, and
+    // nothing was started.
+    create(&mut c, "hill", pb::MapSpec { obstacles: vec![big_circle()], ..open_square() }).await;
+    let (k, msg) = code(
+        c.start_flight(pb::StartFlightRequest {
+            map_id: "hill".into(),
+            ..fine_flight("round", p(10.0, 1000.0))
+        })
+        .await,
+    );
+    assert_eq!(k, Code::ResourceExhausted, "{msg}");
+    assert!(msg.contains(&format!("over the limit of {max} bytes per message")), "{msg}");
+    let listed = c.list_flights(pb::ListFlightsRequest::default()).await.unwrap().into_inner();
+    assert!(listed.flights.is_empty(), "a refused StartFlight started nothing");
+
+    // A straight flight fits; its watcher gets the snapshot. Then the circle
+    // appears across its path: the replan's event would be about 0.5 MB, so
+    // the stream ends with RESOURCE_EXHAUSTED naming the limit instead.
+    c.start_flight(fine_flight("f", p(10.0, 1000.0))).await.unwrap();
+    let mut w = c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
+    assert_eq!(next_event(&mut w).await.kind, pb::EventKind::Snapshot as i32);
+    change(&mut c, "open", None, vec![add(big_circle())]).await.unwrap();
+    let end = tokio::time::timeout(std::time::Duration::from_secs(30), async {
+        loop {
+            match w.message().await {
+                Ok(Some(_)) => continue,
+                other => break other,
+            }
+        }
+    })
+    .await
+    .expect("the stream ends");
+    let e = end.expect_err("the stream ends with an error");
+    assert_eq!(e.code(), Code::ResourceExhausted, "{}", e.message());
+    assert!(e.message().contains(&format!("over the limit of {max} bytes per message")), "{}", e.message());
     still_serving(&mut c).await;
     server.shutdown().await;
 }
