@@ -35,6 +35,7 @@ use super::flights::FlightSession;
 use super::pb;
 use super::status::{Limit, ServiceError};
 use super::store::MapSession;
+use prost::Message;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -51,11 +52,13 @@ const CLIENT_QUEUE: usize = 16;
 pub struct Watchers {
     open: AtomicUsize,
     max: usize,
+    /// `--max-message-bytes`: no event sent may be larger.
+    max_event_bytes: usize,
 }
 
 impl Watchers {
-    pub fn new(max: usize) -> Watchers {
-        Watchers { open: AtomicUsize::new(0), max }
+    pub fn new(max: usize, max_event_bytes: usize) -> Watchers {
+        Watchers { open: AtomicUsize::new(0), max, max_event_bytes }
     }
 
     /// A slot for one more stream, or RESOURCE_EXHAUSTED.
@@ -67,6 +70,22 @@ impl Watchers {
 
 /// Releases a watcher's slot of `--max-watchers` when its task ends.
 pub struct WatcherSlot(Arc<Watchers>);
+
+impl WatcherSlot {
+    /// Sends `event`, unless its encoding is over `--max-message-bytes`:
+    /// then the stream ends with RESOURCE_EXHAUSTED naming the limit (an
+    /// event cut short, or skipped without a RESYNC, would mislead the
+    /// client; a stream the client could not decode would end anyway).
+    /// `Err` when the stream is over, either way.
+    async fn send(&self, tx: &mpsc::Sender<WatchItem>, event: pb::FlightEvent) -> Result<(), ()> {
+        let (bytes, max) = (event.encoded_len(), self.0.max_event_bytes);
+        if bytes > max {
+            let _ = tx.send(Err(ServiceError::ResponseTooLarge { bytes, max }.into())).await;
+            return Err(());
+        }
+        tx.send(Ok(event)).await.map_err(|_| ())
+    }
+}
 
 impl Drop for WatcherSlot {
     fn drop(&mut self) {
@@ -129,7 +148,6 @@ pub fn watch_flight(
     let begin = start(flight.map_id(), after, replay)?;
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
     tokio::spawn(async move {
-        let _slot = slot;
         let send_event = |ev: &FlightEvent| {
             let ended = matches!(ev.kind, EventKind::Ended);
             (pb_flight_event(ev), ended)
@@ -141,11 +159,11 @@ pub fn watch_flight(
                 seen = snap.seq;
                 let ended = snap.state == pb::FlightState::Ended as i32;
                 if let Start::Resync(missed) = begin {
-                    if tx.send(Ok(resync(&snap, missed))).await.is_err() {
+                    if slot.send(&tx, resync(&snap, missed)).await.is_err() {
                         return;
                     }
                 }
-                if tx.send(Ok(snap)).await.is_err() || ended {
+                if slot.send(&tx, snap).await.is_err() || ended {
                     return;
                 }
             }
@@ -153,7 +171,7 @@ pub fn watch_flight(
                 for ev in logged {
                     seen = ev.seq;
                     let (out, ended) = send_event(&ev);
-                    if tx.send(Ok(out)).await.is_err() || ended {
+                    if slot.send(&tx, out).await.is_err() || ended {
                         return;
                     }
                 }
@@ -177,7 +195,7 @@ pub fn watch_flight(
                 Ok(ev) => {
                     seen = ev.seq;
                     let (out, ended) = send_event(&ev);
-                    if tx.send(Ok(out)).await.is_err() || ended {
+                    if slot.send(&tx, out).await.is_err() || ended {
                         return;
                     }
                 }
@@ -185,8 +203,8 @@ pub fn watch_flight(
                     let snap = flight.view(pb_snapshot_event);
                     seen = snap.seq;
                     let ended = snap.state == pb::FlightState::Ended as i32;
-                    if tx.send(Ok(resync(&snap, missed))).await.is_err()
-                        || tx.send(Ok(snap)).await.is_err()
+                    if slot.send(&tx, resync(&snap, missed)).await.is_err()
+                        || slot.send(&tx, snap).await.is_err()
                         || ended
                     {
                         return;
@@ -209,6 +227,7 @@ enum Forward {
 /// Sends `ev` unless `seen` (the last seq sent per flight) says its
 /// flight's snapshot covers it.
 async fn forward(
+    slot: &WatcherSlot,
     tx: &mpsc::Sender<WatchItem>,
     map_id: &str,
     seen: &mut HashMap<String, u64>,
@@ -229,7 +248,7 @@ async fn forward(
         MapEvent::Updated { .. } => false,
         MapEvent::Deleted { .. } => true,
     };
-    if tx.send(Ok(pb_map_event(map_id, ev))).await.is_err() || last {
+    if slot.send(tx, pb_map_event(map_id, ev)).await.is_err() || last {
         Forward::Stop
     } else {
         Forward::Sent
@@ -251,15 +270,16 @@ pub fn watch_map(
     let mut events = sub.live;
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
     tokio::spawn(async move {
-        let _slot = slot;
         // Last seq sent per flight.
         let mut seen: HashMap<String, u64> = HashMap::new();
         let begun = match begin {
-            Start::Snapshot => send_snapshots(&tx, &map, &flights, &mut seen, None).await,
-            Start::Resync(missed) => send_snapshots(&tx, &map, &flights, &mut seen, Some(missed)).await,
+            Start::Snapshot => send_snapshots(&slot, &tx, &map, &flights, &mut seen, None).await,
+            Start::Resync(missed) => {
+                send_snapshots(&slot, &tx, &map, &flights, &mut seen, Some(missed)).await
+            }
             Start::Replay(logged) => {
                 for ev in &logged {
-                    if let Forward::Stop = forward(&tx, map.id(), &mut seen, ev).await {
+                    if let Forward::Stop = forward(&slot, &tx, map.id(), &mut seen, ev).await {
                         return;
                     }
                 }
@@ -280,13 +300,13 @@ pub fn watch_map(
             };
             match next {
                 Ok(ev) => {
-                    if let Forward::Stop = forward(&tx, map.id(), &mut seen, &ev).await {
+                    if let Forward::Stop = forward(&slot, &tx, map.id(), &mut seen, &ev).await {
                         return;
                     }
                 }
                 Err(broadcast::error::RecvError::Closed) => return,
                 Err(broadcast::error::RecvError::Lagged(missed)) => {
-                    if send_snapshots(&tx, &map, &flights, &mut seen, Some(missed)).await.is_err() {
+                    if send_snapshots(&slot, &tx, &map, &flights, &mut seen, Some(missed)).await.is_err() {
                         return;
                     }
                 }
@@ -299,6 +319,7 @@ pub fn watch_map(
 /// A RESYNC (when `missed` is given), then a SNAPSHOT of each of the map's
 /// flights.
 async fn send_snapshots(
+    slot: &WatcherSlot,
     tx: &mpsc::Sender<WatchItem>,
     map: &MapSession,
     flights: &MapFlights,
@@ -314,14 +335,14 @@ async fn send_snapshots(
             missed,
             ..Default::default()
         };
-        tx.send(Ok(marker)).await.map_err(|_| ())?;
+        slot.send(tx, marker).await?;
         // Flights that ended while this watcher lagged are no longer listed;
         // their ENDED events may be among the missed ones.
         seen.clear();
     }
     for snap in snaps {
         seen.insert(snap.flight_id.clone(), snap.seq);
-        tx.send(Ok(snap)).await.map_err(|_| ())?;
+        slot.send(tx, snap).await?;
     }
     Ok(())
 }

@@ -130,8 +130,11 @@ async fn a_ring_closing_round_the_goal_blocks_the_flight_naming_the_minimal_wall
         ..Default::default()
     };
     c.start_flight(start).await.unwrap();
-    let mut watch =
-        c.watch_flight(pb::WatchFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
+    let mut watch = c
+        .watch_flight(pb::WatchFlightRequest { flight_id: "f".into(), after_seq: None })
+        .await
+        .unwrap()
+        .into_inner();
     // Ten overlapping circles round the goal, numbers and names mixed, with
     // clutter inside the ring and across it that the answer must not name.
     let member = |i: i64| if i % 2 == 0 { num(20 + i) } else { name(&format!("r{i}")) };

@@ -13,7 +13,7 @@ use crate::geometry::Point;
 use crate::map::{validate_obstacle, Map, MapError, Obstacle, ObstacleId};
 use crate::planner::{shortcut_polyline, Budget, NoPath, NoPathReason, Planner, STig, STigParams};
 use crate::scene::Scene;
-use crate::smoothing::{resmooth, smooth, SmoothParams, SmoothedPath};
+use crate::smoothing::{resmooth_within, smooth_within, SmoothParams, SmoothedPath};
 use crate::verify::verify_polyline;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -92,8 +92,9 @@ pub enum Update {
     /// The remaining path is still clear.
     Clear,
     Replanned(Replan),
-    /// The goal cannot be reached on the known map; the flight keeps its old
-    /// path, which is blocked.
+    /// The goal cannot be reached on the known map, or the replan (search or
+    /// smoothing) was stopped by the budget's deadline or cancel flag (the
+    /// reason says which); the flight keeps its old path, which is blocked.
     Unreachable {
         reason: NoPathReason,
         blocked_by: Vec<ObstacleId>,
@@ -127,13 +128,26 @@ pub struct Flight {
 impl Flight {
     /// Plans the initial path with S-TIG on the known `map`.
     pub fn new(map: Map, start: Point, goal: Point, params: FlightParams) -> Result<Flight, FlightError> {
+        let budget = params.budget.clone();
+        Flight::new_within(map, start, goal, params, &budget)
+    }
+
+    /// [`Flight::new`], planning and smoothing the initial path within
+    /// `first` instead of `params.budget` (which the replans use): for a
+    /// caller whose own deadline or presence bounds the start, not the
+    /// flight's life.
+    pub fn new_within(
+        map: Map,
+        start: Point,
+        goal: Point,
+        params: FlightParams,
+        first: &Budget,
+    ) -> Result<Flight, FlightError> {
         map.validate_endpoint("start", &start)?;
         map.validate_endpoint("goal", &goal)?;
         let scene = Arc::new(Scene::new(map)?);
         let stig = STig { params: params.stig.clone() };
-        let plan = stig
-            .plan(&scene, start, goal, &params.budget)
-            .map_err(|e| FlightError::NoInitialPath(e.reason))?;
+        let plan = stig.plan(&scene, start, goal, first).map_err(|e| FlightError::NoInitialPath(e.reason))?;
         let mut flight = Flight {
             scene,
             goal,
@@ -143,7 +157,7 @@ impl Flight {
             last_smoothing: None,
             params,
         };
-        flight.resmooth();
+        flight.resmooth(flight.raw.clone(), first).map_err(FlightError::NoInitialPath)?;
         Ok(flight)
     }
 
@@ -162,7 +176,8 @@ impl Flight {
         let scene = Arc::new(Scene::new(map)?);
         let mut flight =
             Flight { scene, goal, raw, flyable: Vec::new(), heads: Vec::new(), last_smoothing: None, params };
-        flight.resmooth();
+        let budget = flight.params.budget.clone();
+        flight.resmooth(flight.raw.clone(), &budget).map_err(FlightError::NoInitialPath)?;
         Ok(flight)
     }
 
@@ -230,7 +245,12 @@ impl Flight {
                 return Ok(Update::Clear);
             }
             let n = self.raw.len() - 1;
-            self.resmooth();
+            if let Err(reason) = self.resmooth(self.raw.clone(), &self.params.budget.clone()) {
+                return Ok(Update::Unreachable {
+                    reason,
+                    blocked_by: self.blockers_of(&self.flyable.clone()),
+                });
+            }
             return Ok(Update::Replanned(Replan {
                 kind: ReplanKind::Resmooth,
                 replaced: self.replaced(0, n),
@@ -300,8 +320,9 @@ impl Flight {
             },
         };
         debug_assert!(verify_polyline(&self.scene, &new_raw).is_ok());
-        self.raw = new_raw;
-        self.resmooth();
+        if let Err(reason) = self.resmooth(new_raw, &self.params.budget.clone()) {
+            return Ok(Update::Unreachable { reason, blocked_by });
+        }
         Ok(Update::Replanned(Replan { kind, replaced, subpath, blocked_by, replan_time: t0.elapsed() }))
     }
 
@@ -329,22 +350,29 @@ impl Flight {
         (self.raw, self.flyable, self.heads) = (raw, flyable, heads);
     }
 
-    fn resmooth(&mut self) {
-        self.flyable = match &self.params.smoothing {
+    /// Makes `raw` the remaining raw path and smooths it within `budget`. A
+    /// smoothing stopped by the deadline or a cancellation changes nothing
+    /// and says why.
+    fn resmooth(&mut self, raw: Vec<Point>, budget: &Budget) -> Result<(), NoPathReason> {
+        let flyable = match &self.params.smoothing {
             Some(params) => {
                 // Turns whose corner and neighbours did not change, and whose
                 // curve is still clear, are reused from the last smoothing.
-                let smoothed = match self.last_smoothing.take() {
-                    Some((prev, prev_raw)) => resmooth(&self.scene, &self.raw, params, &prev, &prev_raw),
-                    None => smooth(&self.scene, &self.raw, params),
+                let smoothed = match &self.last_smoothing {
+                    Some((prev, prev_raw)) => {
+                        resmooth_within(&self.scene, &raw, params, prev, prev_raw, budget)?
+                    }
+                    None => smooth_within(&self.scene, &raw, params, budget)?,
                 };
                 let polyline = smoothed.polyline.clone();
-                self.last_smoothing = Some((smoothed, self.raw.clone()));
+                self.last_smoothing = Some((smoothed, raw.clone()));
                 polyline
             }
-            None => self.raw.clone(),
+            None => raw.clone(),
         };
-        self.heads = heads(&self.raw, &self.flyable);
+        self.heads = heads(&raw, &flyable);
+        (self.raw, self.flyable) = (raw, flyable);
+        Ok(())
     }
 
     fn replaced(&self, from_idx: usize, to_idx: usize) -> Replaced {
