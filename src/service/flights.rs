@@ -49,10 +49,14 @@ impl State {
     }
 }
 
+/// Clone is cheap but for what a sync changes: `known` is copied on write,
+/// so a report can keep the state it started from and put it back when the
+/// store refuses to save the result.
+#[derive(Clone)]
 struct Inner {
     flight: Flight,
     /// The obstacles the flight knows, by id (the same as its scene's map).
-    known: HashMap<ObstacleId, Obstacle>,
+    known: Arc<HashMap<ObstacleId, Obstacle>>,
     /// The number of the last event.
     seq: u64,
     /// The map version the flight's path was last checked against.
@@ -155,7 +159,9 @@ impl FlightSession {
             sensor_range_m: spec.sensor_range_m,
             cancel,
             inner: Mutex::new(Inner {
-                known: flight.scene().map().obstacles.iter().map(|o| (o.id.clone(), o.clone())).collect(),
+                known: Arc::new(
+                    flight.scene().map().obstacles.iter().map(|o| (o.id.clone(), o.clone())).collect(),
+                ),
                 flight,
                 seq: 0,
                 map_version,
@@ -203,7 +209,9 @@ impl FlightSession {
             sensor_range_m: record.sensor_range_m,
             cancel,
             inner: Mutex::new(Inner {
-                known: flight.scene().map().obstacles.iter().map(|o| (o.id.clone(), o.clone())).collect(),
+                known: Arc::new(
+                    flight.scene().map().obstacles.iter().map(|o| (o.id.clone(), o.clone())).collect(),
+                ),
                 flight,
                 seq: record.seq,
                 map_version: record.map_version,
@@ -384,11 +392,19 @@ impl FlightSession {
             // part of the report.
             store.update_obstacles(map, None, sensed, &gate.without_request())?.version()
         };
+        let before = inner.clone();
         let ev = self.sync_locked(&mut inner, map, position, &own)?;
         let mut w = self.storage.write();
         self.save(&mut inner, &mut w, false);
         gate.record(&mut w);
-        self.storage.commit(w)?;
+        if let Err(e) = self.storage.commit(w) {
+            // The flight goes back to its last saved state (event numbers
+            // keep counting: an event already sent keeps its number).
+            let seq = inner.seq;
+            *inner = before;
+            inner.seq = seq;
+            return Err(e.into());
+        }
         inner.known_dirty = false;
         Ok((ev, version.max(inner.map_version)))
     }
@@ -451,10 +467,10 @@ impl FlightSession {
         for change in &changes {
             match change {
                 ObstacleChange::Upsert(o) => {
-                    inner.known.insert(o.id.clone(), o.clone());
+                    Arc::make_mut(&mut inner.known).insert(o.id.clone(), o.clone());
                 }
                 ObstacleChange::Remove(id) => {
-                    inner.known.remove(id);
+                    Arc::make_mut(&mut inner.known).remove(id);
                 }
             }
         }

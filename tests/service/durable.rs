@@ -231,6 +231,16 @@ async fn a_store_that_cannot_write_refuses_writes_and_changes_nothing() {
         let (got, _) =
             code(c.delete_map(pb::DeleteMapRequest { map_id: "m".into(), ..Default::default() }).await);
         assert_eq!(got, want);
+        let moved = c
+            .report_progress(pb::ReportProgressRequest {
+                flight_id: "f".into(),
+                position: Some(p(50.0, 20.0)),
+                ..Default::default()
+            })
+            .await;
+        assert_eq!(code(moved).0, want);
+        let f = c.get_flight(pb::GetFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
+        assert_eq!(f.position, Some(p(10.0, 20.0)), "a refused report leaves the flight where it was");
         // Nothing changed: same version, no new map, the flight still there.
         let m = c.get_map(pb::GetMapRequest { map_id: "m".into(), version: 0 }).await.unwrap().into_inner();
         assert_eq!(m.version, 1);
