@@ -33,7 +33,7 @@
 //!
 //! Values are JSON with defaults for missing fields, so later issues can add
 //! fields (a clearance model, zones) without a migration; a change that needs
-//! one bumps [`SCHEMA_VERSION`] and adds a step to [`migrate`].
+//! one bumps [`SCHEMA_VERSION`] and adds a step to `migrate`.
 
 pub mod keys;
 pub mod memory;
