@@ -17,6 +17,7 @@
 
 use super::event_log::{EventLog, Gap};
 use super::events::{FlightEvent, MapEvent};
+use super::storage::Storage;
 use std::sync::{Arc, Mutex, MutexGuard};
 use tokio::sync::broadcast;
 
@@ -30,6 +31,40 @@ struct Inner {
     /// The last map version logged.
     version: u64,
     live: broadcast::Sender<MapEvent>,
+    reservation: Option<Reservation>,
+}
+
+/// How many numbers one reservation in the store covers: one store write
+/// per that many events.
+const RESERVE_BLOCK: u64 = 4096;
+
+/// The store's record of how far a map's sequence has been given out, kept
+/// ahead of every number issued, so a server restarted on the store
+/// continues above every number a client may hold (and a resume from
+/// before the restart is a RESYNC, never a number given out twice).
+pub struct Reservation {
+    pub storage: Arc<Storage>,
+    pub map_id: String,
+    /// Numbers up to this are reserved.
+    pub upto: u64,
+}
+
+impl Reservation {
+    /// Makes sure `seq` is reserved. A store that cannot write is logged and
+    /// the number is given out anyway: the events go on, and only a resume
+    /// across a restart before the store recovers could see a number twice.
+    fn cover(&mut self, seq: u64) {
+        if seq <= self.upto {
+            return;
+        }
+        let upto = seq.saturating_add(RESERVE_BLOCK - 1);
+        let mut w = self.storage.write();
+        w.reserve_feed(&self.map_id, upto);
+        if let Err(e) = self.storage.commit(w) {
+            tracing::error!(map = %self.map_id, error = %e, "could not reserve event numbers in the store");
+        }
+        self.upto = upto;
+    }
 }
 
 /// A watcher's start on a map's stream.
@@ -45,6 +80,9 @@ pub struct Subscription {
 
 impl Inner {
     fn push(&mut self, make: impl FnOnce(u64) -> MapEvent) -> MapEvent {
+        if let Some(r) = &mut self.reservation {
+            r.cover(self.log.last_seq() + 1);
+        }
         let ev = self.log.append(make).clone();
         // A send fails only when nobody watches live.
         let _ = self.live.send(ev.clone());
@@ -65,11 +103,25 @@ impl MapFeed {
     /// The feed of a map at `version`, keeping its last `history` events and
     /// buffering `live_buffer` for each live watcher.
     pub fn new(version: u64, history: usize, live_buffer: usize) -> MapFeed {
+        MapFeed::continuing(version, 0, history, live_buffer, None)
+    }
+
+    /// The feed of a map at `version` whose numbers up to `last_seq` were
+    /// given out before (a resume from before them is a RESYNC), its numbers
+    /// reserved in the store by `reservation`.
+    pub fn continuing(
+        version: u64,
+        last_seq: u64,
+        history: usize,
+        live_buffer: usize,
+        reservation: Option<Reservation>,
+    ) -> MapFeed {
         MapFeed {
             inner: Mutex::new(Inner {
-                log: EventLog::new(history),
+                log: EventLog::continuing(history, last_seq),
                 version,
                 live: broadcast::channel(live_buffer.max(1)).0,
+                reservation,
             }),
         }
     }

@@ -5,7 +5,7 @@
 
 use super::config::ServiceConfig;
 use super::deadline::CommitGate;
-use super::feed::MapFeed;
+use super::feed::{MapFeed, Reservation};
 use super::flights::{take_off, FlightSession, FlightSpec};
 use super::status::{Limit, ServiceError};
 use super::storage::{LoadedFlight, Storage};
@@ -97,13 +97,30 @@ impl Flights {
             dashmap::Entry::Vacant(slot) => slot
                 .insert(Arc::new(MapFlights {
                     members: Mutex::new(Members::default()),
-                    // Version 1 is the map's creation, not an event: every
-                    // later version is (see `note_version`).
-                    feed: Arc::new(MapFeed::new(1, self.event_history, self.watch_buffer)),
+                    feed: Arc::new(self.feed_of(map)),
                 }))
                 .clone(),
         };
         Ok(found)
+    }
+
+    /// The event stream of `map`, new or going on from before a restart.
+    fn feed_of(&self, map: &MapSession) -> MapFeed {
+        let reservation =
+            |upto| Some(Reservation { storage: self.storage.clone(), map_id: map.id().to_string(), upto });
+        match map.restored_seq() {
+            // Version 1 is the map's creation, not an event: every later
+            // version is (see `note_version`).
+            None => MapFeed::continuing(1, 0, self.event_history, self.watch_buffer, reservation(0)),
+            // The versions up to the latest were numbered before the restart.
+            Some(last) => MapFeed::continuing(
+                map.latest().version(),
+                last,
+                self.event_history,
+                self.watch_buffer,
+                reservation(last),
+            ),
+        }
     }
 
     /// Logs `map`'s versions up to its latest on its stream (a writer calls

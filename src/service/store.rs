@@ -141,11 +141,20 @@ pub struct MapSession {
     /// The version the store keeps in full (later ones as deltas); changed
     /// only under `writer`.
     stored_base: AtomicU64,
+    /// For a map restored from the store: at least the last number of its
+    /// event sequence given out before the restart. `None` for a map this
+    /// server created.
+    restored_seq: Option<u64>,
 }
 
 impl MapSession {
     pub fn id(&self) -> &str {
         &self.id
+    }
+
+    /// Where the map's event sequence goes on after a restart (see the field).
+    pub fn restored_seq(&self) -> Option<u64> {
+        self.restored_seq
     }
 
     /// Creation order, unique per server (see the field).
@@ -275,6 +284,7 @@ impl Store {
                 deleted: AtomicBool::new(false),
                 changed: watch::channel(head).0,
                 stored_base: AtomicU64::new(loaded.base_version),
+                restored_seq: Some(loaded.feed_mark),
             });
             self.n_maps.fetch_add(1, Ordering::Relaxed);
             self.maps.insert(loaded.id, session);
@@ -319,6 +329,7 @@ impl Store {
             deleted: AtomicBool::new(false),
             changed: watch::channel(1).0,
             stored_base: AtomicU64::new(1),
+            restored_seq: None,
         });
         match self.maps.entry(id.clone()) {
             dashmap::Entry::Occupied(_) => {

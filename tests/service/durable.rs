@@ -231,6 +231,16 @@ async fn a_store_that_cannot_write_refuses_writes_and_changes_nothing() {
         let (got, _) =
             code(c.delete_map(pb::DeleteMapRequest { map_id: "m".into(), ..Default::default() }).await);
         assert_eq!(got, want);
+        let moved = c
+            .report_progress(pb::ReportProgressRequest {
+                flight_id: "f".into(),
+                position: Some(p(50.0, 20.0)),
+                ..Default::default()
+            })
+            .await;
+        assert_eq!(code(moved).0, want);
+        let f = c.get_flight(pb::GetFlightRequest { flight_id: "f".into() }).await.unwrap().into_inner();
+        assert_eq!(f.position, Some(p(10.0, 20.0)), "a refused report leaves the flight where it was");
         // Nothing changed: same version, no new map, the flight still there.
         let m = c.get_map(pb::GetMapRequest { map_id: "m".into(), version: 0 }).await.unwrap().into_inner();
         assert_eq!(m.version, 1);
@@ -284,4 +294,62 @@ async fn a_corrupt_or_truncated_data_file_stops_the_server_naming_the_file() {
     let e = refused(&dir.0).await;
     eprintln!("truncated to {} of {len} bytes: {e}", len / 2);
     assert!(e.contains("tig.redb") && e.contains("corrupt"), "{e}");
+}
+
+/// A map's event numbers go on above every number given out before a
+/// restart: a watch resumed from before it starts with RESYNC (its events
+/// were not kept), and the watchers of a restored flight see its new events
+/// (a number given out again would be skipped as already seen).
+#[tokio::test]
+async fn event_numbers_go_on_above_a_restart() {
+    let kind = |e: &pb::FlightEvent| pb::EventKind::try_from(e.kind).unwrap();
+    let store = StoreChoice::Backend(Arc::new(MemoryBackend::new()));
+    let server = Server::start(on(store.clone())).await;
+    let mut c = server.client().await;
+    create(&mut c, "m", corridor()).await;
+    low_lane_flight(&mut c, "m", "f").await;
+    let mut w =
+        c.watch_map(pb::WatchMapRequest { map_id: "m".into(), after_seq: None }).await.unwrap().into_inner();
+    assert_eq!(kind(&next_event(&mut w).await), pb::EventKind::Snapshot);
+    let v =
+        change(&mut c, "m", Some(1), vec![add(circle(name("o"), 100.0, 20.0, 4.0))]).await.unwrap().version;
+    let mut last = 0;
+    loop {
+        let ev = next_event(&mut w).await;
+        last = last.max(ev.seq);
+        if kind(&ev) == pb::EventKind::Replanned {
+            break;
+        }
+    }
+    drop((w, c));
+    server.shutdown().await;
+
+    let server = Server::start(on(store)).await;
+    let mut c = server.client().await;
+    let mut resumed = c
+        .watch_map(pb::WatchMapRequest { map_id: "m".into(), after_seq: Some(last) })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(kind(&next_event(&mut resumed).await), pb::EventKind::Resync);
+    let mut fw = c
+        .watch_flight(pb::WatchFlightRequest { flight_id: "f".into(), after_seq: None })
+        .await
+        .unwrap()
+        .into_inner();
+    let snapshot = next_event(&mut fw).await;
+    assert_eq!(kind(&snapshot), pb::EventKind::Snapshot);
+    change(&mut c, "m", Some(v), vec![update(circle(name("o"), 300.0, 20.0, 4.0))]).await.unwrap();
+    let ev = next_event(&mut fw).await;
+    assert_eq!(kind(&ev), pb::EventKind::Replanned, "{ev:?}");
+    assert!(ev.seq > last && ev.seq > snapshot.seq, "seq {} after {last} and {}", ev.seq, snapshot.seq);
+    loop {
+        let ev = next_event(&mut resumed).await;
+        if kind(&ev) == pb::EventKind::MapUpdated {
+            assert!(ev.seq > last, "MAP_UPDATED numbered {} after {last}", ev.seq);
+            break;
+        }
+    }
+    drop((resumed, fw, c));
+    server.shutdown().await;
 }

@@ -29,6 +29,9 @@ pub enum Kind {
     Request,
     /// Counters (`next_created`, `next_flight`).
     Meta,
+    /// How far a map's event sequence has been given out (a reservation:
+    /// every number issued is at most it), so a restart continues above.
+    Feed,
 }
 
 impl Kind {
@@ -41,6 +44,7 @@ impl Kind {
             Kind::Known => b"known",
             Kind::Request => b"request",
             Kind::Meta => b"meta",
+            Kind::Feed => b"feed",
         }
     }
 }

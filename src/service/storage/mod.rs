@@ -33,7 +33,7 @@
 //!
 //! Values are JSON with defaults for missing fields, so later issues can add
 //! fields (a clearance model, zones) without a migration; a change that needs
-//! one bumps [`SCHEMA_VERSION`] and adds a step to [`migrate`].
+//! one bumps [`SCHEMA_VERSION`] and adds a step to `migrate`.
 
 pub mod keys;
 pub mod memory;
@@ -242,6 +242,9 @@ pub struct LoadedMap {
     pub base: Map,
     /// `(version, changes)`, versions `base_version + 1 ..` in order.
     pub deltas: Vec<(u64, Vec<ObstacleChange>)>,
+    /// At least the last number of the map's event sequence given out
+    /// before the restart (0 when none was).
+    pub feed_mark: u64,
 }
 
 pub struct LoadedFlight {
@@ -392,6 +395,13 @@ impl Storage {
             if last != head {
                 return Err(corrupt(&head_key, format!("head {head}, stored versions end at {last}")));
             }
+            let feed_key = keys::key(t, Kind::Feed, &id);
+            let feed_mark = match self.backend.get(&feed_key)? {
+                Some(v) => {
+                    u64::from_be_bytes(v.try_into().map_err(|_| corrupt(&feed_key, "not 8 bytes".into()))?)
+                }
+                None => 0,
+            };
             loaded.next_created = loaded.next_created.max(rec.created + 1);
             loaded.maps.push(LoadedMap {
                 id,
@@ -399,6 +409,7 @@ impl Storage {
                 base_version: rec.base_version,
                 base: rec.map,
                 deltas,
+                feed_mark,
             });
         }
         let flight_prefix = keys::prefix(t, Kind::Flight);
@@ -537,7 +548,14 @@ impl Write {
         let t = &self.tenant;
         self.txn.deletes.push(keys::key(t, Kind::Map, id));
         self.txn.deletes.push(keys::key(t, Kind::Head, id));
+        self.txn.deletes.push(keys::key(t, Kind::Feed, id));
         self.txn.delete_prefixes.push(keys::seq_prefix(t, Kind::Delta, id));
+        self
+    }
+
+    /// Reserves the numbers of map `id`'s event sequence up to `upto`.
+    pub fn reserve_feed(&mut self, id: &str, upto: u64) -> &mut Self {
+        self.txn.puts.push((keys::key(&self.tenant, Kind::Feed, id), upto.to_be_bytes().to_vec()));
         self
     }
 
