@@ -5,7 +5,7 @@ use super::report::{guarded, plan_failure, read_text, write_file, Failure, Statu
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use tig_core::map::MapFile;
+use tig_core::map::{Clearance, MapFile};
 use tig_core::pipeline::{plan_path, PlannedPath};
 use tig_core::planner::{Budget, Planner, PlannerKind, STig, STigParams};
 use tig_core::scene::Scene;
@@ -54,6 +54,11 @@ pub struct PlanArgs {
     /// Write an SVG picture of the map and the path.
     #[arg(long, value_name = "OUT.svg")]
     svg: Option<PathBuf>,
+    /// Clearance model, overriding the map file's `clearance`: offset (every
+    /// path point at least the safety margin from every real obstacle,
+    /// checked exactly) or eq1 (the paper's Eq. 1 inflation, the default).
+    #[arg(long, value_name = "offset|eq1")]
+    clearance: Option<Clearance>,
     /// Print exactly one JSON object on standard output, whatever happens
     /// (docs/cli.md lists its statuses).
     #[arg(long)]
@@ -69,7 +74,10 @@ pub fn run(args: &PlanArgs) -> ExitCode {
 
 fn plan(args: &PlanArgs) -> Result<(), Failure> {
     let text = read_text(&args.map)?;
-    let file = MapFile::from_json(&text).map_err(|e| Failure::invalid(e).with_file(&args.map))?;
+    let mut file = MapFile::from_json(&text).map_err(|e| Failure::invalid(e).with_file(&args.map))?;
+    if let Some(c) = args.clearance {
+        file.map.clearance = c;
+    }
     let kind = args.planner.parse::<PlannerKind>().map_err(Failure::invalid)?;
     let stig = stig_from_args(args, kind);
     let planner: Box<dyn Planner> = match &stig {
@@ -127,6 +135,14 @@ fn ok_json(path: &PlannedPath) -> serde_json::Value {
     json!({
         "status": "ok",
         "planner": path.planner,
+        "clearance": path.clearance.name(),
+        "warnings": path.warnings.iter().map(|w| json!({
+            "endpoint": w.which,
+            "obstacle": w.obstacle,
+            "distance": w.distance_m,
+            "kept": w.kept_m,
+            "message": w.to_string(),
+        })).collect::<Vec<_>>(),
         "waypoints": points_json(&path.waypoints),
         "smoothed": points_json(path.flyable()),
         "metrics": {
@@ -150,6 +166,10 @@ fn ok_json(path: &PlannedPath) -> serde_json::Value {
 fn print_text(path: &PlannedPath) {
     let m = path.smooth.as_ref().unwrap_or(&path.raw);
     outln!("planner      {}", path.planner);
+    outln!("clearance    {} model", path.clearance);
+    for w in &path.warnings {
+        outln!("warning      {w}");
+    }
     outln!("waypoints    {}", path.waypoints.len());
     outln!("length       {:.2} m (smoothed {:.2} m)", path.raw.length_m, m.length_m);
     outln!("turning      {:.3} rad (smoothed {:.3} rad)", path.raw.turning_rad, m.turning_rad);

@@ -269,6 +269,7 @@ async fn fleet_phase(
         safety_margin: 1.0,
         // The probe starts in a corner no lane passes.
         obstacles: vec![probe(5.0, 5.0)],
+        ..Default::default()
     };
     client
         .create_map(pb::CreateMapRequest { map_id: map_id.clone(), spec: Some(spec), ..Default::default() })

@@ -12,10 +12,11 @@ use super::store::{MapSession, MapVersion, ObstacleEdit};
 use std::time::Duration;
 use tig_core::dynamic::ReplanKind;
 use tig_core::geometry::Point;
-use tig_core::map::{validate_id, Bounds, Map, Obstacle, ObstacleId};
+use tig_core::map::{validate_id, Bounds, Clearance, Map, Obstacle, ObstacleId};
 use tig_core::metrics::PathMetrics;
 use tig_core::pipeline::PlannedPath;
 use tig_core::planner::{Budget, NoPathReason, PlannerKind, STig, STigParams, Variant};
+use tig_core::scene::EndpointWarning;
 use tig_core::smoothing::{PathPiece, SmoothParams, SmoothedPath};
 
 /// A smoothed polyline has at most about this many points per map diagonal:
@@ -78,8 +79,38 @@ pub fn map_spec(field: &str, spec: Option<&pb::MapSpec>) -> Result<Map, ServiceE
         name: spec.name.clone(),
         bounds: Bounds::from([b.xmin, b.ymin, b.xmax, b.ymax]),
         safety_margin: spec.safety_margin,
+        clearance: clearance_model(spec.clearance_model)?,
         obstacles,
     })
+}
+
+/// A clearance model; unspecified is the core's default.
+pub fn clearance_model(value: i32) -> Result<Clearance, ServiceError> {
+    match pb::ClearanceModel::try_from(value) {
+        Ok(pb::ClearanceModel::Unspecified) => Ok(Clearance::default()),
+        Ok(pb::ClearanceModel::Offset) => Ok(Clearance::Offset),
+        Ok(pb::ClearanceModel::Eq1) => Ok(Clearance::Eq1),
+        Err(_) => {
+            Err(ServiceError::invalid("spec.clearance_model", format!("unknown clearance model {value}")))
+        }
+    }
+}
+
+pub fn pb_clearance_model(c: Clearance) -> pb::ClearanceModel {
+    match c {
+        Clearance::Offset => pb::ClearanceModel::Offset,
+        Clearance::Eq1 => pb::ClearanceModel::Eq1,
+    }
+}
+
+fn pb_warning(w: &EndpointWarning) -> pb::EndpointWarning {
+    pb::EndpointWarning {
+        endpoint: w.which.to_string(),
+        obstacle: Some(pb_obstacle_id(&w.obstacle)),
+        distance_m: w.distance_m,
+        kept_m: w.kept_m,
+        message: w.to_string(),
+    }
 }
 
 pub fn changes(list: &[pb::ObstacleChange]) -> Result<Vec<ObstacleEdit>, ServiceError> {
@@ -314,6 +345,7 @@ pub fn pb_map_spec(map: &Map) -> pb::MapSpec {
         }),
         safety_margin: map.safety_margin,
         obstacles: map.obstacles.iter().map(pb_obstacle).collect(),
+        clearance_model: pb_clearance_model(map.clearance) as i32,
     }
 }
 
@@ -390,6 +422,8 @@ pub fn pb_planned(path: &PlannedPath) -> pb::PlanPathResponse {
         expansions: path.expansions as u64,
         plan_time: Some(pb_duration(path.plan_time)),
         total_time: Some(pb_duration(path.plan_time + path.smooth_time + path.verify_time)),
+        clearance_model: pb_clearance_model(path.clearance) as i32,
+        warnings: path.warnings.iter().map(pb_warning).collect(),
         ..Default::default()
     }
 }
@@ -420,8 +454,9 @@ pub fn pb_no_path(reason: &NoPathReason) -> pb::NoPath {
 pub fn pb_plan_answer(answer: &PlanAnswer, map_id: String, version: u64) -> pb::PlanPathResponse {
     let response = match answer {
         PlanAnswer::Path(path) => pb_planned(path),
-        PlanAnswer::NoPath { planner, reason, expansions, plan_time } => pb::PlanPathResponse {
+        PlanAnswer::NoPath { planner, reason, expansions, plan_time, clearance } => pb::PlanPathResponse {
             status: pb::PlanStatus::NoPath as i32,
+            clearance_model: pb_clearance_model(*clearance) as i32,
             no_path: Some(pb_no_path(reason)),
             planner: planner.to_string(),
             expansions: *expansions as u64,
@@ -553,6 +588,7 @@ mod tests {
             name: "t".into(),
             bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
             safety_margin: 1.0,
+            clearance: Clearance::default(),
             obstacles: vec![],
         }
     }

@@ -14,7 +14,7 @@ use super::status::ServiceError;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tig_core::geometry::Point;
-use tig_core::map::{Map, ObstacleId};
+use tig_core::map::{Clearance, Map, ObstacleId};
 use tig_core::pipeline::{plan_path, PlanFailure, PlannedPath};
 use tig_core::planner::{Budget, NoPathReason, Planner, PlannerKind, STig};
 use tig_core::scene::Scene;
@@ -45,6 +45,8 @@ pub enum PlanAnswer {
         reason: NoPathReason,
         expansions: usize,
         plan_time: Duration,
+        /// The model the map was planned under.
+        clearance: Clearance,
     },
 }
 
@@ -103,6 +105,7 @@ impl Planning {
             Some(kind) => kind.planner(),
         };
         let planner_name = planner.name();
+        let clearance = scene.clearance();
         let slots = self.slots.clone();
         let work = async move {
             // A slot first, so queued plans wait here, cheaply, instead
@@ -132,6 +135,7 @@ impl Planning {
                     reason,
                     expansions: no.stats.expansions,
                     plan_time: no.stats.plan_time,
+                    clearance,
                 }),
             },
             Err(e @ PlanFailure::Rejected { .. }) => Err(ServiceError::Plan(e)),

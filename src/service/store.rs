@@ -410,7 +410,7 @@ impl Store {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tig_core::map::Bounds;
+    use tig_core::map::{Bounds, Clearance};
 
     fn obstacle(id: i64, x: f64) -> Obstacle {
         Obstacle { id: ObstacleId::Int(id), x, y: 50.0, a: 5.0, b: 3.0, theta: 0.0 }
@@ -423,6 +423,7 @@ mod tests {
             name: "t".into(),
             bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
             safety_margin: 1.0,
+            clearance: Clearance::default(),
             obstacles: vec![obstacle(1, 20.0)],
         };
         let session = store.create_map("m", map, &CommitGate::open()).unwrap();

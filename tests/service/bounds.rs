@@ -14,6 +14,7 @@ fn inline_plan(bounds: pb::Bounds, start: pb::Point, goal: pb::Point) -> pb::Pla
             name: "probe".into(),
             bounds: Some(bounds),
             safety_margin: 0.0,
+            clearance_model: 0,
             obstacles: Vec::new(),
         })),
         start: Some(start),

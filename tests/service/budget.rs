@@ -57,6 +57,7 @@ fn tangle(n: usize) -> pb::MapSpec {
         name: "tangle".into(),
         bounds: Some(pb::Bounds { xmin: 0.0, ymin: 0.0, xmax: 1000.0, ymax: 1000.0 }),
         safety_margin: 1.0,
+        clearance_model: 0,
         obstacles,
     }
 }

@@ -81,6 +81,7 @@ pub fn corridor() -> pb::MapSpec {
         name: "corridor".into(),
         bounds: Some(pb::Bounds { xmin: 0.0, ymin: 0.0, xmax: 400.0, ymax: 200.0 }),
         safety_margin: 2.0,
+        clearance_model: 0,
         obstacles: vec![circle(num(1), 200.0, 100.0, 20.0)],
     }
 }
@@ -181,6 +182,7 @@ pub async fn scene_at(client: &mut Client, map_id: &str, version: u64) -> Scene 
         name: spec.name,
         bounds: Bounds::from([b.xmin, b.ymin, b.xmax, b.ymax]),
         safety_margin: spec.safety_margin,
+        clearance: tig_planner::service::convert::clearance_model(spec.clearance_model).unwrap(),
         obstacles,
     })
     .unwrap()
@@ -222,6 +224,7 @@ pub fn lattice(n: usize) -> pb::MapSpec {
         name: "lattice".into(),
         bounds: Some(pb::Bounds { xmin: 0.0, ymin: 0.0, xmax: side, ymax: side }),
         safety_margin: 1.0,
+        clearance_model: 0,
         obstacles,
     }
 }

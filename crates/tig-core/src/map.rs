@@ -177,14 +177,76 @@ impl Bounds {
     }
 }
 
+/// What the safety margin promises: how far a path keeps from the real
+/// obstacles.
+///
+/// The default is still `eq1`: the offset model's planning shape (one
+/// ellipse per obstacle, [`crate::geometry::offset`]) closes corridors
+/// between long thin obstacles that are wider than twice the margin, so it
+/// is opt-in until a cover of several ellipses along elongated obstacles
+/// lands (issue 13). The default is this one attribute; the map file, the
+/// CLI and the service all follow it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clearance {
+    /// Every point of every returned path is at least `safety_margin` from
+    /// every real ellipse (the offset curve of the obstacle at that
+    /// distance), checked exactly by the verifier.
+    Offset,
+    /// The paper's Eq. 1: the path stays out of the ellipse with semi-axes
+    /// `a + r`, `b + r`, which near the tips of an elongated ellipse is
+    /// closer than `r` to it. The paper's tables are reproduced with it.
+    #[default]
+    Eq1,
+}
+
+impl Clearance {
+    fn is_default(&self) -> bool {
+        *self == Clearance::default()
+    }
+
+    /// The name the map file, the CLI and the answers use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Clearance::Offset => "offset",
+            Clearance::Eq1 => "eq1",
+        }
+    }
+}
+
+impl fmt::Display for Clearance {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Clearance {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "offset" => Ok(Clearance::Offset),
+            "eq1" => Ok(Clearance::Eq1),
+            other => Err(format!("unknown clearance model \"{}\": expected offset or eq1", echo(other))),
+        }
+    }
+}
+
 /// A map without a query: what the service stores per map session.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Map {
     #[serde(default)]
     pub name: String,
     pub bounds: Bounds,
-    /// `r_safe` of Eq. 1, metres, added to both semi-axes of every obstacle.
+    /// `r_safe`, metres: the clearance every path keeps from every obstacle,
+    /// in the sense `clearance` gives it.
     pub safety_margin: f64,
+    /// How the margin is kept; the default ([`Clearance::default`]) for a
+    /// file without the field, which is also how a map with the default is
+    /// written (so files written before the field existed, and the
+    /// generators' pinned output, read the same).
+    #[serde(default, skip_serializing_if = "Clearance::is_default")]
+    pub clearance: Clearance,
     pub obstacles: Vec<Obstacle>,
 }
 

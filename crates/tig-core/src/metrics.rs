@@ -298,7 +298,7 @@ impl PathMetrics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::{Bounds, Map, Obstacle, ObstacleId};
+    use crate::map::{Bounds, Clearance, Map, Obstacle, ObstacleId};
     use crate::verify::verify_polyline;
     use proptest::prelude::*;
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
@@ -440,6 +440,7 @@ mod tests {
             name: String::new(),
             bounds: Bounds::from([0.0, 0.0, 200.0, 200.0]),
             safety_margin: r,
+            clearance: Clearance::Eq1,
             obstacles: vec![wall.clone()],
         })
         .unwrap();

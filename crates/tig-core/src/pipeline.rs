@@ -7,9 +7,10 @@
 //! any stage is a [`PlanFailure::NoPath`] with the reason, never a path.
 
 use crate::geometry::Point;
+use crate::map::Clearance;
 use crate::metrics::{self, PathMetrics};
 use crate::planner::{Budget, NoPath, Planner};
-use crate::scene::Scene;
+use crate::scene::{EndpointWarning, Scene};
 use crate::smoothing::{smooth_within, SmoothParams, SmoothedPath};
 use crate::verify::{verify_polyline_within, Violation};
 use std::time::{Duration, Instant};
@@ -31,6 +32,11 @@ pub struct PlannedPath {
     pub smooth_time: Duration,
     /// Time spent in the exact verification of both polylines.
     pub verify_time: Duration,
+    /// The clearance model the path was planned and verified under.
+    pub clearance: Clearance,
+    /// Endpoints closer than the safety margin to a real obstacle, and the
+    /// clearance the path keeps from it instead ([`Scene::for_query`]).
+    pub warnings: Vec<EndpointWarning>,
 }
 
 impl PlannedPath {
@@ -63,15 +69,17 @@ pub enum PlanFailure {
 /// use tig_core::planner::{Budget, STig};
 /// use tig_core::smoothing::SmoothParams;
 /// use tig_core::verify::verify_polyline;
-/// use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+/// use tig_core::map::{Bounds, Clearance, Map, Obstacle, ObstacleId};
 /// use tig_core::scene::Scene;
 ///
-/// // One 10 x 5 m obstacle in the middle of a 100 m square, 1 m margin.
+/// // One 10 x 5 m obstacle in the middle of a 100 m square, 1 m margin,
+/// // kept from every point of it (the offset model).
 /// let obstacle = Obstacle { id: ObstacleId::Int(0), x: 50.0, y: 50.0, a: 10.0, b: 5.0, theta: 0.0 };
 /// let map = Map {
 ///     name: "one".into(),
 ///     bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
 ///     safety_margin: 1.0,
+///     clearance: Clearance::Offset,
 ///     obstacles: vec![obstacle],
 /// };
 /// let scene = Scene::new(map).unwrap();
@@ -85,6 +93,7 @@ pub enum PlanFailure {
 /// // longer than the raw path it smooths.
 /// assert_eq!(verify_polyline(&scene, path.flyable()), Ok(()));
 /// assert!(path.smooth.unwrap().length_m <= path.raw.length_m + 1e-9);
+/// assert!(path.smooth.unwrap().min_clearance_real_m >= 1.0 - 1e-6);
 /// ```
 pub fn plan_path(
     scene: &Scene,
@@ -94,6 +103,8 @@ pub fn plan_path(
     smoothing: Option<&SmoothParams>,
     budget: &Budget,
 ) -> Result<PlannedPath, PlanFailure> {
+    let (scene, warnings) = scene.for_query(&start, &goal);
+    let scene: &Scene = &scene;
     let plan = planner.plan(scene, start, goal, budget).map_err(PlanFailure::NoPath)?;
     let name = planner.name();
     let stopped = |reason| PlanFailure::NoPath(NoPath { reason, stats: plan.stats });
@@ -125,5 +136,7 @@ pub fn plan_path(
         plan_time: plan.stats.plan_time,
         smooth_time,
         verify_time,
+        clearance: scene.clearance(),
+        warnings,
     })
 }

@@ -19,9 +19,11 @@
 //! share it by reference (the service shares it across threads by `Arc`).
 
 use crate::geometry::boxes::Aabb;
-use crate::geometry::tolerance::CLEAR_DEPTH_REL;
+use crate::geometry::offset::offset_cover;
+use crate::geometry::tolerance::{CLEAR_DEPTH_REL, TANGENT_GROWTH};
 use crate::geometry::{Ellipse, Point, SegmentHit};
-use crate::map::{Map, MapError, ObstacleId};
+use crate::map::{Clearance, Map, MapError, ObstacleId};
+use std::borrow::Cow;
 use std::collections::HashSet;
 
 /// The first obstacle a segment enters.
@@ -36,6 +38,12 @@ pub struct Hit {
 #[derive(Debug, Clone)]
 pub struct Scene {
     map: Map,
+    /// The distance every path keeps from each real obstacle under
+    /// [`Clearance::Offset`]: the margin, or less beside an endpoint that
+    /// is itself closer ([`Scene::for_query`]).
+    required: Vec<f64>,
+    /// What the planners avoid: the Eq. 1 ellipses, or under the offset
+    /// model the covers of the offset regions ([`offset_cover`]).
     inflated: Vec<Ellipse>,
     /// Bounding boxes of `inflated`, for a cheap reject before the exact test.
     boxes: Vec<Aabb>,
@@ -90,7 +98,7 @@ impl Scene {
     /// Validates the map and builds the index.
     ///
     /// ```
-    /// use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+    /// use tig_core::map::{Bounds, Clearance, Map, Obstacle, ObstacleId};
     /// use tig_core::scene::Scene;
     ///
     /// // One 10 x 5 m obstacle in the middle of a 100 m square, 1 m margin.
@@ -99,6 +107,7 @@ impl Scene {
     ///     name: "one".into(),
     ///     bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
     ///     safety_margin: 1.0,
+    ///     clearance: Clearance::Eq1,
     ///     obstacles: vec![obstacle],
     /// };
     /// let scene = Scene::new(map).unwrap();
@@ -113,19 +122,85 @@ impl Scene {
     /// ```
     pub fn new(map: Map) -> Result<Scene, MapError> {
         map.validate()?;
-        let inflated = map.inflated_ellipses();
+        let required = vec![map.safety_margin; map.obstacles.len()];
+        Ok(Scene::build(map, required))
+    }
+
+    fn build(map: Map, required: Vec<f64>) -> Scene {
+        let inflated = match map.clearance {
+            Clearance::Eq1 => map.inflated_ellipses(),
+            Clearance::Offset => {
+                map.obstacles.iter().zip(&required).map(|(o, &r)| offset_cover(&o.ellipse(), r)).collect()
+            }
+        };
         let grid = Grid::build(&map, &inflated, MAX_CELLS_PER_OBSTACLE);
         let boxes = inflated.iter().map(Aabb::of_ellipse).collect();
-        Ok(Scene { map, inflated, boxes, grid })
+        Scene { map, required, inflated, boxes, grid }
     }
 
     pub fn map(&self) -> &Map {
         &self.map
     }
 
-    /// The obstacles inflated by the safety margin, in map order.
+    /// The clearance model the scene plans and verifies under.
+    pub fn clearance(&self) -> Clearance {
+        self.map.clearance
+    }
+
+    /// The distance a path must keep from real obstacle `idx` under
+    /// [`Clearance::Offset`]: the safety margin, unless an endpoint of the
+    /// query this scene was made for is closer ([`Scene::for_query`]).
+    pub fn required_clearance(&self, idx: usize) -> f64 {
+        self.required[idx]
+    }
+
+    /// The shapes the planners avoid, in map order: the obstacles inflated
+    /// by Eq. 1, or under [`Clearance::Offset`] the cover of each one's
+    /// offset region at its required clearance.
     pub fn inflated(&self) -> &[Ellipse] {
         &self.inflated
+    }
+
+    /// The scene a query from `start` to `goal` plans on, and a warning per
+    /// endpoint and obstacle whose clearance it had to lower. Under
+    /// [`Clearance::Offset`] an endpoint closer than the margin to a real
+    /// obstacle (legal: it is outside the Eq. 1 ellipse), or inside the
+    /// cover the planners avoid for it (the cover is larger than the offset
+    /// region beside elongated obstacles), lowers that obstacle's required
+    /// clearance to the largest one whose cover leaves the endpoint outside
+    /// (at most the endpoint's own distance), so the path leaves outward
+    /// instead of failing; every other obstacle keeps the margin. Without
+    /// such an endpoint the scene is this one.
+    pub fn for_query(&self, start: &Point, goal: &Point) -> (Cow<'_, Scene>, Vec<EndpointWarning>) {
+        if self.map.clearance != Clearance::Offset || self.map.safety_margin <= 0.0 {
+            return (Cow::Borrowed(self), Vec::new());
+        }
+        let mut lowered = Vec::new();
+        let mut required = self.required.clone();
+        for (which, p) in [("start", start), ("goal", goal)] {
+            for idx in self.near(p, 0.0) {
+                let real = self.map.obstacles[idx].ellipse();
+                let distance_m = real.signed_distance(p);
+                let kept_m = clearance_leaving(&real, p, distance_m.max(0.0).min(required[idx]));
+                if kept_m < self.required[idx] {
+                    required[idx] = required[idx].min(kept_m);
+                    lowered.push((which, idx, distance_m));
+                }
+            }
+        }
+        if lowered.is_empty() {
+            return (Cow::Borrowed(self), Vec::new());
+        }
+        let warnings = lowered
+            .into_iter()
+            .map(|(which, idx, distance_m)| EndpointWarning {
+                which,
+                obstacle: self.map.obstacles[idx].id.clone(),
+                distance_m,
+                kept_m: required[idx],
+            })
+            .collect();
+        (Cow::Owned(Scene::build(self.map.clone(), required)), warnings)
     }
 
     pub fn n_obstacles(&self) -> usize {
@@ -319,6 +394,57 @@ impl Iterator for CellMerge<'_> {
     }
 }
 
+/// A start or goal too close to a real obstacle for the path to keep the
+/// safety margin from it (closer than the margin, or inside the planners'
+/// cover of the obstacle): the path leaves it outward, keeping `kept_m`
+/// from that obstacle instead of the margin.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EndpointWarning {
+    /// `"start"` or `"goal"`.
+    pub which: &'static str,
+    pub obstacle: ObstacleId,
+    /// The endpoint's distance to the real obstacle, metres.
+    pub distance_m: f64,
+    /// The clearance the path keeps from that obstacle, metres (at most
+    /// `distance_m`).
+    pub kept_m: f64,
+}
+
+impl std::fmt::Display for EndpointWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} is {:.3} m from obstacle {}, too close to keep the safety margin: the path keeps at least {:.3} m from it",
+            self.which, self.distance_m, self.obstacle, self.kept_m
+        )
+    }
+}
+
+/// The largest clearance at most `upper` whose offset cover leaves `p`
+/// outside, beyond the band the planners grow tangents by (a point in the
+/// band has no usable tangents): the path can then start at `p`. Covers
+/// grow with the clearance, so bisection finds it; at 0 the cover is the
+/// obstacle itself, which `p` is outside.
+fn clearance_leaving(real: &Ellipse, p: &Point, upper: f64) -> f64 {
+    let holds = |c: f64| offset_cover(real, c).grown(4.0 * TANGENT_GROWTH).contains(p);
+    if !holds(upper) {
+        return upper;
+    }
+    let (mut lo, mut hi) = (0.0, upper);
+    for _ in 0..48 {
+        let mid = 0.5 * (lo + hi);
+        if holds(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+        if hi - lo <= 1e-9 * upper {
+            break;
+        }
+    }
+    lo
+}
+
 /// A square `size` x `size` scene with `margin` and obstacles given as
 /// `(x, y, a, b, theta)` with ids 0..n: the fixture the unit tests share.
 #[cfg(test)]
@@ -329,14 +455,20 @@ pub(crate) fn test_scene(size: f64, margin: f64, obstacles: &[(f64, f64, f64, f6
 /// [`test_scene`] with any bounds `[xmin, ymin, xmax, ymax]`.
 #[cfg(test)]
 pub(crate) fn test_scene_in(bounds: [f64; 4], margin: f64, obstacles: &[(f64, f64, f64, f64, f64)]) -> Scene {
-    use crate::map::{Bounds, Obstacle};
+    use crate::map::{Bounds, Clearance, Obstacle};
     let obstacles = obstacles
         .iter()
         .enumerate()
         .map(|(i, &(x, y, a, b, theta))| Obstacle { id: ObstacleId::Int(i as i64), x, y, a, b, theta })
         .collect();
-    Scene::new(Map { name: "test".into(), bounds: Bounds::from(bounds), safety_margin: margin, obstacles })
-        .expect("a valid test scene")
+    Scene::new(Map {
+        name: "test".into(),
+        bounds: Bounds::from(bounds),
+        safety_margin: margin,
+        clearance: Clearance::Eq1,
+        obstacles,
+    })
+    .expect("a valid test scene")
 }
 
 impl Grid {
@@ -490,7 +622,7 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::{Bounds, Obstacle};
+    use crate::map::{Bounds, Clearance, Obstacle};
     use proptest::prelude::*;
 
     fn scene(obstacles: Vec<(f64, f64, f64, f64, f64)>) -> Scene {
@@ -503,6 +635,7 @@ mod tests {
             name: String::new(),
             bounds: Bounds::from([0.0, 0.0, 1000.0, 1000.0]),
             safety_margin: 1.0,
+            clearance: Clearance::Eq1,
             obstacles,
         };
         Scene::new(map).unwrap()

@@ -636,7 +636,7 @@ fn escape(text: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::ObstacleId;
+    use crate::map::{Clearance, ObstacleId};
 
     /// A minimal well-formedness check: tags nest and close, attribute
     /// quotes pair up, and text holds no raw `<`, `>` or stray `&`. Returns
@@ -698,6 +698,7 @@ mod tests {
             name: "t".into(),
             bounds: Bounds::from([0.0, 0.0, 200.0, 100.0]),
             safety_margin: 3.0,
+            clearance: Clearance::Eq1,
             obstacles,
         }
     }
@@ -783,6 +784,7 @@ mod tests {
             name: String::new(),
             bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
             safety_margin: 0.0,
+            clearance: Clearance::Eq1,
             obstacles: vec![Obstacle {
                 id: ObstacleId::Int(1),
                 x: 10.0,

@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tig_core::geometry::Point;
-use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+use tig_core::map::{Bounds, Clearance, Map, Obstacle, ObstacleId};
 use tig_core::numeric::rng::SplitMix64;
 use tig_core::pipeline::{plan_path, PlanFailure};
 use tig_core::planner::connectivity::separating_wall;
@@ -43,6 +43,7 @@ fn tangle(n: usize) -> (Scene, Point, Point) {
         name: "tangle".into(),
         bounds: Bounds::from([0.0, 0.0, 1000.0, 1000.0]),
         safety_margin: 1.0,
+        clearance: Clearance::default(),
         obstacles,
     };
     let scene = Scene::new(map).unwrap();

@@ -7,7 +7,7 @@
 
 use proptest::prelude::*;
 use tig_core::geometry::Point;
-use tig_core::map::{Bounds, Map, MapError, Obstacle, ObstacleId};
+use tig_core::map::{Bounds, Clearance, Map, MapError, Obstacle, ObstacleId};
 use tig_core::pipeline::{plan_path, PlanFailure};
 use tig_core::planner::connectivity::separating_wall;
 use tig_core::planner::{Budget, STig};
@@ -57,7 +57,7 @@ proptest! {
                 theta,
             })
             .collect();
-        let map = Map { name: "degenerate".into(), bounds, safety_margin: margin, obstacles };
+        let map = Map { name: "degenerate".into(), bounds, safety_margin: margin, clearance: Clearance::default(), obstacles };
         let scene = match Scene::new(map) {
             Ok(scene) => scene,
             Err(e) => {

@@ -5,14 +5,24 @@
 use proptest::prelude::*;
 use std::f64::consts::PI;
 use tig_core::geometry::Point;
-use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+use tig_core::map::{Bounds, Clearance, Map, Obstacle, ObstacleId};
 use tig_core::mapgen::{generate, Family};
+use tig_core::metrics::min_clearance;
 use tig_core::pipeline::{plan_path, PlanFailure};
-use tig_core::planner::{Budget, NoPathReason, STig};
+use tig_core::planner::{Budget, NoPathReason, PlannerKind, STig};
 use tig_core::scene::Scene;
 use tig_core::smoothing::SmoothParams;
 
 fn scene_of(obstacles: Vec<(f64, f64, f64, f64, f64)>, margin: f64, size: f64) -> Scene {
+    scene_with(obstacles, margin, size, Clearance::default())
+}
+
+fn scene_with(
+    obstacles: Vec<(f64, f64, f64, f64, f64)>,
+    margin: f64,
+    size: f64,
+    clearance: Clearance,
+) -> Scene {
     let obstacles = obstacles
         .into_iter()
         .enumerate()
@@ -22,6 +32,7 @@ fn scene_of(obstacles: Vec<(f64, f64, f64, f64, f64)>, margin: f64, size: f64) -
         name: "prop".into(),
         bounds: Bounds::from([0.0, 0.0, size, size]),
         safety_margin: margin,
+        clearance,
         obstacles,
     })
     .unwrap()
@@ -51,12 +62,86 @@ fn check(scene: &Scene, start: Point, goal: Point) -> Result<bool, TestCaseError
     }
 }
 
+/// Under the offset model: plans with every planner and checks, apart from
+/// the verifier, that each raw and smoothed path keeps the margin from every
+/// real ellipse (or, beside an endpoint that is closer, the clearance its
+/// warning states).
+fn check_offset(scene: &Scene, start: Point, goal: Point) -> Result<usize, TestCaseError> {
+    let smoothing = SmoothParams::default();
+    let mut found = 0;
+    for kind in [PlannerKind::STig, PlannerKind::TangentGraph, PlannerKind::AStar] {
+        let planner = kind.planner();
+        let path = match plan_path(scene, planner.as_ref(), start, goal, Some(&smoothing), &Budget::default())
+        {
+            Ok(path) => path,
+            Err(PlanFailure::NoPath(_)) => continue,
+            Err(e @ PlanFailure::Rejected { .. }) => return Err(TestCaseError::fail(e.to_string())),
+        };
+        found += 1;
+        for (i, o) in scene.map().obstacles.iter().enumerate() {
+            let required = path
+                .warnings
+                .iter()
+                .filter(|w| w.obstacle == o.id)
+                .map(|w| w.kept_m)
+                .fold(scene.map().safety_margin, f64::min);
+            for poly in [&path.waypoints, path.flyable()] {
+                let d = min_clearance(poly, &[o.ellipse()]);
+                prop_assert!(
+                    d >= required - 1e-6,
+                    "{}: {d} m from obstacle {i}, {required} m required",
+                    kind
+                );
+            }
+        }
+        prop_assert!(path.warnings.iter().all(|w| w.kept_m <= w.distance_m + 1e-12));
+    }
+    Ok(found)
+}
+
+/// A point just outside obstacle `o`'s Eq. 1 ellipse at eccentric angle
+/// `angle` (`frac` of 3 % of the way further out from the centre): legal,
+/// and near the tips closer than the margin to the obstacle.
+fn near_boundary(o: &(f64, f64, f64, f64, f64), margin: f64, angle: f64, frac: f64) -> Point {
+    let e = tig_core::geometry::Ellipse::new(Point::new(o.0, o.1), o.2, o.3, o.4).inflated(margin);
+    let on = e.boundary_point(angle);
+    e.center + (on - e.center) * (1.0 + 1e-9 + 0.03 * frac)
+}
+
 fn arb_obstacle(size: f64) -> impl Strategy<Value = (f64, f64, f64, f64, f64)> {
     (0.0..size, 0.0..size, 0.5..size / 6.0, 0.5..size / 6.0, -PI..PI)
 }
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+
+    #[test]
+    fn offset_paths_keep_the_margin_from_thin_rotated_overlapping_ellipses(
+        obstacles in prop::collection::vec((20.0..280.0f64, 20.0..280.0f64, 3.0..60.0f64, 0.05..3.0f64, -PI..PI), 1..14),
+        margin in 0.2..6.0f64,
+        s in (0.0..300.0f64, 0.0..300.0f64),
+        g in (0.0..300.0f64, 0.0..300.0f64),
+    ) {
+        let scene = scene_with(obstacles, margin, 300.0, Clearance::Offset);
+        let (start, goal) = (Point::new(s.0, s.1), Point::new(g.0, g.1));
+        prop_assume!(scene.map().validate_endpoint("start", &start).is_ok());
+        prop_assume!(scene.map().validate_endpoint("goal", &goal).is_ok());
+        check_offset(&scene, start, goal)?;
+    }
+
+    #[test]
+    fn offset_endpoints_near_the_boundary_leave_outward(
+        obstacles in prop::collection::vec((20.0..280.0f64, 20.0..280.0f64, 3.0..60.0f64, 0.05..3.0f64, -PI..PI), 1..14),
+        margin in 0.2..6.0f64,
+        ends in ((0usize..14, -PI..PI, 0.0..1.0f64), (0usize..14, -PI..PI, 0.0..1.0f64)),
+    ) {
+        let scene = scene_with(obstacles.clone(), margin, 300.0, Clearance::Offset);
+        let place = |(k, angle, frac): (usize, f64, f64)| near_boundary(&obstacles[k % obstacles.len()], margin, angle, frac);
+        let (start, goal) = (place(ends.0), place(ends.1));
+        prop_assume!(scene.map().validate_endpoint("start", &start).is_ok());
+        prop_assume!(scene.map().validate_endpoint("goal", &goal).is_ok());
+        check_offset(&scene, start, goal)?;
+    }
 
     #[test]
     fn random_maps_give_verified_paths(

@@ -415,7 +415,7 @@ fn heads(raw: &[Point], flyable: &[Point]) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::Bounds;
+    use crate::map::{Bounds, Clearance};
 
     fn obstacle(id: i64, x: f64, y: f64, a: f64, b: f64) -> Obstacle {
         Obstacle { id: ObstacleId::Int(id), x, y, a, b, theta: 0.0 }
@@ -426,6 +426,7 @@ mod tests {
             name: "t".into(),
             bounds: Bounds::from([0.0, 0.0, 400.0, 200.0]),
             safety_margin: 2.0,
+            clearance: Clearance::Eq1,
             obstacles,
         }
     }

@@ -158,7 +158,7 @@ impl Sensor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::Bounds;
+    use crate::map::{Bounds, Clearance};
 
     fn circle(name: &str, x: f64, r: f64) -> Obstacle {
         Obstacle { id: ObstacleId::Str(name.into()), x, y: 0.0, a: r, b: r, theta: 0.0 }
@@ -169,6 +169,7 @@ mod tests {
             name: "t".into(),
             bounds: Bounds::from([-200.0, -200.0, 200.0, 200.0]),
             safety_margin: 1.0,
+            clearance: Clearance::Eq1,
             obstacles,
         }
     }

@@ -9,6 +9,7 @@ pub mod bezier;
 pub mod bitangent;
 pub mod boxes;
 pub mod ellipse;
+pub mod offset;
 pub mod tolerance;
 pub mod triangle;
 

@@ -3,7 +3,7 @@
 
 use super::scaling_map;
 use crate::geometry::Point;
-use crate::map::{Bounds, Map, MapFile, Obstacle, ObstacleId};
+use crate::map::{Bounds, Clearance, Map, MapFile, Obstacle, ObstacleId};
 use crate::numeric::rng::Xoshiro256StarStar as Rng;
 use crate::numeric::trig::sin_cos;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -150,6 +150,7 @@ pub fn generate_hard(family: HardFamily, seed: u64) -> MapFile {
             name: format!("{family}-{seed}"),
             bounds: Bounds::from([0.0, 0.0, size, size]),
             safety_margin: margin,
+            clearance: Clearance::default(),
             obstacles,
         },
         start,

@@ -6,7 +6,7 @@
 use super::families::{Amount, Params};
 use super::raster::{FreeCells, Raster};
 use crate::geometry::Point;
-use crate::map::{Bounds, Map, MapFile, Obstacle, ObstacleId};
+use crate::map::{Bounds, Clearance, Map, MapFile, Obstacle, ObstacleId};
 use crate::numeric::rng::Xoshiro256StarStar as Rng;
 use crate::numeric::trig::sin_cos;
 use std::f64::consts::PI;
@@ -54,6 +54,7 @@ pub(super) fn build(params: &Params, name: &str, seed: u64, tag: u64) -> Built {
         name: name.to_string(),
         bounds: Bounds::from([0.0, 0.0, params.size_m, params.size_m]),
         safety_margin: params.margin_m,
+        clearance: Clearance::default(),
         obstacles,
     };
     let file = MapFile { map, start: layout.start, goal: layout.goal };

@@ -5,7 +5,7 @@
 use super::families::{Amount, Params};
 use super::placement::{build, Built, Shape};
 use super::*;
-use crate::map::{Bounds, Obstacle, ObstacleId};
+use crate::map::{Bounds, Clearance, Obstacle, ObstacleId};
 use crate::numeric::rng::Xoshiro256StarStar as Rng;
 use crate::scene::Scene;
 use crate::verify::verify_polyline;
@@ -245,6 +245,7 @@ fn coverage_counts_overlaps_once() {
         name: String::new(),
         bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
         safety_margin: 0.0,
+        clearance: Clearance::Eq1,
         obstacles,
     };
     let one = coverage(&map(vec![disc(0, 50.0)]), 400);

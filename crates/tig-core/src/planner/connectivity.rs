@@ -113,7 +113,7 @@ fn grid_cells(scene: &Scene) -> (usize, usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::{Bounds, Map, Obstacle};
+    use crate::map::{Bounds, Clearance, Map, Obstacle};
     use std::f64::consts::PI;
 
     fn ring_scene(gap: bool) -> Scene {
@@ -136,6 +136,7 @@ mod tests {
             name: "ring".into(),
             bounds: Bounds::from([0.0, 0.0, 200.0, 200.0]),
             safety_margin: 1.0,
+            clearance: Clearance::Eq1,
             obstacles,
         })
         .unwrap()
@@ -157,6 +158,7 @@ mod tests {
             name: "needle".into(),
             bounds: Bounds::from([0.0, -1e9, 1.0, 1e9]),
             safety_margin: 0.0,
+            clearance: Clearance::Eq1,
             obstacles: vec![wall],
         })
         .unwrap();

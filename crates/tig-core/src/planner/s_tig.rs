@@ -162,7 +162,7 @@ impl Default for STigParams {
 /// use tig_core::geometry::Point;
 /// use tig_core::planner::{Budget, Planner, STig};
 /// use tig_core::verify::verify_polyline;
-/// use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+/// use tig_core::map::{Bounds, Clearance, Map, Obstacle, ObstacleId};
 /// use tig_core::scene::Scene;
 ///
 /// // One 10 x 5 m obstacle in the middle of a 100 m square, 1 m margin.
@@ -171,6 +171,7 @@ impl Default for STigParams {
 ///     name: "one".into(),
 ///     bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
 ///     safety_margin: 1.0,
+///     clearance: Clearance::Eq1,
 ///     obstacles: vec![obstacle],
 /// };
 /// let scene = Scene::new(map).unwrap();
@@ -759,7 +760,7 @@ fn wrap_chain(e: &Ellipse, prev: &Point, via: &Point, next: &Point) -> Option<Ve
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::{Bounds, Map, Obstacle, ObstacleId};
+    use crate::map::{Bounds, Clearance, Map, Obstacle, ObstacleId};
     use crate::verify::verify_polyline;
 
     fn scene(obstacles: &[(f64, f64, f64, f64, f64)], size: f64) -> Scene {
@@ -772,6 +773,7 @@ mod tests {
             name: String::new(),
             bounds: Bounds::from([0.0, 0.0, size, size]),
             safety_margin: 2.0,
+            clearance: Clearance::Eq1,
             obstacles,
         })
         .unwrap()

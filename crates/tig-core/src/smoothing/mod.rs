@@ -149,7 +149,7 @@ pub struct SmoothedPath {
 /// use tig_core::geometry::Point;
 /// use tig_core::smoothing::{smooth, PathPiece, SmoothParams};
 /// use tig_core::verify::verify_polyline;
-/// use tig_core::map::{Bounds, Map, Obstacle, ObstacleId};
+/// use tig_core::map::{Bounds, Clearance, Map, Obstacle, ObstacleId};
 /// use tig_core::scene::Scene;
 ///
 /// // One 10 x 5 m obstacle in the middle of a 100 m square, 1 m margin.
@@ -158,6 +158,7 @@ pub struct SmoothedPath {
 ///     name: "one".into(),
 ///     bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
 ///     safety_margin: 1.0,
+///     clearance: Clearance::Eq1,
 ///     obstacles: vec![obstacle],
 /// };
 /// let scene = Scene::new(map).unwrap();
