@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use tig_core::map::{Clearance, MapFile};
 use tig_core::pipeline::{plan_path, PlannedPath};
 use tig_core::planner::{Budget, Planner, PlannerKind, STig, STigParams};
-use tig_core::scene::Scene;
+use tig_core::scene::{EndpointWarning, Scene};
 use tig_core::smoothing::SmoothParams;
 use tig_core::svg::{Style, Svg};
 
@@ -136,13 +136,7 @@ fn ok_json(path: &PlannedPath) -> serde_json::Value {
         "status": "ok",
         "planner": path.planner,
         "clearance": path.clearance.name(),
-        "warnings": path.warnings.iter().map(|w| json!({
-            "endpoint": w.which,
-            "obstacle": w.obstacle,
-            "distance": w.distance_m,
-            "kept": w.kept_m,
-            "message": w.to_string(),
-        })).collect::<Vec<_>>(),
+        "warnings": warnings_json(&path.warnings),
         "waypoints": points_json(&path.waypoints),
         "smoothed": points_json(path.flyable()),
         "metrics": {
@@ -161,6 +155,22 @@ fn ok_json(path: &PlannedPath) -> serde_json::Value {
         },
         "min_turn_radius_violations": path.smoothed.as_ref().map(|s| s.min_radius_violations.clone()).unwrap_or_default(),
     })
+}
+
+/// Endpoint warnings as `tig plan` and `tig simulate` print them.
+pub(super) fn warnings_json(warnings: &[EndpointWarning]) -> serde_json::Value {
+    warnings
+        .iter()
+        .map(|w| {
+            json!({
+                "endpoint": w.which,
+                "obstacle": w.obstacle,
+                "distance": w.distance_m,
+                "kept": w.kept_m,
+                "message": w.to_string(),
+            })
+        })
+        .collect()
 }
 
 fn print_text(path: &PlannedPath) {

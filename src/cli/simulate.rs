@@ -8,7 +8,8 @@ use std::process::ExitCode;
 use tig_core::dynamic::{
     parse_popups_json, simulate, FlightError, Mode, Outcome, Popup, SimError, SimParams, SimResult,
 };
-use tig_core::map::{MapFile, Obstacle};
+use tig_core::map::{Clearance, MapFile, Obstacle};
+use tig_core::scene::Scene;
 use tig_core::smoothing::SmoothParams;
 use tig_core::svg::{Style, Svg};
 
@@ -37,6 +38,10 @@ pub struct SimulateArgs {
     /// Fly the raw waypoints instead of the smoothed path.
     #[arg(long)]
     no_smooth: bool,
+    /// Clearance model, overriding the map file's `clearance` (see `tig plan
+    /// --clearance`); pop-ups, sensing and the per-step check follow it.
+    #[arg(long, value_name = "offset|eq1")]
+    clearance: Option<Clearance>,
     /// Print exactly one JSON object on standard output, whatever happens
     /// (docs/cli.md lists its statuses).
     #[arg(long)]
@@ -65,7 +70,10 @@ fn fly(args: &SimulateArgs) -> Result<Status, Failure> {
         return Err(Failure::invalid("the map and --popups cannot both be read from standard input"));
     }
     let text = read_text(&args.map)?;
-    let file = MapFile::from_json(&text).map_err(|e| Failure::invalid(e).with_file(&args.map))?;
+    let mut file = MapFile::from_json(&text).map_err(|e| Failure::invalid(e).with_file(&args.map))?;
+    if let Some(c) = args.clearance {
+        file.map.clearance = c;
+    }
     let popups = match &args.popups {
         Some(path) => {
             parse_popups_json(&read_text(path)?).map_err(|e| Failure::invalid(e).with_file(path))?
@@ -89,7 +97,12 @@ fn fly(args: &SimulateArgs) -> Result<Status, Failure> {
     }
     let (outcome, status) = outcome_status(&result.outcome);
     if args.json {
-        outln!("{}", result_json(outcome, status, &result));
+        let mut v = result_json(outcome, status, &result);
+        v["clearance"] = json!(file.map.clearance.name());
+        // The simulator lowered the same clearances the flight did.
+        let warnings = Scene::new(file.map.clone()).map(|s| s.for_query(&file.start, &file.goal).1);
+        v["warnings"] = super::plan::warnings_json(&warnings.unwrap_or_default());
+        outln!("{v}");
     } else {
         outln!("outcome      {outcome}");
         match &result.outcome {

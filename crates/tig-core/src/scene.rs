@@ -203,6 +203,16 @@ impl Scene {
         (Cow::Owned(Scene::build(self.map.clone(), required)), warnings)
     }
 
+    /// [`Scene::for_query`] keeping this scene when nothing is lowered.
+    pub fn into_query(self, start: &Point, goal: &Point) -> (Scene, Vec<EndpointWarning>) {
+        let (query, warnings) = self.for_query(start, goal);
+        let lowered = match query {
+            Cow::Owned(scene) => Some(scene),
+            Cow::Borrowed(_) => None,
+        };
+        (lowered.unwrap_or(self), warnings)
+    }
+
     pub fn n_obstacles(&self) -> usize {
         self.inflated.len()
     }

@@ -40,6 +40,18 @@ pub enum Violation {
     NotFinite { vertex: usize },
 }
 
+impl Violation {
+    /// The obstacle a collision or a too-close pass names (scene order).
+    pub fn obstacle_idx(&self) -> Option<usize> {
+        match self {
+            Violation::Collision { obstacle_idx, .. } | Violation::TooClose { obstacle_idx, .. } => {
+                Some(*obstacle_idx)
+            }
+            Violation::OutOfBounds { .. } | Violation::NotFinite { .. } => None,
+        }
+    }
+}
+
 /// Checks a polyline; `Ok` means collision-free and inside the bounds.
 ///
 /// ```

@@ -17,7 +17,7 @@ use crate::map::{MapFile, ObstacleId};
 use crate::metrics;
 use crate::planner::{Budget, Planner};
 use crate::scene::Scene;
-use crate::verify::{verify_polyline, Violation};
+use crate::verify::verify_polyline;
 use std::collections::HashSet;
 use std::time::Duration;
 
@@ -49,7 +49,8 @@ pub fn fly_with_planner(
             return Err(SimError::BadParam(name));
         }
     }
-    let mut world = Scene::new(file.map.clone()).map_err(super::FlightError::from)?;
+    let mut world =
+        Scene::new(file.map.clone()).map_err(super::FlightError::from)?.into_query(&file.start, &file.goal).0;
     let sensor = params.sensor();
     let mut known = sensor.known_before_sensing(&file.map);
     let mut known_ids: HashSet<ObstacleId> = known.obstacles.iter().map(|o| o.id.clone()).collect();
@@ -84,7 +85,8 @@ pub fn fly_with_planner(
                 appeared.push(p.obstacle.id.clone());
                 map.obstacles.push(p.obstacle.clone());
             }
-            world = Scene::new(map).expect("pop-ups are valid obstacles");
+            world =
+                Scene::new(map).expect("pop-ups are valid obstacles").into_query(&file.start, &file.goal).0;
         }
         // Sensing.
         let sensed_idx = sensor.sense_new(&world, &pos, &mut known_ids);
@@ -122,7 +124,7 @@ pub fn fly_with_planner(
         step.push(next);
         let collided = verify_polyline(&world, &step);
         out.trajectory.extend_from_slice(&step[1..]);
-        if let Err(Violation::Collision { obstacle_idx, .. }) = collided {
+        if let Some(obstacle_idx) = collided.err().and_then(|v| v.obstacle_idx()) {
             let obstacle = world.obstacle_id(obstacle_idx).clone();
             break Outcome::Collision { popup_too_close: appeared.contains(&obstacle), obstacle };
         }

@@ -129,7 +129,9 @@ impl Flight {
     pub fn new(map: Map, start: Point, goal: Point, params: FlightParams) -> Result<Flight, FlightError> {
         map.validate_endpoint("start", &start)?;
         map.validate_endpoint("goal", &goal)?;
-        let scene = Arc::new(Scene::new(map)?);
+        // Under the offset model a start or goal too close to an obstacle
+        // lowers its clearance for this flight (`Scene::for_query`).
+        let scene = Arc::new(Scene::new(map)?.into_query(&start, &goal).0);
         let stig = STig { params: params.stig.clone() };
         let plan = stig
             .plan(&scene, start, goal, &params.budget)
@@ -178,8 +180,12 @@ impl Flight {
         changes: &[ObstacleChange],
     ) -> Result<Update, FlightError> {
         // Validate everything before touching anything.
-        let scene =
-            if changes.is_empty() { None } else { Some(Arc::new(apply_changes(self.scene.map(), changes)?)) };
+        let scene = if changes.is_empty() {
+            None
+        } else {
+            let at = position.unwrap_or(self.position());
+            Some(Arc::new(apply_changes(self.scene.map(), changes)?.into_query(&at, &self.goal).0))
+        };
         if let Some(p) = &position {
             let map = scene.as_ref().unwrap_or(&self.scene).map();
             match map.validate_endpoint("position", p) {

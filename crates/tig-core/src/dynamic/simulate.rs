@@ -159,7 +159,10 @@ pub fn simulate(file: &MapFile, popups: &[Popup], params: &SimParams) -> Result<
     let mut flight = Flight::new(known, file.start, file.goal, params.flight.clone())?;
     let mut sim = Sim {
         params,
-        world: Scene::new(file.map.clone()).map_err(FlightError::from)?,
+        // Under the offset model the world keeps the clearance the flight
+        // could keep from obstacles its start or goal is too close to.
+        world: Scene::new(file.map.clone()).map_err(FlightError::from)?.into_query(&file.start, &file.goal).0,
+        ends: (file.start, file.goal),
         pending: popups.to_vec(),
         appeared: Vec::new(),
         known: flight.scene().map().obstacles.iter().map(|o| o.id.clone()).collect(),
@@ -187,6 +190,8 @@ struct Sim<'a> {
     params: &'a SimParams,
     /// Every obstacle that exists now: the map's and the appeared pop-ups.
     world: Scene,
+    /// The flight's start and goal, which `world` keeps the clearance of.
+    ends: (Point, Point),
     pending: Vec<Popup>,
     appeared: Vec<ObstacleId>,
     known: HashSet<ObstacleId>,
@@ -238,8 +243,8 @@ impl Sim<'_> {
             let mut step = vec![pos];
             step.extend_from_slice(&passed);
             step.push(next);
-            if let Err(crate::verify::Violation::Collision { obstacle_idx, .. }) =
-                verify_polyline(&self.world, &step)
+            if let Some(obstacle_idx) =
+                verify_polyline(&self.world, &step).err().and_then(|v| v.obstacle_idx())
             {
                 let obstacle = self.world.obstacle_id(obstacle_idx).clone();
                 let popup_too_close = self.appeared.contains(&obstacle);
@@ -272,7 +277,8 @@ impl Sim<'_> {
             self.appeared.push(p.obstacle.id.clone());
             map.obstacles.push(p.obstacle.clone());
         }
-        self.world = Scene::new(map).expect("pop-ups were validated");
+        self.world =
+            Scene::new(map).expect("pop-ups were validated").into_query(&self.ends.0, &self.ends.1).0;
         let inside = due.iter().find(|p| p.obstacle.ellipse().inflated(margin).contains(pos))?;
         Some(Outcome::Collision { obstacle: inside.obstacle.id.clone(), popup_too_close: true })
     }
