@@ -15,7 +15,8 @@ pub struct BenchArgs {
     /// static: S-TIG plan time per family and the scaling series; dynamic:
     /// D-TIG replan time per event and unknown-map flown length; paper: the
     /// paper's cases C1-C32 with every planner (tables 2-4); suite: every
-    /// planner on N maps per family and hard family, against the optimum.
+    /// planner on N maps per family and hard family, against the optimum;
+    /// clearance: the offset model against eq1 on the suite's maps (default 20).
     #[arg(value_enum, default_value = "static")]
     suite: Suite,
     /// Maps per family (seeds 1..=N); default 50, 100 for `suite`.
@@ -56,6 +57,9 @@ enum Suite {
     /// The extended seeded suite (`tig bench suite`).
     #[value(name = "suite")]
     Extended,
+    /// The offset clearance model against Eq. 1 on the suite's maps:
+    /// length, plan time, real clearance and the corridors it closes.
+    Clearance,
 }
 
 pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
@@ -67,6 +71,11 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         Suite::Dynamic => run_dynamic(args),
         Suite::Paper => super::bench_paper::run(&args.out),
         Suite::Extended => super::bench_suite::run(args.maps_or(100), &args.out),
+        Suite::Clearance => {
+            let (_, text) = tig_bench::clearance::run(args.maps_or(20));
+            outln!("{text}");
+            Ok(ExitCode::SUCCESS)
+        }
     }
 }
 

@@ -2,6 +2,7 @@
 //! the client deadline, also for plans queued behind a busy planning slot.
 
 use std::time::{Duration, Instant};
+use tig_core::geometry::{Ellipse, Point};
 use tig_core::scene::Scene;
 use tig_core::verify::verify_polyline;
 use tig_planner::service::convert::{pb_map_spec, pb_point};
@@ -9,8 +10,8 @@ use tig_planner::service::{pb, ServiceConfig};
 use tonic::Code;
 
 use crate::support::{
-    add, change, circle, code, config, core_points, corridor, create, example, lattice, num, p, plan_on,
-    scene_at, Server,
+    add, change, circle, code, config, core_points, corridor, create, example, lattice, name, num, p,
+    plan_on, scene_at, Server,
 };
 
 #[tokio::test]
@@ -239,5 +240,56 @@ async fn plans_waiting_for_a_planning_slot_keep_their_deadline() {
     }
     let ok = c.plan_path(plan_on("corridor", 0, p(10.0, 100.0), p(390.0, 100.0))).await.unwrap().into_inner();
     assert_eq!(ok.status, pb::PlanStatus::Ok as i32);
+    server.shutdown().await;
+}
+
+/// The offset model end to end: the stored map states it, the answer states
+/// it, every path point keeps the margin from the real obstacles, and a start
+/// beside the tip of an elongated obstacle gets a warning naming it.
+#[tokio::test]
+async fn the_offset_model_is_stored_stated_and_kept() {
+    let server = Server::start(config()).await;
+    let mut c = server.client().await;
+    let wall = pb::Obstacle { id: Some(name("wall")), x: 200.0, y: 100.0, a: 60.0, b: 2.0, theta: 0.3 };
+    let spec = pb::MapSpec {
+        name: "yard".into(),
+        bounds: Some(pb::Bounds { xmin: 0.0, ymin: 0.0, xmax: 400.0, ymax: 200.0 }),
+        safety_margin: 3.0,
+        obstacles: vec![wall.clone()],
+        clearance_model: pb::ClearanceModel::Offset as i32,
+    };
+    let stored = create(&mut c, "yard", spec.clone()).await;
+    assert_eq!(stored.spec.unwrap().clearance_model, pb::ClearanceModel::Offset as i32);
+    let r = c.plan_path(plan_on("yard", 0, p(10.0, 100.0), p(390.0, 120.0))).await.unwrap().into_inner();
+    assert_eq!(r.status, pb::PlanStatus::Ok as i32);
+    assert_eq!(r.clearance_model, pb::ClearanceModel::Offset as i32);
+    assert!(r.warnings.is_empty());
+    let real = Ellipse::new(Point::new(wall.x, wall.y), wall.a, wall.b, wall.theta);
+    for poly in [core_points(&r.waypoints), core_points(&r.smoothed.unwrap().polyline)] {
+        let d = tig_core::metrics::min_clearance(&poly, &[real]);
+        assert!(d >= 3.0 - 1e-6, "{d}");
+    }
+    // Just outside the Eq. 1 tip (a + r = 63 m along the axis), but 3 m from
+    // the wall only there: a start 1 % beyond the Eq. 1 boundary at 20
+    // degrees of eccentric angle is closer than 3 m.
+    let eq1 = real.inflated(3.0);
+    let start = eq1.center + (eq1.boundary_point(0.35) - eq1.center) * 1.01;
+    assert!(real.signed_distance(&start) < 3.0);
+    let r = c.plan_path(plan_on("yard", 0, pb_point(&start), p(390.0, 120.0))).await.unwrap().into_inner();
+    assert_eq!(r.status, pb::PlanStatus::Ok as i32, "{:?}", r.no_path);
+    let [w] = r.warnings.as_slice() else { panic!("{:?}", r.warnings) };
+    assert_eq!((w.endpoint.as_str(), w.obstacle.clone()), ("start", Some(name("wall"))));
+    assert!(w.kept_m <= w.distance_m && w.kept_m > 0.0, "{w:?}");
+    let d = tig_core::metrics::min_clearance(&core_points(&r.waypoints), &[real]);
+    assert!(d >= w.kept_m - 1e-6, "{d} {w:?}");
+    // Unspecified is the server's default, eq1 for now, and stated.
+    let inline = pb::PlanPathRequest {
+        target: Some(pb::plan_path_request::Target::InlineMap(pb::MapSpec { clearance_model: 0, ..spec })),
+        start: Some(p(10.0, 100.0)),
+        goal: Some(p(390.0, 120.0)),
+        ..Default::default()
+    };
+    let r = c.plan_path(inline).await.unwrap().into_inner();
+    assert_eq!(r.clearance_model, pb::ClearanceModel::Eq1 as i32);
     server.shutdown().await;
 }

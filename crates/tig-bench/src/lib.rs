@@ -19,6 +19,7 @@
 //!   and hard family, against the exact optimum, with the targets S-TIG is
 //!   held to.
 
+pub mod clearance;
 pub mod dynamic;
 pub mod paper;
 pub mod stats;

@@ -181,7 +181,8 @@ impl Scene {
             for idx in self.near(p, 0.0) {
                 let real = self.map.obstacles[idx].ellipse();
                 let distance_m = real.signed_distance(p);
-                let kept_m = clearance_leaving(&real, p, distance_m.max(0.0).min(required[idx]));
+                // This endpoint's own need, whatever the other one lowered.
+                let kept_m = clearance_leaving(&real, p, distance_m.max(0.0).min(self.required[idx]));
                 if kept_m < self.required[idx] {
                     required[idx] = required[idx].min(kept_m);
                     lowered.push((which, idx, distance_m));

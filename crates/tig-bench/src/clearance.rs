@@ -1,0 +1,193 @@
+//! `tig bench clearance`: what the offset clearance model costs against the
+//! paper's Eq. 1 (issue 13, item 7), on the maps of `tig bench suite`.
+//!
+//! Per family: maps S-TIG solves under each model, the median length and
+//! plan time of offset over eq1 on the maps both solve (same map, same run,
+//! planned one after the other), the smallest real clearance each model's
+//! paths keep, and the corridors the offset model's planning shapes close:
+//! pairs of obstacles whose covers meet although the real obstacles are more
+//! than `2 r` apart (the offset region itself leaves a way between them), with
+//! the widest such gap. A closure wider than `2 r + max(0.1 m, 5 % r)` is a
+//! defect of the cover (issue 13); the count of those is printed as well.
+//! Pair distances are sampled (720 boundary points, then the closest refined),
+//! which is a measurement, not a check: the verifier decides every path.
+
+use crate::stats::median;
+use std::fmt::Write as _;
+use tig_core::geometry::{Ellipse, Point};
+use tig_core::map::{Clearance, MapFile};
+use tig_core::pipeline::plan_path;
+use tig_core::planner::{Budget, STig};
+use tig_core::scene::Scene;
+
+/// One family's comparison.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FamilyCost {
+    pub family: String,
+    pub maps: usize,
+    pub solved_eq1: usize,
+    pub solved_offset: usize,
+    /// Medians over the maps both models solve.
+    pub length_ratio: f64,
+    pub time_ratio: f64,
+    pub min_real_eq1_over_r: f64,
+    pub min_real_offset_over_r: f64,
+    /// Pairs whose covers meet with the real obstacles more than `2 r` apart.
+    pub closed: usize,
+    /// Of those, the ones wider than `2 r + max(0.1, 0.05 r)`.
+    pub defects: usize,
+    /// The widest closed gap beyond `2 r`, metres, and its map.
+    pub widest_m: f64,
+    pub widest_map: String,
+}
+
+/// Smallest sampled distance from the boundary of `p` to `q` (negative when
+/// they overlap, to within sampling).
+fn gap(p: &Ellipse, q: &Ellipse) -> f64 {
+    let n = 720;
+    let f = |t: f64| q.signed_distance(&p.boundary_point(t));
+    let step = std::f64::consts::TAU / n as f64;
+    let k = (0..n).min_by(|&i, &j| f(i as f64 * step).total_cmp(&f(j as f64 * step))).unwrap_or(0);
+    let (mut lo, mut hi) = ((k as f64 - 1.0) * step, (k as f64 + 1.0) * step);
+    for _ in 0..60 {
+        let (m1, m2) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+        if f(m1) <= f(m2) {
+            hi = m2;
+        } else {
+            lo = m1;
+        }
+    }
+    let inside = q.contains(&p.center) || p.contains(&q.center);
+    if inside {
+        -1.0
+    } else {
+        f(0.5 * (lo + hi)).min(f(k as f64 * step))
+    }
+}
+
+/// Closed corridors of one map: `(closed, defects, widest gap beyond 2 r)`.
+fn closures(file: &MapFile) -> (usize, usize, f64) {
+    let r = file.map.safety_margin;
+    let mut offset = file.map.clone();
+    offset.clearance = Clearance::Offset;
+    let scene = Scene::new(offset).expect("generated maps are valid");
+    let covers = scene.inflated();
+    let real: Vec<Ellipse> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
+    let allowed = 2.0 * r + (0.05 * r).max(0.1);
+    let (mut closed, mut defects, mut widest) = (0, 0, 0.0f64);
+    let boxes: Vec<(Point, Point)> = covers.iter().map(|e| e.bounding_box()).collect();
+    for i in 0..covers.len() {
+        for j in i + 1..covers.len() {
+            let (a, b) = (boxes[i], boxes[j]);
+            if a.1.x < b.0.x || b.1.x < a.0.x || a.1.y < b.0.y || b.1.y < a.0.y {
+                continue;
+            }
+            if gap(&covers[i], &covers[j]) > 0.0 {
+                continue;
+            }
+            let d = gap(&real[i], &real[j]);
+            if d > 2.0 * r {
+                closed += 1;
+                widest = widest.max(d - 2.0 * r);
+                if d > allowed {
+                    defects += 1;
+                }
+            }
+        }
+    }
+    (closed, defects, widest)
+}
+
+/// The comparison on `files` (one family).
+pub fn family_cost(family: &str, files: &[MapFile]) -> FamilyCost {
+    let stig = STig::default();
+    let (mut lengths, mut times) = (Vec::new(), Vec::new());
+    let (mut solved_eq1, mut solved_offset) = (0, 0);
+    let (mut min_eq1, mut min_offset) = (f64::INFINITY, f64::INFINITY);
+    let (mut closed, mut defects, mut widest, mut widest_map) = (0, 0, 0.0f64, String::new());
+    for file in files {
+        let r = file.map.safety_margin.max(f64::MIN_POSITIVE);
+        let plan = |clearance| {
+            let mut map = file.map.clone();
+            map.clearance = clearance;
+            let scene = Scene::new(map).expect("generated maps are valid");
+            plan_path(&scene, &stig, file.start, file.goal, None, &Budget::default()).ok()
+        };
+        let (eq1, offset) = (plan(Clearance::Eq1), plan(Clearance::Offset));
+        if let Some(p) = &eq1 {
+            solved_eq1 += 1;
+            min_eq1 = min_eq1.min(p.raw.min_clearance_real_m / r);
+        }
+        if let Some(p) = &offset {
+            solved_offset += 1;
+            min_offset = min_offset.min(p.raw.min_clearance_real_m / r);
+        }
+        if let (Some(e), Some(o)) = (&eq1, &offset) {
+            lengths.push(o.raw.length_m / e.raw.length_m);
+            times.push(o.plan_time.as_secs_f64() / e.plan_time.as_secs_f64().max(1e-9));
+        }
+        let (c, d, w) = closures(file);
+        closed += c;
+        defects += d;
+        if w > widest {
+            (widest, widest_map) = (w, file.map.name.clone());
+        }
+    }
+    FamilyCost {
+        family: family.to_string(),
+        maps: files.len(),
+        solved_eq1,
+        solved_offset,
+        length_ratio: median(&mut lengths),
+        time_ratio: median(&mut times),
+        min_real_eq1_over_r: min_eq1,
+        min_real_offset_over_r: min_offset,
+        closed,
+        defects,
+        widest_m: widest,
+        widest_map,
+    }
+}
+
+/// Every family of the suite with `maps` maps each, as a text table.
+pub fn run(maps: u64) -> (Vec<FamilyCost>, String) {
+    let mut rows = Vec::new();
+    for (family, files) in crate::suite::groups(maps) {
+        rows.push(family_cost(&family, &files));
+    }
+    let mut text = String::new();
+    let _ = writeln!(
+        text,
+        "{:<14} {:>4} {:>7} {:>7} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9}  widest on",
+        "family",
+        "maps",
+        "ok eq1",
+        "ok offs",
+        "len o/e",
+        "time o/e",
+        "real/r e",
+        "real/r o",
+        "closed",
+        "defects",
+        "widest m"
+    );
+    for c in &rows {
+        let _ = writeln!(
+            text,
+            "{:<14} {:>4} {:>7} {:>7} {:>8.4} {:>8.3} {:>9.4} {:>9.4} {:>6} {:>7} {:>9.3}  {}",
+            c.family,
+            c.maps,
+            c.solved_eq1,
+            c.solved_offset,
+            c.length_ratio,
+            c.time_ratio,
+            c.min_real_eq1_over_r,
+            c.min_real_offset_over_r,
+            c.closed,
+            c.defects,
+            c.widest_m,
+            c.widest_map
+        );
+    }
+    (rows, text)
+}
