@@ -60,3 +60,39 @@ fn example_maps_meet_their_expectations() {
         }
     }
 }
+
+/// Under the offset model every solvable shipped map gets raw and smoothed
+/// paths at least the margin from every real obstacle. narrow_a is left
+/// out: the one-ellipse cover closes its corridor (2 r + 1 m wide), the
+/// defect docs/figures.md records.
+#[test]
+fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
+    use tig_core::map::Clearance;
+    use tig_core::metrics::min_clearance;
+    use tig_core::pipeline::plan_path;
+    use tig_core::smoothing::SmoothParams;
+    let mut planned = 0;
+    for (name, text) in example_maps() {
+        let Ok(mut file) = MapFile::from_json(&text) else { continue };
+        if name == "narrow_a.json" {
+            continue;
+        }
+        file.map.clearance = Clearance::Offset;
+        let scene = Scene::new(file.map.clone()).unwrap();
+        let smoothing = SmoothParams::default();
+        let Ok(path) =
+            plan_path(&scene, &STig::default(), file.start, file.goal, Some(&smoothing), &Budget::default())
+        else {
+            assert_eq!(name, "unreachable_a.json", "{name} has no path under offset");
+            continue;
+        };
+        let real: Vec<_> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
+        let r = file.map.safety_margin;
+        for poly in [&path.waypoints, path.flyable()] {
+            let d = min_clearance(poly, &real);
+            assert!(d >= r - 1e-6, "{name}: {d} m to a real obstacle, margin {r}");
+        }
+        planned += 1;
+    }
+    assert!(planned >= 8, "{planned}");
+}
