@@ -14,6 +14,7 @@ fn inline_plan(bounds: pb::Bounds, start: pb::Point, goal: pb::Point) -> pb::Pla
             name: "probe".into(),
             bounds: Some(bounds),
             safety_margin: 0.0,
+            clearance_model: 0,
             obstacles: Vec::new(),
         })),
         start: Some(start),
@@ -201,6 +202,7 @@ fn open_square() -> pb::MapSpec {
         bounds: Some(pb::Bounds { xmin: 0.0, ymin: 0.0, xmax: 2000.0, ymax: 2000.0 }),
         safety_margin: 1.0,
         obstacles: vec![circle(name("corner"), 1900.0, 100.0, 5.0)],
+        ..Default::default()
     }
 }
 

@@ -43,6 +43,7 @@ fn enclosure_1000() -> (Scene, Point, Point) {
         name: "enclosure-1000".into(),
         bounds: Bounds::from([0.0, 0.0, 2000.0, 2000.0]),
         safety_margin: 2.0,
+        clearance: Default::default(),
         obstacles: ring.chain(clutter).collect(),
     };
     (Scene::new(map).unwrap(), start, goal)

@@ -144,6 +144,7 @@ impl Enclosure {
             name: "enclosure".into(),
             bounds: Bounds::from([0.0, 0.0, 200.0, 200.0]),
             safety_margin: MARGIN,
+            clearance: Default::default(),
             obstacles: self.obstacles().into_iter().filter(|o| keep(&o.id)).collect(),
         })
         .unwrap()

@@ -621,6 +621,7 @@ mod tests {
             name: "m".into(),
             bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
             safety_margin: 1.0,
+            clearance: Default::default(),
             obstacles: (0..n)
                 .map(|i| Obstacle {
                     id: ObstacleId::Int(i),

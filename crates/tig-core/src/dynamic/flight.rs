@@ -145,7 +145,9 @@ impl Flight {
     ) -> Result<Flight, FlightError> {
         map.validate_endpoint("start", &start)?;
         map.validate_endpoint("goal", &goal)?;
-        let scene = Arc::new(Scene::new(map)?);
+        // Under the offset model a start or goal too close to an obstacle
+        // lowers its clearance for this flight (`Scene::for_query`).
+        let scene = Arc::new(Scene::new(map)?.into_query(&start, &goal).0);
         let stig = STig { params: params.stig.clone() };
         let plan = stig.plan(&scene, start, goal, first).map_err(|e| FlightError::NoInitialPath(e.reason))?;
         let mut flight = Flight {
@@ -212,8 +214,12 @@ impl Flight {
         changes: &[ObstacleChange],
     ) -> Result<Update, FlightError> {
         // Validate everything before touching anything.
-        let scene =
-            if changes.is_empty() { None } else { Some(Arc::new(apply_changes(self.scene.map(), changes)?)) };
+        let scene = if changes.is_empty() {
+            None
+        } else {
+            let at = position.unwrap_or(self.position());
+            Some(Arc::new(apply_changes(self.scene.map(), changes)?.into_query(&at, &self.goal).0))
+        };
         if let Some(p) = &position {
             let map = scene.as_ref().unwrap_or(&self.scene).map();
             match map.validate_endpoint("position", p) {
@@ -462,7 +468,7 @@ fn heads(raw: &[Point], flyable: &[Point]) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::Bounds;
+    use crate::map::{Bounds, Clearance};
 
     fn obstacle(id: i64, x: f64, y: f64, a: f64, b: f64) -> Obstacle {
         Obstacle { id: ObstacleId::Int(id), x, y, a, b, theta: 0.0 }
@@ -473,6 +479,7 @@ mod tests {
             name: "t".into(),
             bounds: Bounds::from([0.0, 0.0, 400.0, 200.0]),
             safety_margin: 2.0,
+            clearance: Clearance::Eq1,
             obstacles,
         }
     }

@@ -1,5 +1,5 @@
 use super::*;
-use crate::map::{Bounds, Map, Obstacle};
+use crate::map::{Bounds, Clearance, Map, Obstacle};
 use std::f64::consts::PI;
 
 fn circle(id: ObstacleId, x: f64, y: f64, r: f64) -> Obstacle {
@@ -21,6 +21,7 @@ fn ring_scene(gap: bool, more: Vec<Obstacle>) -> Scene {
         name: "ring".into(),
         bounds: Bounds::from([0.0, 0.0, 200.0, 200.0]),
         safety_margin: 1.0,
+        clearance: Clearance::Eq1,
         obstacles,
     })
     .unwrap()
@@ -134,6 +135,7 @@ fn a_needle_thin_map_stays_within_the_cell_cap() {
         name: "needle".into(),
         bounds: Bounds::from([0.0, -1e9, 1.0, 1e9]),
         safety_margin: 0.0,
+        clearance: Clearance::Eq1,
         obstacles: vec![wall],
     })
     .unwrap();
