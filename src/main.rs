@@ -33,6 +33,9 @@ enum Command {
     Health(cli::health::HealthArgs),
     /// Load a running server with concurrent clients and report latencies.
     Loadgen(cli::loadgen::LoadgenArgs),
+    /// Credentials for development: sign a JWT (`--key ...`), make a key
+    /// pair (`keygen`) or a static token and its tokens-file line (`hash`).
+    Token(cli::token::TokenArgs),
 }
 
 fn main() -> ExitCode {
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
         Command::Serve(a) => cli::serve::run(&a),
         Command::Health(a) => Ok(cli::health::run(&a)),
         Command::Loadgen(a) => Ok(cli::loadgen::run(&a)),
+        Command::Token(a) => cli::token::run(&a),
     };
     match result {
         Ok(code) => code,

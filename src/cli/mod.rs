@@ -20,5 +20,6 @@ pub mod plan;
 pub mod report;
 pub mod serve;
 pub mod simulate;
+pub mod token;
 
 pub use tig_bench::points_json;

@@ -4,7 +4,11 @@
 use super::connect::read_pem;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::Duration;
+#[cfg(unix)]
+use tig_planner::service::auth::reload_on_sighup;
+use tig_planner::service::auth::{AuthMode, JwtVerifier, TokensFile};
 use tig_planner::service::tls::TlsPem;
 use tig_planner::service::{self, ServiceConfig};
 
@@ -83,6 +87,25 @@ pub struct ServeArgs {
     /// Mutual TLS: accept only clients whose certificate this CA (PEM) signed; needs --tls-cert.
     #[arg(long, env = "TIG_TLS_CLIENT_CA")]
     tls_client_ca: Option<PathBuf>,
+    /// How planner requests are authenticated: none (tenant `default`, every scope; for loopback),
+    /// jwt (bearer JWTs, --jwt-*) or tokens (static tokens, --tokens-file). Health and reflection are open.
+    #[arg(long, env = "TIG_AUTH", default_value = "none", value_parser = ["none", "jwt", "tokens"])]
+    auth: String,
+    /// With --auth jwt: the required `iss` claim.
+    #[arg(long, env = "TIG_JWT_ISSUER")]
+    jwt_issuer: Option<String>,
+    /// With --auth jwt: the required `aud` claim (one of the token's audiences).
+    #[arg(long, env = "TIG_JWT_AUDIENCE")]
+    jwt_audience: Option<String>,
+    /// With --auth jwt: the verification key, a PEM public key (RSA, P-256, Ed25519) or a JWKS file.
+    #[arg(long, env = "TIG_JWT_KEY")]
+    jwt_key: Option<PathBuf>,
+    /// With --auth jwt: the claim that names the tenant.
+    #[arg(long, env = "TIG_JWT_TENANT_CLAIM", default_value = "tenant")]
+    jwt_tenant_claim: String,
+    /// With --auth tokens: the tokens file (docs/service.md, Authentication), reloaded on SIGHUP.
+    #[arg(long, env = "TIG_TOKENS_FILE")]
+    tokens_file: Option<PathBuf>,
 }
 
 impl ServeArgs {
@@ -108,7 +131,45 @@ impl ServeArgs {
                 .then(|| Duration::from_millis(self.http2_keepalive_interval_ms)),
             http2_keepalive_timeout: Duration::from_millis(self.http2_keepalive_timeout_ms),
             tls: self.tls()?,
+            auth: self.auth()?,
         })
+    }
+
+    /// The auth mode, its key or tokens read and checked before the server
+    /// listens; a flag of another mode is a mistake, not ignored.
+    fn auth(&self) -> anyhow::Result<AuthMode> {
+        let jwt_flags = self.jwt_issuer.is_some() || self.jwt_audience.is_some() || self.jwt_key.is_some();
+        match self.auth.as_str() {
+            "jwt" => {
+                anyhow::ensure!(self.tokens_file.is_none(), "--tokens-file needs --auth tokens");
+                let (Some(issuer), Some(audience), Some(key)) =
+                    (&self.jwt_issuer, &self.jwt_audience, &self.jwt_key)
+                else {
+                    anyhow::bail!("--auth jwt needs --jwt-issuer, --jwt-audience and --jwt-key");
+                };
+                Ok(AuthMode::Jwt(Arc::new(JwtVerifier::from_file(
+                    key,
+                    issuer,
+                    audience,
+                    &self.jwt_tenant_claim,
+                )?)))
+            }
+            "tokens" => {
+                anyhow::ensure!(!jwt_flags, "--jwt-issuer, --jwt-audience and --jwt-key need --auth jwt");
+                let file = self
+                    .tokens_file
+                    .as_ref()
+                    .ok_or_else(|| anyhow::anyhow!("--auth tokens needs --tokens-file"))?;
+                Ok(AuthMode::Tokens(Arc::new(TokensFile::load(file)?)))
+            }
+            _ => {
+                anyhow::ensure!(
+                    !jwt_flags && self.tokens_file.is_none(),
+                    "--jwt-* and --tokens-file need --auth jwt or --auth tokens"
+                );
+                Ok(AuthMode::None)
+            }
+        }
     }
 
     /// The TLS files, read and checked: a missing half or a bad file stops
@@ -180,6 +241,10 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
             .await
             .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.addr))?;
         tracing::info!(addr = %listener.local_addr()?, "listening");
+        #[cfg(unix)]
+        if let AuthMode::Tokens(file) = &config.auth {
+            reload_on_sighup(file.clone()).map_err(|e| anyhow::anyhow!("cannot listen for SIGHUP: {e}"))?;
+        }
         service::run(listener, config, shutdown_signal()).await?;
         anyhow::Ok(())
     })?;

@@ -1,6 +1,7 @@
 //! The service's limits and tunables. `tig serve` fills them from flags and
 //! environment variables; tests build them directly.
 
+use super::auth::AuthMode;
 use super::tls::TlsPem;
 use std::time::Duration;
 
@@ -60,6 +61,9 @@ pub struct ServiceConfig {
     pub http2_keepalive_timeout: Duration,
     /// Serve TLS (mutual with a client CA) instead of plaintext.
     pub tls: Option<TlsPem>,
+    /// How planner requests are authenticated (`--auth`); health and
+    /// reflection never are.
+    pub auth: AuthMode,
 }
 
 impl Default for ServiceConfig {
@@ -84,6 +88,7 @@ impl Default for ServiceConfig {
             http2_keepalive_interval: Some(Duration::from_secs(20)),
             http2_keepalive_timeout: Duration::from_secs(10),
             tls: None,
+            auth: AuthMode::None,
         }
     }
 }

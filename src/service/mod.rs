@@ -14,12 +14,14 @@
 //!         watch -> convert                      convert, plan_cache
 //! domain  fleet -> flights -> feed -> event_log; feed, flights -> events
 //!         events -> planning;  fleet, flights -> store
-//! base    status, config, tls, deadline, page, cpu, request_ids
+//! base    status, config, auth, tls, deadline, page, cpu, request_ids
 //!         (used from any layer)
 //! ```
 //!
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
 //!   tower layers, graceful shutdown.
+//! - [`auth`]: bearer tokens (JWT or static) checked at the edge, the
+//!   caller's [`auth::Identity`] and the one table of scopes per RPC.
 //! - [`health`]: `grpc.health.v1` whose Watch streams end at shutdown.
 //! - [`api`]: the handlers: validate and convert, call one domain function,
 //!   convert back, in one frame that logs the outcome and maps the error.
@@ -52,6 +54,7 @@
 //! - [`tls`]: TLS and mutual TLS from PEM files, checked at startup.
 
 pub mod api;
+pub mod auth;
 pub mod config;
 pub mod convert;
 pub mod cpu;

@@ -17,6 +17,7 @@
 //! to finish.
 
 use super::api::Api;
+use super::auth::{warn_if_open, Authenticate};
 use super::config::ServiceConfig;
 use super::deadline::Arrived;
 use super::health::health_server;
@@ -66,6 +67,8 @@ pub async fn run(
         .max_decoding_message_size(config.max_message_bytes)
         .max_encoding_message_size(usize::MAX);
     let planner = Shed::new(planner, config.concurrency_limit);
+    // Outside the limit: a request without a valid token takes no slot.
+    let planner = Authenticate::new(planner, config.auth.clone());
 
     let health = tonic_health::server::HealthReporter::new();
     health.set_serving::<PlannerServiceServer<Api>>().await;
@@ -113,7 +116,8 @@ pub async fn run(
         Some(t) if t.mutual() => "mutual",
         Some(_) => "on",
     };
-    tracing::info!(?addr, tls, "serving tig.v1.PlannerService");
+    tracing::info!(?addr, tls, auth = config.auth.name(), "serving tig.v1.PlannerService");
+    warn_if_open(addr, &config.auth, config.tls.is_some());
     let serve = builder
         .timeout(config.request_timeout)
         // A peer that vanished without closing its connection is found by

@@ -127,6 +127,13 @@ pub enum ServiceError {
     /// last event); `field` is its path in the request.
     #[error("{field}: {message}")]
     OutOfRange { field: &'static str, message: String },
+    /// No valid bearer token. The message says no more (RFC 6750): which
+    /// check failed is logged at debug by `auth`.
+    #[error("a valid bearer token is required")]
+    Unauthenticated,
+    /// The token is valid but lacks the scope `rpc` needs.
+    #[error("{rpc} needs the scope {scope}")]
+    PermissionDenied { rpc: &'static str, scope: String },
     /// The server is shutting down.
     #[error("the server is shutting down: retry later or on another server")]
     ShuttingDown,
@@ -174,6 +181,8 @@ impl ServiceError {
             ServiceError::OutOfRange { .. } => Code::OutOfRange,
             ServiceError::ShuttingDown => Code::Unavailable,
             ServiceError::Internal(_) => Code::Internal,
+            ServiceError::Unauthenticated => Code::Unauthenticated,
+            ServiceError::PermissionDenied { .. } => Code::PermissionDenied,
         }
     }
 }
