@@ -17,6 +17,7 @@
 
 mod support;
 
+mod auth;
 mod bounds;
 mod budget;
 mod flights;
