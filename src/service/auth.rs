@@ -463,7 +463,7 @@ pub fn hex_encode(bytes: &[u8]) -> String {
 }
 
 fn hex_decode(s: &str) -> Option<Vec<u8>> {
-    if s.len() % 2 != 0 || !s.bytes().all(|c| c.is_ascii_hexdigit()) {
+    if !s.len().is_multiple_of(2) || !s.bytes().all(|c| c.is_ascii_hexdigit()) {
         return None;
     }
     (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).ok()).collect()
@@ -540,14 +540,10 @@ impl AuthMode {
 
     /// The caller of a request with these headers.
     pub fn identify(&self, headers: &http::HeaderMap) -> Result<Identity, Refused> {
-        let token = match self {
-            AuthMode::None => return Ok(Identity::anonymous()),
-            AuthMode::Jwt(_) | AuthMode::Tokens(_) => bearer(headers)?,
-        };
         match self {
             AuthMode::None => Ok(Identity::anonymous()),
-            AuthMode::Jwt(v) => v.verify(token),
-            AuthMode::Tokens(f) => f.current().verify(token),
+            AuthMode::Jwt(v) => v.verify(bearer(headers)?),
+            AuthMode::Tokens(f) => f.current().verify(bearer(headers)?),
         }
     }
 }

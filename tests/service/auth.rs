@@ -66,24 +66,20 @@ async fn jwt_server(keys: &Keys) -> Server {
     Server::start(ServiceConfig { auth: AuthMode::Jwt(Arc::new(verifier)), ..support::config() }).await
 }
 
-type Authed = PlannerServiceClient<
-    tonic::service::interceptor::InterceptedService<
-        Channel,
-        Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send>,
-    >,
->;
+/// Adds the bearer token to each call.
+type AddToken = Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send>;
+type Authed = PlannerServiceClient<tonic::service::interceptor::InterceptedService<Channel, AddToken>>;
 
 /// A client that sends `token` (none when `None`) with every call.
 async fn client(server: &Server, token: Option<String>) -> Authed {
     let channel =
         tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
-    let add: Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send> =
-        Box::new(move |mut r: tonic::Request<()>| {
-            if let Some(t) = &token {
-                r.metadata_mut().insert("authorization", format!("Bearer {t}").parse().unwrap());
-            }
-            Ok(r)
-        });
+    let add: AddToken = Box::new(move |mut r: tonic::Request<()>| {
+        if let Some(t) = &token {
+            r.metadata_mut().insert("authorization", format!("Bearer {t}").parse().unwrap());
+        }
+        Ok(r)
+    });
     PlannerServiceClient::with_interceptor(channel, add)
 }
 
