@@ -148,6 +148,27 @@ fn assert_unauthenticated(r: Result<(), tonic::Status>, challenge: &str, what: &
     assert_eq!(header.as_deref(), Some(challenge), "{what}");
 }
 
+#[test]
+fn every_proto_method_has_an_rpc_and_a_scope() {
+    use prost::Message;
+    use tig_planner::service::auth::required_scopes;
+    use tig_planner::service::SERVICE_NAME;
+    let set = prost_types::FileDescriptorSet::decode(pb::FILE_DESCRIPTOR_SET).unwrap();
+    let service = set
+        .file
+        .iter()
+        .flat_map(|f| f.service.iter().map(move |s| (f.package(), s)))
+        .find(|(p, s)| format!("{p}.{}", s.name()) == SERVICE_NAME)
+        .unwrap()
+        .1;
+    assert_eq!(service.method.len(), Rpc::ALL.len());
+    for m in &service.method {
+        let rpc = Rpc::from_path(SERVICE_NAME, &format!("/{SERVICE_NAME}/{}", m.name()))
+            .unwrap_or_else(|| panic!("no Rpc for {}", m.name()));
+        assert!(!required_scopes(rpc).is_empty());
+    }
+}
+
 #[tokio::test]
 async fn every_rpc_without_a_token_is_unauthenticated() {
     let keys = ed25519("none");
