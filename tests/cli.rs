@@ -322,3 +322,42 @@ fn gen_reports_an_unwritable_output_with_exit_1() {
     let v = tig_with_stdin(&["plan", "-", "--json"], map.stdout.as_bytes()).json();
     assert!(matches!(v["status"].as_str(), Some("ok" | "no_path")), "{v}");
 }
+
+#[test]
+fn token_exit_codes_and_a_token_the_server_side_check_accepts() {
+    use tig_planner::service::auth::{JwtVerifier, Scope, TokenTable};
+    let dir = PathBuf::from(scratch("token-dir-marker", b"")).parent().unwrap().join("token");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let (private, public) = (dir.join("k.pem"), dir.join("p.pem"));
+    let (private, public) = (private.to_str().unwrap(), public.to_str().unwrap());
+    let keygen = tig(&["token", "keygen", "--private", private, "--public", public]);
+    assert_eq!(keygen.code, Some(0), "{}", keygen.stderr);
+    // Never overwritten.
+    assert_eq!(tig(&["token", "keygen", "--private", private, "--public", public]).code, Some(1));
+    let sign = |key: &str, extra: &[&str]| {
+        let mut args =
+            vec!["token", "--key", key, "--issuer", "iss", "--audience", "aud", "--tenant", "acme"];
+        args.extend_from_slice(extra);
+        tig(&args)
+    };
+    let run = sign(private, &["--scope", "planner.read planner.report", "--ttl", "15m"]);
+    assert_eq!(run.code, Some(0), "{}", run.stderr);
+    let verifier = JwtVerifier::from_file(std::path::Path::new(public), "iss", "aud", "tenant").unwrap();
+    let who = verifier.verify(run.stdout.trim()).unwrap();
+    assert_eq!(who.tenant, "acme");
+    assert_eq!(who.scopes, [Scope::Read, Scope::Report].into());
+    assert!(verifier.verify(run.stdout.trim().trim_end_matches(|c| c != '.')).is_err());
+    // A public key cannot sign; a missing flag, a bad ttl or scope are usage or input errors.
+    assert_eq!(sign(public, &[]).code, Some(1));
+    assert_eq!(sign("/nonexistent/key.pem", &[]).code, Some(1));
+    assert_eq!(sign(private, &["--ttl", "1y"]).code, Some(64));
+    assert_eq!(sign(private, &["--scope", "planner.admin"]).code, Some(1));
+    assert_eq!(tig(&["token", "--key", private, "--issuer", "iss"]).code, Some(64));
+    // `hash`: the line on stdout matches the token on stderr, and only it.
+    let hash = tig(&["token", "hash", "--tenant", "acme", "--name", "truck-1", "--scope", "planner.report"]);
+    assert_eq!(hash.code, Some(0), "{}", hash.stderr);
+    let table = TokenTable::parse(&hash.stdout, std::path::Path::new("stdout")).unwrap();
+    assert_eq!(table.verify(hash.stderr.trim()).unwrap().subject, "truck-1");
+    assert!(table.verify(&format!("{}x", hash.stderr.trim())).is_err());
+}
