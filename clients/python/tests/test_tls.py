@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from conftest import corridor_map
 
-from tig_client import PlannerClient, RetryPolicy, TlsConfig, Unavailable
+from tig_client import PlannerClient, RetryPolicy, TlsConfig, Unauthenticated, Unavailable
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command")
 
@@ -64,4 +64,25 @@ def test_mutual_tls_needs_the_client_certificate(server_factory, pki):
         assert client.list_maps() == []
     with PlannerClient(srv.address, tls=_tls(pki), timeout_s=3, retry=RetryPolicy(max_attempts=1)) as anonymous:
         with pytest.raises(Unavailable):
+            anonymous.list_maps()
+
+
+def test_a_token_over_tls_goes_as_call_credentials(server_factory, pki, tig_binary, tmp_path):
+    tig = str(tig_binary)
+    subprocess.run([tig, "token", "keygen", "--private", str(tmp_path / "k"), "--public", str(tmp_path / "p")], check=True)
+    token = subprocess.run(
+        [tig, "token", "--key", str(tmp_path / "k"), "--issuer", "i", "--audience", "a", "--tenant", "acme",
+         "--scope", "planner.read"],
+        check=True, capture_output=True, text=True,
+    ).stdout.strip()
+    srv = server_factory(
+        "--tls-cert", str(pki / "server.pem"), "--tls-key", str(pki / "server.key"),
+        "--auth", "jwt", "--jwt-issuer", "i", "--jwt-audience", "a", "--jwt-key", str(tmp_path / "p"),
+        tls=_tls(pki),
+    )
+    with PlannerClient(srv.address, tls=_tls(pki), timeout_s=10, token=token) as client:
+        assert client.options.call_metadata() is None  # the token is in the channel's credentials
+        assert client.list_maps() == []
+    with PlannerClient(srv.address, tls=_tls(pki), timeout_s=10) as anonymous:
+        with pytest.raises(Unauthenticated):
             anonymous.list_maps()

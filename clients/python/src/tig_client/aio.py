@@ -111,7 +111,7 @@ class AsyncPlannerClient:
         attempt = 1
         while True:
             try:
-                return await rpc(request, timeout=deadline, metadata=self.options.metadata or None)
+                return await rpc(request, timeout=deadline, metadata=self.options.call_metadata())
             except grpc.aio.AioRpcError as e:
                 err = from_rpc_error(e, name)
                 if not policy.should_retry(err, attempt):
@@ -273,13 +273,13 @@ class AsyncPlannerClient:
         call = self._stub.WatchFlight(
             pb.WatchFlightRequest(flight_id=flight_id, after_seq=after_seq),
             timeout=timeout,
-            metadata=self.options.metadata or None,
+            metadata=self.options.call_metadata(),
         )
         return AsyncEventStream(call, "WatchFlight")
 
     def watch_map(self, map_id: str, *, after_seq: int | None = None, timeout: float | None = None) -> AsyncEventStream:
         """As :meth:`PlannerClient.watch_map` (``after_seq`` resumes; no ``reconnect=`` here yet)."""
         call = self._stub.WatchMap(
-            pb.WatchMapRequest(map_id=map_id, after_seq=after_seq), timeout=timeout, metadata=self.options.metadata or None
+            pb.WatchMapRequest(map_id=map_id, after_seq=after_seq), timeout=timeout, metadata=self.options.call_metadata()
         )
         return AsyncEventStream(call, "WatchMap")

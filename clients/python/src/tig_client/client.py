@@ -248,7 +248,7 @@ class PlannerClient:
         attempt = 1
         while True:
             try:
-                return rpc(request, timeout=deadline, metadata=self.options.metadata or None)
+                return rpc(request, timeout=deadline, metadata=self.options.call_metadata())
             except grpc.RpcError as e:
                 err = from_rpc_error(e, name)
                 if not policy.should_retry(err, attempt):
@@ -430,7 +430,7 @@ class PlannerClient:
         self, name: str, make: Callable[[int | None], Any], after_seq: int | None, reconnect: Any, timeout: Any
     ) -> Any:
         def open_call(seq: int | None) -> Any:
-            return getattr(self._stub, name)(make(seq), timeout=timeout, metadata=self.options.metadata or None)
+            return getattr(self._stub, name)(make(seq), timeout=timeout, metadata=self.options.call_metadata())
 
         if reconnect is None:
             return EventStream(open_call(after_seq), name)

@@ -25,7 +25,8 @@ ResourceExhausted     RESOURCE_EXHAUSTED (a configured limit, or load shedding)
 DeadlineExceeded      DEADLINE_EXCEEDED (the call's deadline passed)
 Cancelled             CANCELLED
 Unavailable           UNAVAILABLE (no connection, server shutting down)
-Unauthenticated       UNAUTHENTICATED, PERMISSION_DENIED
+Unauthenticated       UNAUTHENTICATED (no token, or one the server does not accept)
+PermissionDenied      PERMISSION_DENIED (the token lacks the scope; the message names it)
 ServerError           INTERNAL, UNKNOWN, UNIMPLEMENTED, DATA_LOSS
 ===================== ==============================================================
 """
@@ -96,6 +97,12 @@ class Unauthenticated(TigError):
     pass
 
 
+class PermissionDenied(Unauthenticated):
+    """PERMISSION_DENIED: the token is valid but lacks the scope the call needs (the message
+    names it). A subclass of :class:`Unauthenticated`, which older clients raised for it, so
+    code catching that keeps working."""
+
+
 class ServerError(TigError):
     pass
 
@@ -112,7 +119,7 @@ _BY_CODE: dict[grpc.StatusCode, type[TigError]] = {
     grpc.StatusCode.CANCELLED: Cancelled,
     grpc.StatusCode.UNAVAILABLE: Unavailable,
     grpc.StatusCode.UNAUTHENTICATED: Unauthenticated,
-    grpc.StatusCode.PERMISSION_DENIED: Unauthenticated,
+    grpc.StatusCode.PERMISSION_DENIED: PermissionDenied,
     grpc.StatusCode.INTERNAL: ServerError,
     grpc.StatusCode.UNKNOWN: ServerError,
     grpc.StatusCode.UNIMPLEMENTED: ServerError,

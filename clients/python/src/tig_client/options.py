@@ -107,7 +107,10 @@ class ConnectionOptions:
     method also takes ``timeout=`` to override it per call. Watch streams have no default
     deadline: they are meant to stay open.
     ``retry``: the :class:`RetryPolicy` of idempotent calls.
-    ``metadata``: sent with every call (e.g. ``(("authorization", "Bearer ..."),)``).
+    ``token``: a bearer token (a JWT from ``tig token``, or a static token) for servers run with
+    ``--auth``. Over TLS it is sent as call credentials; over plaintext as an
+    ``authorization: Bearer`` header, since gRPC sends call credentials only on secure channels.
+    ``metadata``: sent with every call.
     ``channel_options``: extra ``grpc`` channel arguments.
     ``interceptors``: client interceptors (sync ``grpc`` or ``grpc.aio`` ones, to match the client).
     """
@@ -116,6 +119,7 @@ class ConnectionOptions:
     tls: TlsConfig | None = None
     timeout_s: float | None = 30.0
     retry: RetryPolicy = field(default_factory=RetryPolicy)
+    token: str | None = None
     metadata: tuple[tuple[str, str], ...] = ()
     channel_options: tuple[tuple[str, object], ...] = ()
     interceptors: Sequence[object] = ()
@@ -133,12 +137,28 @@ class ConnectionOptions:
         args.extend(self.channel_options)
         return args
 
+    def call_metadata(self) -> tuple[tuple[str, str], ...] | None:
+        """The metadata of each call: ``metadata``, plus the bearer token on plaintext."""
+        metadata = self.metadata
+        if self.token and self.tls is None:
+            metadata = (*metadata, ("authorization", f"Bearer {self.token}"))
+        return metadata or None
+
+    def _credentials(self) -> grpc.ChannelCredentials:
+        assert self.tls is not None
+        credentials = self.tls.credentials()
+        if self.token:
+            credentials = grpc.composite_channel_credentials(
+                credentials, grpc.access_token_call_credentials(self.token)
+            )
+        return credentials
+
     def sync_channel(self) -> grpc.Channel:
         args = self._channel_args()
         if self.tls is None:
             channel = grpc.insecure_channel(self.address, options=args)
         else:
-            channel = grpc.secure_channel(self.address, self.tls.credentials(), options=args)
+            channel = grpc.secure_channel(self.address, self._credentials(), options=args)
         if self.interceptors:
             channel = grpc.intercept_channel(channel, *self.interceptors)
         return channel
@@ -149,5 +169,5 @@ class ConnectionOptions:
         if self.tls is None:
             return grpc.aio.insecure_channel(self.address, options=args, interceptors=interceptors)
         return grpc.aio.secure_channel(
-            self.address, self.tls.credentials(), options=args, interceptors=interceptors
+            self.address, self._credentials(), options=args, interceptors=interceptors
         )
