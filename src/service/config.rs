@@ -1,6 +1,7 @@
 //! The service's limits and tunables. `tig serve` fills them from flags and
 //! environment variables; tests build them directly.
 
+use super::auth::AuthMode;
 use super::storage::StoreChoice;
 use super::tls::TlsPem;
 use std::time::Duration;
@@ -65,6 +66,9 @@ pub struct ServiceConfig {
     /// default is memory (tests); `tig serve` defaults to redb in
     /// `./tig-data`.
     pub store: StoreChoice,
+    /// How planner requests are authenticated (`--auth`); health and
+    /// reflection never are.
+    pub auth: AuthMode,
 }
 
 impl Default for ServiceConfig {
@@ -90,6 +94,7 @@ impl Default for ServiceConfig {
             http2_keepalive_timeout: Duration::from_secs(10),
             tls: None,
             store: StoreChoice::Memory,
+            auth: AuthMode::None,
         }
     }
 }

@@ -128,6 +128,13 @@ pub enum ServiceError {
     /// last event); `field` is its path in the request.
     #[error("{field}: {message}")]
     OutOfRange { field: &'static str, message: String },
+    /// No valid bearer token. The message says no more (RFC 6750): which
+    /// check failed is logged at debug by `auth`.
+    #[error("a valid bearer token is required")]
+    Unauthenticated,
+    /// The token is valid but lacks the scope `rpc` needs.
+    #[error("{rpc} needs the scope {scope}")]
+    PermissionDenied { rpc: &'static str, scope: String },
     /// The server is shutting down.
     #[error("the server is shutting down: retry later or on another server")]
     ShuttingDown,
@@ -187,6 +194,8 @@ impl ServiceError {
                 }
             },
             ServiceError::Internal(_) => Code::Internal,
+            ServiceError::Unauthenticated => Code::Unauthenticated,
+            ServiceError::PermissionDenied { .. } => Code::PermissionDenied,
         }
     }
 }

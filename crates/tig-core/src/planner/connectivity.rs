@@ -49,7 +49,7 @@ const FILL_PER_CHECK: u32 = 4096;
 
 /// About this many cells; 400 x 400 on a square map.
 pub const TARGET_CELLS: f64 = 160_000.0;
-/// At most this many cells (at most [`MAX_SWALLOWERS`] entries of 8 bytes
+/// At most this many cells (at most `MAX_SWALLOWERS` entries of 8 bytes
 /// each, plus a few flags and labels), however
 /// thin the bounds: square cells on a 1 m x 2e9 m map would be 1.8e7 of them.
 pub const MAX_CELLS: usize = 320_000;

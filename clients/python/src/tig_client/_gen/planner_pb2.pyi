@@ -10,6 +10,12 @@ from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 
 DESCRIPTOR: _descriptor.FileDescriptor
 
+class ClearanceModel(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    CLEARANCE_MODEL_UNSPECIFIED: _ClassVar[ClearanceModel]
+    CLEARANCE_MODEL_OFFSET: _ClassVar[ClearanceModel]
+    CLEARANCE_MODEL_EQ1: _ClassVar[ClearanceModel]
+
 class PlannerKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
     PLANNER_KIND_UNSPECIFIED: _ClassVar[PlannerKind]
@@ -76,6 +82,9 @@ class ReplanKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     REPLAN_KIND_SPLICE: _ClassVar[ReplanKind]
     REPLAN_KIND_FROM_POSITION: _ClassVar[ReplanKind]
     REPLAN_KIND_RESMOOTH: _ClassVar[ReplanKind]
+CLEARANCE_MODEL_UNSPECIFIED: ClearanceModel
+CLEARANCE_MODEL_OFFSET: ClearanceModel
+CLEARANCE_MODEL_EQ1: ClearanceModel
 PLANNER_KIND_UNSPECIFIED: PlannerKind
 PLANNER_KIND_S_TIG: PlannerKind
 PLANNER_KIND_S_TIG_PAPER: PlannerKind
@@ -168,16 +177,18 @@ class Bounds(_message.Message):
     def __init__(self, xmin: _Optional[float] = ..., ymin: _Optional[float] = ..., xmax: _Optional[float] = ..., ymax: _Optional[float] = ...) -> None: ...
 
 class MapSpec(_message.Message):
-    __slots__ = ("name", "bounds", "safety_margin", "obstacles")
+    __slots__ = ("name", "bounds", "safety_margin", "obstacles", "clearance_model")
     NAME_FIELD_NUMBER: _ClassVar[int]
     BOUNDS_FIELD_NUMBER: _ClassVar[int]
     SAFETY_MARGIN_FIELD_NUMBER: _ClassVar[int]
     OBSTACLES_FIELD_NUMBER: _ClassVar[int]
+    CLEARANCE_MODEL_FIELD_NUMBER: _ClassVar[int]
     name: str
     bounds: Bounds
     safety_margin: float
     obstacles: _containers.RepeatedCompositeFieldContainer[Obstacle]
-    def __init__(self, name: _Optional[str] = ..., bounds: _Optional[_Union[Bounds, _Mapping]] = ..., safety_margin: _Optional[float] = ..., obstacles: _Optional[_Iterable[_Union[Obstacle, _Mapping]]] = ...) -> None: ...
+    clearance_model: ClearanceModel
+    def __init__(self, name: _Optional[str] = ..., bounds: _Optional[_Union[Bounds, _Mapping]] = ..., safety_margin: _Optional[float] = ..., obstacles: _Optional[_Iterable[_Union[Obstacle, _Mapping]]] = ..., clearance_model: _Optional[_Union[ClearanceModel, str]] = ...) -> None: ...
 
 class Map(_message.Message):
     __slots__ = ("map_id", "version", "spec", "n_flights")
@@ -385,7 +396,7 @@ class PathMetrics(_message.Message):
     def __init__(self, length_m: _Optional[float] = ..., turning_rad: _Optional[float] = ..., min_clearance_inflated_m: _Optional[float] = ..., min_clearance_real_m: _Optional[float] = ..., n_points: _Optional[int] = ...) -> None: ...
 
 class PlanPathResponse(_message.Message):
-    __slots__ = ("status", "no_path", "map_id", "map_version", "planner", "waypoints", "smoothed", "raw_metrics", "smoothed_metrics", "expansions", "plan_time", "total_time", "cached")
+    __slots__ = ("status", "no_path", "map_id", "map_version", "planner", "waypoints", "smoothed", "raw_metrics", "smoothed_metrics", "expansions", "plan_time", "total_time", "cached", "clearance_model", "warnings")
     STATUS_FIELD_NUMBER: _ClassVar[int]
     NO_PATH_FIELD_NUMBER: _ClassVar[int]
     MAP_ID_FIELD_NUMBER: _ClassVar[int]
@@ -399,6 +410,8 @@ class PlanPathResponse(_message.Message):
     PLAN_TIME_FIELD_NUMBER: _ClassVar[int]
     TOTAL_TIME_FIELD_NUMBER: _ClassVar[int]
     CACHED_FIELD_NUMBER: _ClassVar[int]
+    CLEARANCE_MODEL_FIELD_NUMBER: _ClassVar[int]
+    WARNINGS_FIELD_NUMBER: _ClassVar[int]
     status: PlanStatus
     no_path: NoPath
     map_id: str
@@ -412,7 +425,23 @@ class PlanPathResponse(_message.Message):
     plan_time: _duration_pb2.Duration
     total_time: _duration_pb2.Duration
     cached: bool
-    def __init__(self, status: _Optional[_Union[PlanStatus, str]] = ..., no_path: _Optional[_Union[NoPath, _Mapping]] = ..., map_id: _Optional[str] = ..., map_version: _Optional[int] = ..., planner: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Point, _Mapping]]] = ..., smoothed: _Optional[_Union[SmoothedPath, _Mapping]] = ..., raw_metrics: _Optional[_Union[PathMetrics, _Mapping]] = ..., smoothed_metrics: _Optional[_Union[PathMetrics, _Mapping]] = ..., expansions: _Optional[int] = ..., plan_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ..., total_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ..., cached: _Optional[bool] = ...) -> None: ...
+    clearance_model: ClearanceModel
+    warnings: _containers.RepeatedCompositeFieldContainer[EndpointWarning]
+    def __init__(self, status: _Optional[_Union[PlanStatus, str]] = ..., no_path: _Optional[_Union[NoPath, _Mapping]] = ..., map_id: _Optional[str] = ..., map_version: _Optional[int] = ..., planner: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Point, _Mapping]]] = ..., smoothed: _Optional[_Union[SmoothedPath, _Mapping]] = ..., raw_metrics: _Optional[_Union[PathMetrics, _Mapping]] = ..., smoothed_metrics: _Optional[_Union[PathMetrics, _Mapping]] = ..., expansions: _Optional[int] = ..., plan_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ..., total_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ..., cached: _Optional[bool] = ..., clearance_model: _Optional[_Union[ClearanceModel, str]] = ..., warnings: _Optional[_Iterable[_Union[EndpointWarning, _Mapping]]] = ...) -> None: ...
+
+class EndpointWarning(_message.Message):
+    __slots__ = ("endpoint", "obstacle", "distance_m", "kept_m", "message")
+    ENDPOINT_FIELD_NUMBER: _ClassVar[int]
+    OBSTACLE_FIELD_NUMBER: _ClassVar[int]
+    DISTANCE_M_FIELD_NUMBER: _ClassVar[int]
+    KEPT_M_FIELD_NUMBER: _ClassVar[int]
+    MESSAGE_FIELD_NUMBER: _ClassVar[int]
+    endpoint: str
+    obstacle: ObstacleId
+    distance_m: float
+    kept_m: float
+    message: str
+    def __init__(self, endpoint: _Optional[str] = ..., obstacle: _Optional[_Union[ObstacleId, _Mapping]] = ..., distance_m: _Optional[float] = ..., kept_m: _Optional[float] = ..., message: _Optional[str] = ...) -> None: ...
 
 class StartFlightRequest(_message.Message):
     __slots__ = ("map_id", "flight_id", "vehicle_id", "start", "goal", "mode", "sensor_range_m", "options", "request_id")

@@ -153,7 +153,9 @@ class PlannerServiceServicer:
         raise NotImplementedError('Method not implemented!')
 
     def StartFlight(self, request, context):
-        """Starts a flight: plans its initial path on a stored map.
+        """Starts a flight: plans its initial path on a stored map. An answer that
+        would exceed --max-message-bytes is refused with RESOURCE_EXHAUSTED
+        naming the limit, before the flight starts (nothing changes).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -191,7 +193,10 @@ class PlannerServiceServicer:
     def WatchFlight(self, request, context):
         """Streams one flight: a SNAPSHOT of its current path, then every event
         (or, with `after_seq`, the events after it, then every event). See
-        "Watch streams" below.
+        "Watch streams" below. An event that would exceed --max-message-bytes is
+        not sent, cut or skipped: the stream ends with RESOURCE_EXHAUSTED naming
+        the limit (the flight goes on; GetFlight or a new watch with a larger
+        limit sees it).
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -201,7 +206,8 @@ class PlannerServiceServicer:
         """Streams a map: a SNAPSHOT per flight, then every event of the map's
         stream: its new versions (MAP_UPDATED), every event of every flight (new
         flights arrive as STARTED), and MAP_DELETED at the end (or, with
-        `after_seq`, the events after it, then every event).
+        `after_seq`, the events after it, then every event). The same size rule
+        as WatchFlight.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
