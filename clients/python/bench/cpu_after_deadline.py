@@ -1,4 +1,6 @@
 # Server CPU seconds burnt after four PlanPath calls on a 2,000-wall tangle hit a 1 s deadline.
+# Usage: python cpu_after_deadline.py HOST:PORT SERVER_PID   (a `tig serve --store memory` on this host)
+# Needs the Python client installed (clients/python), for its generated stubs.
 import sys, time, random, math, threading, grpc, os
 from tig_client._gen import planner_pb2 as pb, planner_pb2_grpc as pbg
 addr, pid = sys.argv[1], int(sys.argv[2])

@@ -1,4 +1,6 @@
 # Health.Check latency while `tig loadgen` saturates the planner.
+# Usage: python health_p99.py HOST:PORT N   (while `tig loadgen --addr HOST:PORT` saturates the planner)
+# Needs the Python client installed (clients/python), for its generated stubs.
 import sys, time, statistics, grpc
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 addr, n = sys.argv[1], int(sys.argv[2])

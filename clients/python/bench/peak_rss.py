@@ -1,4 +1,6 @@
 # Peak RSS of a fresh server after one hostile request of each kind.
+# Usage: python peak_rss.py HOST:PORT SERVER_PID wide|thin|apf   (a fresh `tig serve --store memory` per run)
+# Needs the Python client installed (clients/python), for its generated stubs.
 import sys, time, random, grpc
 from tig_client._gen import planner_pb2 as pb, planner_pb2_grpc as pbg
 addr, pid, kind = sys.argv[1], int(sys.argv[2]), sys.argv[3]
