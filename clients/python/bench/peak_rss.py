@@ -1,7 +1,7 @@
 # Peak RSS of a fresh server after one hostile request of each kind.
 # Usage: python peak_rss.py HOST:PORT SERVER_PID wide|thin|apf   (a fresh `tig serve --store memory` per run)
 # Needs the Python client installed (clients/python), for its generated stubs.
-import sys, time, random, grpc
+import sys, random, grpc
 from tig_client._gen import planner_pb2 as pb, planner_pb2_grpc as pbg
 addr, pid, kind = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 stub = pbg.PlannerServiceStub(grpc.insecure_channel(addr, options=[("grpc.max_send_message_length", 64 << 20), ("grpc.max_receive_message_length", 64 << 20)]))
