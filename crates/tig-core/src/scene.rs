@@ -176,7 +176,6 @@ impl Scene {
             return (Cow::Borrowed(self), Vec::new());
         }
         let mut lowered = Vec::new();
-        let mut required = self.required.clone();
         for (which, p) in [("start", start), ("goal", goal)] {
             for idx in self.near(p, 0.0) {
                 let real = self.map.obstacles[idx].ellipse();
@@ -184,17 +183,21 @@ impl Scene {
                 // This endpoint's own need, whatever the other one lowered.
                 let kept_m = clearance_leaving(&real, p, distance_m.max(0.0).min(self.required[idx]));
                 if kept_m < self.required[idx] {
-                    required[idx] = required[idx].min(kept_m);
-                    lowered.push((which, idx, distance_m));
+                    lowered.push((which, idx, distance_m, kept_m));
                 }
             }
         }
         if lowered.is_empty() {
+            // The common case: no copy of the per-obstacle clearances.
             return (Cow::Borrowed(self), Vec::new());
+        }
+        let mut required = self.required.clone();
+        for &(_, idx, _, kept_m) in &lowered {
+            required[idx] = required[idx].min(kept_m);
         }
         let warnings = lowered
             .into_iter()
-            .map(|(which, idx, distance_m)| EndpointWarning {
+            .map(|(which, idx, distance_m, _)| EndpointWarning {
                 which,
                 obstacle: self.map.obstacles[idx].id.clone(),
                 distance_m,
