@@ -5,11 +5,17 @@
 //! ([`super::store`], [`super::flights`], [`super::planning`]), off the async
 //! threads when it costs CPU, and convert the answer back.
 //!
+//! Whose resources a request sees is its tenant, read in one place
+//! (`tenant_of`) from the verified caller the auth layer put in the
+//! request ([`Identity`]); every lookup of a map, flight or request id is
+//! by that tenant ([`super::tenant`]).
+//!
 //! Writes run inside a second frame, `Api::write`: the domain call
 //! commits only while the caller still waits (see [`Caller`]), and an
 //! answer given to a request with a `request_id` is remembered for its
 //! retries ([`RequestIds`]).
 
+use super::auth::Identity;
 use super::config::ServiceConfig;
 use super::convert;
 use super::cpu::blocking;
@@ -25,6 +31,7 @@ use super::request_ids::{fingerprint as fnv_fingerprint, Begin, RequestIds};
 use super::status::ServiceError;
 use super::storage::{Storage, StorageError};
 use super::store::Store;
+use super::tenant::Tenant;
 use super::watch::{watch_flight, watch_map, WatchItem, Watchers};
 use prost::Message;
 use std::future::Future;
@@ -83,13 +90,13 @@ impl Api {
         let (n_maps, n_flights, n_requests) =
             (loaded.maps.len(), loaded.flights.len(), loaded.requests.len());
         let maps = Arc::new(Store::new(config.clone(), storage.clone()));
-        maps.restore(loaded.maps, loaded.next_created)?;
+        maps.restore(loaded.maps, &loaded.next_created)?;
         let flights = Arc::new(Flights::new(&config, storage.clone()));
-        let restored = flights.restore(&maps, loaded.flights, loaded.next_flight);
+        let restored = flights.restore(&maps, loaded.flights, &loaded.next_flight);
         let request_ids =
             Arc::new(RequestIds::new(config.request_id_ttl, config.request_id_cache_bytes, storage.clone()));
         request_ids.restore(loaded.requests);
-        for session in maps.list_maps() {
+        for session in maps.all_maps() {
             tokio::spawn(flights.worker(&session, stop.clone()));
         }
         tracing::info!(
@@ -117,8 +124,8 @@ impl Api {
         request_deadline(request.metadata(), arrived, self.maps.config().request_timeout)
     }
 
-    /// The frame of every write. With a `request_id` seen before for the
-    /// same request (`fingerprint`), answers what the first one got; else
+    /// The frame of every write. With a `request_id` `tenant` sent before
+    /// for the same request (`fingerprint`), answers what the first one got; else
     /// runs `work` as a task of its own, which commits through its gate only
     /// while the caller waits and, on success, remembers the answer under
     /// the id. The task outlives a caller that went away, so an answer that
@@ -126,6 +133,7 @@ impl Api {
     async fn write<T, W, F>(
         &self,
         deadline: Instant,
+        tenant: &Tenant,
         request_id: &str,
         fingerprint: u64,
         work: W,
@@ -135,7 +143,7 @@ impl Api {
         W: FnOnce(CommitGate) -> F,
         F: Future<Output = Result<T, ServiceError>> + Send + 'static,
     {
-        let ticket = match self.request_ids.begin(request_id, fingerprint)? {
+        let ticket = match self.request_ids.begin(tenant, request_id, fingerprint)? {
             Begin::Replay(answer) => {
                 return T::decode(&*answer).map_err(|e| ServiceError::Internal(format!("replay: {e}")))
             }
@@ -173,17 +181,21 @@ impl Api {
         self.flights.cancel_all();
     }
 
-    /// The stored map version or the inline map the request names, or the
-    /// cached answer to it.
-    async fn plan_target(&self, req: &pb::PlanPathRequest) -> Result<Resolved, ServiceError> {
+    /// The stored map version (of `tenant`) or the inline map the request
+    /// names, or the cached answer to it.
+    async fn plan_target(
+        &self,
+        tenant: &Tenant,
+        req: &pb::PlanPathRequest,
+    ) -> Result<Resolved, ServiceError> {
         match &req.target {
             None => Err(ServiceError::invalid("target", "set map_id or inline_map")),
             Some(pb::plan_path_request::Target::MapId(id)) => {
-                let session = self.maps.map(id)?;
+                let session = self.maps.map(tenant, id)?;
                 let v = session.version(req.version)?;
                 // Only complete answers are stored, so a hit is the
                 // answer this same request got before, checks included.
-                let key = PlanCache::key(session.created(), v.version(), req);
+                let key = PlanCache::key(session.tenant().as_str(), session.created(), v.version(), req);
                 if let Some(hit) = self.plan_cache.get(&key) {
                     return Ok(Resolved::Cached(hit));
                 }
@@ -229,6 +241,17 @@ fn fingerprint(rpc: &str, request: &impl Message) -> u64 {
     fnv_fingerprint(rpc, &request.encode_to_vec())
 }
 
+/// The tenant of `request`: only ever its verified caller's, which the
+/// auth layer puts in every planner request (tenant `default` under
+/// `--auth none`). A request without one did not pass that layer: refused,
+/// never served as some tenant.
+fn tenant_of<R>(request: &Request<R>) -> Result<Tenant, ServiceError> {
+    match request.extensions().get::<Identity>() {
+        Some(identity) => Ok(Tenant::new(&identity.tenant)),
+        None => Err(ServiceError::Internal("a planner request without a verified caller".into())),
+    }
+}
+
 /// Why the service could not start on its store.
 #[derive(Debug, thiserror::Error)]
 pub enum OpenError {
@@ -267,15 +290,16 @@ impl PlannerService for Api {
     async fn create_map(&self, request: Request<pb::CreateMapRequest>) -> Result<Response<pb::Map>, Status> {
         let deadline = self.deadline(&request);
         answer(async {
+            let tenant = tenant_of(&request)?;
             let mut req = request.into_inner();
             let request_id = std::mem::take(&mut req.request_id);
             let fingerprint = fingerprint("CreateMap", &req);
             let map = convert::map_spec("spec", req.spec.as_ref())?;
             self.maps.check_obstacles(map.obstacles.len())?;
             let api = self.clone();
-            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+            self.write(deadline, &tenant.clone(), &request_id, fingerprint, move |gate| async move {
                 let maps = api.maps.clone();
-                let session = blocking(move || maps.create_map(&req.map_id, map, &gate)).await?;
+                let session = blocking(move || maps.create_map(&tenant, &req.map_id, map, &gate)).await?;
                 tokio::spawn(api.flights.worker(&session, api.stop.clone()));
                 Ok(convert::pb_map(&session, &session.latest(), api.flights.count(&session)))
             })
@@ -286,8 +310,9 @@ impl PlannerService for Api {
 
     async fn get_map(&self, request: Request<pb::GetMapRequest>) -> Result<Response<pb::Map>, Status> {
         answer(async {
+            let tenant = tenant_of(&request)?;
             let req = request.into_inner();
-            let session = self.maps.map(&req.map_id)?;
+            let session = self.maps.map(&tenant, &req.map_id)?;
             let version = session.version(req.version)?;
             Ok(convert::pb_map(&session, &version, self.flights.count(&session)))
         })
@@ -299,12 +324,15 @@ impl PlannerService for Api {
         request: Request<pb::ListMapsRequest>,
     ) -> Result<Response<pb::ListMapsResponse>, Status> {
         answer(async {
+            let tenant = tenant_of(&request)?;
             let req = request.into_inner();
-            const SCOPE: &str = "ListMaps";
-            let page = page_request(req.page_size, &req.page_token, SCOPE, |k| k.parse::<u64>().ok())?;
-            let (sessions, next) = page.select(self.maps.list_maps(), |s| s.created());
+            // A token walks one tenant's listing (its keys count that
+            // tenant's maps only).
+            let scope = format!("ListMaps tenant={tenant}");
+            let page = page_request(req.page_size, &req.page_token, &scope, |k| k.parse::<u64>().ok())?;
+            let (sessions, next) = page.select(self.maps.list_maps(&tenant), |s| s.created());
             let maps = sessions.iter().map(|s| convert::pb_map_summary(s, self.flights.count(s))).collect();
-            let next_page_token = next.map(|k| page_token(SCOPE, &k.to_string())).unwrap_or_default();
+            let next_page_token = next.map(|k| page_token(&scope, &k.to_string())).unwrap_or_default();
             Ok(pb::ListMapsResponse { maps, next_page_token })
         })
         .await
@@ -316,15 +344,17 @@ impl PlannerService for Api {
     ) -> Result<Response<pb::DeleteMapResponse>, Status> {
         let deadline = self.deadline(&request);
         answer(async {
+            let tenant = tenant_of(&request)?;
             let mut req = request.into_inner();
             let request_id = std::mem::take(&mut req.request_id);
             let fingerprint = fingerprint("DeleteMap", &req);
             let api = self.clone();
-            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+            self.write(deadline, &tenant.clone(), &request_id, fingerprint, move |gate| async move {
                 let (flights, maps) = (api.flights.clone(), api.maps.clone());
-                let ended =
-                    blocking(move || flights.delete_map(&maps, &req.map_id, req.expected_version, &gate))
-                        .await?;
+                let ended = blocking(move || {
+                    flights.delete_map(&maps, &tenant, &req.map_id, req.expected_version, &gate)
+                })
+                .await?;
                 Ok(pb::DeleteMapResponse { n_flights_ended: ended as u32 })
             })
             .await
@@ -338,13 +368,14 @@ impl PlannerService for Api {
     ) -> Result<Response<pb::UpdateObstaclesResponse>, Status> {
         let deadline = self.deadline(&request);
         answer(async {
+            let tenant = tenant_of(&request)?;
             let mut req = request.into_inner();
             let request_id = std::mem::take(&mut req.request_id);
             let fingerprint = fingerprint("UpdateObstacles", &req);
             let changes = convert::changes(&req.changes)?;
-            let session = self.maps.map(&req.map_id)?;
+            let session = self.maps.map(&tenant, &req.map_id)?;
             let api = self.clone();
-            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+            self.write(deadline, &tenant, &request_id, fingerprint, move |gate| async move {
                 let (maps, s) = (api.maps.clone(), session.clone());
                 let expected = req.expected_version;
                 let version = blocking(move || maps.update_obstacles(&s, expected, &changes, &gate)).await?;
@@ -369,8 +400,9 @@ impl PlannerService for Api {
     ) -> Result<Response<pb::PlanPathResponse>, Status> {
         let deadline = self.deadline(&request);
         answer(async {
+            let tenant = tenant_of(&request)?;
             let req = request.into_inner();
-            let target = match self.plan_target(&req).await? {
+            let target = match self.plan_target(&tenant, &req).await? {
                 Resolved::Cached(hit) => return Ok(pb::PlanPathResponse { cached: true, ..(*hit).clone() }),
                 Resolved::Plan(target) => target,
             };
@@ -395,15 +427,16 @@ impl PlannerService for Api {
     ) -> Result<Response<pb::Flight>, Status> {
         let deadline = self.deadline(&request);
         answer(async {
+            let tenant = tenant_of(&request)?;
             let mut req = request.into_inner();
             let request_id = std::mem::take(&mut req.request_id);
             let fingerprint = fingerprint("StartFlight", &req);
             let checked = convert::flight_request(req)?;
-            let session = self.maps.map(&checked.map_id)?;
+            let session = self.maps.map(&tenant, &checked.map_id)?;
             let spec = checked.spec(session.latest().map())?;
             let flights = self.flights.clone();
             let max = self.maps.config().max_message_bytes;
-            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+            self.write(deadline, &tenant, &request_id, fingerprint, move |gate| async move {
                 // The answer's size is checked before the commit: refused
                 // after it, the flight would exist though the call failed.
                 let fits = move |f: &FlightSession| fit(f.view(convert::pb_flight), max).map(drop);
@@ -420,7 +453,8 @@ impl PlannerService for Api {
         request: Request<pb::GetFlightRequest>,
     ) -> Result<Response<pb::Flight>, Status> {
         answer(async {
-            let flight = self.flights.get(&request.into_inner().flight_id)?;
+            let tenant = tenant_of(&request)?;
+            let flight = self.flights.get(&tenant, &request.into_inner().flight_id)?;
             fit(flight.view(convert::pb_flight), self.maps.config().max_message_bytes)
         })
         .await
@@ -431,14 +465,16 @@ impl PlannerService for Api {
         request: Request<pb::ListFlightsRequest>,
     ) -> Result<Response<pb::ListFlightsResponse>, Status> {
         answer(async {
+            let tenant = tenant_of(&request)?;
             let req = request.into_inner();
-            // The filter is part of the scope: a token walks one listing.
-            let scope = format!("ListFlights map={}", req.map_id);
+            // The tenant and the filter are part of the scope: a token
+            // walks one listing.
+            let scope = format!("ListFlights tenant={tenant} map={}", req.map_id);
             let page = page_request(req.page_size, &req.page_token, &scope, |k| Some(k.to_string()))?;
             let flights = if req.map_id.is_empty() {
-                self.flights.list_all()
+                self.flights.list_all(&tenant)
             } else {
-                self.flights.list_map(&*self.maps.map(&req.map_id)?)
+                self.flights.list_map(&*self.maps.map(&tenant, &req.map_id)?)
             };
             let (flights, next) = page.select(flights, |f| f.id().to_string());
             let response = pb::ListFlightsResponse {
@@ -456,16 +492,17 @@ impl PlannerService for Api {
     ) -> Result<Response<pb::ReportProgressResponse>, Status> {
         let deadline = self.deadline(&request);
         answer(async {
+            let tenant = tenant_of(&request)?;
             let mut req = request.into_inner();
             let request_id = std::mem::take(&mut req.request_id);
             let fingerprint = fingerprint("ReportProgress", &req);
             let position = req.position.as_ref().map(|p| convert::point("position", Some(p))).transpose()?;
             let sensed = convert::sensed(&req.sensed)?;
-            let flight = self.flights.get(&req.flight_id)?;
-            let map = self.maps.map(flight.map_id())?;
+            let flight = self.flights.get(&tenant, &req.flight_id)?;
+            let map = self.maps.map(&tenant, flight.map_id())?;
             let maps = self.maps.clone();
             let registry = self.flights.clone();
-            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+            self.write(deadline, &tenant, &request_id, fingerprint, move |gate| async move {
                 let (f, m) = (flight.clone(), map.clone());
                 let (event, map_version) =
                     blocking(move || f.report(&maps, &m, position, &sensed, &gate)).await?;
@@ -487,13 +524,14 @@ impl PlannerService for Api {
     ) -> Result<Response<pb::EndFlightResponse>, Status> {
         let deadline = self.deadline(&request);
         answer(async {
+            let tenant = tenant_of(&request)?;
             let mut req = request.into_inner();
             let request_id = std::mem::take(&mut req.request_id);
             let fingerprint = fingerprint("EndFlight", &req);
             let api = self.clone();
-            self.write(deadline, &request_id, fingerprint, move |gate| async move {
+            self.write(deadline, &tenant.clone(), &request_id, fingerprint, move |gate| async move {
                 let (flights, maps) = (api.flights.clone(), api.maps.clone());
-                blocking(move || flights.end(&maps, &req.flight_id, &gate)).await?;
+                blocking(move || flights.end(&maps, &tenant, &req.flight_id, &gate)).await?;
                 Ok(pb::EndFlightResponse {})
             })
             .await
@@ -511,8 +549,9 @@ impl PlannerService for Api {
             if *self.stop.borrow() {
                 return Err(ServiceError::ShuttingDown);
             }
+            let tenant = tenant_of(&request)?;
             let req = request.into_inner();
-            let flight = self.flights.get(&req.flight_id)?;
+            let flight = self.flights.get(&tenant, &req.flight_id)?;
             let slot = self.watchers.reserve()?;
             Ok(ReceiverStream::new(watch_flight(slot, flight, req.after_seq, self.stop.clone())?))
         })
@@ -529,8 +568,9 @@ impl PlannerService for Api {
             if *self.stop.borrow() {
                 return Err(ServiceError::ShuttingDown);
             }
+            let tenant = tenant_of(&request)?;
             let req = request.into_inner();
-            let map = self.maps.map(&req.map_id)?;
+            let map = self.maps.map(&tenant, &req.map_id)?;
             let flights = self.flights.of_map(&map)?;
             let slot = self.watchers.reserve()?;
             Ok(ReceiverStream::new(watch_map(slot, map, flights, req.after_seq, self.stop.clone())?))

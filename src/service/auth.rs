@@ -47,7 +47,7 @@ pub const LEEWAY_S: u64 = 30;
 
 /// The tenant of every request under `--auth none`, and of data stored
 /// before auth was turned on.
-pub const DEFAULT_TENANT: &str = "default";
+pub use super::tenant::DEFAULT_TENANT;
 
 /// A permission a token carries, from its `scope` claim.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -81,8 +81,8 @@ impl Scope {
 /// [`Authenticate`] for the handlers to read.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Identity {
-    /// Whose maps and flights the request may see (only `default` is
-    /// stored apart so far: tenant key spaces come with the durable store).
+    /// Whose maps, flights and request ids the request may see (the
+    /// handlers key every lookup by it, [`super::tenant`]).
     pub tenant: String,
     /// The token's subject (`sub`, or the name of a static token), for logs.
     pub subject: String,

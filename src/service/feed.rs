@@ -18,6 +18,7 @@
 use super::event_log::{EventLog, Gap};
 use super::events::{FlightEvent, MapEvent};
 use super::storage::Storage;
+use super::tenant::Tenant;
 use std::sync::{Arc, Mutex, MutexGuard};
 use tokio::sync::broadcast;
 
@@ -44,6 +45,7 @@ const RESERVE_BLOCK: u64 = 4096;
 /// before the restart is a RESYNC, never a number given out twice).
 pub struct Reservation {
     pub storage: Arc<Storage>,
+    pub tenant: Tenant,
     pub map_id: String,
     /// Numbers up to this are reserved.
     pub upto: u64,
@@ -58,7 +60,7 @@ impl Reservation {
             return;
         }
         let upto = seq.saturating_add(RESERVE_BLOCK - 1);
-        let mut w = self.storage.write();
+        let mut w = self.storage.write(&self.tenant);
         w.reserve_feed(&self.map_id, upto);
         if let Err(e) = self.storage.commit(w) {
             tracing::error!(map = %self.map_id, error = %e, "could not reserve event numbers in the store");

@@ -8,12 +8,13 @@ use super::deadline::CommitGate;
 use super::feed::{MapFeed, Reservation};
 use super::flights::{take_off, FlightSession, FlightSpec};
 use super::status::{Limit, ServiceError};
-use super::storage::{LoadedFlight, Storage};
+use super::storage::{LoadedFlight, Storage, Write};
 use super::store::{MapSession, Store};
+use super::tenant::{Counters, Scoped, Tenant};
 use dashmap::DashMap;
 use std::collections::BTreeMap;
 use std::future::Future;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use tokio::sync::watch;
 
@@ -59,13 +60,15 @@ pub struct Flights {
     watch_buffer: usize,
     event_history: usize,
     flight_max_expansions: usize,
-    by_id: DashMap<String, Arc<FlightSession>>,
-    /// By the map session's creation number, made when first needed.
-    by_map: DashMap<u64, Arc<MapFlights>>,
+    by_id: DashMap<Scoped, Arc<FlightSession>>,
+    /// By the map session's key ([`MapSession::key`]), made when first
+    /// needed.
+    by_map: DashMap<(Tenant, u64), Arc<MapFlights>>,
     /// Active flights, counted before registration so that concurrent
     /// starts cannot overshoot the limit.
     n_flights: AtomicUsize,
-    next_flight: AtomicU64,
+    /// The `N` of the next `flight-N` id the server picks, per tenant.
+    next_flight: Counters,
     storage: Arc<Storage>,
 }
 
@@ -80,13 +83,13 @@ impl Flights {
             by_id: DashMap::new(),
             by_map: DashMap::new(),
             n_flights: AtomicUsize::new(0),
-            next_flight: AtomicU64::new(1),
+            next_flight: Counters::new(1),
         }
     }
 
     /// The flights of `map`; NOT_FOUND once the map is deleted.
     pub fn of_map(&self, map: &MapSession) -> Result<Arc<MapFlights>, ServiceError> {
-        let entry = self.by_map.entry(map.created());
+        let entry = self.by_map.entry(map.key());
         let found = match entry {
             dashmap::Entry::Occupied(e) => e.get().clone(),
             // Checked under the entry's lock, which `delete_map` takes after
@@ -106,8 +109,14 @@ impl Flights {
 
     /// The event stream of `map`, new or going on from before a restart.
     fn feed_of(&self, map: &MapSession) -> MapFeed {
-        let reservation =
-            |upto| Some(Reservation { storage: self.storage.clone(), map_id: map.id().to_string(), upto });
+        let reservation = |upto| {
+            Some(Reservation {
+                storage: self.storage.clone(),
+                tenant: map.tenant().clone(),
+                map_id: map.id().to_string(),
+                upto,
+            })
+        };
         match map.restored_seq() {
             // Version 1 is the map's creation, not an event: every later
             // version is (see `note_version`).
@@ -136,15 +145,23 @@ impl Flights {
     /// whose map is gone (deleted before the restart) is dropped from the
     /// store; one that cannot be rebuilt is logged and dropped too. Returns
     /// how many flights were restored. CPU: builds each flight's scene.
-    pub fn restore(&self, store: &Store, loaded: Vec<LoadedFlight>, next_flight: u64) -> usize {
-        self.next_flight.fetch_max(next_flight.max(1), Ordering::Relaxed);
-        let mut dropped = self.storage.write();
+    pub fn restore(
+        &self,
+        store: &Store,
+        loaded: Vec<LoadedFlight>,
+        next_flight: &BTreeMap<Tenant, u64>,
+    ) -> usize {
+        for (tenant, &next) in next_flight {
+            self.next_flight.raise(tenant, next);
+        }
+        let mut dropped = self.storage.write(&Tenant::default_tenant());
         let mut restored = 0;
         for f in loaded {
-            let id = f.id.clone();
-            let map = store.map(&f.record.map_id).ok().filter(|m| m.created() == f.record.map_created);
+            let (tenant, id) = (f.tenant.clone(), f.id.clone());
+            let map =
+                store.map(&tenant, &f.record.map_id).ok().filter(|m| m.created() == f.record.map_created);
             let Some(map) = map else {
-                dropped.end_flight(&id);
+                dropped.join(ended(&self.storage, &tenant, &id));
                 continue;
             };
             let map_flights = match self.of_map(&map) {
@@ -160,13 +177,13 @@ impl Flights {
             ) {
                 Ok(session) => {
                     self.n_flights.fetch_add(1, Ordering::AcqRel);
-                    self.by_id.insert(id.clone(), session.clone());
+                    self.by_id.insert(tenant.key(&id), session.clone());
                     map_flights.members().by_id.insert(id, session);
                     restored += 1;
                 }
                 Err(e) => {
-                    tracing::error!(flight = %id, error = %e, "a stored flight could not be restored; dropped");
-                    dropped.end_flight(&id);
+                    tracing::error!(%tenant, flight = %id, error = %e, "a stored flight could not be restored; dropped");
+                    dropped.join(ended(&self.storage, &tenant, &id));
                 }
             }
         }
@@ -178,28 +195,30 @@ impl Flights {
 
     /// How many flights `map` has.
     pub fn count(&self, map: &MapSession) -> usize {
-        let found = self.by_map.get(&map.created()).map(|f| f.value().clone());
+        let found = self.by_map.get(&map.key()).map(|f| f.value().clone());
         found.map_or(0, |f| f.members().by_id.len())
     }
 
     /// The flights of `map` now, by id.
     pub fn list_map(&self, map: &MapSession) -> Vec<Arc<FlightSession>> {
-        let found = self.by_map.get(&map.created()).map(|f| f.value().clone());
+        let found = self.by_map.get(&map.key()).map(|f| f.value().clone());
         found.map_or_else(Vec::new, |f| f.list())
     }
 
-    /// Every flight of the server, by id.
-    pub fn list_all(&self) -> Vec<Arc<FlightSession>> {
-        let mut all: Vec<Arc<FlightSession>> = self.by_id.iter().map(|f| f.value().clone()).collect();
+    /// Every flight of `tenant`, by id.
+    pub fn list_all(&self, tenant: &Tenant) -> Vec<Arc<FlightSession>> {
+        let mut all: Vec<Arc<FlightSession>> =
+            self.by_id.iter().filter(|f| f.key().0 == *tenant).map(|f| f.value().clone()).collect();
         all.sort_by(|a, b| a.id().cmp(b.id()));
         all
     }
 
-    /// The flight `flight_id`; an id that breaks the id rule is
-    /// INVALID_ARGUMENT.
-    pub fn get(&self, flight_id: &str) -> Result<Arc<FlightSession>, ServiceError> {
+    /// `tenant`'s flight `flight_id`; an id that breaks the id rule is
+    /// INVALID_ARGUMENT. Another tenant's flight of that id is not found,
+    /// as an id nobody used.
+    pub fn get(&self, tenant: &Tenant, flight_id: &str) -> Result<Arc<FlightSession>, ServiceError> {
         tig_core::map::validate_id("flight_id", flight_id)?;
-        let found = self.by_id.get(flight_id).map(|f| f.value().clone());
+        let found = self.by_id.get(&tenant.key(flight_id)).map(|f| f.value().clone());
         found.ok_or_else(|| ServiceError::not_found("flight", flight_id))
     }
 
@@ -216,13 +235,14 @@ impl Flights {
     pub fn delete_map(
         &self,
         store: &Store,
+        tenant: &Tenant,
         map_id: &str,
         expected: Option<u64>,
         gate: &CommitGate,
     ) -> Result<usize, ServiceError> {
-        let session = store.delete_map(map_id, expected, gate)?;
+        let session = store.delete_map(tenant, map_id, expected, gate)?;
         let version = session.latest().version();
-        let Some((_, map_flights)) = self.by_map.remove(&session.created()) else { return Ok(0) };
+        let Some((_, map_flights)) = self.by_map.remove(&session.key()) else { return Ok(0) };
         let flights: Vec<Arc<FlightSession>> = {
             let mut members = map_flights.members();
             members.deleted = true;
@@ -234,7 +254,7 @@ impl Flights {
         }
         // The map's deletion is durable already; a flight record left behind
         // by a failure here belongs to no map and is dropped at the next start.
-        let mut w = self.storage.write();
+        let mut w = self.storage.write(tenant);
         for f in &flights {
             w.end_flight(f.id());
         }
@@ -279,10 +299,11 @@ impl Flights {
                 return Err(e);
             }
         };
+        let tenant = map.tenant();
         let id = if spec.flight_id.is_empty() {
             loop {
-                let id = format!("flight-{}", self.next_flight.fetch_add(1, Ordering::Relaxed));
-                if !self.by_id.contains_key(&id) {
+                let id = format!("flight-{}", self.next_flight.take(tenant));
+                if !self.by_id.contains_key(&tenant.key(&id)) {
                     break id;
                 }
             }
@@ -303,7 +324,7 @@ impl Flights {
             release();
             return Err(e);
         }
-        match self.by_id.entry(id.clone()) {
+        match self.by_id.entry(tenant.key(&id)) {
             dashmap::Entry::Occupied(_) => {
                 release();
                 return Err(ServiceError::AlreadyExists { kind: "flight", id });
@@ -312,8 +333,8 @@ impl Flights {
                 // The commit point: a caller that gave up while the path
                 // was planned gets no flight.
                 // Durable before it is visible, under the entry's lock.
-                let mut w = self.storage.write();
-                session.start_record(&mut w, self.next_flight.load(Ordering::Relaxed));
+                let mut w = self.storage.write(tenant);
+                session.start_record(&mut w, self.next_flight.peek(tenant));
                 gate.record(&mut w);
                 if let Err(e) = gate.commit().and_then(|()| Ok(self.storage.commit(w)?)) {
                     release();
@@ -326,7 +347,7 @@ impl Flights {
             let mut members = map_flights.members();
             if members.deleted {
                 drop(members);
-                self.by_id.remove(&id);
+                self.by_id.remove(&tenant.key(&id));
                 release();
                 return Err(ServiceError::not_found("map", map.id()));
             }
@@ -349,28 +370,36 @@ impl Flights {
         Ok(session)
     }
 
-    /// Ends the flight and forgets it; NOT_FOUND if it had already ended.
-    pub fn end(&self, store: &Store, flight_id: &str, gate: &CommitGate) -> Result<(), ServiceError> {
-        let flight = self.get(flight_id)?;
+    /// Ends `tenant`'s flight and forgets it; NOT_FOUND if it had already
+    /// ended.
+    pub fn end(
+        &self,
+        store: &Store,
+        tenant: &Tenant,
+        flight_id: &str,
+        gate: &CommitGate,
+    ) -> Result<(), ServiceError> {
+        let flight = self.get(tenant, flight_id)?;
         gate.commit()?;
-        let mut w = self.storage.write();
+        let mut w = self.storage.write(tenant);
         w.end_flight(flight.id());
         gate.record(&mut w);
         self.storage.commit(w)?;
         if !flight.end() {
             return Err(ServiceError::not_found("flight", flight.id()));
         }
-        self.forget(store.map(flight.map_id()).ok().as_deref(), &flight);
+        self.forget(store.map(tenant, flight.map_id()).ok().as_deref(), &flight);
         Ok(())
     }
 
     /// Removes an ended flight from the registry and its map.
     fn forget(&self, map: Option<&MapSession>, flight: &FlightSession) {
-        if self.by_id.remove_if(flight.id(), |_, f| std::ptr::eq(Arc::as_ptr(f), flight)).is_some() {
+        let key = flight.tenant().key(flight.id());
+        if self.by_id.remove_if(&key, |_, f| std::ptr::eq(Arc::as_ptr(f), flight)).is_some() {
             self.n_flights.fetch_sub(1, Ordering::AcqRel);
         }
         if let Some(map) = map {
-            if let Some(map_flights) = self.by_map.get(&map.created()).map(|f| f.value().clone()) {
+            if let Some(map_flights) = self.by_map.get(&map.key()).map(|f| f.value().clone()) {
                 map_flights.members().by_id.remove(flight.id());
             }
         }
@@ -419,4 +448,11 @@ impl Flights {
             }
         }
     }
+}
+
+/// The write that drops `tenant`'s stored flight `id`.
+fn ended(storage: &Storage, tenant: &Tenant, id: &str) -> Write {
+    let mut w = storage.write(tenant);
+    w.end_flight(id);
+    w
 }

@@ -25,6 +25,7 @@ use super::planning::PlanSetup;
 use super::status::ServiceError;
 use super::storage::{FlightPlanning, FlightRecord, LoadedFlight, Storage};
 use super::store::{MapSession, MapVersion, ObstacleEdit, Store};
+use super::tenant::Tenant;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -76,6 +77,8 @@ struct Inner {
 
 /// A flight and its event channel.
 pub struct FlightSession {
+    /// The tenant of the flight's map, which is the flight's.
+    tenant: Tenant,
     id: String,
     map_id: String,
     /// The map session's creation number (see [`FlightRecord::map_created`]).
@@ -166,6 +169,7 @@ impl FlightSession {
         storage: Arc<Storage>,
     ) -> Arc<FlightSession> {
         Arc::new(FlightSession {
+            tenant: map.tenant().clone(),
             id,
             map_id: map.id().to_string(),
             map_created: map.created(),
@@ -203,7 +207,7 @@ impl FlightSession {
         feed: Arc<MapFeed>,
         storage: Arc<Storage>,
     ) -> Result<Arc<FlightSession>, ServiceError> {
-        let LoadedFlight { id, record, known } = loaded;
+        let LoadedFlight { tenant, id, record, known } = loaded;
         let world = map.latest();
         let known_map = Map { obstacles: known, ..world.map().clone() };
         let cancel = Arc::new(AtomicBool::new(false));
@@ -216,6 +220,7 @@ impl FlightSession {
             FlightParams { stig: record.planning.stig.clone(), smoothing: record.planning.smoothing, budget };
         let flight = Flight::resume(known_map, record.raw_path, params)?;
         Ok(Arc::new(FlightSession {
+            tenant,
             id,
             map_id: record.map_id,
             map_created: record.map_created,
@@ -281,7 +286,7 @@ impl FlightSession {
         let mut inner = self.lock();
         let ev = self.sync_locked(&mut inner, map, None, &[])?;
         if ev.is_some() {
-            let mut w = self.storage.write();
+            let mut w = self.storage.write(&self.tenant);
             self.save(&mut inner, &mut w, false);
             self.storage.commit(w)?;
             inner.known_dirty = false;
@@ -302,6 +307,10 @@ impl FlightSession {
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    pub fn tenant(&self) -> &Tenant {
+        &self.tenant
     }
 
     pub fn id(&self) -> &str {
@@ -420,7 +429,7 @@ impl FlightSession {
         };
         let before = inner.clone();
         let ev = self.sync_locked(&mut inner, map, position, &own)?;
-        let mut w = self.storage.write();
+        let mut w = self.storage.write(&self.tenant);
         self.save(&mut inner, &mut w, false);
         gate.record(&mut w);
         if let Err(e) = self.storage.commit(w) {

@@ -14,8 +14,8 @@
 //!         watch -> convert                      convert, plan_cache
 //! domain  fleet -> flights -> feed -> event_log; feed, flights -> events
 //!         events -> planning;  fleet, flights -> store
-//! base    status, config, auth, tls, deadline, page, cpu, request_ids, storage
-//!         (used from any layer)
+//! base    status, config, auth, tls, deadline, page, cpu, request_ids, storage,
+//!         tenant (used from any layer)
 //! ```
 //!
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
@@ -47,6 +47,8 @@
 //!   their retries (AIP-155), within a time window and a byte budget.
 //! - [`storage`]: the durable state (maps as deltas, flights, request ids)
 //!   behind one key-value interface; redb on disk, or memory.
+//! - [`tenant`]: whose resources a request sees: the `(tenant, id)` keys
+//!   of every registry, and the per-tenant counters of server-picked ids.
 //! - [`page`]: pagination of the List RPCs (page size, page tokens).
 //! - [`status`]: the service's errors and the one mapping to gRPC codes.
 //! - [`deadline`]: `grpc-timeout` and client cancellation as planner budget,
@@ -75,6 +77,7 @@ pub mod server;
 pub mod status;
 pub mod storage;
 pub mod store;
+pub mod tenant;
 pub mod tls;
 pub mod watch;
 

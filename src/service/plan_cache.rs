@@ -50,11 +50,14 @@ impl PlanCache {
         PlanCache { budget_bytes, inner: Mutex::new(Inner::default()) }
     }
 
-    /// The key of `request` on version `version` of the session `session`
-    /// (a number no other session of this server has had).
-    pub fn key(session: u64, version: u64, request: &pb::PlanPathRequest) -> Vec<u8> {
+    /// The key of `request` on version `version` of `tenant`'s session
+    /// `session` (a number no other session of the tenant has had).
+    pub fn key(tenant: &str, session: u64, version: u64, request: &pb::PlanPathRequest) -> Vec<u8> {
         let what = pb::PlanPathRequest { target: None, version: 0, ..request.clone() };
-        let mut key = Vec::with_capacity(16 + what.encoded_len());
+        let mut key = Vec::with_capacity(tenant.len() + 17 + what.encoded_len());
+        // A tenant holds no 0 byte: the end of the tenant is unambiguous.
+        key.extend_from_slice(tenant.as_bytes());
+        key.push(0);
         key.extend_from_slice(&session.to_le_bytes());
         key.extend_from_slice(&version.to_le_bytes());
         what.encode(&mut key).expect("a Vec grows as needed");
@@ -135,27 +138,29 @@ mod tests {
 
     #[test]
     fn the_key_separates_sessions_versions_and_requests_but_not_the_target() {
-        let k = PlanCache::key(1, 2, &request(0.0));
-        assert_ne!(k, PlanCache::key(2, 2, &request(0.0)), "a re-created map is a new session");
-        assert_ne!(k, PlanCache::key(1, 3, &request(0.0)));
-        assert_ne!(k, PlanCache::key(1, 2, &request(1e-12)));
+        let k = PlanCache::key("t", 1, 2, &request(0.0));
+        assert_ne!(k, PlanCache::key("t", 2, 2, &request(0.0)), "a re-created map is a new session");
+        assert_ne!(k, PlanCache::key("u", 1, 2, &request(0.0)), "another tenant's map is another session");
+        assert_ne!(k, PlanCache::key("t", 1, 3, &request(0.0)));
+        assert_ne!(k, PlanCache::key("t", 1, 2, &request(1e-12)));
         let mut smoothed_off = request(0.0);
         smoothed_off.options = Some(pb::PlanOptions { smoothing: Some(false), ..Default::default() });
-        assert_ne!(k, PlanCache::key(1, 2, &smoothed_off));
+        assert_ne!(k, PlanCache::key("t", 1, 2, &smoothed_off));
         // The key already names the version: "latest" and "version 2" of
         // the same session share the entry.
         let mut pinned = request(0.0);
         pinned.version = 2;
-        assert_eq!(k, PlanCache::key(1, 2, &pinned));
+        assert_eq!(k, PlanCache::key("t", 1, 2, &pinned));
     }
 
     #[test]
     fn hits_what_was_stored_and_evicts_oldest_first_within_the_budget() {
         // Non-zero coordinates, so every key has the same length.
-        let one =
-            2 * answer(10).encoded_len() + PlanCache::key(1, 1, &request(1.0)).len() + ENTRY_OVERHEAD_BYTES;
+        let one = 2 * answer(10).encoded_len()
+            + PlanCache::key("t", 1, 1, &request(1.0)).len()
+            + ENTRY_OVERHEAD_BYTES;
         let cache = PlanCache::new(3 * one);
-        let keys: Vec<_> = (1..=4).map(|i| PlanCache::key(1, 1, &request(i as f64))).collect();
+        let keys: Vec<_> = (1..=4).map(|i| PlanCache::key("t", 1, 1, &request(i as f64))).collect();
         for k in &keys[..3] {
             cache.insert(k.clone(), answer(10));
         }
@@ -166,14 +171,14 @@ mod tests {
         assert!(keys[1..].iter().all(|k| cache.get(k).is_some()));
         assert_eq!(cache.usage(), (3, 3 * one));
         // Too big for the whole budget: not stored, nothing evicted.
-        cache.insert(PlanCache::key(9, 9, &request(0.0)), answer(10_000));
+        cache.insert(PlanCache::key("t", 9, 9, &request(0.0)), answer(10_000));
         assert_eq!(cache.usage(), (3, 3 * one));
     }
 
     #[test]
     fn a_zero_budget_disables_it() {
         let cache = PlanCache::new(0);
-        let k = PlanCache::key(1, 1, &request(0.0));
+        let k = PlanCache::key("t", 1, 1, &request(0.0));
         cache.insert(k.clone(), answer(1));
         assert!(cache.get(&k).is_none());
         assert_eq!(cache.usage(), (0, 0));

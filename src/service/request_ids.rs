@@ -3,6 +3,10 @@
 //! the same `request_id` and gets the first answer again instead of an
 //! ALREADY_EXISTS or FAILED_PRECONDITION, without the write happening twice.
 //!
+//! Ids are per tenant: the log is keyed by `(tenant, id)`, so another
+//! tenant's use of an id is a fresh request, never a replay of this
+//! tenant's answer nor a refusal that would tell the id is in use.
+//!
 //! The log remembers, per id, a fingerprint of the request (the RPC and the
 //! request's encoding without its id) and the encoded answer. Only answers
 //! are remembered: a write that failed changed nothing (see
@@ -24,7 +28,8 @@
 
 use super::deadline::RequestKey;
 use super::status::ServiceError;
-use super::storage::{LoadedRequest, Storage};
+use super::storage::{LoadedRequest, Storage, Write};
+use super::tenant::{Scoped, Tenant};
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime};
@@ -75,17 +80,19 @@ pub struct RequestIds {
     storage: Arc<Storage>,
 }
 
+/// Ids are per tenant: `(tenant, id)` keys, so one tenant's id never
+/// answers, refuses or reveals another's.
 #[derive(Default)]
 struct Inner {
-    entries: HashMap<String, Entry>,
+    entries: HashMap<Scoped, Entry>,
     /// Ids with an answer, oldest answer first, with the serial of the
     /// entry they were pushed for.
-    order: VecDeque<(String, u64)>,
+    order: VecDeque<(Scoped, u64)>,
     bytes: usize,
     next_serial: u64,
     /// Ids that left the log and are still in the store: deleted with the
     /// next answer saved.
-    forgotten: Vec<String>,
+    forgotten: Vec<Scoped>,
 }
 
 struct Entry {
@@ -113,7 +120,7 @@ pub enum Begin {
 /// The right to answer one id. Dropped without [`Ticket::finish`] (the write
 /// failed), it forgets the id, so a retry runs again.
 pub struct Ticket {
-    held: Option<(Arc<RequestIds>, String, u64)>,
+    held: Option<(Arc<RequestIds>, Scoped, u64)>,
     key: Option<Arc<RequestKey>>,
 }
 
@@ -131,10 +138,11 @@ impl RequestIds {
         let (now, now_ms) = (Instant::now(), unix_ms());
         let mut inner = self.lock();
         for r in loaded {
+            let key = (r.tenant, r.id);
             let age = Duration::from_millis(now_ms.saturating_sub(r.at_unix_ms));
-            let size = charge(&r.id, r.answer.as_deref().unwrap_or_default());
+            let size = charge(&key.1, r.answer.as_deref().unwrap_or_default());
             if age >= self.ttl || size > self.budget_bytes {
-                inner.forgotten.push(r.id);
+                inner.forgotten.push(key);
                 continue;
             }
             while inner.bytes + size > self.budget_bytes && !inner.order.is_empty() {
@@ -148,33 +156,38 @@ impl RequestIds {
             inner.next_serial += 1;
             let at = now.checked_sub(age).unwrap_or(now);
             inner.entries.insert(
-                r.id.clone(),
+                key.clone(),
                 Entry { fingerprint: r.fingerprint, serial, answer: Some((answer, at)) },
             );
             inner.bytes += size;
-            inner.order.push_back((r.id, serial));
+            inner.order.push_back((key, serial));
         }
         let forgotten = std::mem::take(&mut inner.forgotten);
         drop(inner);
-        let mut w = self.storage.write();
-        for id in &forgotten {
-            w.forget_request(id);
-        }
+        let mut w = self.storage.write(&Tenant::default_tenant());
+        forget_all(&self.storage, &mut w, forgotten);
         if let Err(e) = self.storage.commit(w) {
             tracing::warn!(error = %e, "could not drop expired request ids from the store");
         }
     }
 
-    /// Looks `id` up for a request whose fingerprint is `fingerprint`. An
-    /// empty id is no id: the request runs and nothing is remembered.
-    pub fn begin(self: &Arc<Self>, id: &str, fingerprint: u64) -> Result<Begin, ServiceError> {
+    /// Looks `tenant`'s `id` up for a request whose fingerprint is
+    /// `fingerprint`. An empty id is no id: the request runs and nothing is
+    /// remembered.
+    pub fn begin(
+        self: &Arc<Self>,
+        tenant: &Tenant,
+        id: &str,
+        fingerprint: u64,
+    ) -> Result<Begin, ServiceError> {
         if id.is_empty() {
             return Ok(Begin::Fresh(Ticket { held: None, key: None }));
         }
         validate_request_id(id)?;
+        let scoped = tenant.key(id);
         let mut inner = self.lock();
         inner.expire(Instant::now(), self.ttl);
-        if let Some(e) = inner.entries.get(id) {
+        if let Some(e) = inner.entries.get(&scoped) {
             if e.fingerprint != fingerprint {
                 // Wrong whatever the server's state: the client reused an
                 // id for another request (INVALID_ARGUMENT, not
@@ -197,9 +210,9 @@ impl RequestIds {
         }
         let serial = inner.next_serial;
         inner.next_serial += 1;
-        inner.entries.insert(id.to_string(), Entry { fingerprint, serial, answer: None });
+        inner.entries.insert(scoped.clone(), Entry { fingerprint, serial, answer: None });
         let key = Arc::new(RequestKey { id: id.to_string(), fingerprint, at_unix_ms: unix_ms() });
-        Ok(Begin::Fresh(Ticket { held: Some((self.clone(), id.to_string(), serial)), key: Some(key) }))
+        Ok(Begin::Fresh(Ticket { held: Some((self.clone(), scoped, serial)), key: Some(key) }))
     }
 
     /// Ids remembered and the bytes they are charged.
@@ -238,7 +251,7 @@ impl Inner {
                     Answer::Given(a) => a,
                     Answer::Lost => &[][..],
                 };
-                self.bytes -= charge(&id, bytes);
+                self.bytes -= charge(&id.1, bytes);
                 self.forgotten.push(id);
             }
         }
@@ -247,6 +260,15 @@ impl Inner {
 
 fn charge(id: &str, answer: &[u8]) -> usize {
     id.len() + answer.len() + ENTRY_OVERHEAD_BYTES
+}
+
+/// Adds the deletion of every `forgotten` id, each in its tenant, to `w`.
+fn forget_all(storage: &Storage, w: &mut Write, forgotten: Vec<Scoped>) {
+    for (tenant, id) in forgotten {
+        let mut gone = storage.write(&tenant);
+        gone.forget_request(&id);
+        w.join(gone);
+    }
 }
 
 impl Ticket {
@@ -262,26 +284,25 @@ impl Ticket {
         let (log, id, serial) = self.held.take()?;
         let key = self.key.take()?;
         let mut inner = log.lock();
-        let size = charge(&id, &answer);
-        let mut w = log.storage.write();
+        let size = charge(&id.1, &answer);
+        let mut w = log.storage.write(&id.0);
         if size > log.budget_bytes {
             inner.entries.remove(&id);
-            w.forget_request(&id);
+            w.forget_request(&id.1);
         } else {
             while inner.bytes + size > log.budget_bytes && !inner.order.is_empty() {
                 inner.evict_front();
             }
-            w.request(&id, key.fingerprint, key.at_unix_ms, Some(&answer));
+            w.request(&id.1, key.fingerprint, key.at_unix_ms, Some(&answer));
             if let Some(e) = inner.entries.get_mut(&id).filter(|e| e.serial == serial) {
                 e.answer = Some((Answer::Given(answer.into()), Instant::now()));
                 inner.bytes += size;
                 inner.order.push_back((id, serial));
             }
         }
-        for gone in std::mem::take(&mut inner.forgotten) {
-            w.forget_request(&gone);
-        }
+        let forgotten = std::mem::take(&mut inner.forgotten);
         drop(inner);
+        forget_all(&log.storage, &mut w, forgotten);
         Some(Saving { storage: log.storage.clone(), write: w })
     }
 }
@@ -289,7 +310,7 @@ impl Ticket {
 /// An answer (and evictions) to save to the store.
 pub struct Saving {
     storage: Arc<Storage>,
-    write: super::storage::Write,
+    write: Write,
 }
 
 impl Saving {
@@ -320,6 +341,22 @@ mod tests {
 
     fn storage() -> Arc<Storage> {
         Arc::new(Storage::open(&StoreChoice::Memory).unwrap())
+    }
+
+    fn tenant() -> Tenant {
+        Tenant::default_tenant()
+    }
+
+    #[test]
+    fn each_tenant_has_its_own_ids() {
+        let log = Arc::new(RequestIds::new(Duration::from_secs(600), 1 << 20, storage()));
+        let (a, b) = (Tenant::new("a"), Tenant::new("b"));
+        fresh(log.begin(&a, "r", 1)).finish(b"a's".to_vec());
+        // b's id "r" is a fresh write, even with another fingerprint.
+        fresh(log.begin(&b, "r", 2)).finish(b"b's".to_vec());
+        assert_eq!(replay(log.begin(&a, "r", 1)), b"a's");
+        assert_eq!(replay(log.begin(&b, "r", 2)), b"b's");
+        assert_eq!(log.begin(&a, "r", 2).err().map(|e| e.code()), Some(tonic::Code::InvalidArgument));
     }
 
     #[test]
@@ -358,19 +395,19 @@ mod tests {
     #[test]
     fn an_answered_id_replays_a_failed_one_runs_again_a_reused_one_is_refused() {
         let log = Arc::new(RequestIds::new(Duration::from_secs(600), 1 << 20, storage()));
-        let t = fresh(log.begin("a", 1));
-        assert_eq!(log.begin("a", 1).err(), Some(ServiceError::InProgress));
+        let t = fresh(log.begin(&tenant(), "a", 1));
+        assert_eq!(log.begin(&tenant(), "a", 1).err(), Some(ServiceError::InProgress));
         t.finish(b"first".to_vec());
-        assert_eq!(replay(log.begin("a", 1)), b"first");
-        let other = log.begin("a", 2).err().unwrap();
+        assert_eq!(replay(log.begin(&tenant(), "a", 1)), b"first");
+        let other = log.begin(&tenant(), "a", 2).err().unwrap();
         assert_eq!(other.code(), tonic::Code::InvalidArgument);
         assert!(other.to_string().starts_with("request_id:"), "{other}");
         // A failure forgets the id.
-        drop(fresh(log.begin("b", 1)));
-        fresh(log.begin("b", 1)).finish(b"second".to_vec());
-        assert_eq!(replay(log.begin("b", 1)), b"second");
+        drop(fresh(log.begin(&tenant(), "b", 1)));
+        fresh(log.begin(&tenant(), "b", 1)).finish(b"second".to_vec());
+        assert_eq!(replay(log.begin(&tenant(), "b", 1)), b"second");
         // No id: nothing remembered.
-        fresh(log.begin("", 1)).finish(b"x".to_vec());
+        fresh(log.begin(&tenant(), "", 1)).finish(b"x".to_vec());
         assert_eq!(log.usage().0, 2);
     }
 
@@ -378,11 +415,11 @@ mod tests {
     fn ids_are_checked() {
         let log = Arc::new(RequestIds::new(Duration::from_secs(1), 1 << 20, storage()));
         for bad in ["x".repeat(129), "a\nb".to_string(), "\u{7f}".to_string()] {
-            let e = log.begin(&bad, 1).err().expect("refused");
+            let e = log.begin(&tenant(), &bad, 1).err().expect("refused");
             assert_eq!(e.code(), tonic::Code::InvalidArgument);
             assert!(!e.to_string().contains(&bad), "the message does not echo the id: {e}");
         }
-        assert!(log.begin(&"é".repeat(64), 1).is_ok(), "128 bytes of UTF-8");
+        assert!(log.begin(&tenant(), &"é".repeat(64), 1).is_ok(), "128 bytes of UTF-8");
     }
 
     #[test]
@@ -390,17 +427,17 @@ mod tests {
         let one = charge("id-0", &[0; 100]);
         let log = Arc::new(RequestIds::new(Duration::from_secs(600), 3 * one, storage()));
         for i in 0..5 {
-            fresh(log.begin(&format!("id-{i}"), 1)).finish(vec![0; 100]);
+            fresh(log.begin(&tenant(), &format!("id-{i}"), 1)).finish(vec![0; 100]);
         }
         assert_eq!(log.usage(), (3, 3 * one), "the oldest answers made room");
-        assert!(matches!(log.begin("id-0", 1), Ok(Begin::Fresh(_))), "id-0 was forgotten");
-        assert_eq!(replay(log.begin("id-4", 1)), vec![0; 100]);
+        assert!(matches!(log.begin(&tenant(), "id-0", 1), Ok(Begin::Fresh(_))), "id-0 was forgotten");
+        assert_eq!(replay(log.begin(&tenant(), "id-4", 1)), vec![0; 100]);
         // An answer bigger than the whole budget is not kept.
-        fresh(log.begin("huge", 1)).finish(vec![0; 10 * one]);
-        assert!(matches!(log.begin("huge", 1), Ok(Begin::Fresh(_))));
+        fresh(log.begin(&tenant(), "huge", 1)).finish(vec![0; 10 * one]);
+        assert!(matches!(log.begin(&tenant(), "huge", 1), Ok(Begin::Fresh(_))));
 
         let log = Arc::new(RequestIds::new(Duration::ZERO, 1 << 20, storage()));
-        fresh(log.begin("old", 1)).finish(b"x".to_vec());
-        assert!(matches!(log.begin("old", 1), Ok(Begin::Fresh(_))), "expired after the ttl");
+        fresh(log.begin(&tenant(), "old", 1)).finish(b"x".to_vec());
+        assert!(matches!(log.begin(&tenant(), "old", 1), Ok(Begin::Fresh(_))), "expired after the ttl");
     }
 }

@@ -25,8 +25,9 @@ use super::config::ServiceConfig;
 use super::deadline::CommitGate;
 use super::status::{Limit, ServiceError};
 use super::storage::{LoadedMap, Storage};
+use super::tenant::{Counters, Scoped, Tenant};
 use dashmap::DashMap;
-use std::collections::{HashMap, VecDeque};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 use tig_core::dynamic::ObstacleChange;
@@ -124,10 +125,11 @@ impl ObstacleEdit {
 
 /// One map session.
 pub struct MapSession {
+    tenant: Tenant,
     id: String,
-    /// Creation order, for listings (and their page tokens); no other
-    /// session of this server has the same number, so it also tells a
-    /// re-created map from the old one.
+    /// Creation order within the tenant, for listings (and their page
+    /// tokens); no other session of the tenant has had the same number, so
+    /// it also tells a re-created map from the old one.
     created: u64,
     /// Held by a writer for its whole read-modify-write.
     writer: Mutex<()>,
@@ -148,8 +150,18 @@ pub struct MapSession {
 }
 
 impl MapSession {
+    pub fn tenant(&self) -> &Tenant {
+        &self.tenant
+    }
+
     pub fn id(&self) -> &str {
         &self.id
+    }
+
+    /// The session's key: no other session of this server has the same
+    /// (see `created`).
+    pub fn key(&self) -> (Tenant, u64) {
+        (self.tenant.clone(), self.created)
     }
 
     /// Where the map's event sequence goes on after a restart (see the field).
@@ -157,7 +169,7 @@ impl MapSession {
         self.restored_seq
     }
 
-    /// Creation order, unique per server (see the field).
+    /// Creation order, unique per tenant (see the field).
     pub fn created(&self) -> u64 {
         self.created
     }
@@ -210,12 +222,13 @@ pub struct Store {
     config: ServiceConfig,
     /// Every write commits here before it is visible or answered.
     storage: Arc<Storage>,
-    maps: DashMap<String, Arc<MapSession>>,
+    maps: DashMap<Scoped, Arc<MapSession>>,
     /// Maps created and not deleted, counted before insertion so that
     /// concurrent creates cannot overshoot the limit.
     n_maps: AtomicUsize,
-    next_map: AtomicU64,
-    next_created: AtomicU64,
+    /// The `N` of the next `map-N` id the server picks, per tenant.
+    next_map: Counters,
+    next_created: Counters,
 }
 
 impl Store {
@@ -225,8 +238,8 @@ impl Store {
             storage,
             maps: DashMap::new(),
             n_maps: AtomicUsize::new(0),
-            next_map: AtomicU64::new(1),
-            next_created: AtomicU64::new(0),
+            next_map: Counters::new(1),
+            next_created: Counters::new(0),
         }
     }
 
@@ -241,7 +254,11 @@ impl Store {
     /// Rebuilds the sessions of maps loaded from the store: each at its
     /// latest version, with the last `max_versions` versions retained. CPU:
     /// builds one scene per retained version.
-    pub fn restore(&self, maps: Vec<LoadedMap>, next_created: u64) -> Result<(), ServiceError> {
+    pub fn restore(
+        &self,
+        maps: Vec<LoadedMap>,
+        next_created: &BTreeMap<Tenant, u64>,
+    ) -> Result<(), ServiceError> {
         let keep = self.config.max_versions.max(1) as u64;
         for loaded in maps {
             let head = loaded.base_version + loaded.deltas.len() as u64;
@@ -276,6 +293,7 @@ impl Store {
                 ServiceError::Internal(format!("map {} restored without a version", loaded.id))
             })?;
             let session = Arc::new(MapSession {
+                tenant: loaded.tenant.clone(),
                 id: loaded.id.clone(),
                 created: loaded.created,
                 writer: Mutex::new(()),
@@ -287,17 +305,21 @@ impl Store {
                 restored_seq: Some(loaded.feed_mark),
             });
             self.n_maps.fetch_add(1, Ordering::Relaxed);
-            self.maps.insert(loaded.id, session);
+            self.next_created.raise(&loaded.tenant, loaded.created + 1);
+            self.maps.insert((loaded.tenant, loaded.id), session);
         }
-        self.next_created.fetch_max(next_created, Ordering::Relaxed);
+        for (tenant, &next) in next_created {
+            self.next_created.raise(tenant, next);
+        }
         Ok(())
     }
 
-    /// Validates `map` and stores it as version 1, if `gate` still lets it
-    /// commit once the scene is built. Empty `map_id` picks `map-N`. CPU:
-    /// builds the scene.
+    /// Validates `map` and stores it as `tenant`'s version 1, if `gate`
+    /// still lets it commit once the scene is built. Empty `map_id` picks
+    /// `map-N`, counting `tenant`'s ids only. CPU: builds the scene.
     pub fn create_map(
         &self,
+        tenant: &Tenant,
         map_id: &str,
         map: Map,
         gate: &CommitGate,
@@ -311,8 +333,8 @@ impl Store {
         Limit::Maps.reserve(&self.n_maps, self.config.max_maps)?;
         let id = if map_id.is_empty() {
             loop {
-                let id = format!("map-{}", self.next_map.fetch_add(1, Ordering::Relaxed));
-                if !self.maps.contains_key(&id) {
+                let id = format!("map-{}", self.next_map.take(tenant));
+                if !self.maps.contains_key(&tenant.key(&id)) {
                     break id;
                 }
             }
@@ -321,8 +343,9 @@ impl Store {
         };
         let first = Arc::new(MapVersion::new(&id, 1, scene, Vec::new()));
         let session = Arc::new(MapSession {
+            tenant: tenant.clone(),
             id: id.clone(),
-            created: self.next_created.fetch_add(1, Ordering::Relaxed),
+            created: self.next_created.take(tenant),
             writer: Mutex::new(()),
             history: RwLock::new(VecDeque::from([first.clone()])),
             latest: RwLock::new(first),
@@ -331,7 +354,7 @@ impl Store {
             stored_base: AtomicU64::new(1),
             restored_seq: None,
         });
-        match self.maps.entry(id.clone()) {
+        match self.maps.entry(tenant.key(&id)) {
             dashmap::Entry::Occupied(_) => {
                 self.n_maps.fetch_sub(1, Ordering::Relaxed);
                 Err(ServiceError::AlreadyExists { kind: "map", id })
@@ -341,7 +364,7 @@ impl Store {
                 // gave up while the scene was built gets no map.
                 // Durable before it is visible: the entry's lock keeps the id
                 // reserved while the store commits.
-                let mut w = self.storage.write();
+                let mut w = self.storage.write(tenant);
                 w.create_map(&id, session.created, session.latest().map());
                 gate.record(&mut w);
                 if let Err(e) = gate.commit().and_then(|()| Ok(self.storage.commit(w)?)) {
@@ -354,30 +377,38 @@ impl Store {
         }
     }
 
-    /// The map session `map_id`; an id that breaks the id rule is
-    /// INVALID_ARGUMENT (so no message echoes an unbounded id).
-    pub fn map(&self, map_id: &str) -> Result<Arc<MapSession>, ServiceError> {
+    /// `tenant`'s map session `map_id`; an id that breaks the id rule is
+    /// INVALID_ARGUMENT (so no message echoes an unbounded id). Another
+    /// tenant's map of that id is not found, as an id nobody used.
+    pub fn map(&self, tenant: &Tenant, map_id: &str) -> Result<Arc<MapSession>, ServiceError> {
         validate_id("map_id", map_id)?;
-        let found = self.maps.get(map_id).map(|s| s.value().clone());
+        let found = self.maps.get(&tenant.key(map_id)).map(|s| s.value().clone());
         found.ok_or_else(|| ServiceError::not_found("map", map_id))
     }
 
-    /// Every map, in creation order.
-    pub fn list_maps(&self) -> Vec<Arc<MapSession>> {
-        let mut all: Vec<Arc<MapSession>> = self.maps.iter().map(|e| e.value().clone()).collect();
+    /// `tenant`'s maps, in creation order.
+    pub fn list_maps(&self, tenant: &Tenant) -> Vec<Arc<MapSession>> {
+        let mut all: Vec<Arc<MapSession>> =
+            self.maps.iter().filter(|e| e.key().0 == *tenant).map(|e| e.value().clone()).collect();
         all.sort_by_key(|s| s.created);
         all
+    }
+
+    /// Every tenant's maps, in no order (to start their workers).
+    pub fn all_maps(&self) -> Vec<Arc<MapSession>> {
+        self.maps.iter().map(|e| e.value().clone()).collect()
     }
 
     /// Removes the map (if still at `expected`) and marks it deleted; the
     /// caller ends its flights.
     pub fn delete_map(
         &self,
+        tenant: &Tenant,
         map_id: &str,
         expected: Option<u64>,
         gate: &CommitGate,
     ) -> Result<Arc<MapSession>, ServiceError> {
-        let session = self.map(map_id)?;
+        let session = self.map(tenant, map_id)?;
         // Under the writer lock no update can slip in between the version
         // check and the removal.
         let writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
@@ -390,11 +421,11 @@ impl Store {
             return Err(ServiceError::VersionMismatch { map_id: map_id.to_string(), expected, actual });
         }
         gate.commit()?;
-        let mut w = self.storage.write();
+        let mut w = self.storage.write(tenant);
         w.delete_map(map_id);
         gate.record(&mut w);
         self.storage.commit(w)?;
-        if self.maps.remove_if(map_id, |_, s| Arc::ptr_eq(s, &session)).is_none() {
+        if self.maps.remove_if(&tenant.key(map_id), |_, s| Arc::ptr_eq(s, &session)).is_none() {
             return Err(ServiceError::not_found("map", map_id));
         }
         self.n_maps.fetch_sub(1, Ordering::Relaxed);
@@ -440,7 +471,7 @@ impl Store {
         // The commit point, under the writer lock: a caller that gave up
         // while the scene was built leaves the map at its version.
         gate.commit()?;
-        let mut w = self.storage.write();
+        let mut w = self.storage.write(&session.tenant);
         let core_changes: Vec<ObstacleChange> = changes.iter().map(|e| e.change.clone()).collect();
         w.append_version(&session.id, next.version, &core_changes);
         // Retention: once twice the retained versions are stored as deltas,
@@ -549,7 +580,7 @@ mod tests {
             clearance: Clearance::default(),
             obstacles: vec![obstacle(1, 20.0)],
         };
-        let session = store.create_map("m", map, &CommitGate::open()).unwrap();
+        let session = store.create_map(&Tenant::default_tenant(), "m", map, &CommitGate::open()).unwrap();
         let apply =
             |edits: &[ObstacleEdit]| store.update_obstacles(&session, None, edits, &CommitGate::open());
         let taken = apply(&[ObstacleEdit::add(obstacle(1, 30.0))]).unwrap_err();

@@ -67,11 +67,11 @@ async fn jwt_server(keys: &Keys) -> Server {
 }
 
 /// Adds the bearer token to each call.
-type AddToken = Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send>;
-type Authed = PlannerServiceClient<tonic::service::interceptor::InterceptedService<Channel, AddToken>>;
+pub type AddToken = Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send>;
+pub type Authed = PlannerServiceClient<tonic::service::interceptor::InterceptedService<Channel, AddToken>>;
 
 /// A client that sends `token` (none when `None`) with every call.
-async fn client(server: &Server, token: Option<String>) -> Authed {
+pub async fn client(server: &Server, token: Option<String>) -> Authed {
     let channel =
         tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
     let add: AddToken = Box::new(move |mut r: tonic::Request<()>| {
@@ -85,7 +85,7 @@ async fn client(server: &Server, token: Option<String>) -> Authed {
 
 /// Makes `rpc` with a minimal request; the status it got (OK for a stream
 /// that opened).
-async fn call(c: &mut Authed, rpc: Rpc) -> Result<(), tonic::Status> {
+pub async fn call(c: &mut Authed, rpc: Rpc) -> Result<(), tonic::Status> {
     let map = || "m".to_string();
     match rpc {
         Rpc::CreateMap => c

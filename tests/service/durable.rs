@@ -34,7 +34,7 @@ impl Drop for TempDir {
 
 /// Waits until the last server on `store` has let go of it: in one process
 /// the redb file's lock lasts as long as the last task holding the store.
-async fn released(store: &StoreChoice) {
+pub async fn released(store: &StoreChoice) {
     for _ in 0..200 {
         match tig_planner::service::storage::Storage::open(store) {
             Err(StorageError::Locked(_)) => tokio::time::sleep(std::time::Duration::from_millis(25)).await,

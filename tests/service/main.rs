@@ -28,6 +28,7 @@ mod lifecycle;
 mod maps;
 mod planning;
 mod release;
+mod tenants;
 mod tls;
 mod watch;
 mod writes;

@@ -161,6 +161,11 @@ pub fn core_points(ps: &[pb::Point]) -> Vec<Point> {
 pub async fn scene_at(client: &mut Client, map_id: &str, version: u64) -> Scene {
     let m = client.get_map(pb::GetMapRequest { map_id: map_id.into(), version }).await.unwrap().into_inner();
     assert_eq!(m.version, version);
+    scene_of(m)
+}
+
+/// The scene of a GetMap answer.
+pub fn scene_of(m: pb::Map) -> Scene {
     let spec = m.spec.unwrap();
     let b = spec.bounds.unwrap();
     let obstacles = spec

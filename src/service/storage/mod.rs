@@ -22,6 +22,14 @@
 //! | `(tenant, request, id)` | a write's `request_id`: fingerprint, time and (once built) the answer |
 //! | `(tenant, meta, name)` | counters that must not go back after a restart |
 //!
+//! Every key but the schema's starts with a tenant, so a tenant's records
+//! never meet another's of the same id: a [`Write`] names one tenant's
+//! records ([`Storage::write`]; [`Write::join`] merges writes of several
+//! into one transaction), and [`Storage::load`] returns every tenant's,
+//! each record tagged with its tenant. A store written before tenants were
+//! kept apart wrote everything under [`DEFAULT_TENANT`], so its data is
+//! tenant `default`'s, with no migration.
+//!
 //! Invariants: a map's versions are contiguous (the deltas after its base
 //! are exactly `base + 1 ..= head`, checked at every load); an update is one
 //! transaction whose check is "head is still `version - 1`", so two writers
@@ -39,8 +47,10 @@ pub mod keys;
 pub mod memory;
 pub mod redb;
 
+use super::tenant::Tenant;
 use keys::Kind;
 use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::sync::Arc;
 use tig_core::dynamic::{Mode, ObstacleChange};
@@ -52,8 +62,7 @@ use tig_core::smoothing::SmoothParams;
 /// The layout this build writes and reads.
 pub const SCHEMA_VERSION: u32 = 1;
 
-/// The tenant of a single-tenant server.
-pub const DEFAULT_TENANT: &str = "default";
+pub use super::tenant::DEFAULT_TENANT;
 
 /// Why the store could not do what it was asked.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -236,6 +245,7 @@ mod points {
 
 /// A map as loaded: its base version and the changes of every later one.
 pub struct LoadedMap {
+    pub tenant: Tenant,
     pub id: String,
     pub created: u64,
     pub base_version: u64,
@@ -248,12 +258,14 @@ pub struct LoadedMap {
 }
 
 pub struct LoadedFlight {
+    pub tenant: Tenant,
     pub id: String,
     pub record: FlightRecord,
     pub known: Vec<Obstacle>,
 }
 
 pub struct LoadedRequest {
+    pub tenant: Tenant,
     pub id: String,
     pub fingerprint: u64,
     pub at_unix_ms: u64,
@@ -261,20 +273,22 @@ pub struct LoadedRequest {
     pub answer: Option<Vec<u8>>,
 }
 
-/// Everything a server starts from.
+/// Everything a server starts from: every tenant's records, each tagged
+/// with its tenant.
 #[derive(Default)]
 pub struct Loaded {
     pub maps: Vec<LoadedMap>,
     pub flights: Vec<LoadedFlight>,
     pub requests: Vec<LoadedRequest>,
-    pub next_created: u64,
-    pub next_flight: u64,
+    /// Per tenant: the next map creation number.
+    pub next_created: BTreeMap<Tenant, u64>,
+    /// Per tenant: the next number of a server-picked flight id.
+    pub next_flight: BTreeMap<Tenant, u64>,
 }
 
 /// The service's records on a [`Backend`].
 pub struct Storage {
     backend: Arc<dyn Backend>,
-    tenant: String,
     /// Whether the last commit went through (false after an I/O failure or
     /// a full disk): health follows it.
     writable: tokio::sync::watch::Sender<bool>,
@@ -288,11 +302,7 @@ impl Storage {
             StoreChoice::Redb(dir) => Arc::new(redb::RedbBackend::open(dir)?),
             StoreChoice::Backend(b) => b.clone(),
         };
-        let storage = Storage {
-            backend,
-            tenant: DEFAULT_TENANT.to_string(),
-            writable: tokio::sync::watch::channel(true).0,
-        };
+        let storage = Storage { backend, writable: tokio::sync::watch::channel(true).0 };
         storage.check_schema()?;
         Ok(storage)
     }
@@ -325,9 +335,9 @@ impl Storage {
         }
     }
 
-    /// A new write on this store.
-    pub fn write(&self) -> Write {
-        Write { tenant: self.tenant.clone(), txn: Txn::default() }
+    /// A new write of `tenant`'s records on this store.
+    pub fn write(&self, tenant: &Tenant) -> Write {
+        Write { tenant: tenant.clone(), txn: Txn::default() }
     }
 
     /// Commits `w` (nothing to do when it is empty).
@@ -357,38 +367,67 @@ impl Storage {
     /// A small write that tells whether the store can write again.
     pub fn probe(&self) -> Result<(), StorageError> {
         let mut txn = Txn::default();
-        txn.puts.push((keys::key(&self.tenant, Kind::Meta, "probe"), unix_secs().to_be_bytes().to_vec()));
+        // Under the default tenant's counters: a key of the server, read by
+        // no one.
+        txn.puts.push((keys::key(DEFAULT_TENANT, Kind::Meta, "probe"), unix_secs().to_be_bytes().to_vec()));
         self.observe(self.backend.commit(&txn))
     }
 
-    /// Everything stored, checked: versions contiguous, records readable.
+    /// Everything stored, of every tenant, checked: versions contiguous,
+    /// records readable. One scan of the whole store (so one consistent
+    /// read), then each tenant's records from it.
     pub fn load(&self) -> Result<Loaded, StorageError> {
-        let t = &self.tenant;
+        let all: BTreeMap<Vec<u8>, Vec<u8>> = self.backend.scan(b"")?.into_iter().collect();
+        let mut tenants = BTreeSet::new();
+        for k in all.keys() {
+            // The schema key starts with a 0 byte: no tenant's.
+            if let Some(end) = k.iter().position(|&b| b == 0).filter(|&end| end > 0) {
+                let name = std::str::from_utf8(&k[..end]).map_err(|_| StorageError::Corrupt {
+                    file: self.describe(),
+                    detail: format!("{}: the tenant is not UTF-8", keys::show(k)),
+                })?;
+                tenants.insert(name.to_string());
+            }
+        }
+        let mut loaded = Loaded::default();
+        for name in tenants {
+            self.load_tenant(&Snapshot(&all), &Tenant::new(&name), &mut loaded)?;
+        }
+        Ok(loaded)
+    }
+
+    /// Adds `tenant`'s records in `all` to `loaded`.
+    fn load_tenant(
+        &self,
+        all: &Snapshot<'_>,
+        tenant: &Tenant,
+        loaded: &mut Loaded,
+    ) -> Result<(), StorageError> {
+        let t = tenant.as_str();
         let what = self.describe();
         let corrupt = |key: &[u8], detail: String| StorageError::Corrupt {
             file: what.clone(),
             detail: format!("{}: {detail}", keys::show(key)),
         };
-        let mut loaded = Loaded::default();
+        let mut next_created = 0;
         let map_prefix = keys::prefix(t, Kind::Map);
-        for (k, v) in self.backend.scan(&map_prefix)? {
-            let id = keys::id_of(&map_prefix, &k).ok_or_else(|| corrupt(&k, "bad key".into()))?;
-            let rec: MapRecord = serde_json::from_slice(&v).map_err(|e| corrupt(&k, e.to_string()))?;
+        for (k, v) in all.scan(&map_prefix) {
+            let id = keys::id_of(&map_prefix, k).ok_or_else(|| corrupt(k, "bad key".into()))?;
+            let rec: MapRecord = serde_json::from_slice(v).map_err(|e| corrupt(k, e.to_string()))?;
             let head_key = keys::key(t, Kind::Head, &id);
-            let head = self.backend.get(&head_key)?.ok_or_else(|| corrupt(&head_key, "missing".into()))?;
+            let head = all.get(&head_key).ok_or_else(|| corrupt(&head_key, "missing".into()))?;
             let head =
                 u64::from_be_bytes(head.try_into().map_err(|_| corrupt(&head_key, "not 8 bytes".into()))?);
             let delta_prefix = keys::seq_prefix(t, Kind::Delta, &id);
             let mut deltas = Vec::new();
-            for (dk, dv) in self.backend.scan(&delta_prefix)? {
-                let version =
-                    keys::seq_of(&delta_prefix, &dk).ok_or_else(|| corrupt(&dk, "bad key".into()))?;
+            for (dk, dv) in all.scan(&delta_prefix) {
+                let version = keys::seq_of(&delta_prefix, dk).ok_or_else(|| corrupt(dk, "bad key".into()))?;
                 let expected = rec.base_version + 1 + deltas.len() as u64;
                 if version != expected {
-                    return Err(corrupt(&dk, format!("version {version} where {expected} was due")));
+                    return Err(corrupt(dk, format!("version {version} where {expected} was due")));
                 }
                 let changes: Vec<ChangeRecord> =
-                    serde_json::from_slice(&dv).map_err(|e| corrupt(&dk, e.to_string()))?;
+                    serde_json::from_slice(dv).map_err(|e| corrupt(dk, e.to_string()))?;
                 deltas.push((version, changes.into_iter().map(ChangeRecord::into_change).collect()));
             }
             let last = rec.base_version + deltas.len() as u64;
@@ -396,14 +435,15 @@ impl Storage {
                 return Err(corrupt(&head_key, format!("head {head}, stored versions end at {last}")));
             }
             let feed_key = keys::key(t, Kind::Feed, &id);
-            let feed_mark = match self.backend.get(&feed_key)? {
+            let feed_mark = match all.get(&feed_key) {
                 Some(v) => {
                     u64::from_be_bytes(v.try_into().map_err(|_| corrupt(&feed_key, "not 8 bytes".into()))?)
                 }
                 None => 0,
             };
-            loaded.next_created = loaded.next_created.max(rec.created + 1);
+            next_created = u64::max(next_created, rec.created + 1);
             loaded.maps.push(LoadedMap {
+                tenant: tenant.clone(),
                 id,
                 created: rec.created,
                 base_version: rec.base_version,
@@ -413,41 +453,63 @@ impl Storage {
             });
         }
         let flight_prefix = keys::prefix(t, Kind::Flight);
-        for (k, v) in self.backend.scan(&flight_prefix)? {
-            let id = keys::id_of(&flight_prefix, &k).ok_or_else(|| corrupt(&k, "bad key".into()))?;
-            let record: FlightRecord = serde_json::from_slice(&v).map_err(|e| corrupt(&k, e.to_string()))?;
+        for (k, v) in all.scan(&flight_prefix) {
+            let id = keys::id_of(&flight_prefix, k).ok_or_else(|| corrupt(k, "bad key".into()))?;
+            let record: FlightRecord = serde_json::from_slice(v).map_err(|e| corrupt(k, e.to_string()))?;
             let known_key = keys::key(t, Kind::Known, &id);
-            let known = match self.backend.get(&known_key)? {
-                Some(v) => serde_json::from_slice(&v).map_err(|e| corrupt(&known_key, e.to_string()))?,
+            let known = match all.get(&known_key) {
+                Some(v) => serde_json::from_slice(v).map_err(|e| corrupt(&known_key, e.to_string()))?,
                 None => Vec::new(),
             };
-            loaded.flights.push(LoadedFlight { id, record, known });
+            loaded.flights.push(LoadedFlight { tenant: tenant.clone(), id, record, known });
         }
         let request_prefix = keys::prefix(t, Kind::Request);
-        for (k, v) in self.backend.scan(&request_prefix)? {
-            let id = keys::id_of(&request_prefix, &k).ok_or_else(|| corrupt(&k, "bad key".into()))?;
-            let rec: RequestRecord = serde_json::from_slice(&v).map_err(|e| corrupt(&k, e.to_string()))?;
+        for (k, v) in all.scan(&request_prefix) {
+            let id = keys::id_of(&request_prefix, k).ok_or_else(|| corrupt(k, "bad key".into()))?;
+            let rec: RequestRecord = serde_json::from_slice(v).map_err(|e| corrupt(k, e.to_string()))?;
             let answer = rec
                 .answer
-                .map(|h| from_hex(&h).ok_or_else(|| corrupt(&k, "bad answer".into())))
+                .map(|h| from_hex(&h).ok_or_else(|| corrupt(k, "bad answer".into())))
                 .transpose()?;
             loaded.requests.push(LoadedRequest {
+                tenant: tenant.clone(),
                 id,
                 fingerprint: rec.fingerprint,
                 at_unix_ms: rec.at_unix_ms,
                 answer,
             });
         }
-        for (name, slot) in
-            [("next_created", &mut loaded.next_created), ("next_flight", &mut loaded.next_flight)]
-        {
+        let mut next_flight = 0;
+        for (name, slot) in [("next_created", &mut next_created), ("next_flight", &mut next_flight)] {
             let key = keys::key(t, Kind::Meta, name);
-            if let Some(v) = self.backend.get(&key)? {
+            if let Some(v) = all.get(&key) {
                 let n = u64::from_be_bytes(v.try_into().map_err(|_| corrupt(&key, "not 8 bytes".into()))?);
                 *slot = (*slot).max(n);
             }
         }
-        Ok(loaded)
+        loaded.next_created.insert(tenant.clone(), next_created);
+        loaded.next_flight.insert(tenant.clone(), next_flight);
+        Ok(())
+    }
+}
+
+/// The whole store as read by one scan, looked up as the backend would be.
+struct Snapshot<'a>(&'a BTreeMap<Vec<u8>, Vec<u8>>);
+
+impl<'a> Snapshot<'a> {
+    /// Every entry whose key starts with `prefix`, in key order.
+    fn scan<'p>(&self, prefix: &'p [u8]) -> impl Iterator<Item = (&'a [u8], &'a [u8])> + 'p
+    where
+        'a: 'p,
+    {
+        self.0
+            .range(prefix.to_vec()..)
+            .take_while(move |(k, _)| k.starts_with(prefix))
+            .map(|(k, v)| (k.as_slice(), v.as_slice()))
+    }
+
+    fn get(&self, key: &[u8]) -> Option<&'a [u8]> {
+        self.0.get(key).map(Vec::as_slice)
     }
 }
 
@@ -498,14 +560,29 @@ fn from_hex(s: &str) -> Option<Vec<u8>> {
 
 /// The records of one write, committed together by [`Storage::commit`].
 pub struct Write {
-    tenant: String,
+    tenant: Tenant,
     txn: Txn,
 }
 
 impl Write {
+    /// Whose records this write's methods name.
+    pub fn tenant(&self) -> &Tenant {
+        &self.tenant
+    }
+
+    /// Adds `other`'s records (of its own tenant) to this write, to commit
+    /// in one transaction: housekeeping that spans tenants.
+    pub fn join(&mut self, other: Write) -> &mut Self {
+        let Txn { checks, delete_prefixes, deletes, puts } = other.txn;
+        self.txn.checks.extend(checks);
+        self.txn.delete_prefixes.extend(delete_prefixes);
+        self.txn.deletes.extend(deletes);
+        self.txn.puts.extend(puts);
+        self
+    }
     /// A new map at version 1.
     pub fn create_map(&mut self, id: &str, created: u64, map: &Map) -> &mut Self {
-        let t = &self.tenant;
+        let t = self.tenant.as_str();
         self.txn.checks.push(Check::Absent(keys::key(t, Kind::Head, id)));
         self.txn.puts.push((
             keys::key(t, Kind::Map, id),
@@ -519,7 +596,7 @@ impl Write {
     /// Version `version` of map `id`, made by `changes` from `version - 1`:
     /// refused (a conflict) unless the stored head is `version - 1`.
     pub fn append_version(&mut self, id: &str, version: u64, changes: &[ObstacleChange]) -> &mut Self {
-        let t = &self.tenant;
+        let t = self.tenant.as_str();
         let head = keys::key(t, Kind::Head, id);
         self.txn.checks.push(Check::Equals(head.clone(), (version - 1).to_be_bytes().to_vec()));
         let records: Vec<ChangeRecord> = changes.iter().map(ChangeRecord::from_change).collect();
@@ -532,7 +609,7 @@ impl Write {
     /// the deltas from `from` up to it: retention, so a map's records stay
     /// bounded by the versions kept.
     pub fn rebase(&mut self, id: &str, created: u64, from: u64, base_version: u64, map: &Map) -> &mut Self {
-        let t = &self.tenant;
+        let t = self.tenant.as_str();
         self.txn.puts.push((
             keys::key(t, Kind::Map, id),
             json(&MapRecord { created, base_version, map: map.clone() }),
@@ -545,7 +622,7 @@ impl Write {
 
     /// Removes map `id` with all its versions.
     pub fn delete_map(&mut self, id: &str) -> &mut Self {
-        let t = &self.tenant;
+        let t = self.tenant.as_str();
         self.txn.deletes.push(keys::key(t, Kind::Map, id));
         self.txn.deletes.push(keys::key(t, Kind::Head, id));
         self.txn.deletes.push(keys::key(t, Kind::Feed, id));
@@ -555,13 +632,13 @@ impl Write {
 
     /// Reserves the numbers of map `id`'s event sequence up to `upto`.
     pub fn reserve_feed(&mut self, id: &str, upto: u64) -> &mut Self {
-        self.txn.puts.push((keys::key(&self.tenant, Kind::Feed, id), upto.to_be_bytes().to_vec()));
+        self.txn.puts.push((keys::key(self.tenant.as_str(), Kind::Feed, id), upto.to_be_bytes().to_vec()));
         self
     }
 
     /// Stores flight `id`; `known` when what it knows changed.
     pub fn put_flight(&mut self, id: &str, record: &FlightRecord, known: Option<&[&Obstacle]>) -> &mut Self {
-        let t = &self.tenant;
+        let t = self.tenant.as_str();
         self.txn.puts.push((keys::key(t, Kind::Flight, id), json(record)));
         if let Some(known) = known {
             self.txn.puts.push((keys::key(t, Kind::Known, id), json(&known)));
@@ -577,7 +654,7 @@ impl Write {
         known: &[&Obstacle],
         next: u64,
     ) -> &mut Self {
-        let t = self.tenant.clone();
+        let t = self.tenant.as_str().to_string();
         self.txn.checks.push(Check::Absent(keys::key(&t, Kind::Flight, id)));
         self.txn.puts.push((keys::key(&t, Kind::Meta, "next_flight"), next.to_be_bytes().to_vec()));
         self.put_flight(id, record, Some(known))
@@ -585,7 +662,7 @@ impl Write {
 
     /// Removes flight `id`.
     pub fn end_flight(&mut self, id: &str) -> &mut Self {
-        let t = &self.tenant;
+        let t = self.tenant.as_str();
         self.txn.deletes.push(keys::key(t, Kind::Flight, id));
         self.txn.deletes.push(keys::key(t, Kind::Known, id));
         self
@@ -600,13 +677,13 @@ impl Write {
         answer: Option<&[u8]>,
     ) -> &mut Self {
         let rec = RequestRecord { fingerprint, at_unix_ms, answer: answer.map(to_hex) };
-        self.txn.puts.push((keys::key(&self.tenant, Kind::Request, id), json(&rec)));
+        self.txn.puts.push((keys::key(self.tenant.as_str(), Kind::Request, id), json(&rec)));
         self
     }
 
     /// Forgets a `request_id` (expired or pushed out of the log's budget).
     pub fn forget_request(&mut self, id: &str) -> &mut Self {
-        self.txn.deletes.push(keys::key(&self.tenant, Kind::Request, id));
+        self.txn.deletes.push(keys::key(self.tenant.as_str(), Kind::Request, id));
         self
     }
 }
@@ -638,18 +715,19 @@ mod tests {
     #[test]
     fn versions_are_one_compare_and_set_and_load_back_contiguous() {
         let s = Storage::open(&StoreChoice::Memory).unwrap();
-        let mut w = s.write();
+        let t = Tenant::default_tenant();
+        let mut w = s.write(&t);
         w.create_map("m/1", 0, &map(1));
         s.commit(w).unwrap();
         let change = [ObstacleChange::Remove(ObstacleId::Int(0))];
-        let mut w = s.write();
+        let mut w = s.write(&t);
         w.append_version("m/1", 2, &change);
         s.commit(w).unwrap();
         // A second writer that also read version 1 loses.
-        let mut w = s.write();
+        let mut w = s.write(&t);
         w.append_version("m/1", 2, &change);
         assert!(matches!(s.commit(w), Err(StorageError::Conflict(_))));
-        let mut w = s.write();
+        let mut w = s.write(&t);
         w.create_map("m/1", 1, &map(2));
         assert!(matches!(s.commit(w), Err(StorageError::Conflict(_))), "an id is created once");
         let loaded = s.load().unwrap();
@@ -657,15 +735,47 @@ mod tests {
         let m = &loaded.maps[0];
         assert_eq!((m.id.as_str(), m.base_version, m.deltas.len()), ("m/1", 1, 1));
         assert_eq!(m.deltas[0], (2, change.to_vec()));
-        assert_eq!(loaded.next_created, 1);
+        assert_eq!(loaded.next_created.get(&t), Some(&1));
+    }
+
+    #[test]
+    fn tenants_keep_their_own_records_under_the_same_ids() {
+        let s = Storage::open(&StoreChoice::Memory).unwrap();
+        let (a, b) = (Tenant::new("a"), Tenant::new("b"));
+        for (t, n) in [(&a, 1), (&b, 2)] {
+            let mut w = s.write(t);
+            w.create_map("depot", 0, &map(n));
+            w.request("r", n as u64, 0, None);
+            s.commit(w).unwrap();
+        }
+        // Another tenant's id is no conflict; the same tenant's is.
+        let mut w = s.write(&a);
+        w.create_map("depot", 1, &map(3));
+        assert!(matches!(s.commit(w), Err(StorageError::Conflict(_))));
+        let mut w = s.write(&b);
+        w.append_version("depot", 2, &[ObstacleChange::Remove(ObstacleId::Int(1))]);
+        // Housekeeping of several tenants commits as one transaction.
+        let mut other = s.write(&a);
+        other.forget_request("r");
+        w.join(other);
+        s.commit(w).unwrap();
+        let loaded = s.load().unwrap();
+        let maps: Vec<(&str, usize, usize)> =
+            loaded.maps.iter().map(|m| (m.tenant.as_str(), m.base.obstacles.len(), m.deltas.len())).collect();
+        assert_eq!(maps, vec![("a", 1, 0), ("b", 2, 1)]);
+        let requests: Vec<(&str, u64)> =
+            loaded.requests.iter().map(|r| (r.tenant.as_str(), r.fingerprint)).collect();
+        assert_eq!(requests, vec![("b", 2)]);
+        assert_eq!((loaded.next_created.get(&a), loaded.next_created.get(&b)), (Some(&1), Some(&1)));
     }
 
     #[test]
     fn a_gap_in_the_versions_is_corruption_naming_the_map() {
         let backend = Arc::new(memory::MemoryBackend::new());
         let s = Storage::open(&StoreChoice::Backend(backend.clone())).unwrap();
+        let t = Tenant::default_tenant();
         for v in 1..=3 {
-            let mut w = s.write();
+            let mut w = s.write(&t);
             if v == 1 {
                 w.create_map("m", 0, &map(1));
             } else {
