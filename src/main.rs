@@ -36,6 +36,12 @@ enum Command {
     /// Credentials for development: sign a JWT (`--key ...`), make a key
     /// pair (`keygen`) or a static token and its tokens-file line (`hash`).
     Token(cli::token::TokenArgs),
+    /// Write a stopped server's store as JSON lines (docs/backup.md).
+    Export(cli::export::ExportArgs),
+    /// Read an export into an empty data directory (or replace one with --force).
+    Import(cli::export::ImportArgs),
+    /// Back up a running server's store online (its Backup RPC, scope planner.admin).
+    Backup(cli::export::BackupArgs),
 }
 
 fn main() -> ExitCode {
@@ -54,6 +60,9 @@ fn main() -> ExitCode {
         Command::Health(a) => Ok(cli::health::run(&a)),
         Command::Loadgen(a) => Ok(cli::loadgen::run(&a)),
         Command::Token(a) => cli::token::run(&a),
+        Command::Export(a) => Ok(cli::export::run_export(&a)),
+        Command::Import(a) => Ok(cli::export::run_import(&a)),
+        Command::Backup(a) => Ok(cli::export::run_backup(&a)),
     };
     match result {
         Ok(code) => code,

@@ -13,6 +13,7 @@ pub mod bench;
 pub mod bench_paper;
 pub mod bench_suite;
 pub mod connect;
+pub mod export;
 pub mod gen;
 pub mod health;
 pub mod loadgen;

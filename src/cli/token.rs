@@ -42,7 +42,7 @@ enum TokenCommand {
         /// A name for the token in the server's logs (no spaces).
         #[arg(long)]
         name: String,
-        /// Space-separated scopes: planner.read, planner.write, planner.report.
+        /// Space-separated scopes: planner.read, planner.write, planner.report, planner.admin.
         #[arg(long)]
         scope: String,
     },
@@ -100,7 +100,7 @@ fn scopes(list: &str) -> anyhow::Result<Vec<Scope>> {
         .collect::<anyhow::Result<_>>()?;
     anyhow::ensure!(
         !scopes.is_empty(),
-        "--scope: at least one of planner.read, planner.write, planner.report"
+        "--scope: at least one of planner.read, planner.write, planner.report, planner.admin"
     );
     Ok(scopes)
 }

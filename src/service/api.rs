@@ -23,7 +23,7 @@ use super::plan_cache::PlanCache;
 use super::planning::{check_endpoints, Planning};
 use super::request_ids::{fingerprint as fnv_fingerprint, Begin, RequestIds};
 use super::status::ServiceError;
-use super::storage::{Storage, StorageError};
+use super::storage::{export, Storage, StorageError};
 use super::store::Store;
 use super::watch::{watch_flight, watch_map, WatchItem, Watchers};
 use prost::Message;
@@ -537,4 +537,55 @@ impl PlannerService for Api {
         })
         .await
     }
+
+    type BackupStream = ReceiverStream<Result<pb::BackupChunk, Status>>;
+
+    /// Streams from a snapshot taken before the answer, so a store that
+    /// cannot be read is this call's error; the export then runs on a
+    /// blocking thread, one chunk ahead of the client at most.
+    async fn backup(
+        &self,
+        _request: Request<pb::BackupRequest>,
+    ) -> Result<Response<Self::BackupStream>, Status> {
+        answer(async {
+            if *self.stop.borrow() {
+                return Err(ServiceError::ShuttingDown);
+            }
+            let storage = self.storage().clone();
+            let snapshot = blocking(move || Ok(storage.snapshot()?)).await?;
+            let (tx, rx) = tokio::sync::mpsc::channel(2);
+            let stop = self.stop.clone();
+            tokio::task::spawn_blocking(move || {
+                let send = |data: Vec<u8>| {
+                    if *stop.borrow() {
+                        return Err(std::io::Error::other(BACKUP_STOPPED));
+                    }
+                    tx.blocking_send(Ok(pb::BackupChunk { data })).map_err(|_| {
+                        std::io::Error::new(std::io::ErrorKind::BrokenPipe, "the client went away")
+                    })
+                };
+                let result = export::export(&*snapshot, &mut export::Chunks::new(BACKUP_CHUNK_BYTES, send));
+                let status = match result {
+                    Ok(summary) => {
+                        tracing::info!(maps = summary.maps, flights = summary.flights, "backup sent");
+                        return;
+                    }
+                    Err(export::ExportError::Storage(e)) => ServiceError::Storage(e).into(),
+                    Err(export::ExportError::Write(e)) if e.to_string() == BACKUP_STOPPED => {
+                        ServiceError::ShuttingDown.into()
+                    }
+                    // The client is gone: nobody to tell.
+                    Err(export::ExportError::Write(_)) => return,
+                };
+                let _ = tx.blocking_send(Err(status));
+            });
+            Ok(ReceiverStream::new(rx))
+        })
+        .await
+    }
 }
+
+/// The size of a Backup chunk: well under the default message limit.
+const BACKUP_CHUNK_BYTES: usize = 256 << 10;
+
+const BACKUP_STOPPED: &str = "the server is shutting down";

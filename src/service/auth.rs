@@ -58,10 +58,13 @@ pub enum Scope {
     Write,
     /// ReportProgress (and watch): what a vehicle's token carries.
     Report,
+    /// Backup: reads every tenant's records at once, so no planner scope
+    /// implies it.
+    Admin,
 }
 
 impl Scope {
-    pub const ALL: [Scope; 3] = [Scope::Read, Scope::Write, Scope::Report];
+    pub const ALL: [Scope; 4] = [Scope::Read, Scope::Write, Scope::Report, Scope::Admin];
 
     /// The scope's name in a token.
     pub fn name(self) -> &'static str {
@@ -69,6 +72,7 @@ impl Scope {
             Scope::Read => "planner.read",
             Scope::Write => "planner.write",
             Scope::Report => "planner.report",
+            Scope::Admin => "planner.admin",
         }
     }
 
@@ -122,10 +126,11 @@ pub enum Rpc {
     EndFlight,
     WatchFlight,
     WatchMap,
+    Backup,
 }
 
 impl Rpc {
-    pub const ALL: [Rpc; 13] = [
+    pub const ALL: [Rpc; 14] = [
         Rpc::CreateMap,
         Rpc::GetMap,
         Rpc::ListMaps,
@@ -139,6 +144,7 @@ impl Rpc {
         Rpc::EndFlight,
         Rpc::WatchFlight,
         Rpc::WatchMap,
+        Rpc::Backup,
     ];
 
     /// The method's name in the proto (and in the request path).
@@ -157,6 +163,7 @@ impl Rpc {
             Rpc::EndFlight => "EndFlight",
             Rpc::WatchFlight => "WatchFlight",
             Rpc::WatchMap => "WatchMap",
+            Rpc::Backup => "Backup",
         }
     }
 
@@ -177,6 +184,7 @@ pub fn required_scopes(rpc: Rpc) -> &'static [Scope] {
             &[Scope::Write]
         }
         Rpc::ReportProgress => &[Scope::Report],
+        Rpc::Backup => &[Scope::Admin],
     }
 }
 
@@ -677,6 +685,7 @@ mod tests {
             ["CreateMap", "DeleteMap", "UpdateObstacles", "StartFlight", "EndFlight"]
         );
         assert_eq!(allowed(Scope::Report), ["ReportProgress", "WatchFlight", "WatchMap"]);
+        assert_eq!(allowed(Scope::Admin), ["Backup"]);
         let e = authorize(&only(Scope::Report), Rpc::CreateMap).unwrap_err();
         assert_eq!(e.to_string(), "CreateMap needs the scope planner.write");
     }

@@ -136,6 +136,7 @@ async fn call(c: &mut Authed, rpc: Rpc) -> Result<(), tonic::Status> {
         Rpc::WatchMap => {
             c.watch_map(pb::WatchMapRequest { map_id: map(), ..Default::default() }).await.map(drop)
         }
+        Rpc::Backup => c.backup(pb::BackupRequest {}).await.map(drop),
     }
 }
 
@@ -250,6 +251,7 @@ async fn scopes_allow_exactly_the_table() {
         ),
         ("planner.report", vec!["ReportProgress", "WatchFlight", "WatchMap"]),
         ("planner.write", vec!["CreateMap", "DeleteMap", "UpdateObstacles", "StartFlight", "EndFlight"]),
+        ("planner.admin", vec!["Backup"]),
         ("openid profile", vec![]),
     ] {
         let mut c = client(&server, Some(sign(&keys, &claims(scope)))).await;

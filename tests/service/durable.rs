@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tig_planner::service::pb;
 use tig_planner::service::storage::memory::MemoryBackend;
-use tig_planner::service::storage::{Backend, Entry, StorageError, StoreChoice, Txn};
+use tig_planner::service::storage::{Backend, Entry, Snapshot, StorageError, StoreChoice, Txn};
 use tonic::Code;
 
 /// A fresh directory under the system's temporary directory, removed on drop.
@@ -34,7 +34,7 @@ impl Drop for TempDir {
 
 /// Waits until the last server on `store` has let go of it: in one process
 /// the redb file's lock lasts as long as the last task holding the store.
-async fn released(store: &StoreChoice) {
+pub async fn released(store: &StoreChoice) {
     for _ in 0..200 {
         match tig_planner::service::storage::Storage::open(store) {
             Err(StorageError::Locked(_)) => tokio::time::sleep(std::time::Duration::from_millis(25)).await,
@@ -44,7 +44,7 @@ async fn released(store: &StoreChoice) {
     panic!("the store stayed locked for 5 s after its server stopped");
 }
 
-fn on(store: StoreChoice) -> tig_planner::service::ServiceConfig {
+pub fn on(store: StoreChoice) -> tig_planner::service::ServiceConfig {
     tig_planner::service::ServiceConfig { store, max_versions: 3, ..config() }
 }
 
@@ -181,6 +181,9 @@ impl Backend for Faulty {
     }
     fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError> {
         self.inner.get(key)
+    }
+    fn snapshot(&self) -> Result<Box<dyn Snapshot>, StorageError> {
+        self.inner.snapshot()
     }
     fn describe(&self) -> String {
         "faulty memory".into()

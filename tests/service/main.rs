@@ -18,6 +18,7 @@
 mod support;
 
 mod auth;
+mod backup;
 mod bounds;
 mod budget;
 mod crash;

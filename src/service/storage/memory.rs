@@ -3,7 +3,7 @@
 //! survives the process; tests share one between servers to restart a
 //! server on the "same" store without a disk.
 
-use super::{Backend, Entry, StorageError, Txn};
+use super::{Backend, Entry, Snapshot, StorageError, Txn, Visitor};
 use std::collections::BTreeMap;
 use std::sync::Mutex;
 
@@ -63,7 +63,31 @@ impl Backend for MemoryBackend {
         Ok(self.lock().get(key).cloned())
     }
 
+    fn snapshot(&self) -> Result<Box<dyn Snapshot>, StorageError> {
+        // A copy under the lock: writers wait for one clone of the map (a
+        // memory store is for tests and throwaway runs, never large).
+        Ok(Box::new(MemorySnapshot(self.lock().clone())))
+    }
+
     fn describe(&self) -> String {
         "memory (nothing survives a restart)".into()
+    }
+}
+
+/// A copy of a [`MemoryBackend`]'s map.
+struct MemorySnapshot(BTreeMap<Vec<u8>, Vec<u8>>);
+
+impl Snapshot for MemorySnapshot {
+    fn visit(&self, from: &[u8], visit: &mut Visitor<'_>) -> Result<(), StorageError> {
+        for (k, v) in self.0.range(from.to_vec()..) {
+            if !visit(k, v)? {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError> {
+        Ok(self.0.get(key).cloned())
     }
 }

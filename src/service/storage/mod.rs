@@ -35,6 +35,7 @@
 //! fields (a clearance model, zones) without a migration; a change that needs
 //! one bumps [`SCHEMA_VERSION`] and adds a step to `migrate`.
 
+pub mod export;
 pub mod keys;
 pub mod memory;
 pub mod redb;
@@ -99,9 +100,26 @@ pub trait Backend: Send + Sync + 'static {
     /// Every entry whose key starts with `prefix`, in key order.
     fn scan(&self, prefix: &[u8]) -> Result<Vec<Entry>, StorageError>;
     fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError>;
+    /// A consistent read view of the whole store as of now: later commits
+    /// are not in it. Taking one must not hold writers up for long (redb: a
+    /// read transaction, which never blocks a writer; etcd: reads at one
+    /// revision). Used by the online backup (`export.rs`).
+    fn snapshot(&self) -> Result<Box<dyn Snapshot>, StorageError>;
     /// What and where it is, for logs and messages.
     fn describe(&self) -> String;
 }
+
+/// A read view of a [`Backend`] at one point in time.
+pub trait Snapshot: Send {
+    /// Calls `visit` with every entry whose key is at least `from`, in key
+    /// order, until it returns `Ok(false)` or an error (which is returned).
+    /// A visitor, not a `Vec`, so a backup of a large store streams.
+    fn visit(&self, from: &[u8], visit: &mut Visitor<'_>) -> Result<(), StorageError>;
+    fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError>;
+}
+
+/// What [`Snapshot::visit`] calls with each key and value: `Ok(true)` for more.
+pub type Visitor<'a> = dyn FnMut(&[u8], &[u8]) -> Result<bool, StorageError> + 'a;
 
 /// A precondition of a transaction.
 #[derive(Debug, Clone)]
@@ -347,6 +365,12 @@ impl Storage {
         };
         self.writable.send_if_modified(|w| std::mem::replace(w, ok) != ok);
         r
+    }
+
+    /// A consistent read view of the whole store (every tenant), for a
+    /// backup ([`export::export`]); writers go on beside it.
+    pub fn snapshot(&self) -> Result<Box<dyn Snapshot>, StorageError> {
+        self.backend.snapshot()
     }
 
     /// Whether the store can write, now and on every change.
@@ -616,7 +640,8 @@ mod tests {
     use super::*;
     use tig_core::map::Bounds;
 
-    fn map(n: i64) -> Map {
+    /// A valid map with `n` small obstacles (the export's tests use it too).
+    pub(super) fn map(n: i64) -> Map {
         Map {
             name: "m".into(),
             bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),

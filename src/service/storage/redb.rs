@@ -7,8 +7,8 @@
 //! export`) on the same directory is refused with a message saying so. Every
 //! use of redb's API is in this file: its major versions change that API.
 
-use super::{Backend, Entry, StorageError, Txn};
-use redb::{Database, ReadableDatabase, ReadableTable, TableDefinition};
+use super::{Backend, Entry, Snapshot, StorageError, Txn, Visitor};
+use redb::{Database, ReadOnlyTable, ReadableDatabase, ReadableTable, TableDefinition};
 use std::path::{Path, PathBuf};
 
 const DATA: TableDefinition<&[u8], &[u8]> = TableDefinition::new("tig");
@@ -19,6 +19,19 @@ pub const FILE_NAME: &str = "tig.redb";
 pub struct RedbBackend {
     db: Database,
     path: PathBuf,
+}
+
+/// A redb read transaction's view of the table: MVCC, so writers go on
+/// committing beside it (the pages it sees are kept until it is dropped).
+struct RedbSnapshot {
+    table: ReadOnlyTable<&'static [u8], &'static [u8]>,
+    path: PathBuf,
+}
+
+impl RedbSnapshot {
+    fn fail(&self, e: impl Into<redb::Error>) -> StorageError {
+        fail(&self.path, e)
+    }
 }
 
 impl RedbBackend {
@@ -45,13 +58,15 @@ impl RedbBackend {
     }
 
     fn fail(&self, e: impl Into<redb::Error>) -> StorageError {
-        match e.into() {
-            redb::Error::Io(e) => StorageError::from_io(&self.path, e),
-            redb::Error::Corrupted(detail) => {
-                StorageError::Corrupt { file: self.path.display().to_string(), detail }
-            }
-            other => StorageError::Unavailable(format!("{}: {other}", self.path.display())),
-        }
+        fail(&self.path, e)
+    }
+}
+
+fn fail(path: &Path, e: impl Into<redb::Error>) -> StorageError {
+    match e.into() {
+        redb::Error::Io(e) => StorageError::from_io(path, e),
+        redb::Error::Corrupted(detail) => StorageError::Corrupt { file: path.display().to_string(), detail },
+        other => StorageError::Unavailable(format!("{}: {other}", path.display())),
     }
 }
 
@@ -110,8 +125,31 @@ impl Backend for RedbBackend {
         Ok(found.map(|v| v.value().to_vec()))
     }
 
+    fn snapshot(&self) -> Result<Box<dyn Snapshot>, StorageError> {
+        let r = self.db.begin_read().map_err(|e| self.fail(e))?;
+        let table = r.open_table(DATA).map_err(|e| self.fail(e))?;
+        Ok(Box::new(RedbSnapshot { table, path: self.path.clone() }))
+    }
+
     fn describe(&self) -> String {
         let size = std::fs::metadata(&self.path).map_or(0, |m| m.len());
         format!("redb file {} ({:.1} MiB)", self.path.display(), size as f64 / (1024.0 * 1024.0))
+    }
+}
+
+impl Snapshot for RedbSnapshot {
+    fn visit(&self, from: &[u8], visit: &mut Visitor<'_>) -> Result<(), StorageError> {
+        for entry in self.table.range(from..).map_err(|e| self.fail(e))? {
+            let (k, v) = entry.map_err(|e| self.fail(e))?;
+            if !visit(k.value(), v.value())? {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError> {
+        let found = self.table.get(key).map_err(|e| self.fail(e))?;
+        Ok(found.map(|v| v.value().to_vec()))
     }
 }

@@ -616,3 +616,13 @@ class FlightEvent(_message.Message):
     position: Point
     missed: int
     def __init__(self, kind: _Optional[_Union[EventKind, str]] = ..., flight_id: _Optional[str] = ..., map_id: _Optional[str] = ..., seq: _Optional[int] = ..., map_version: _Optional[int] = ..., state: _Optional[_Union[FlightState, str]] = ..., replan_kind: _Optional[_Union[ReplanKind, str]] = ..., replaced: _Optional[_Union[Replaced, _Mapping]] = ..., subpath: _Optional[_Iterable[_Union[Point, _Mapping]]] = ..., blocked_by: _Optional[_Iterable[_Union[ObstacleId, _Mapping]]] = ..., replan_time: _Optional[_Union[datetime.timedelta, _duration_pb2.Duration, _Mapping]] = ..., no_path: _Optional[_Union[NoPath, _Mapping]] = ..., flyable_path: _Optional[_Iterable[_Union[Point, _Mapping]]] = ..., raw_path: _Optional[_Iterable[_Union[Point, _Mapping]]] = ..., position: _Optional[_Union[Point, _Mapping]] = ..., missed: _Optional[int] = ...) -> None: ...
+
+class BackupRequest(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class BackupChunk(_message.Message):
+    __slots__ = ("data",)
+    DATA_FIELD_NUMBER: _ClassVar[int]
+    data: bytes
+    def __init__(self, data: _Optional[bytes] = ...) -> None: ...

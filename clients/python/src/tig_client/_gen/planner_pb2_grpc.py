@@ -100,6 +100,11 @@ class PlannerServiceStub:
                 request_serializer=tig_dot_v1_dot_planner__pb2.WatchMapRequest.SerializeToString,
                 response_deserializer=tig_dot_v1_dot_planner__pb2.FlightEvent.FromString,
                 _registered_method=True)
+        self.Backup = channel.unary_stream(
+                '/tig.v1.PlannerService/Backup',
+                request_serializer=tig_dot_v1_dot_planner__pb2.BackupRequest.SerializeToString,
+                response_deserializer=tig_dot_v1_dot_planner__pb2.BackupChunk.FromString,
+                _registered_method=True)
 
 
 class PlannerServiceServicer:
@@ -213,6 +218,20 @@ class PlannerServiceServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def Backup(self, request, context):
+        """Streams an online backup of the whole store (every tenant) from one
+        consistent read snapshot: the bytes of the JSON-lines export format
+        (docs/backup.md), cut into chunks; concatenated they are the file that
+        `tig import` reads, ending with its `end` line. Needs the scope
+        `planner.admin`. Writers go on while it streams (the redb store reads
+        a snapshot, it does not lock); writes after the snapshot are not in it.
+        Ends with UNAVAILABLE if the server shuts down first (the file has no
+        end line then and import refuses it).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_PlannerServiceServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -280,6 +299,11 @@ def add_PlannerServiceServicer_to_server(servicer, server):
                     servicer.WatchMap,
                     request_deserializer=tig_dot_v1_dot_planner__pb2.WatchMapRequest.FromString,
                     response_serializer=tig_dot_v1_dot_planner__pb2.FlightEvent.SerializeToString,
+            ),
+            'Backup': grpc.unary_stream_rpc_method_handler(
+                    servicer.Backup,
+                    request_deserializer=tig_dot_v1_dot_planner__pb2.BackupRequest.FromString,
+                    response_serializer=tig_dot_v1_dot_planner__pb2.BackupChunk.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -634,6 +658,33 @@ class PlannerService:
             '/tig.v1.PlannerService/WatchMap',
             tig_dot_v1_dot_planner__pb2.WatchMapRequest.SerializeToString,
             tig_dot_v1_dot_planner__pb2.FlightEvent.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def Backup(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_stream(
+            request,
+            target,
+            '/tig.v1.PlannerService/Backup',
+            tig_dot_v1_dot_planner__pb2.BackupRequest.SerializeToString,
+            tig_dot_v1_dot_planner__pb2.BackupChunk.FromString,
             options,
             channel_credentials,
             insecure,
