@@ -73,11 +73,18 @@ def _listening_addr(line: str) -> str | None:
 
 
 def start_server(
-    binary: Path, *extra_args: str, timeout_s: float = 30.0, tls: TlsConfig | None = None, addr: str = "127.0.0.1:0"
+    binary: Path,
+    *extra_args: str,
+    timeout_s: float = 30.0,
+    tls: TlsConfig | None = None,
+    addr: str = "127.0.0.1:0",
+    data_dir: Path | None = None,
 ) -> Server:
-    """Starts ``tig serve EXTRA_ARGS`` on ``addr``; ``tls`` is how to reach it when the arguments turn TLS on."""
+    """Starts ``tig serve EXTRA_ARGS`` on ``addr``; ``tls`` is how to reach it when the arguments turn TLS on.
+    The store is in memory, or durable in ``data_dir`` when one is given."""
+    store = ["--store", "memory"] if data_dir is None else ["--store", "redb", "--data-dir", str(data_dir)]
     proc = subprocess.Popen(
-        [str(binary), "serve", "--store", "memory", "--addr", addr, "--log-format", "json", *extra_args],
+        [str(binary), "serve", *store, "--addr", addr, "--log-format", "json", *extra_args],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,

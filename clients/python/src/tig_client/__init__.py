@@ -11,7 +11,7 @@ Layout:
 - ``tig_client._gen``: the stubs generated from ``proto/`` (``tools/gen_stubs.py``).
 """
 
-from .aio import AsyncEventStream, AsyncPlannerClient
+from .aio import AsyncEventStream, AsyncPlannerClient, AsyncResumingEventStream
 from .client import DEFAULT, EventStream, PlannerClient, ResumingEventStream
 from .errors import (
     Aborted,

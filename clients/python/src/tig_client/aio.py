@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import AsyncIterator, Iterable, Sequence
+from collections.abc import AsyncIterator, Callable, Iterable, Sequence
 from typing import Any
 
 import grpc
@@ -16,7 +16,8 @@ from ._gen import planner_pb2 as pb
 from ._gen import planner_pb2_grpc as pb_grpc
 from .client import DEFAULT, _with_id, resolve_options
 from .errors import TigError, from_rpc_error
-from .options import NO_RETRY, ConnectionOptions
+from ._resume import ResumeState
+from .options import NO_RETRY, ConnectionOptions, ReconnectPolicy
 from .types import (
     Flight,
     FlightEvent,
@@ -68,6 +69,75 @@ class AsyncEventStream(AsyncIterator[FlightEvent]):
         self._call.cancel()
 
     async def __aenter__(self) -> AsyncEventStream:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        self.cancel()
+
+
+class AsyncResumingEventStream(AsyncIterator[FlightEvent]):
+    """The asyncio twin of :class:`~tig_client.ResumingEventStream`: an async iterator that,
+    when its stream breaks with a code of the :class:`ReconnectPolicy` (UNAVAILABLE: the server
+    shut down or restarted, the connection broke), waits (bounded exponential backoff) and opens
+    it again with ``after_seq`` = :attr:`last_seq`, so it gets exactly the events it missed, or
+    the server's RESYNC and SNAPSHOTs when the server no longer holds them (as after a restart:
+    event numbers from before it are not kept). A fresh watch after a break (no number yet, or
+    OUT_OF_RANGE) is preceded by a RESYNC of its own. Other errors, and an outage longer than
+    the policy allows, raise. :meth:`cancel` (or leaving ``async with``) ends the iteration,
+    also during a backoff wait."""
+
+    def __init__(
+        self, open_call: Callable[[int | None], Any], method: str, policy: ReconnectPolicy, after_seq: int | None
+    ) -> None:
+        self._open = open_call
+        self._method = method
+        self._state = ResumeState(policy, after_seq)
+        self._cancelled = asyncio.Event()
+        self._pending: list[FlightEvent] = []
+        self._call = open_call(after_seq)
+
+    @property
+    def last_seq(self) -> int | None:
+        """Where a reconnect resumes (see :attr:`ResumingEventStream.last_seq`)."""
+        return self._state.last_seq
+
+    @property
+    def reconnects(self) -> int:
+        """How many times the stream was opened again after a break."""
+        return self._state.reconnects
+
+    def __aiter__(self) -> AsyncResumingEventStream:
+        return self
+
+    async def __anext__(self) -> FlightEvent:
+        while not self._pending:
+            try:
+                msg = await self._call.read()
+            except asyncio.CancelledError:
+                if self._cancelled.is_set():
+                    raise StopAsyncIteration from None
+                raise
+            except grpc.aio.AioRpcError as e:
+                if self._cancelled.is_set():
+                    raise StopAsyncIteration from None
+                wait = self._state.on_error(from_rpc_error(e, self._method), e)
+                try:
+                    await asyncio.wait_for(self._cancelled.wait(), wait)
+                    raise StopAsyncIteration from None
+                except asyncio.TimeoutError:
+                    pass
+                self._call = self._open(self._state.reopen())
+                continue
+            if msg is grpc.aio.EOF:
+                raise StopAsyncIteration
+            self._pending.extend(self._state.on_event(cv.read_event(msg)))
+        return self._pending.pop(0)
+
+    def cancel(self) -> None:
+        self._cancelled.set()
+        self._call.cancel()
+
+    async def __aenter__(self) -> AsyncResumingEventStream:
         return self
 
     async def __aexit__(self, *exc: object) -> None:
@@ -266,20 +336,45 @@ class AsyncPlannerClient:
         req = pb.EndFlightRequest(flight_id=flight_id, request_id=request_id)
         await self._unary("EndFlight", req, idempotent=bool(request_id), timeout=timeout)
 
-    def watch_flight(
-        self, flight_id: str, *, after_seq: int | None = None, timeout: float | None = None
-    ) -> AsyncEventStream:
-        """As :meth:`PlannerClient.watch_flight` (``after_seq`` resumes; no ``reconnect=`` here yet)."""
-        call = self._stub.WatchFlight(
-            pb.WatchFlightRequest(flight_id=flight_id, after_seq=after_seq),
-            timeout=timeout,
-            metadata=self.options.call_metadata(),
-        )
-        return AsyncEventStream(call, "WatchFlight")
+    def _watch(
+        self, name: str, make: Callable[[int | None], Any], after_seq: int | None, reconnect: Any, timeout: Any
+    ) -> Any:
+        def open_call(seq: int | None) -> Any:
+            return getattr(self._stub, name)(make(seq), timeout=timeout, metadata=self.options.call_metadata())
 
-    def watch_map(self, map_id: str, *, after_seq: int | None = None, timeout: float | None = None) -> AsyncEventStream:
-        """As :meth:`PlannerClient.watch_map` (``after_seq`` resumes; no ``reconnect=`` here yet)."""
-        call = self._stub.WatchMap(
-            pb.WatchMapRequest(map_id=map_id, after_seq=after_seq), timeout=timeout, metadata=self.options.call_metadata()
-        )
-        return AsyncEventStream(call, "WatchMap")
+        if reconnect is None:
+            return AsyncEventStream(open_call(after_seq), name)
+        return AsyncResumingEventStream(open_call, name, reconnect, after_seq)
+
+    def watch_flight(
+        self,
+        flight_id: str,
+        *,
+        after_seq: int | None = None,
+        reconnect: ReconnectPolicy | None = None,
+        timeout: float | None = None,
+    ) -> AsyncEventStream | AsyncResumingEventStream:
+        """As :meth:`PlannerClient.watch_flight`: ``after_seq`` resumes, and ``reconnect=`` (a
+        :class:`ReconnectPolicy`) gives an :class:`AsyncResumingEventStream` that reconnects and
+        resumes by itself."""
+
+        def make(seq: int | None) -> Any:
+            return pb.WatchFlightRequest(flight_id=flight_id, after_seq=seq)
+
+        return self._watch("WatchFlight", make, after_seq, reconnect, timeout)
+
+    def watch_map(
+        self,
+        map_id: str,
+        *,
+        after_seq: int | None = None,
+        reconnect: ReconnectPolicy | None = None,
+        timeout: float | None = None,
+    ) -> AsyncEventStream | AsyncResumingEventStream:
+        """As :meth:`PlannerClient.watch_map` (``after_seq`` and ``reconnect=`` as for
+        :meth:`watch_flight`)."""
+
+        def make(seq: int | None) -> Any:
+            return pb.WatchMapRequest(map_id=map_id, after_seq=seq)
+
+        return self._watch("WatchMap", make, after_seq, reconnect, timeout)

@@ -14,10 +14,10 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from . import _convert as cv
 from ._gen import planner_pb2 as pb
 from ._gen import planner_pb2_grpc as pb_grpc
+from ._resume import ResumeState
 from .errors import TigError, from_rpc_error
 from .options import NO_RETRY, ConnectionOptions, ReconnectPolicy
 from .types import (
-    EventKind,
     Flight,
     FlightEvent,
     FlightMode,
@@ -118,78 +118,39 @@ class ResumingEventStream(Iterator[FlightEvent]):
     ) -> None:
         self._open = open_call
         self._method = method
-        self._policy = policy
-        #: The ``seq`` of the last event handled that was not a SNAPSHOT or RESYNC: where a
-        #: reconnect resumes (``None``: watch afresh).
-        self.last_seq: int | None = after_seq
-        #: How many times the stream was opened again after a break.
-        self.reconnects = 0
-        self._snapshot_seq: dict[str, int] = {}
+        self._state = ResumeState(policy, after_seq)
         self._cancelled = threading.Event()
-        self._attempt = 0
-        self._outage_since: float | None = None
-        self._fresh = False
         self._pending: list[FlightEvent] = []
         self._call = open_call(after_seq)
+
+    @property
+    def last_seq(self) -> int | None:
+        """The ``seq`` of the last event handled that was not a SNAPSHOT or RESYNC: where a
+        reconnect resumes (``None``: watch afresh)."""
+        return self._state.last_seq
+
+    @property
+    def reconnects(self) -> int:
+        """How many times the stream was opened again after a break."""
+        return self._state.reconnects
 
     def __iter__(self) -> ResumingEventStream:
         return self
 
     def __next__(self) -> FlightEvent:
-        while True:
-            if self._pending:
-                return self._pending.pop(0)
+        while not self._pending:
             try:
                 msg = next(self._call)
             except grpc.RpcError as e:
                 if self._cancelled.is_set():
                     raise StopIteration from None
-                self._recover(from_rpc_error(e, self._method), e)
+                wait = self._state.on_error(from_rpc_error(e, self._method), e)
+                if self._cancelled.wait(wait):
+                    raise StopIteration from None
+                self._call = self._open(self._state.reopen())
                 continue
-            self._attempt, self._outage_since = 0, None
-            event = cv.read_event(msg)
-            if self._fresh:
-                self._fresh = False
-                self._pending.append(event)
-                return FlightEvent(EventKind.RESYNC, "", event.map_id, 0, event.map_version, event.state)
-            if self._handled(event):
-                return event
-
-    def _handled(self, event: FlightEvent) -> bool:
-        """Notes ``event``'s number; false when a SNAPSHOT already covers it."""
-        if event.kind == EventKind.RESYNC:
-            self.last_seq = None
-            self._snapshot_seq.clear()
-            return True
-        if event.kind == EventKind.SNAPSHOT:
-            self._snapshot_seq[event.flight_id] = event.seq
-            return True
-        self.last_seq = event.seq if self.last_seq is None else max(self.last_seq, event.seq)
-        return not (event.flight_id and event.seq <= self._snapshot_seq.get(event.flight_id, 0))
-
-    def _recover(self, err: TigError, cause: grpc.RpcError) -> None:
-        """Opens the stream again, or raises ``err``."""
-        if err.code == grpc.StatusCode.OUT_OF_RANGE and self.last_seq is not None:
-            self.last_seq = None
-        elif err.code in self._policy.reconnect_on:
-            now = time.monotonic()
-            if self._outage_since is None:
-                self._outage_since = now
-            self._attempt += 1
-            wait = self._policy.backoff_s(self._attempt)
-            timeout = self._policy.timeout_s
-            if self._attempt > self._policy.max_attempts or (
-                timeout is not None and now + wait - self._outage_since > timeout
-            ):
-                raise err from cause
-            if self._cancelled.wait(wait):
-                raise StopIteration from None
-        else:
-            raise err from cause
-        self._fresh = self.last_seq is None
-        self._snapshot_seq.clear()
-        self.reconnects += 1
-        self._call = self._open(self.last_seq)
+            self._pending.extend(self._state.on_event(cv.read_event(msg)))
+        return self._pending.pop(0)
 
     def cancel(self) -> None:
         """Closes the stream; a blocked ``next`` in another thread ends the iteration."""
