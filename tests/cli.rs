@@ -367,3 +367,115 @@ fn token_exit_codes_and_a_token_the_server_side_check_accepts() {
     assert_eq!(table.verify(hash.stderr.trim()).unwrap().subject, "truck-1");
     assert!(table.verify(&format!("{}x", hash.stderr.trim())).is_err());
 }
+
+/// A fresh directory in this test binary's scratch space.
+fn scratch_dir(name: &str) -> PathBuf {
+    let dir =
+        PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("tig-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn export_and_import_round_trip_and_refuse_a_locked_store_bad_input_and_a_store_with_records() {
+    use tig_planner::service::storage::{redb::RedbBackend, Storage, StoreChoice};
+    let (source, target) = (scratch_dir("export-src"), scratch_dir("export-dst"));
+    let (src, dst) = (source.to_str().unwrap(), target.to_str().unwrap());
+    {
+        let storage = Storage::open(&StoreChoice::Redb(source.clone())).unwrap();
+        let map: tig_core::map::MapFile =
+            serde_json::from_str(&std::fs::read_to_string(example("short_a.json")).unwrap()).unwrap();
+        let mut w = storage.write();
+        w.create_map("m", 0, &map.map);
+        storage.commit(w).unwrap();
+    }
+    let file = source.with_extension("jsonl");
+    let out = file.to_str().unwrap();
+    let run = tig(&["export", "--data-dir", src, "--out", out]);
+    assert_eq!(run.code, Some(0), "{}", run.stderr);
+    assert!(run.stderr.contains("exported: 1 maps"), "{}", run.stderr);
+    let run = tig(&["import", "--data-dir", dst, out]);
+    assert_eq!(run.code, Some(0), "{}", run.stderr);
+    let again = tig(&["export", "--data-dir", dst]);
+    assert_eq!(again.stdout, std::fs::read_to_string(&file).unwrap(), "{}", again.stderr);
+    // Into a store that holds records: refused, unless --force.
+    let run = tig(&["import", "--data-dir", dst, out]);
+    assert_eq!(run.code, Some(1));
+    assert!(run.stderr.contains("--force"), "{}", run.stderr);
+    assert_eq!(tig(&["import", "--force", "--data-dir", dst, out]).code, Some(0));
+    // A bad file names its line; the target keeps its store.
+    let bad = scratch(
+        "bad-export.jsonl",
+        b"{\"format\":\"tig-export\",\"format_version\":1,\"schema_version\":1}\n{\"record\":\"map\"}\n",
+    );
+    let run = tig(&["import", "--force", "--data-dir", dst, &bad]);
+    assert_eq!(run.code, Some(1));
+    assert!(run.stderr.contains("line 2: missing field"), "{}", run.stderr);
+    assert_eq!(
+        tig(&["export", "--data-dir", dst]).stdout,
+        again.stdout,
+        "a refused --force import changed nothing"
+    );
+    // A directory without a store, and a store a server holds.
+    let run = tig(&["export", "--data-dir", scratch_dir("nothing").to_str().unwrap()]);
+    assert_eq!(run.code, Some(1));
+    assert!(run.stderr.contains("no store there"), "{}", run.stderr);
+    let held = RedbBackend::open(&source).unwrap();
+    for args in [&["export", "--data-dir", src][..], &["import", "--data-dir", src, out]] {
+        let run = tig(args);
+        assert_eq!(run.code, Some(1));
+        assert!(
+            run.stderr.contains("in use by a running server") && run.stderr.contains("tig backup"),
+            "{}",
+            run.stderr
+        );
+    }
+    drop(held);
+    // Usage, and an unreachable server for backup.
+    assert_eq!(tig(&["import", "--data-dir", dst]).code, Some(64));
+    assert_eq!(tig(&["export"]).code, Some(64));
+    let run = tig(&["backup", "--addr", &format!("127.0.0.1:{}", closed_port()), "--timeout-ms", "2000"]);
+    assert_eq!(run.code, Some(1), "{}", run.stderr);
+    let _ = std::fs::remove_dir_all(&source);
+    let _ = std::fs::remove_dir_all(&target);
+    let _ = std::fs::remove_file(&file);
+}
+
+#[test]
+fn backup_of_a_running_server_is_a_file_import_accepts() {
+    let addr = format!("127.0.0.1:{}", closed_port());
+    let mut server = Command::new(env!("CARGO_BIN_EXE_tig"))
+        .args(["serve", "--store", "memory", "--addr", &addr])
+        .env_remove("TIG_TLS_CERT")
+        .env_remove("TIG_TLS_KEY")
+        .env_remove("TIG_TLS_CLIENT_CA")
+        .env_remove("TIG_AUTH")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let file = scratch_dir("served").with_extension("jsonl");
+    let out = file.to_str().unwrap();
+    let t = Instant::now();
+    let run = loop {
+        let run = tig(&["backup", "--addr", &addr, "--out", out]);
+        if run.code == Some(0) || t.elapsed() > Duration::from_secs(60) {
+            break run;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let _ = server.kill();
+    let _ = server.wait();
+    assert_eq!(run.code, Some(0), "{}", run.stderr);
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(
+        text.starts_with(r#"{"format":"tig-export""#)
+            && text.ends_with("{\"record\":\"end\",\"records\":0}\n"),
+        "{text}"
+    );
+    let target = scratch_dir("served-import");
+    let run = tig(&["import", "--data-dir", target.to_str().unwrap(), out]);
+    assert_eq!(run.code, Some(0), "{}", run.stderr);
+    let _ = std::fs::remove_dir_all(&target);
+    let _ = std::fs::remove_file(&file);
+}
