@@ -718,7 +718,7 @@ mod tests {
         for (bad, what) in [
             ("sha256:00:11 acme n planner.read", "salt"),
             ("md5:0011223344556677:00 acme n planner.read", "hash"),
-            (&line.replace("planner.report", "planner.admin"), "unknown scope planner.admin"),
+            (&line.replace("planner.report", "planner.owner"), "unknown scope planner.owner"),
             (&line.replace(" planner.report", ""), "no scope"),
             (&line.replace("acme", "a/b"), "tenant"),
             ("just-one-field", "expected"),
