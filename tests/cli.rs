@@ -358,7 +358,7 @@ fn token_exit_codes_and_a_token_the_server_side_check_accepts() {
     assert_eq!(sign(public, &[]).code, Some(1));
     assert_eq!(sign("/nonexistent/key.pem", &[]).code, Some(1));
     assert_eq!(sign(private, &["--ttl", "1y"]).code, Some(64));
-    assert_eq!(sign(private, &["--scope", "planner.admin"]).code, Some(1));
+    assert_eq!(sign(private, &["--scope", "planner.owner"]).code, Some(1));
     assert_eq!(tig(&["token", "--key", private, "--issuer", "iss"]).code, Some(64));
     // `hash`: the line on stdout matches the token on stderr, and only it.
     let hash = tig(&["token", "hash", "--tenant", "acme", "--name", "truck-1", "--scope", "planner.report"]);
