@@ -44,7 +44,7 @@ pub struct ImportArgs {
 #[derive(clap::Args)]
 pub struct BackupArgs {
     /// The running server, HOST:PORT (or a full http:// or https:// URI).
-    #[arg(long, env = "TIG_ADDR", default_value = "127.0.0.1:50051")]
+    #[arg(long, env = "TIG_BACKUP_ADDR", default_value = "127.0.0.1:50051")]
     addr: String,
     /// Where the lines go; `-` is standard output. A file is written beside
     /// itself first and renamed when complete.

@@ -123,3 +123,40 @@ async fn a_server_stays_writable_during_a_backup() {
     drop(c);
     server.shutdown().await;
 }
+
+#[tokio::test]
+async fn a_backup_cut_by_shutdown_ends_with_unavailable_not_a_silent_end() {
+    let server = Server::start(config()).await;
+    let mut c = server.client().await;
+    // Some megabytes of lines: many more chunks than the stream buffers.
+    for i in 0..40 {
+        create(&mut c, &format!("m{i}"), lattice(30)).await;
+    }
+    let mut stream = c.backup(pb::BackupRequest {}).await.unwrap().into_inner();
+    let first = stream.message().await.unwrap().unwrap();
+    assert!(first.data.starts_with(br#"{"format":"tig-export""#));
+    let stopping = tokio::spawn(server.shutdown());
+    // Read on only once the server is stopping: a new call is refused (by
+    // the handler, which sees the stop flag, or by the closing transport,
+    // which closes after the flag is set).
+    let mut probe = c.clone();
+    let t = std::time::Instant::now();
+    while probe.backup(pb::BackupRequest {}).await.is_ok() {
+        assert!(t.elapsed() < std::time::Duration::from_secs(10), "the server does not stop");
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    }
+    drop(probe);
+    let mut bytes = first.data;
+    let end = loop {
+        match stream.message().await {
+            Ok(Some(chunk)) => bytes.extend_from_slice(&chunk.data),
+            Ok(None) => break Ok(()),
+            Err(status) => break Err(status),
+        }
+    };
+    let status = end.expect_err("a cut backup must not end OK");
+    assert_eq!(status.code(), Code::Unavailable, "{status:?}");
+    assert!(!String::from_utf8_lossy(&bytes).contains(r#""record":"end""#), "what came has no end line");
+    drop(c);
+    stopping.await.unwrap();
+}

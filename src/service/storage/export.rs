@@ -813,6 +813,24 @@ mod tests {
     }
 
     #[test]
+    fn chunks_are_full_but_the_last_and_add_up_to_the_export() {
+        let file = sample();
+        let mut chunks = Vec::new();
+        let mut w = Chunks::new(7, |c: Vec<u8>| {
+            chunks.push(c);
+            Ok(())
+        });
+        w.write_all(&file).unwrap();
+        w.flush().unwrap();
+        drop(w);
+        assert!(chunks[..chunks.len() - 1].iter().all(|c| c.len() == 7));
+        assert_eq!(chunks.concat(), file);
+        // A failing send fails the write, which is what stops a backup.
+        let mut w = Chunks::new(7, |_| Err(std::io::Error::other("gone")));
+        assert!(w.write_all(&file).is_err());
+    }
+
+    #[test]
     fn a_store_with_a_record_this_build_cannot_export_fails_the_export() {
         let backend = Arc::new(MemoryBackend::new());
         let storage = Storage::open(&StoreChoice::Backend(backend.clone())).unwrap();
