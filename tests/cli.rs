@@ -97,6 +97,20 @@ fn closed_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
 }
 
+/// `tig serve --store memory` on `addr`, plaintext and without auth.
+fn serve_memory(addr: &str) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_tig"))
+        .args(["serve", "--store", "memory", "--addr", addr])
+        .env_remove("TIG_TLS_CERT")
+        .env_remove("TIG_TLS_KEY")
+        .env_remove("TIG_TLS_CLIENT_CA")
+        .env_remove("TIG_AUTH")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
 /// The input failures every map-reading subcommand shares: a missing file, a
 /// non-UTF-8 file and an invalid map are `invalid` (exit 1) naming the file.
 fn map_input_failures(subcommand: &[&str]) {
@@ -280,15 +294,7 @@ fn health_reports_invalid_flags_and_an_absent_server() {
 fn health_reports_a_serving_server_ok_and_an_unknown_service_not_serving() {
     let port = closed_port();
     let addr = format!("127.0.0.1:{port}");
-    let mut server = Command::new(env!("CARGO_BIN_EXE_tig"))
-        .args(["serve", "--store", "memory", "--addr", &addr])
-        .env_remove("TIG_TLS_CERT")
-        .env_remove("TIG_TLS_KEY")
-        .env_remove("TIG_TLS_CLIENT_CA")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut server = serve_memory(&addr);
     let t = Instant::now();
     let up = loop {
         let run = tig(&["health", "--addr", &addr, "--json"]);
@@ -444,16 +450,7 @@ fn export_and_import_round_trip_and_refuse_a_locked_store_bad_input_and_a_store_
 #[test]
 fn backup_of_a_running_server_is_a_file_import_accepts() {
     let addr = format!("127.0.0.1:{}", closed_port());
-    let mut server = Command::new(env!("CARGO_BIN_EXE_tig"))
-        .args(["serve", "--store", "memory", "--addr", &addr])
-        .env_remove("TIG_TLS_CERT")
-        .env_remove("TIG_TLS_KEY")
-        .env_remove("TIG_TLS_CLIENT_CA")
-        .env_remove("TIG_AUTH")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut server = serve_memory(&addr);
     let file = scratch_dir("served").with_extension("jsonl");
     let out = file.to_str().unwrap();
     let t = Instant::now();
