@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tig_planner::service::pb;
 use tig_planner::service::storage::memory::MemoryBackend;
-use tig_planner::service::storage::{Backend, Entry, StorageError, StoreChoice, Txn};
+use tig_planner::service::storage::{Backend, Entry, Snapshot, StorageError, StoreChoice, Txn};
 use tonic::Code;
 
 /// A fresh directory under the system's temporary directory, removed on drop.
@@ -44,7 +44,7 @@ pub async fn released(store: &StoreChoice) {
     panic!("the store stayed locked for 5 s after its server stopped");
 }
 
-fn on(store: StoreChoice) -> tig_planner::service::ServiceConfig {
+pub fn on(store: StoreChoice) -> tig_planner::service::ServiceConfig {
     tig_planner::service::ServiceConfig { store, max_versions: 3, ..config() }
 }
 
@@ -181,6 +181,9 @@ impl Backend for Faulty {
     }
     fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError> {
         self.inner.get(key)
+    }
+    fn snapshot(&self) -> Result<Box<dyn Snapshot>, StorageError> {
+        self.inner.snapshot()
     }
     fn describe(&self) -> String {
         "faulty memory".into()
