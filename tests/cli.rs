@@ -391,7 +391,7 @@ fn export_and_import_round_trip_and_refuse_a_locked_store_bad_input_and_a_store_
         let storage = Storage::open(&StoreChoice::Redb(source.clone())).unwrap();
         let map: tig_core::map::MapFile =
             serde_json::from_str(&std::fs::read_to_string(example("short_a.json")).unwrap()).unwrap();
-        let mut w = storage.write();
+        let mut w = storage.write(&tig_planner::service::tenant::Tenant::default_tenant());
         w.create_map("m", 0, &map.map);
         storage.commit(w).unwrap();
     }

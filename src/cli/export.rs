@@ -128,7 +128,7 @@ fn export_store(args: &ExportArgs) -> anyhow::Result<Summary> {
     // As a server opens it: the schema is checked and an older one migrated.
     let storage = Storage::open(&StoreChoice::Backend(backend))?;
     let snapshot = storage.snapshot()?;
-    write_out(&args.out, |out| Ok(export::export(&*snapshot, out)?))
+    write_out(&args.out, |out| Ok(export::export(&*snapshot, None, out)?))
 }
 
 /// Writes to `path` (`-`: standard output) through `f`; a file is written

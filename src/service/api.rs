@@ -582,12 +582,18 @@ impl PlannerService for Api {
 
     /// Streams from a snapshot taken before the answer, so a store that
     /// cannot be read is this call's error; the export then runs on a
-    /// blocking thread, one chunk ahead of the client at most.
+    /// blocking thread, one chunk ahead of the client at most. The
+    /// operator's tenant (`default`: the tenant of `--auth none` and of data
+    /// stored before auth) backs up every tenant; any other tenant, even
+    /// with `planner.admin`, only its own records, so the scope given to a
+    /// tenant's token cannot read another tenant.
     async fn backup(
         &self,
-        _request: Request<pb::BackupRequest>,
+        request: Request<pb::BackupRequest>,
     ) -> Result<Response<Self::BackupStream>, Status> {
         answer(async {
+            let tenant = tenant_of(&request)?;
+            let only = (tenant != Tenant::default_tenant()).then(|| tenant.as_str().to_string());
             if *self.stop.borrow() {
                 return Err(ServiceError::ShuttingDown);
             }
@@ -604,7 +610,11 @@ impl PlannerService for Api {
                         std::io::Error::new(std::io::ErrorKind::BrokenPipe, "the client went away")
                     })
                 };
-                let result = export::export(&*snapshot, &mut export::Chunks::new(BACKUP_CHUNK_BYTES, send));
+                let result = export::export(
+                    &*snapshot,
+                    only.as_deref(),
+                    &mut export::Chunks::new(BACKUP_CHUNK_BYTES, send),
+                );
                 let status = match result {
                     Ok(summary) => {
                         tracing::info!(maps = summary.maps, flights = summary.flights, "backup sent");

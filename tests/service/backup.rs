@@ -62,7 +62,7 @@ async fn an_online_backup_imported_into_a_new_store_has_everything_and_equals_th
     let stopped = {
         let storage = Storage::open(&StoreChoice::Redb(source.0.clone())).unwrap();
         let mut out = Vec::new();
-        export::export(&*storage.snapshot().unwrap(), &mut out).unwrap();
+        export::export(&*storage.snapshot().unwrap(), None, &mut out).unwrap();
         out
     };
     assert_eq!(String::from_utf8(stopped).unwrap(), text);

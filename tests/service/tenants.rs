@@ -191,7 +191,7 @@ async fn another_tenants_id_is_not_found_exactly_as_a_missing_one() {
         let now = call(&mut b, *rpc).await.map_err(|e| (e.code(), e.message().to_string()));
         assert_eq!(&now, before, "{}", rpc.name());
         match rpc {
-            Rpc::ListMaps | Rpc::ListFlights => assert!(now.is_ok(), "{}", rpc.name()),
+            Rpc::ListMaps | Rpc::ListFlights | Rpc::Backup => assert!(now.is_ok(), "{}", rpc.name()),
             _ => assert_eq!(
                 now.as_ref().map_err(|e| e.0).err(),
                 Some(Code::NotFound),
@@ -210,6 +210,14 @@ async fn another_tenants_id_is_not_found_exactly_as_a_missing_one() {
     assert_eq!(f.state, pb::FlightState::Active as i32, "globex's EndFlight missed");
     let listed = c.list_flights(by(A, pb::ListFlightsRequest::default())).await.unwrap().into_inner();
     assert_eq!(listed.flights.len(), 1);
+    // globex holds planner.admin, but its backup is its own records only.
+    let mut stream = c.backup(by(B, pb::BackupRequest {})).await.unwrap().into_inner();
+    let mut backup = Vec::new();
+    while let Some(chunk) = stream.message().await.unwrap() {
+        backup.extend(chunk.data);
+    }
+    let backup = String::from_utf8(backup).unwrap();
+    assert!(backup.contains("\"records\":0") && !backup.contains("acme"), "{backup}");
     drop((a, b, c));
     server.shutdown().await;
 }

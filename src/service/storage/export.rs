@@ -146,8 +146,13 @@ pub enum ImportError {
     Storage(#[from] StorageError),
 }
 
-/// Writes every record of `snapshot` to `out` as JSON lines.
-pub fn export(snapshot: &dyn Snapshot, out: &mut dyn Write) -> Result<Summary, ExportError> {
+/// Writes every record of `snapshot` to `out` as JSON lines: every
+/// tenant's, or with `only` that tenant's alone.
+pub fn export(
+    snapshot: &dyn Snapshot,
+    only: Option<&str>,
+    out: &mut dyn Write,
+) -> Result<Summary, ExportError> {
     let schema = match snapshot.get(keys::SCHEMA)? {
         Some(v) => <[u8; 4]>::try_from(v.as_slice()).map(u32::from_be_bytes).ok(),
         None => None,
@@ -179,7 +184,9 @@ pub fn export(snapshot: &dyn Snapshot, out: &mut dyn Write) -> Result<Summary, E
             .and_then(|end| std::str::from_utf8(&key[..end]).ok())
             .ok_or_else(|| corrupt(&key, "not a (tenant, kind, id) key"))?
             .to_string();
-        export_tenant(snapshot, &tenant, &mut writer)?;
+        if only.is_none_or(|t| t == tenant) {
+            export_tenant(snapshot, &tenant, &mut writer)?;
+        }
         from = tenant.into_bytes();
         from.push(1);
     }
@@ -656,19 +663,20 @@ mod tests {
     use super::*;
     use crate::service::storage::memory::MemoryBackend;
     use crate::service::storage::tests::map;
+    use crate::service::tenant::Tenant;
     use tig_core::dynamic::ObstacleChange;
 
     /// A store with a map at version 3 (a delta of each kind), a flight and
     /// an answered request id: the export of it.
     fn sample() -> Vec<u8> {
         let s = Storage::open(&StoreChoice::Memory).unwrap();
-        let mut w = s.write();
+        let mut w = s.write(&Tenant::default_tenant());
         w.create_map("m/1", 0, &map(2)).reserve_feed("m/1", 4096);
         s.commit(w).unwrap();
-        let mut w = s.write();
+        let mut w = s.write(&Tenant::default_tenant());
         w.append_version("m/1", 2, &[ObstacleChange::Remove(ObstacleId::Int(0))]);
         s.commit(w).unwrap();
-        let mut w = s.write();
+        let mut w = s.write(&Tenant::default_tenant());
         let o = Obstacle { id: ObstacleId::Str("x".into()), x: 60.0, y: 60.0, a: 2.0, b: 1.0, theta: 0.5 };
         w.append_version("m/1", 3, &[ObstacleChange::Upsert(o.clone())]);
         let record = FlightRecord {
@@ -689,7 +697,7 @@ mod tests {
         w.start_flight("f-1", &record, &[&o], 1).request("r-1", 42, 7, Some(&[1, 2, 255]));
         s.commit(w).unwrap();
         let mut out = Vec::new();
-        let summary = export(&*s.snapshot().unwrap(), &mut out).unwrap();
+        let summary = export(&*s.snapshot().unwrap(), None, &mut out).unwrap();
         assert_eq!((summary.maps, summary.versions, summary.flights, summary.requests), (1, 3, 1, 1));
         out
     }
@@ -740,9 +748,10 @@ mod tests {
         assert_eq!(loaded.maps[0].feed_mark, 4096);
         assert_eq!(loaded.requests[0].answer.as_deref(), Some(&[1u8, 2, 255][..]));
         assert_eq!(loaded.flights[0].known.len(), 1);
-        assert_eq!((loaded.next_created, loaded.next_flight), (1, 1));
+        let default = Tenant::default_tenant();
+        assert_eq!((loaded.next_created[&default], loaded.next_flight[&default]), (1, 1));
         let mut again = Vec::new();
-        export(&*storage.snapshot().unwrap(), &mut again).unwrap();
+        export(&*storage.snapshot().unwrap(), None, &mut again).unwrap();
         assert_eq!(lines(&again), lines(&file));
         // Into a store that holds records: refused, and --force replaces it.
         assert!(matches!(import_bytes(&file, backend.clone(), false), Err(ImportError::NotEmpty(_))));

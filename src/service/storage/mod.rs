@@ -415,18 +415,13 @@ impl Storage {
         }
         let mut loaded = Loaded::default();
         for name in tenants {
-            self.load_tenant(&Snapshot(&all), &Tenant::new(&name), &mut loaded)?;
+            self.load_tenant(&Scan(&all), &Tenant::new(&name), &mut loaded)?;
         }
         Ok(loaded)
     }
 
     /// Adds `tenant`'s records in `all` to `loaded`.
-    fn load_tenant(
-        &self,
-        all: &Snapshot<'_>,
-        tenant: &Tenant,
-        loaded: &mut Loaded,
-    ) -> Result<(), StorageError> {
+    fn load_tenant(&self, all: &Scan<'_>, tenant: &Tenant, loaded: &mut Loaded) -> Result<(), StorageError> {
         let t = tenant.as_str();
         let what = self.describe();
         let corrupt = |key: &[u8], detail: String| StorageError::Corrupt {
@@ -518,9 +513,9 @@ impl Storage {
 }
 
 /// The whole store as read by one scan, looked up as the backend would be.
-struct Snapshot<'a>(&'a BTreeMap<Vec<u8>, Vec<u8>>);
+struct Scan<'a>(&'a BTreeMap<Vec<u8>, Vec<u8>>);
 
-impl<'a> Snapshot<'a> {
+impl<'a> Scan<'a> {
     /// Every entry whose key starts with `prefix`, in key order.
     fn scan<'p>(&self, prefix: &'p [u8]) -> impl Iterator<Item = (&'a [u8], &'a [u8])> + 'p
     where
