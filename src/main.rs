@@ -15,6 +15,9 @@ struct Args {
     command: Command,
 }
 
+// One value, parsed once at start: the size of its largest variant (`serve`'s
+// flags) costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// Plan a path on a map file (exit 0: path, 1: invalid input, 2: no path,

@@ -27,6 +27,11 @@ pub struct LoadgenArgs {
     /// Obstacle updates in the fleet phase (each waits for its replan).
     #[arg(long, default_value_t = 300)]
     updates: usize,
+    /// Only the writers mode: a phase per count (comma-separated, e.g.
+    /// `1,8,64`) of that many clients each sending UpdateObstacles back to
+    /// back to a map of its own, instead of the usual phases.
+    #[arg(long, value_delimiter = ',')]
+    writers: Vec<usize>,
     /// Print exactly one JSON object instead of a table, whatever happens
     /// (docs/cli.md lists its statuses).
     #[arg(long)]
@@ -45,6 +50,12 @@ pub fn run(args: &LoadgenArgs) -> ExitCode {
 fn load(args: &LoadgenArgs) -> Result<Status, Failure> {
     if !(args.clients >= 1 && args.connections >= 1 && args.flights >= 1) {
         return Err(Failure::invalid("--clients, --connections and --flights must be >= 1"));
+    }
+    if args.writers.iter().any(|&n| n == 0 || n > 1024) {
+        return Err(Failure::invalid(format!(
+            "--writers counts must be in 1..=1024, got {:?}",
+            args.writers
+        )));
     }
     if !(args.duration_s > 0.0 && args.duration_s <= 600.0) {
         return Err(Failure::invalid(format!("--duration-s must be in (0, 600], got {}", args.duration_s)));
@@ -70,9 +81,12 @@ fn load(args: &LoadgenArgs) -> Result<Status, Failure> {
             flights: args.flights,
             updates: args.updates,
         };
-        let phases = loadgen::run(channels, &run_id, &scenario)
-            .await
-            .map_err(|e| Failure::new(Status::Failed, format!("{e:#}")))?;
+        let phases = if args.writers.is_empty() {
+            loadgen::run(channels, &run_id, &scenario).await
+        } else {
+            loadgen::writers(channels, &run_id, &args.writers, args.duration_s).await
+        }
+        .map_err(|e| Failure::new(Status::Failed, format!("{e:#}")))?;
         let errors: usize = phases.iter().map(|p| p.errors).sum();
         let status = if errors == 0 { Status::Ok } else { Status::Failed };
 

@@ -56,6 +56,9 @@ pub struct ServeArgs {
     /// Events kept per map for watches that resume with after_seq; from further back they get RESYNC and snapshots.
     #[arg(long, env = "TIG_EVENT_HISTORY", default_value_t = ServiceConfig::default().event_history)]
     event_history: usize,
+    /// Events of one flight a WatchFlight resume with after_seq can be given; from further back it gets RESYNC and a snapshot.
+    #[arg(long, env = "TIG_FLIGHT_EVENT_HISTORY", default_value_t = ServiceConfig::default().flight_event_history)]
+    flight_event_history: usize,
     /// Longest a request may take, milliseconds (caps the client's deadline).
     #[arg(long, env = "TIG_REQUEST_TIMEOUT_MS", default_value_t = 30_000)]
     request_timeout_ms: u64,
@@ -128,6 +131,7 @@ impl ServeArgs {
             max_versions: self.max_versions,
             watch_buffer: self.watch_buffer,
             event_history: self.event_history,
+            flight_event_history: self.flight_event_history,
             request_timeout: Duration::from_millis(self.request_timeout_ms),
             concurrency_limit: self.concurrency_limit,
             flight_max_expansions: self.flight_max_expansions,

@@ -21,6 +21,7 @@
 use crate::service::convert::{pb_map_spec, pb_point};
 use crate::service::pb;
 use crate::service::pb::planner_service_client::PlannerServiceClient;
+use std::borrow::Cow;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -61,7 +62,7 @@ pub struct Scenario {
 /// Latencies of one phase.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Phase {
-    pub name: &'static str,
+    pub name: Cow<'static, str>,
     pub ok: usize,
     pub errors: usize,
     /// Answers the server marked as served from its plan cache.
@@ -72,8 +73,15 @@ pub struct Phase {
 }
 
 impl Phase {
-    pub fn named(name: &'static str) -> Phase {
-        Phase { name, ok: 0, errors: 0, cached: 0, elapsed: Duration::ZERO, latencies: Vec::new() }
+    pub fn named(name: impl Into<Cow<'static, str>>) -> Phase {
+        Phase {
+            name: name.into(),
+            ok: 0,
+            errors: 0,
+            cached: 0,
+            elapsed: Duration::ZERO,
+            latencies: Vec::new(),
+        }
     }
 
     /// The `p`-quantile (0 to 1) of the latencies; zero when there are none.
@@ -100,7 +108,7 @@ impl Phase {
 
 /// Runs `clients` loops of `call` for `duration`; `call` returns `None` for
 /// a wrong answer or an error, else whether the answer came from a cache.
-async fn closed_loop<F, Fut>(name: &'static str, clients: usize, duration: Duration, call: F) -> Phase
+async fn closed_loop<F, Fut>(name: Cow<'static, str>, clients: usize, duration: Duration, call: F) -> Phase
 where
     F: Fn(usize) -> Fut + Send + Sync + 'static,
     Fut: std::future::Future<Output = Option<bool>> + Send,
@@ -358,7 +366,7 @@ pub async fn run(
 
     let ch = channels.clone();
     phases.push(
-        closed_loop("health Check", scenario.clients, duration, move |c| {
+        closed_loop("health Check".into(), scenario.clients, duration, move |c| {
             let mut client = HealthClient::new(ch[c % ch.len()].clone());
             async move {
                 let r = client.check(HealthCheckRequest { service: String::new() }).await;
@@ -377,7 +385,7 @@ pub async fn run(
         let ch = channels.clone();
         let next = Arc::new(AtomicU64::new(0));
         phases.push(
-            closed_loop(name, scenario.clients, duration, move |c| {
+            closed_loop(name.into(), scenario.clients, duration, move |c| {
                 let mut client = tonic::client::Grpc::new(ch[c % ch.len()].clone());
                 let file = file.clone();
                 let (start, goal) = if distinct {
@@ -397,8 +405,18 @@ pub async fn run(
     let (rpc, replan) = fleet_phase(setup.clone(), run_id, scenario.flights, scenario.updates).await?;
     phases.push(rpc);
     phases.push(replan);
-    for id in [&short.map.name, &dense.map.name] {
-        setup
+    delete_maps(&mut setup, [&short.map.name, &dense.map.name]).await?;
+
+    Ok(phases)
+}
+
+/// Deletes the maps a run made.
+async fn delete_maps<'a>(
+    client: &mut PlannerServiceClient<Channel>,
+    ids: impl IntoIterator<Item = &'a String>,
+) -> Result<(), LoadgenError> {
+    for id in ids {
+        client
             .delete_map(pb::DeleteMapRequest {
                 map_id: id.clone(),
                 expected_version: None,
@@ -406,7 +424,89 @@ pub async fn run(
             })
             .await?;
     }
+    Ok(())
+}
 
+/// Obstacles on each writer's map in [`writers`] (the size of the scene an
+/// update rebuilds).
+pub const WRITER_MAP_OBSTACLES: usize = 100;
+
+/// The writers mode (`tig loadgen --writers 1,8,64`): for each count `n`, a
+/// phase of `n` clients each sending UpdateObstacles back to back to a map
+/// of its own (one obstacle moved per update, with the expected version, so
+/// every answer must be the next version: a lost or doubled update fails
+/// the run). Writers of different maps never wait for each other in the
+/// service; what they share is the store's commit path.
+pub async fn writers(
+    channels: Vec<Channel>,
+    run_id: &str,
+    counts: &[usize],
+    duration_s: f64,
+) -> Result<Vec<Phase>, LoadgenError> {
+    let duration = Duration::from_secs_f64(duration_s);
+    let mut setup = PlannerServiceClient::new(channels[0].clone());
+    let channels = Arc::new(channels);
+    let circle = |id: i64, x: f64, y: f64| pb::Obstacle {
+        id: Some(pb::ObstacleId { kind: Some(pb::obstacle_id::Kind::Num(id)) }),
+        x,
+        y,
+        a: 3.0,
+        b: 3.0,
+        theta: 0.0,
+    };
+    let mut phases = Vec::new();
+    for &n in counts {
+        let ids: Arc<Vec<String>> = Arc::new((0..n).map(|c| format!("{run_id}-w{n}-{c}")).collect());
+        for id in ids.iter() {
+            let obstacles = (0..WRITER_MAP_OBSTACLES as i64)
+                .map(|i| circle(i, 20.0 + 40.0 * (i % 10) as f64, 20.0 + 40.0 * (i / 10) as f64))
+                .collect();
+            let spec = pb::MapSpec {
+                name: id.clone(),
+                bounds: Some(pb::Bounds { xmin: 0.0, ymin: 0.0, xmax: 400.0, ymax: 400.0 }),
+                safety_margin: 1.0,
+                obstacles,
+                ..Default::default()
+            };
+            setup
+                .create_map(pb::CreateMapRequest {
+                    map_id: id.clone(),
+                    spec: Some(spec),
+                    ..Default::default()
+                })
+                .await?;
+        }
+        let versions: Arc<Vec<AtomicU64>> = Arc::new((0..n).map(|_| AtomicU64::new(1)).collect());
+        let name = format!("UpdateObstacles, {n} writers").into();
+        let (ch, map_ids) = (channels.clone(), ids.clone());
+        phases.push(
+            closed_loop(name, n, duration, move |c| {
+                let mut client = PlannerServiceClient::new(ch[c % ch.len()].clone());
+                let (map_id, versions) = (map_ids[c].clone(), versions.clone());
+                async move {
+                    let at = versions[c].load(Ordering::Relaxed);
+                    // Obstacle 0 steps along the map's empty bottom row.
+                    let moved = circle(0, 10.0 + (at % 30) as f64 * 12.0, 5.0);
+                    let r = client
+                        .update_obstacles(pb::UpdateObstaclesRequest {
+                            map_id,
+                            expected_version: Some(at),
+                            changes: vec![pb::ObstacleChange {
+                                change: Some(pb::obstacle_change::Change::Update(moved)),
+                            }],
+                            ..Default::default()
+                        })
+                        .await
+                        .ok()?;
+                    let version = r.into_inner().version;
+                    versions[c].store(version, Ordering::Relaxed);
+                    (version == at + 1).then_some(false)
+                }
+            })
+            .await,
+        );
+        delete_maps(&mut setup, ids.iter()).await?;
+    }
     Ok(phases)
 }
 

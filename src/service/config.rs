@@ -27,6 +27,10 @@ pub struct ServiceConfig {
     /// Events kept per map for watchers that resume (`after_seq`); a resume
     /// from further back gets RESYNC and snapshots.
     pub event_history: usize,
+    /// Events of one flight a WatchFlight resume (`after_seq`) can be given,
+    /// at most: from further back it gets RESYNC and a snapshot (within the
+    /// map's `event_history`, which holds every flight's events).
+    pub flight_event_history: usize,
     /// Longest a unary request may take (the planner's deadline when the
     /// client sets none or a later one).
     pub request_timeout: Duration,
@@ -82,6 +86,7 @@ impl Default for ServiceConfig {
             max_versions: 16,
             watch_buffer: 256,
             event_history: 1024,
+            flight_event_history: 256,
             request_timeout: Duration::from_secs(30),
             concurrency_limit: 256,
             flight_max_expansions: 50_000,

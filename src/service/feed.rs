@@ -32,6 +32,9 @@ struct Inner {
     version: u64,
     live: broadcast::Sender<MapEvent>,
     reservation: Option<Reservation>,
+    /// Events of one flight a resume is given at most (see
+    /// [`MapFeed::with_flight_history`]).
+    flight_history: usize,
 }
 
 /// How many numbers one reservation in the store covers: one store write
@@ -122,8 +125,17 @@ impl MapFeed {
                 version,
                 live: broadcast::channel(live_buffer.max(1)).0,
                 reservation,
+                flight_history: usize::MAX,
             }),
         }
+    }
+
+    /// Bounds what a flight's resume is given to its last `n` events (at
+    /// least one): a flight that had more since the number asked after gets
+    /// [`Gap::Compacted`], as for events gone from the map's log.
+    pub fn with_flight_history(self, n: usize) -> MapFeed {
+        self.lock().flight_history = n.max(1);
+        self
     }
 
     fn lock(&self) -> MutexGuard<'_, Inner> {
@@ -182,13 +194,19 @@ impl MapFeed {
     /// that flight is published between this and its own subscription.
     pub fn flight_events_after(&self, flight_id: &str, after: u64) -> Result<Vec<Arc<FlightEvent>>, Gap> {
         let inner = self.lock();
-        let events = inner.log.after(after)?;
-        Ok(events
+        let events: Vec<Arc<FlightEvent>> = inner
+            .log
+            .after(after)?
             .filter_map(|(_, e)| match e {
                 MapEvent::Flight(ev) if ev.flight_id == flight_id => Some(ev.clone()),
                 _ => None,
             })
-            .collect())
+            .collect();
+        if events.len() > inner.flight_history {
+            let oldest = events[events.len() - inner.flight_history].seq;
+            return Err(Gap::Compacted { oldest, last: inner.log.last_seq() });
+        }
+        Ok(events)
     }
 }
 
@@ -265,5 +283,21 @@ mod tests {
         assert_eq!(a, vec![3]);
         feed.publish_flight(1, flight_event("b", 1));
         assert_eq!(feed.flight_events_after("a", 0).unwrap_err(), Gap::Compacted { oldest: 2, last: 4 });
+    }
+
+    #[test]
+    fn a_flight_resume_is_given_at_most_its_last_events() {
+        let feed = MapFeed::new(1, 100, 8).with_flight_history(2);
+        for flight in ["a", "b", "a", "a", "b"] {
+            feed.publish_flight(1, flight_event(flight, 1));
+        }
+        // a's events are 1, 3 and 4: after 1 they are two, after 0 three.
+        let seqs =
+            |r: Result<Vec<Arc<FlightEvent>>, Gap>| r.map(|e| e.iter().map(|e| e.seq).collect::<Vec<_>>());
+        assert_eq!(seqs(feed.flight_events_after("a", 1)), Ok(vec![3, 4]));
+        assert_eq!(seqs(feed.flight_events_after("a", 0)), Err(Gap::Compacted { oldest: 3, last: 5 }));
+        assert_eq!(seqs(feed.flight_events_after("b", 0)), Ok(vec![2, 5]), "another flight's own count");
+        // The map's own stream is not bounded by it.
+        assert_eq!(feed.subscribe_after(Some(0)).replay.map(|e| e.len()), Ok(5));
     }
 }

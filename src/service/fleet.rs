@@ -58,6 +58,7 @@ pub struct Flights {
     max_flights: usize,
     watch_buffer: usize,
     event_history: usize,
+    flight_event_history: usize,
     flight_max_expansions: usize,
     by_id: DashMap<String, Arc<FlightSession>>,
     /// By the map session's creation number, made when first needed.
@@ -76,6 +77,7 @@ impl Flights {
             max_flights: config.max_flights,
             watch_buffer: config.watch_buffer.max(1),
             event_history: config.event_history,
+            flight_event_history: config.flight_event_history,
             flight_max_expansions: config.flight_max_expansions,
             by_id: DashMap::new(),
             by_map: DashMap::new(),
@@ -97,7 +99,7 @@ impl Flights {
             dashmap::Entry::Vacant(slot) => slot
                 .insert(Arc::new(MapFlights {
                     members: Mutex::new(Members::default()),
-                    feed: Arc::new(self.feed_of(map)),
+                    feed: Arc::new(self.feed_of(map).with_flight_history(self.flight_event_history)),
                 }))
                 .clone(),
         };

@@ -17,6 +17,13 @@
 //!   clone `Arc`s or ids out; the writer write-locks them only to swap in a
 //!   version it has already built.
 //!
+//! Compaction runs on a thread of its own ([`Compactor`]): an update only
+//! appends its delta, and once a map has twice `--max-versions` deltas
+//! stored, the compactor writes the oldest retained version as the map's
+//! new base and deletes the deltas before it. It takes the map's `writer`
+//! for that one commit (so a deletion cannot fall between its check and its
+//! write), never a lock plans take.
+//!
 //! The store knows nothing of flights: [`super::flights`] keeps each map's
 //! flights and reads [`MapSession::is_deleted`], which a deletion sets before
 //! it ends them, so no flight starts on a deleted map.
@@ -141,6 +148,9 @@ pub struct MapSession {
     /// The version the store keeps in full (later ones as deltas); changed
     /// only under `writer`.
     stored_base: AtomicU64,
+    /// Set while a compaction of this map is queued, so an update queues it
+    /// once.
+    compaction_queued: AtomicBool,
     /// For a map restored from the store: at least the last number of its
     /// event sequence given out before the restart. `None` for a map this
     /// server created.
@@ -210,23 +220,27 @@ pub struct Store {
     config: ServiceConfig,
     /// Every write commits here before it is visible or answered.
     storage: Arc<Storage>,
-    maps: DashMap<String, Arc<MapSession>>,
+    /// Shared with the compactor, which finds the maps it is asked for here.
+    maps: Arc<DashMap<String, Arc<MapSession>>>,
     /// Maps created and not deleted, counted before insertion so that
     /// concurrent creates cannot overshoot the limit.
     n_maps: AtomicUsize,
     next_map: AtomicU64,
     next_created: AtomicU64,
+    compactor: Compactor,
 }
 
 impl Store {
     pub fn new(config: ServiceConfig, storage: Arc<Storage>) -> Store {
+        let maps = Arc::new(DashMap::new());
         Store {
             config,
-            storage,
-            maps: DashMap::new(),
+            compactor: Compactor::start(storage.clone(), maps.clone()),
+            maps,
             n_maps: AtomicUsize::new(0),
             next_map: AtomicU64::new(1),
             next_created: AtomicU64::new(0),
+            storage,
         }
     }
 
@@ -284,6 +298,7 @@ impl Store {
                 deleted: AtomicBool::new(false),
                 changed: watch::channel(head).0,
                 stored_base: AtomicU64::new(loaded.base_version),
+                compaction_queued: AtomicBool::new(false),
                 restored_seq: Some(loaded.feed_mark),
             });
             self.n_maps.fetch_add(1, Ordering::Relaxed);
@@ -329,6 +344,7 @@ impl Store {
             deleted: AtomicBool::new(false),
             changed: watch::channel(1).0,
             stored_base: AtomicU64::new(1),
+            compaction_queued: AtomicBool::new(false),
             restored_seq: None,
         });
         match self.maps.entry(id.clone()) {
@@ -443,23 +459,8 @@ impl Store {
         let mut w = self.storage.write();
         let core_changes: Vec<ObstacleChange> = changes.iter().map(|e| e.change.clone()).collect();
         w.append_version(&session.id, next.version, &core_changes);
-        // Retention: once twice the retained versions are stored as deltas,
-        // the oldest retained version becomes the stored base (one full map
-        // written per `max_versions` updates, never one per update).
-        let keep = self.config.max_versions.max(1) as u64;
-        let base = session.stored_base.load(Ordering::Relaxed);
-        let new_base = (next.version + 1).saturating_sub(keep).min(next.version - 1);
-        let rebase = (next.version - base >= 2 * keep && new_base > base)
-            .then(|| session.version(new_base).ok())
-            .flatten();
-        if let Some(v) = &rebase {
-            w.rebase(&session.id, session.created, base + 1, v.version, v.map());
-        }
         gate.record(&mut w);
         self.storage.commit(w)?;
-        if let Some(v) = rebase {
-            session.stored_base.store(v.version, Ordering::Relaxed);
-        }
         {
             let mut history = session.history.write().unwrap_or_else(|e| e.into_inner());
             history.push_back(next.clone());
@@ -469,6 +470,14 @@ impl Store {
         }
         *session.latest.write().unwrap_or_else(|e| e.into_inner()) = next.clone();
         session.changed.send_replace(next.version);
+        // Retention: once twice the retained versions are stored as deltas,
+        // the oldest retained version becomes the stored base (one full map
+        // written per `max_versions` updates, never one per update), off
+        // this request's path.
+        let keep = self.config.max_versions.max(1) as u64;
+        if next.version - session.stored_base.load(Ordering::Relaxed) >= 2 * keep {
+            self.compactor.queue(session);
+        }
         Ok(next)
     }
 
@@ -480,6 +489,66 @@ impl Store {
             });
         }
         Ok(())
+    }
+}
+
+/// The thread that folds old deltas into a map's stored base (see the
+/// module docs). It ends when the store is dropped.
+struct Compactor {
+    /// Map ids with the creation number of their session (a map deleted and
+    /// created again under the same id is not compacted for the old one).
+    queue: std::sync::mpsc::Sender<(String, u64)>,
+}
+
+impl Compactor {
+    fn start(storage: Arc<Storage>, maps: Arc<DashMap<String, Arc<MapSession>>>) -> Compactor {
+        let (queue, asked) = std::sync::mpsc::channel::<(String, u64)>();
+        let spawned = std::thread::Builder::new().name("tig-compact".into()).spawn(move || {
+            for (id, created) in asked {
+                let found = maps.get(&id).map(|s| s.value().clone());
+                if let Some(session) = found.filter(|s| s.created == created) {
+                    session.compaction_queued.store(false, Ordering::SeqCst);
+                    compact(&storage, &session);
+                }
+            }
+        });
+        if let Err(e) = spawned {
+            // Then the queue is closed and maps keep all their deltas: a
+            // bigger store, nothing lost.
+            tracing::error!(error = %e, "cannot start the compaction thread");
+        }
+        Compactor { queue }
+    }
+
+    fn queue(&self, session: &MapSession) {
+        if !session.compaction_queued.swap(true, Ordering::SeqCst)
+            && self.queue.send((session.id.clone(), session.created)).is_err()
+        {
+            session.compaction_queued.store(false, Ordering::SeqCst);
+        }
+    }
+}
+
+/// Makes the oldest retained version of `session` its stored base.
+fn compact(storage: &Storage, session: &MapSession) {
+    let Some(oldest) = session.history.read().unwrap_or_else(|e| e.into_inner()).front().cloned() else {
+        return;
+    };
+    let base = session.stored_base.load(Ordering::Relaxed);
+    if oldest.version <= base {
+        return;
+    }
+    // Built before the writer is taken: the map's JSON is the slow part.
+    let mut w = storage.write();
+    w.rebase(&session.id, session.created, base + 1, oldest.version, oldest.map());
+    let _writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
+    if session.is_deleted() {
+        // Its records are gone; a rebase now would bring the base back.
+        return;
+    }
+    match storage.commit(w) {
+        Ok(()) => session.stored_base.store(oldest.version, Ordering::Relaxed),
+        Err(e) => tracing::warn!(map = %session.id, error = %e, "compaction failed; the deltas stay"),
     }
 }
 
@@ -538,18 +607,21 @@ mod tests {
         Obstacle { id: ObstacleId::Int(id), x, y: 50.0, a: 5.0, b: 3.0, theta: 0.0 }
     }
 
-    #[test]
-    fn edits_apply_in_order_all_or_nothing_with_their_preconditions() {
-        let storage = Arc::new(Storage::open(&super::super::storage::StoreChoice::Memory).unwrap());
-        let store = Store::new(ServiceConfig::default(), storage);
-        let map = Map {
+    fn one_obstacle_map() -> Map {
+        Map {
             name: "t".into(),
             bounds: Bounds::from([0.0, 0.0, 100.0, 100.0]),
             safety_margin: 1.0,
             clearance: Clearance::default(),
             obstacles: vec![obstacle(1, 20.0)],
-        };
-        let session = store.create_map("m", map, &CommitGate::open()).unwrap();
+        }
+    }
+
+    #[test]
+    fn edits_apply_in_order_all_or_nothing_with_their_preconditions() {
+        let storage = Arc::new(Storage::open(&super::super::storage::StoreChoice::Memory).unwrap());
+        let store = Store::new(ServiceConfig::default(), storage);
+        let session = store.create_map("m", one_obstacle_map(), &CommitGate::open()).unwrap();
         let apply =
             |edits: &[ObstacleEdit]| store.update_obstacles(&session, None, edits, &CommitGate::open());
         let taken = apply(&[ObstacleEdit::add(obstacle(1, 30.0))]).unwrap_err();
@@ -572,5 +644,36 @@ mod tests {
             session.changed_since(1),
             Some(vec![ObstacleId::Int(1), ObstacleId::Int(2), ObstacleId::Int(1)])
         );
+    }
+
+    #[test]
+    fn old_deltas_are_folded_into_the_base_in_the_background() {
+        let storage = Arc::new(Storage::open(&super::super::storage::StoreChoice::Memory).unwrap());
+        let config = ServiceConfig { max_versions: 2, ..ServiceConfig::default() };
+        let store = Store::new(config, storage.clone());
+        let session = store.create_map("m", one_obstacle_map(), &CommitGate::open()).unwrap();
+        for i in 0..10 {
+            let edit = [ObstacleEdit::upsert(obstacle(100 + i, 30.0 + i as f64))];
+            store.update_obstacles(&session, None, &edit, &CommitGate::open()).unwrap();
+        }
+        // Version 11, versions 10 and 11 retained: the compactor was asked
+        // each time 4 (twice 2) deltas were stored, and folds up to the
+        // oldest retained version when it runs.
+        let t = std::time::Instant::now();
+        let loaded = loop {
+            let loaded = storage.load().unwrap().maps.pop().unwrap();
+            if loaded.deltas.len() < 4 || t.elapsed() > std::time::Duration::from_secs(10) {
+                break loaded;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        };
+        assert!((8..=10).contains(&loaded.base_version), "base {}", loaded.base_version);
+        assert_eq!(loaded.base_version + loaded.deltas.len() as u64, 11);
+        assert_eq!(loaded.base.obstacles.len() as u64, loaded.base_version);
+        let again = Store::new(ServiceConfig { max_versions: 2, ..ServiceConfig::default() }, storage);
+        again.restore(vec![loaded], 1).unwrap();
+        let m = again.map("m").unwrap();
+        assert_eq!((m.latest().version(), m.latest().map().obstacles.len()), (11, 11));
+        assert_eq!(m.version(10).unwrap().map().obstacles.len(), 10);
     }
 }

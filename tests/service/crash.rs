@@ -21,12 +21,12 @@ use tonic::Code;
 
 const MAX_VERSIONS: u64 = 4;
 
-struct Tig {
-    child: Child,
-    addr: String,
+pub(crate) struct Tig {
+    pub(crate) child: Child,
+    pub(crate) addr: String,
 }
 
-fn start(dir: &std::path::Path) -> Tig {
+pub(crate) fn start(dir: &std::path::Path) -> Tig {
     let mut child = Command::new(env!("CARGO_BIN_EXE_tig"))
         .args(["serve", "--store", "redb", "--addr", "127.0.0.1:0", "--log-format", "json"])
         .arg("--data-dir")
@@ -49,7 +49,7 @@ fn start(dir: &std::path::Path) -> Tig {
     Tig { child, addr: format!("http://{addr}") }
 }
 
-async fn connect(addr: &str) -> Client {
+pub(crate) async fn connect(addr: &str) -> Client {
     let t = Instant::now();
     loop {
         if let Ok(ch) = tonic::transport::Endpoint::from_shared(addr.to_string()).unwrap().connect().await {

@@ -21,6 +21,7 @@ mod auth;
 mod bounds;
 mod budget;
 mod crash;
+mod disk;
 mod durable;
 mod flights;
 mod health_load;

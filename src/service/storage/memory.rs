@@ -25,29 +25,14 @@ impl MemoryBackend {
 
 impl Backend for MemoryBackend {
     fn commit(&self, txn: &Txn) -> Result<(), StorageError> {
+        apply(&mut self.lock(), txn)
+    }
+
+    fn commit_batch(&self, txns: &[&Txn]) -> Vec<Result<(), StorageError>> {
+        // One critical section: no other commit falls between two txns of
+        // the batch, as in one redb write transaction.
         let mut data = self.lock();
-        for check in &txn.checks {
-            if !check.holds(data.get(check.key()).map(Vec::as_slice)) {
-                return Err(StorageError::Conflict(super::keys::show(check.key())));
-            }
-        }
-        for p in &txn.delete_prefixes {
-            let doomed: Vec<Vec<u8>> = data
-                .range(p.clone()..)
-                .take_while(|(k, _)| k.starts_with(p))
-                .map(|(k, _)| k.clone())
-                .collect();
-            for k in doomed {
-                data.remove(&k);
-            }
-        }
-        for k in &txn.deletes {
-            data.remove(k);
-        }
-        for (k, v) in &txn.puts {
-            data.insert(k.clone(), v.clone());
-        }
-        Ok(())
+        txns.iter().map(|txn| apply(&mut data, txn)).collect()
     }
 
     fn scan(&self, prefix: &[u8]) -> Result<Vec<Entry>, StorageError> {
@@ -66,4 +51,27 @@ impl Backend for MemoryBackend {
     fn describe(&self) -> String {
         "memory (nothing survives a restart)".into()
     }
+}
+
+/// Checks `txn` against `data` and applies it, or changes nothing.
+fn apply(data: &mut BTreeMap<Vec<u8>, Vec<u8>>, txn: &Txn) -> Result<(), StorageError> {
+    for check in &txn.checks {
+        if !check.holds(data.get(check.key()).map(Vec::as_slice)) {
+            return Err(StorageError::Conflict(super::keys::show(check.key())));
+        }
+    }
+    for p in &txn.delete_prefixes {
+        let doomed: Vec<Vec<u8>> =
+            data.range(p.clone()..).take_while(|(k, _)| k.starts_with(p)).map(|(k, _)| k.clone()).collect();
+        for k in doomed {
+            data.remove(&k);
+        }
+    }
+    for k in &txn.deletes {
+        data.remove(k);
+    }
+    for (k, v) in &txn.puts {
+        data.insert(k.clone(), v.clone());
+    }
+    Ok(())
 }

@@ -83,6 +83,9 @@ impl StorageError {
         let at = format!("{}: {e}", path.display());
         match e.kind() {
             std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded => StorageError::Full(at),
+            std::io::ErrorKind::ReadOnlyFilesystem => {
+                StorageError::Unavailable(format!("{at}; the data directory is on a read-only file system"))
+            }
             _ => StorageError::Unavailable(at),
         }
     }
@@ -96,6 +99,15 @@ pub trait Backend: Send + Sync + 'static {
     /// Applies `txn` if every check holds, atomically; durable when it
     /// returns Ok. A failed commit changes nothing.
     fn commit(&self, txn: &Txn) -> Result<(), StorageError>;
+    /// Applies `txns` in order as one write, one result per txn: each txn's
+    /// checks see the txns before it in the batch; a txn whose check fails
+    /// is refused alone ([`StorageError::Conflict`]) and the others go on; a
+    /// write or sync that fails fails every txn of the batch, and none of
+    /// them is applied. Durable when it returns. The default commits one txn
+    /// after the other (same results, one write each).
+    fn commit_batch(&self, txns: &[&Txn]) -> Vec<Result<(), StorageError>> {
+        txns.iter().map(|txn| self.commit(txn)).collect()
+    }
     /// Every entry whose key starts with `prefix`, in key order.
     fn scan(&self, prefix: &[u8]) -> Result<Vec<Entry>, StorageError>;
     fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError>;
@@ -694,6 +706,52 @@ mod tests {
         txn.puts.push((b"other".to_vec(), b"x".to_vec()));
         backend.commit(&txn).unwrap();
         assert!(Storage::open(&StoreChoice::Backend(backend)).is_err());
+    }
+
+    fn put(key: &str, value: &str) -> Txn {
+        Txn { puts: vec![(key.into(), value.into())], ..Txn::default() }
+    }
+
+    /// The rules of [`Backend::commit_batch`], on `backend`.
+    pub(super) fn assert_batch_rules(backend: &dyn Backend) {
+        backend.commit(&put("k/old", "0")).unwrap();
+        let mut first = put("k/1", "a");
+        first.checks.push(Check::Absent(b"k/1".to_vec()));
+        // Sees `first`: the key is no longer absent.
+        let mut second = put("k/1", "b");
+        second.checks.push(Check::Absent(b"k/1".to_vec()));
+        // Sees `first`'s value.
+        let mut third = put("k/2", "c");
+        third.checks.push(Check::Equals(b"k/1".to_vec(), b"a".to_vec()));
+        // Refused alone: nothing of it is written.
+        let mut fourth = put("k/4", "d");
+        fourth.checks.push(Check::Equals(b"k/3".to_vec(), b"x".to_vec()));
+        // Deletes what `third` wrote, and the prefix of what was there before.
+        let mut fifth = put("k/5", "e");
+        fifth.deletes.push(b"k/2".to_vec());
+        fifth.delete_prefixes.push(b"k/o".to_vec());
+        let results = backend.commit_batch(&[&first, &second, &third, &fourth, &fifth]);
+        let shown: Vec<String> = results
+            .iter()
+            .map(|r| match r {
+                Ok(()) => "ok".into(),
+                Err(StorageError::Conflict(at)) => format!("conflict {at}"),
+                Err(e) => format!("error {e}"),
+            })
+            .collect();
+        assert_eq!(shown, ["ok", "conflict k/1", "ok", "conflict k/3", "ok"]);
+        let all: Vec<(String, String)> = backend
+            .scan(b"k/")
+            .unwrap()
+            .into_iter()
+            .map(|(k, v)| (String::from_utf8(k).unwrap(), String::from_utf8(v).unwrap()))
+            .collect();
+        assert_eq!(all, [("k/1".to_string(), "a".to_string()), ("k/5".to_string(), "e".to_string())]);
+    }
+
+    #[test]
+    fn a_memory_batch_follows_the_txn_rules() {
+        assert_batch_rules(&memory::MemoryBackend::new());
     }
 
     #[test]
