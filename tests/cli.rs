@@ -315,6 +315,8 @@ fn loadgen_reports_invalid_flags_and_an_absent_server() {
     assert!(v["error"].as_str().unwrap().contains("--clients"), "{v}");
     let v = tig(&["loadgen", "--addr", &addr, "--json", "--duration-s", "NaN"]).expect(1, "invalid");
     assert!(v["error"].as_str().unwrap().contains("--duration-s"), "{v}");
+    let v = tig(&["loadgen", "--addr", &addr, "--json", "--writers", "1,0"]).expect(1, "invalid");
+    assert!(v["error"].as_str().unwrap().contains("--writers"), "{v}");
 }
 
 #[test]

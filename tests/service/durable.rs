@@ -353,3 +353,19 @@ async fn event_numbers_go_on_above_a_restart() {
     drop((resumed, fw, c));
     server.shutdown().await;
 }
+
+/// The writers mode of `tig loadgen` on redb: concurrent writers of their
+/// own maps all get the next version every time (the group commit loses and
+/// doubles nothing).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_writers_on_redb_each_get_every_next_version() {
+    let dir = TempDir::new("redb-writers");
+    let server = Server::start(on(StoreChoice::Redb(dir.0.clone()))).await;
+    let channel =
+        tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
+    let phases = tig_planner::loadgen::writers(vec![channel], "t", &[1, 8], 0.3).await.unwrap();
+    for p in &phases {
+        assert!(p.ok > 0 && p.errors == 0, "{}: {} ok, {} errors", p.name, p.ok, p.errors);
+    }
+    server.shutdown().await;
+}
