@@ -47,7 +47,10 @@ impl<E> EventLog<E> {
     pub fn continuing(capacity: usize, last: u64) -> EventLog<E> {
         // At least one: `append` hands back the event it kept.
         let capacity = capacity.max(1);
-        EventLog { entries: VecDeque::with_capacity(capacity.min(1024)), last, capacity }
+        // Grown as events come, not reserved: a server holds one log per
+        // map, most of them quiet (10,000 maps x 1,024 reserved entries
+        // was 300 MB before any event).
+        EventLog { entries: VecDeque::new(), last, capacity }
     }
 
     /// The number of the last event appended, 0 if none.

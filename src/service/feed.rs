@@ -30,7 +30,10 @@ struct Inner {
     log: EventLog<MapEvent>,
     /// The last map version logged.
     version: u64,
-    live: broadcast::Sender<MapEvent>,
+    /// Made at the first subscription: its buffer is allocated whole, and
+    /// most maps of a big server are never watched.
+    live: Option<broadcast::Sender<MapEvent>>,
+    live_buffer: usize,
     reservation: Option<Reservation>,
     /// Events of one flight a resume is given at most (see
     /// [`MapFeed::with_flight_history`]).
@@ -87,8 +90,10 @@ impl Inner {
             r.cover(self.log.last_seq() + 1);
         }
         let ev = self.log.append(make).clone();
-        // A send fails only when nobody watches live.
-        let _ = self.live.send(ev.clone());
+        if let Some(live) = &self.live {
+            // A send fails only when nobody watches live.
+            let _ = live.send(ev.clone());
+        }
         ev
     }
 
@@ -123,7 +128,8 @@ impl MapFeed {
             inner: Mutex::new(Inner {
                 log: EventLog::continuing(history, last_seq),
                 version,
-                live: broadcast::channel(live_buffer.max(1)).0,
+                live: None,
+                live_buffer: live_buffer.max(1),
                 reservation,
                 flight_history: usize::MAX,
             }),
@@ -180,12 +186,14 @@ impl MapFeed {
     /// Subscribes to the live events and, with `after`, reads the logged
     /// events after it, in one step (nothing falls between the two).
     pub fn subscribe_after(&self, after: Option<u64>) -> Subscription {
-        let inner = self.lock();
+        let mut inner = self.lock();
         let replay = match after {
             None => Ok(Vec::new()),
             Some(seq) => inner.log.after(seq).map(|events| events.map(|(_, e)| e.clone()).collect()),
         };
-        Subscription { replay, live: inner.live.subscribe(), last_seq: inner.log.last_seq() }
+        let buffer = inner.live_buffer;
+        let live = inner.live.get_or_insert_with(|| broadcast::channel(buffer).0).subscribe();
+        Subscription { replay, live, last_seq: inner.log.last_seq() }
     }
 
     /// The logged events of flight `flight_id` after `after`, or why the
