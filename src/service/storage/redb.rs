@@ -141,6 +141,9 @@ impl Drop for RedbBackend {
         if let Some(t) = self.committer.take() {
             let _ = t.join();
         }
+        let BatchStats { batches, txns } = self.batch_stats();
+        // How much the group commit shared: txns per fsync over the run.
+        tracing::info!(file = %self.shared.path.display(), batches, txns, "store closed");
     }
 }
 
