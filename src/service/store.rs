@@ -17,7 +17,7 @@
 //!   clone `Arc`s or ids out; the writer write-locks them only to swap in a
 //!   version it has already built.
 //!
-//! Compaction runs on a thread of its own ([`Compactor`]): an update only
+//! Compaction runs on a thread of its own (`Compactor`): an update only
 //! appends its delta, and once a map has twice `--max-versions` deltas
 //! stored, the compactor writes the oldest retained version as the map's
 //! new base and deletes the deltas before it. It takes the map's `writer`
