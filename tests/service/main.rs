@@ -22,6 +22,7 @@ mod backup;
 mod bounds;
 mod budget;
 mod crash;
+mod disk;
 mod durable;
 mod flights;
 mod health_load;

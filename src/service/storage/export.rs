@@ -846,7 +846,7 @@ mod tests {
         let mut txn = Txn::default();
         txn.puts.push((keys::key("default", Kind::Head, "orphan"), 1u64.to_be_bytes().to_vec()));
         backend.commit(&txn).unwrap();
-        let e = export(&*storage.snapshot().unwrap(), &mut Vec::new()).unwrap_err();
+        let e = export(&*storage.snapshot().unwrap(), None, &mut Vec::new()).unwrap_err();
         assert!(e.to_string().contains("cannot export"), "{e}");
     }
 }
