@@ -339,8 +339,15 @@ fn token_exit_codes_and_a_token_the_server_side_check_accepts() {
     let (private, public) = (private.to_str().unwrap(), public.to_str().unwrap());
     let keygen = tig(&["token", "keygen", "--private", private, "--public", public]);
     assert_eq!(keygen.code, Some(0), "{}", keygen.stderr);
-    // Never overwritten.
+    // Never overwritten; with --keep an existing pair is kept, half a pair refused.
     assert_eq!(tig(&["token", "keygen", "--private", private, "--public", public]).code, Some(1));
+    let before = std::fs::read(private).unwrap();
+    assert_eq!(tig(&["token", "keygen", "--keep", "--private", private, "--public", public]).code, Some(0));
+    assert_eq!(std::fs::read(private).unwrap(), before);
+    let lone = dir.join("lone.pem");
+    let lone = lone.to_str().unwrap();
+    assert_eq!(tig(&["token", "keygen", "--keep", "--private", private, "--public", lone]).code, Some(1));
+    assert!(!Path::new(lone).exists());
     let sign = |key: &str, extra: &[&str]| {
         let mut args =
             vec!["token", "--key", key, "--issuer", "iss", "--audience", "aud", "--tenant", "acme"];
@@ -354,6 +361,42 @@ fn token_exit_codes_and_a_token_the_server_side_check_accepts() {
     assert_eq!(who.tenant, "acme");
     assert_eq!(who.scopes, [Scope::Read, Scope::Report].into());
     assert!(verifier.verify(run.stdout.trim().trim_end_matches(|c| c != '.')).is_err());
+    // --out: the token in a private file, replaced on the next run; nothing on stdout.
+    let out = dir.join("t.token");
+    for _ in 0..2 {
+        let run = sign(private, &["--scope", "planner.report", "--out", out.to_str().unwrap()]);
+        assert_eq!((run.code, run.stdout.as_str()), (Some(0), ""), "{}", run.stderr);
+    }
+    let token = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(verifier.verify(token.trim()).unwrap().scopes, [Scope::Report].into());
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        assert_eq!(std::fs::metadata(&out).unwrap().permissions().mode() & 0o777, 0o600);
+    }
+    // Backdated: two hours ago with an hour to live is an hour expired.
+    let run = sign(private, &["--ttl", "1h", "--backdate", "2h"]);
+    assert_eq!(run.code, Some(0), "{}", run.stderr);
+    let refused = verifier.verify(run.stdout.trim()).unwrap_err().to_string();
+    assert!(refused.contains("Expired"), "{refused}");
+    // A P-256 pair from keygen signs ES256; an openssl RSA key signs RS256.
+    let (ec_private, ec_public) = (dir.join("ec.pem"), dir.join("ec.pub.pem"));
+    let (ec_private, ec_public) = (ec_private.to_str().unwrap(), ec_public.to_str().unwrap());
+    let keygen = tig(&["token", "keygen", "--alg", "es256", "--private", ec_private, "--public", ec_public]);
+    assert_eq!(keygen.code, Some(0), "{}", keygen.stderr);
+    let fixtures = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/auth");
+    for (key, public, alg) in [
+        (ec_private.to_string(), ec_public.to_string(), "ES256"),
+        (format!("{fixtures}/rsa-a.key"), format!("{fixtures}/rsa-a.pub"), "RS256"),
+    ] {
+        let run = sign(&key, &["--scope", "planner.write"]);
+        assert_eq!(run.code, Some(0), "{alg}: {}", run.stderr);
+        let token = run.stdout.trim();
+        assert_eq!(format!("{:?}", jsonwebtoken::decode_header(token).unwrap().alg), alg);
+        let verifier = JwtVerifier::from_file(std::path::Path::new(&public), "iss", "aud", "tenant").unwrap();
+        assert_eq!(verifier.verify(token).unwrap().scopes, [Scope::Write].into(), "{alg}");
+    }
+    assert_eq!(tig(&["token", "keygen", "--alg", "rs256", "--private", "a", "--public", "b"]).code, Some(64));
     // A public key cannot sign; a missing flag, a bad ttl or scope are usage or input errors.
     assert_eq!(sign(public, &[]).code, Some(1));
     assert_eq!(sign("/nonexistent/key.pem", &[]).code, Some(1));

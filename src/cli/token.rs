@@ -1,6 +1,7 @@
 //! `tig token`: credentials for development and tests. `tig token --key
 //! PRIVATE.pem ...` prints a signed JWT; `tig token keygen` writes an Ed25519
-//! key pair; `tig token hash` makes a static token and its tokens-file line.
+//! or P-256 key pair; `tig token hash` makes a static token and its
+//! tokens-file line.
 //! Exit 0 ok, 1 an unreadable or unusable key or file, 64 a usage error.
 
 use base64::Engine as _;
@@ -23,15 +24,23 @@ pub struct TokenArgs {
 
 #[derive(clap::Subcommand)]
 enum TokenCommand {
-    /// Write a new Ed25519 key pair (PEM): the private key signs tokens, the
-    /// public one is `tig serve --jwt-key`.
+    /// Write a new key pair (PEM): the private key signs tokens, the public
+    /// one is `tig serve --jwt-key`.
     Keygen {
+        /// The key type: ed25519 (tokens signed EdDSA) or es256 (P-256, ES256).
+        /// RSA keys: openssl (docs/service.md).
+        #[arg(long, default_value = "ed25519", value_parser = ["ed25519", "es256"])]
+        alg: String,
         /// Where to write the private key (PKCS#8 PEM, mode 0600); never overwritten.
         #[arg(long)]
         private: PathBuf,
         /// Where to write the public key (SPKI PEM); never overwritten.
         #[arg(long)]
         public: PathBuf,
+        /// When both files exist already, keep them and exit 0 (a first-start
+        /// init job that runs on every start); one without the other is an error.
+        #[arg(long)]
+        keep: bool,
     },
     /// Make a random static token: prints its tokens-file line on stdout and
     /// the token itself on stderr (it is stored nowhere).
@@ -77,6 +86,15 @@ struct SignArgs {
     /// A `kid` header, to pick the key in a JWKS.
     #[arg(long)]
     kid: Option<String>,
+    /// Sign as if issued this long ago (same units as --ttl): `iat`, `nbf`
+    /// and `exp` all move back, so `--ttl 1h --backdate 2h` is a token that
+    /// expired an hour ago. For testing expiry and clock skew.
+    #[arg(long, value_parser = parse_ttl)]
+    backdate: Option<Duration>,
+    /// Write the token to this file (mode 0600, replaced) instead of stdout:
+    /// for an image without a shell to redirect with.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 fn parse_ttl(s: &str) -> Result<Duration, String> {
@@ -107,7 +125,7 @@ fn scopes(list: &str) -> anyhow::Result<Vec<Scope>> {
 
 pub fn run(args: &TokenArgs) -> anyhow::Result<ExitCode> {
     match &args.command {
-        Some(TokenCommand::Keygen { private, public }) => keygen(private, public)?,
+        Some(TokenCommand::Keygen { alg, private, public, keep }) => keygen(alg, private, public, *keep)?,
         Some(TokenCommand::Hash { tenant, name, scope }) => hash(tenant, name, scope)?,
         None => sign(&args.sign)?,
     }
@@ -134,6 +152,7 @@ fn sign(a: &SignArgs) -> anyhow::Result<()> {
     };
     let names: Vec<&str> = scopes(&a.scope)?.iter().map(|s| s.name()).collect();
     let now = SystemTime::now().duration_since(UNIX_EPOCH)?.as_secs();
+    let now = now.saturating_sub(a.backdate.map_or(0, |d| d.as_secs()));
     let mut claims = serde_json::Map::new();
     claims.insert("iss".into(), issuer.as_str().into());
     claims.insert("aud".into(), audience.as_str().into());
@@ -147,7 +166,10 @@ fn sign(a: &SignArgs) -> anyhow::Result<()> {
     header.kid = a.kid.clone();
     let token = jsonwebtoken::encode(&header, &claims, &encoding)
         .map_err(|e| anyhow::anyhow!("--key {}: cannot sign: {e}", key.display()))?;
-    outln!("{token}");
+    match &a.out {
+        Some(path) => write_private(path, &format!("{token}\n"))?,
+        None => outln!("{token}"),
+    }
     Ok(())
 }
 
@@ -157,6 +179,12 @@ const ED25519_PKCS8_PREFIX: [u8; 16] =
     [0x30, 0x2e, 0x02, 0x01, 0x00, 0x30, 0x05, 0x06, 0x03, 0x2b, 0x65, 0x70, 0x04, 0x22, 0x04, 0x20];
 const ED25519_SPKI_PREFIX: [u8; 12] =
     [0x30, 0x2a, 0x30, 0x05, 0x06, 0x03, 0x2b, 0x65, 0x70, 0x03, 0x21, 0x00];
+/// The SubjectPublicKeyInfo prefix of a P-256 key (RFC 5480: id-ecPublicKey,
+/// prime256v1) before its 65-byte uncompressed point.
+const P256_SPKI_PREFIX: [u8; 26] = [
+    0x30, 0x59, 0x30, 0x13, 0x06, 0x07, 0x2a, 0x86, 0x48, 0xce, 0x3d, 0x02, 0x01, 0x06, 0x08, 0x2a, 0x86,
+    0x48, 0xce, 0x3d, 0x03, 0x01, 0x07, 0x03, 0x42, 0x00,
+];
 
 fn pem(label: &str, der: &[u8]) -> String {
     let b64 = base64::engine::general_purpose::STANDARD.encode(der);
@@ -184,13 +212,53 @@ fn write_new(path: &Path, text: &str, private: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn keygen(private: &Path, public: &Path) -> anyhow::Result<()> {
+/// Writes a secret, replacing the file: through a new file renamed over
+/// it, so a reader never sees half a token and the mode is 0600 from the
+/// first byte.
+fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    let tmp = path.with_file_name(name);
+    let _ = std::fs::remove_file(&tmp);
+    write_new(&tmp, text, true)?;
+    std::fs::rename(&tmp, path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+/// A new key pair of `alg` as (PKCS#8 DER, SubjectPublicKeyInfo DER).
+fn key_pair(alg: &str) -> anyhow::Result<(Vec<u8>, Vec<u8>)> {
+    use ring::signature::KeyPair as _;
+    if alg == "es256" {
+        let signing = &ring::signature::ECDSA_P256_SHA256_FIXED_SIGNING;
+        let rng = SystemRandom::new();
+        let cannot = || anyhow::anyhow!("cannot make a P-256 key");
+        let pkcs8 = ring::signature::EcdsaKeyPair::generate_pkcs8(signing, &rng).map_err(|_| cannot())?;
+        let pair =
+            ring::signature::EcdsaKeyPair::from_pkcs8(signing, pkcs8.as_ref(), &rng).map_err(|_| cannot())?;
+        let spki = [&P256_SPKI_PREFIX[..], pair.public_key().as_ref()].concat();
+        return Ok((pkcs8.as_ref().to_vec(), spki));
+    }
     let seed: [u8; 32] = random()?;
     let pair = ring::signature::Ed25519KeyPair::from_seed_unchecked(&seed)
         .map_err(|_| anyhow::anyhow!("cannot make an Ed25519 key"))?;
-    let public_key = ring::signature::KeyPair::public_key(&pair).as_ref();
-    write_new(private, &pem("PRIVATE KEY", &[&ED25519_PKCS8_PREFIX[..], &seed].concat()), true)?;
-    write_new(public, &pem("PUBLIC KEY", &[&ED25519_SPKI_PREFIX[..], public_key].concat()), false)?;
+    let spki = [&ED25519_SPKI_PREFIX[..], pair.public_key().as_ref()].concat();
+    Ok(([&ED25519_PKCS8_PREFIX[..], &seed].concat(), spki))
+}
+
+fn keygen(alg: &str, private: &Path, public: &Path, keep: bool) -> anyhow::Result<()> {
+    if keep {
+        match (private.exists(), public.exists()) {
+            (true, true) => return Ok(()),
+            (false, false) => {}
+            _ => anyhow::bail!(
+                "--keep: only one of {} and {} exists; remove it or restore the other",
+                private.display(),
+                public.display()
+            ),
+        }
+    }
+    let (pkcs8, spki) = key_pair(alg)?;
+    write_new(private, &pem("PRIVATE KEY", &pkcs8), true)?;
+    write_new(public, &pem("PUBLIC KEY", &spki), false)?;
     Ok(())
 }
 
