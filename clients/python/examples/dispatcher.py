@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """A delivery dispatcher: a city map, a fleet of 10 flights, and a pop-up obstacle.
 
-    python clients/python/examples/dispatcher.py --addr 127.0.0.1:50051
+    python clients/python/examples/dispatcher.py --addr 127.0.0.1:50051 [--token-file dispatcher.token]
 
 1. creates a city map (a grid of elliptic buildings),
 2. starts 10 flights from depots on the west edge to drop-offs on the east edge,
@@ -91,9 +91,17 @@ def main() -> int:
     parser.add_argument("--addr", default="127.0.0.1:50051", help="the planner, HOST:PORT")
     parser.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for the replans")
     parser.add_argument("--wait-for-server", type=float, default=30.0, help="seconds to wait for SERVING")
+    parser.add_argument(
+        "--token-file",
+        help="a file holding the bearer token (planner.read planner.write), for a server with --auth",
+    )
     args = parser.parse_args()
+    token = None
+    if args.token_file:
+        with open(args.token_file, encoding="utf-8") as f:
+            token = f.read().strip()
 
-    with PlannerClient(args.addr, timeout_s=10) as client:
+    with PlannerClient(args.addr, timeout_s=10, token=token) as client:
         client.wait_until_serving(args.wait_for_server)
         spec = city()
         m = client.create_map(spec)  # the server picks the id: reruns never collide

@@ -1,5 +1,6 @@
 """The client against ``tig serve --auth jwt``: a token from ``tig token``, sent as a bearer
-header on plaintext; no token raises Unauthenticated, a missing scope PermissionDenied."""
+header on plaintext; no token or an expired one raises Unauthenticated, a missing scope
+PermissionDenied."""
 
 from __future__ import annotations
 
@@ -22,10 +23,10 @@ def keys(tig_binary: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return d
 
 
-def _token(tig_binary: Path, keys: Path, scope: str) -> str:
+def _token(tig_binary: Path, keys: Path, scope: str, *extra: str) -> str:
     out = subprocess.run(
         [str(tig_binary), "token", "--key", str(keys / "jwt.key"), "--issuer", ISS, "--audience", AUD,
-         "--tenant", "acme", "--scope", scope, "--ttl", "10m"],
+         "--tenant", "acme", "--scope", scope, "--ttl", "10m", *extra],
         check=True, capture_output=True, text=True,
     )
     return out.stdout.strip()
@@ -50,3 +51,30 @@ def test_tokens_scopes_and_errors(server_factory, tig_binary: Path, keys: Path) 
             reader.delete_map("yard")
         assert "planner.write" in e.value.message
         assert [m.map_id for m in reader.list_maps()] == ["yard"]
+
+
+def test_an_expired_token_is_unauthenticated_and_a_vehicle_cannot_write(
+    server_factory, tig_binary: Path, keys: Path
+) -> None:
+    srv = server_factory("--auth", "jwt", "--jwt-issuer", ISS, "--jwt-audience", AUD, "--jwt-key", str(keys / "jwt.pub"))
+    # Issued 20 minutes ago with 10 to live: expired 10 minutes ago, far past the clock skew.
+    expired = _token(tig_binary, keys, "planner.read planner.write", "--backdate", "20m")
+    with PlannerClient(srv.address, timeout_s=10, token=expired) as late:
+        with pytest.raises(Unauthenticated) as e:
+            late.list_maps()
+        assert "valid bearer token" in e.value.message
+        with pytest.raises(Unauthenticated):
+            late.create_map(corridor_map(), "late")
+    with PlannerClient(srv.address, timeout_s=10, token=_token(tig_binary, keys, "planner.read")) as reader:
+        with pytest.raises(PermissionDenied) as e:
+            reader.create_map(corridor_map(), "read-only")
+        assert "CreateMap needs the scope planner.write" in e.value.message
+    with PlannerClient(srv.address, timeout_s=10, token=_token(tig_binary, keys, "planner.report")) as vehicle:
+        with pytest.raises(PermissionDenied) as e:
+            vehicle.create_map(corridor_map(), "vehicle")
+        assert "planner.write" in e.value.message
+        with pytest.raises(PermissionDenied) as e:
+            vehicle.list_maps()
+        assert "ListMaps needs the scope planner.read" in e.value.message
+    with PlannerClient(srv.address, timeout_s=10, token=_token(tig_binary, keys, "planner.read")) as reader:
+        assert list(reader.list_maps()) == []
