@@ -36,6 +36,8 @@ COPY deploy/rootfs/etc/passwd deploy/rootfs/etc/group /etc/
 # The durable store's directory, owned by the server's user: a named volume
 # mounted here starts with this owner (docker-compose.yml).
 COPY --chown=10001:10001 deploy/rootfs/data/ /data/
+# The same for the JWT key pair and tokens of the compose stack (tig-auth).
+COPY --chown=10001:10001 deploy/rootfs/auth/ /auth/
 USER 10001:10001
 # Configuration is by environment variable (every `tig serve` flag has one,
 # see `tig serve --help`). Listen on all interfaces inside the container;

@@ -3,11 +3,14 @@
 # failure.
 #
 # With a Docker engine (`docker info` succeeds): builds the static binary and
-# the image offline (deploy/build-image.sh), brings the compose stack up,
-# waits for the healthcheck, drives the planner with grpcurl and with the
-# Python client (the dispatcher example), restarts the planner container and
-# waits for healthy again, checks the image (non-root, small, no shell), and
-# tears everything down (also on failure).
+# the image offline (deploy/build-image.sh), brings the compose stack up
+# (auth on: auth-init's key pair, the token jobs' tokens), waits for the
+# healthcheck, checks that a call without a token is UNAUTHENTICATED and a
+# vehicle's token cannot write, drives the planner with grpcurl and with the
+# Python client (the dispatcher example) on the dispatcher's token, restarts
+# the planner container and waits for healthy again (the map kept), runs
+# `up` again (the key kept, the first token still good), checks the image
+# (non-root, small, no shell), and tears everything down (also on failure).
 #
 # Without an engine: validates docker-compose.yml (docker-compose / docker
 # compose `config`) and the Dockerfiles (deploy/check_dockerfile.py), and
@@ -69,11 +72,13 @@ export TIG_PORT
 addr="127.0.0.1:$TIG_PORT"
 compose=("${compose_cmd[@]}" -p "$run_id" -f deploy/docker-compose.yml)
 
+work="$(mktemp -d)"
 teardown() {
     step "teardown"
-    "${compose[@]}" logs --no-color --tail 20 planner 2>/dev/null || true
+    "${compose[@]}" logs --no-color --tail 20 auth-init token-dispatcher token-vehicle planner 2>/dev/null || true
     "${compose[@]}" down -v --remove-orphans --timeout 20 || true
     docker image rm -f "$TIG_IMAGE" >/dev/null 2>&1 || true
+    rm -rf "$work"
 }
 trap teardown EXIT
 
@@ -109,40 +114,73 @@ wait_healthy() {
     return 1
 }
 
-step "compose up (planner)"
-"${compose[@]}" up -d --no-build planner
+# The exit status of grpcurl with these arguments (64 + the gRPC code on an
+# error status); its output in $work/grpcurl.txt.
+grpcurl_rc() { set +e; grpcurl -plaintext "$@" >"$work/grpcurl.txt" 2>&1; local rc=$?; set -e; echo "$rc"; }
+exit_code() { docker inspect -f '{{.State.ExitCode}}' "$("${compose[@]}" ps -q "$1")"; }
+
+step "compose up (auth-init, the token jobs, the planner)"
+"${compose[@]}" up -d --no-build
 wait_healthy
 policy="$(docker inspect -f '{{.HostConfig.RestartPolicy.Name}}' "$(container_id)")"
 echo "restart policy: $policy"
 [ "$policy" = unless-stopped ]
 
-step "grpcurl: reflection, unary calls, status codes"
-grpcurl -plaintext "$addr" list | tee /tmp/tig-grpcurl-list.txt
-grep -qx 'tig.v1.PlannerService' /tmp/tig-grpcurl-list.txt
-grpcurl -plaintext "$addr" describe tig.v1.PlannerService.PlanPath | grep -q 'PlanPathRequest'
+step "auth: the key pair and the tokens the init jobs wrote"
+for job in auth-init token-dispatcher token-vehicle; do
+    for _ in $(seq 30); do
+        [ "$(docker inspect -f '{{.State.Status}}' "$("${compose[@]}" ps -q "$job")")" = exited ] && break
+        sleep 1
+    done
+    echo "$job exited $(exit_code "$job")"
+    [ "$(exit_code "$job")" = 0 ]
+done
+# The image has no shell to cat with: copy the tokens out of the jobs' volume.
+docker cp "$("${compose[@]}" ps -q token-dispatcher):/auth/dispatcher.token" "$work/dispatcher.token"
+docker cp "$("${compose[@]}" ps -q token-vehicle):/auth/vehicle.token" "$work/vehicle.token"
+dispatcher_token="$(cat "$work/dispatcher.token")"
+vehicle_token="$(cat "$work/vehicle.token")"
+[ -n "$dispatcher_token" ] && [ -n "$vehicle_token" ]
+auth=(-H "authorization: Bearer $dispatcher_token")
+
+step "grpcurl: reflection and health open, no token UNAUTHENTICATED, unary calls, status codes"
+grpcurl -plaintext "$addr" list | tee "$work/list.txt"
+grep -qx 'tig.v1.PlannerService' "$work/list.txt"
+grpcurl -plaintext "$addr" describe tig.v1.PlannerService.PlanPath >"$work/describe.txt"
+grep -q 'PlanPathRequest' "$work/describe.txt"
 grpcurl -plaintext -d '{"service": ""}' "$addr" grpc.health.v1.Health/Check | grep -q SERVING
-grpcurl -plaintext -d '{"map_id": "ci-map", "spec": {"bounds": {"xmin": 0, "ymin": 0, "xmax": 200, "ymax": 100},
-      "safety_margin": 2, "obstacles": [{"id": {"num": 1}, "x": 100, "y": 50, "a": 20, "b": 10}]}}' \
-    "$addr" tig.v1.PlannerService/CreateMap | grep -q '"mapId": "ci-map"'
-grpcurl -plaintext -d '{"map_id": "ci-map", "start": {"x": 5, "y": 50}, "goal": {"x": 195, "y": 50}}' \
-    "$addr" tig.v1.PlannerService/PlanPath | tee /tmp/tig-grpcurl-plan.json | grep -q PLAN_STATUS_OK
-set +e
-grpcurl -plaintext -d '{"map_id": "missing"}' "$addr" tig.v1.PlannerService/GetMap >/dev/null 2>&1
-rc=$?
-set -e
+map='{"map_id": "ci-map", "spec": {"bounds": {"xmin": 0, "ymin": 0, "xmax": 200, "ymax": 100},
+      "safety_margin": 2, "obstacles": [{"id": {"num": 1}, "x": 100, "y": 50, "a": 20, "b": 10}]}}'
+rc="$(grpcurl_rc -d "$map" "$addr" tig.v1.PlannerService/CreateMap)"
+echo "CreateMap without a token: grpcurl exit $rc (64 + UNAUTHENTICATED = 80)"
+[ "$rc" -eq 80 ] && grep -q Unauthenticated "$work/grpcurl.txt"
+rc="$(grpcurl_rc -H "authorization: Bearer $vehicle_token" -d "$map" "$addr" tig.v1.PlannerService/CreateMap)"
+echo "CreateMap with the vehicle's token: grpcurl exit $rc (64 + PERMISSION_DENIED = 71)"
+[ "$rc" -eq 71 ] && grep -q planner.write "$work/grpcurl.txt"
+grpcurl -plaintext "${auth[@]}" -d "$map" "$addr" tig.v1.PlannerService/CreateMap | grep -q '"mapId": "ci-map"'
+grpcurl -plaintext "${auth[@]}" -d '{"map_id": "ci-map", "start": {"x": 5, "y": 50}, "goal": {"x": 195, "y": 50}}' \
+    "$addr" tig.v1.PlannerService/PlanPath | tee "$work/plan.json" | grep -q PLAN_STATUS_OK
+rc="$(grpcurl_rc "${auth[@]}" -d '{"map_id": "missing"}' "$addr" tig.v1.PlannerService/GetMap)"
 echo "GetMap of a missing map: grpcurl exit $rc (64 + NOT_FOUND = 69)"
 [ "$rc" -eq 69 ]
 
-step "Python client: the dispatcher example against the stack"
-"$py" clients/python/examples/dispatcher.py --addr "$addr" --timeout 30 | tee /tmp/tig-dispatcher.txt
-grep -q '^replan ' /tmp/tig-dispatcher.txt
-"$py" - "$addr" <<'EOF'
+step "Python client: the dispatcher example on the dispatcher's token"
+"$py" clients/python/examples/dispatcher.py --addr "$addr" --timeout 30 --token-file "$work/dispatcher.token" \
+    | tee "$work/dispatcher.txt"
+grep -q '^replan ' "$work/dispatcher.txt"
+"$py" - "$addr" "$dispatcher_token" <<'EOF'
 import sys
-from tig_client import PlannerClient
-with PlannerClient(sys.argv[1], timeout_s=5) as c:
+from tig_client import PlannerClient, Unauthenticated
+with PlannerClient(sys.argv[1], timeout_s=5) as anonymous:
+    try:
+        anonymous.list_maps()
+        raise SystemExit("list_maps without a token did not raise Unauthenticated")
+    except Unauthenticated:
+        pass
+with PlannerClient(sys.argv[1], timeout_s=5, token=sys.argv[2]) as c:
     ids = [m.map_id for m in c.list_maps()]
     assert ids == ["ci-map"], ids   # the dispatcher deleted its own map
-    print("python client: maps", ids)
+    print("python client: no token Unauthenticated; with the token, maps", ids)
 EOF
 
 step "restart the planner container: healthy again"
@@ -153,15 +191,27 @@ echo "started at $started_before, after the restart at $started_after"
 [ "$started_after" != "$started_before" ]
 wait_healthy
 grpcurl -plaintext -d '{"service": ""}' "$addr" grpc.health.v1.Health/Check | grep -q SERVING
-"$py" - "$addr" <<'EOF'
+"$py" - "$addr" "$dispatcher_token" <<'EOF'
 import sys
 from tig_client import PlannerClient
-with PlannerClient(sys.argv[1], timeout_s=5) as c:
+with PlannerClient(sys.argv[1], timeout_s=5, token=sys.argv[2]) as c:
     c.wait_until_serving(30)
     # The store is durable (redb in the tig-data volume): the map is still there.
     ids = [m.map_id for m in c.list_maps()]
     assert ids == ["ci-map"], ids
     print("python client: serving after restart, maps kept:", ids)
 EOF
+
+step "compose up again: auth-init keeps the key, so the first start's token still works"
+"${compose[@]}" up -d --no-build
+wait_healthy
+for _ in $(seq 30); do
+    [ "$(docker inspect -f '{{.State.Status}}' "$("${compose[@]}" ps -q auth-init)")" = exited ] && break
+    sleep 1
+done
+echo "auth-init exited $(exit_code auth-init) on the second up"
+[ "$(exit_code auth-init)" = 0 ]
+grpcurl -plaintext "${auth[@]}" -d '{"map_id": "ci-map"}' "$addr" tig.v1.PlannerService/GetMap | grep -q '"mapId": "ci-map"'
+echo "the first start's dispatcher token still verifies"
 
 printf '\n==> container: passed in %ss\n' "$((SECONDS - t0))"
