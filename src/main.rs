@@ -28,7 +28,8 @@ enum Command {
     /// Benchmark S-TIG per map family and over a scaling series.
     Bench(cli::bench::BenchArgs),
     /// Run the gRPC server (tig.v1.PlannerService, health, reflection).
-    Serve(cli::serve::ServeArgs),
+    // Boxed: its flags make it several times the size of the others.
+    Serve(Box<cli::serve::ServeArgs>),
     /// Check a server's health (exit 0: SERVING, 1: anything else).
     Health(cli::health::HealthArgs),
     /// Load a running server with concurrent clients and report latencies.

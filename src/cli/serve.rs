@@ -10,6 +10,8 @@ use std::time::Duration;
 #[cfg(unix)]
 use tig_planner::service::auth::reload_on_sighup;
 use tig_planner::service::auth::{AuthMode, JwtVerifier, TokensFile};
+use tig_planner::service::config::default_plan_slots;
+use tig_planner::service::quota::{QuotaConfig, QuotaFile, QuotaLimits};
 use tig_planner::service::storage::StoreChoice;
 use tig_planner::service::tls::TlsPem;
 use tig_planner::service::{self, ServiceConfig};
@@ -115,6 +117,32 @@ pub struct ServeArgs {
     /// With --auth tokens: the tokens file (docs/service.md, Authentication), reloaded on SIGHUP.
     #[arg(long, env = "TIG_TOKENS_FILE")]
     tokens_file: Option<PathBuf>,
+    /// Per-tenant quota: map sessions one tenant may hold (0: no quota; --max-maps still bounds the server).
+    #[arg(long, env = "TIG_QUOTA_MAPS", default_value_t = QuotaLimits::DEFAULT.maps)]
+    quota_maps: usize,
+    /// Per-tenant quota: obstacles in one map of a tenant (0: no quota).
+    #[arg(long, env = "TIG_QUOTA_OBSTACLES", default_value_t = QuotaLimits::DEFAULT.obstacles)]
+    quota_obstacles: usize,
+    /// Per-tenant quota: active flights of one tenant (0: no quota).
+    #[arg(long, env = "TIG_QUOTA_FLIGHTS", default_value_t = QuotaLimits::DEFAULT.flights)]
+    quota_flights: usize,
+    /// Per-tenant quota: open watch streams of one tenant (0: no quota).
+    #[arg(long, env = "TIG_QUOTA_WATCHERS", default_value_t = QuotaLimits::DEFAULT.watchers)]
+    quota_watchers: usize,
+    /// Per-tenant quota: PlanPath requests per second, sustained (0: no rate limit); over it,
+    /// RESOURCE_EXHAUSTED with a tig-retry-after-ms trailer.
+    #[arg(long, env = "TIG_QUOTA_PLANS_PER_S", default_value_t = QuotaLimits::DEFAULT.plans_per_s)]
+    quota_plans_per_s: f64,
+    /// Per-tenant quota: PlanPath requests a tenant may send at once after being idle (>= 1).
+    #[arg(long, env = "TIG_QUOTA_PLAN_BURST", default_value_t = QuotaLimits::DEFAULT.plan_burst)]
+    quota_plan_burst: u32,
+    /// Per-tenant quota: PlanPath computations of one tenant at once (default: half of
+    /// --plan-workers, rounded up; 0: all of them).
+    #[arg(long, env = "TIG_QUOTA_PLAN_SLOTS")]
+    quota_plan_slots: Option<usize>,
+    /// Per-tenant overrides of the --quota-* values (JSON, docs/service.md, Quotas), reloaded on SIGHUP.
+    #[arg(long, env = "TIG_QUOTA_FILE")]
+    quota_file: Option<PathBuf>,
 }
 
 impl ServeArgs {
@@ -145,7 +173,30 @@ impl ServeArgs {
                 _ => StoreChoice::Redb(self.data_dir.clone()),
             },
             auth: self.auth()?,
+            quotas: self.quotas()?,
         })
+    }
+
+    /// The quota defaults from the flags, and the override file read and
+    /// checked before the server starts.
+    fn quotas(&self) -> anyhow::Result<QuotaConfig> {
+        anyhow::ensure!(
+            self.quota_plans_per_s.is_finite() && self.quota_plans_per_s >= 0.0,
+            "--quota-plans-per-s must be a number >= 0, got {}",
+            self.quota_plans_per_s
+        );
+        anyhow::ensure!(self.quota_plan_burst >= 1, "--quota-plan-burst must be at least 1");
+        let defaults = QuotaLimits {
+            maps: self.quota_maps,
+            obstacles: self.quota_obstacles,
+            flights: self.quota_flights,
+            watchers: self.quota_watchers,
+            plans_per_s: self.quota_plans_per_s,
+            plan_burst: self.quota_plan_burst,
+            plan_slots: self.quota_plan_slots.unwrap_or_else(|| default_plan_slots(self.plan_workers.max(1))),
+        };
+        let file = self.quota_file.as_deref().map(QuotaFile::load).transpose()?.map(Arc::new);
+        Ok(QuotaConfig { defaults, file })
     }
 
     /// The auth mode, its key or tokens read and checked before the server
@@ -255,8 +306,14 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
             .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.addr))?;
         tracing::info!(addr = %listener.local_addr()?, "listening");
         #[cfg(unix)]
-        if let AuthMode::Tokens(file) = &config.auth {
-            reload_on_sighup(file.clone()).map_err(|e| anyhow::anyhow!("cannot listen for SIGHUP: {e}"))?;
+        {
+            let sighup = |e: std::io::Error| anyhow::anyhow!("cannot listen for SIGHUP: {e}");
+            if let AuthMode::Tokens(file) = &config.auth {
+                reload_on_sighup(file.clone()).map_err(sighup)?;
+            }
+            if let Some(file) = &config.quotas.file {
+                reload_on_sighup(file.clone()).map_err(sighup)?;
+            }
         }
         service::run(listener, config, shutdown_signal()).await?;
         anyhow::Ok(())

@@ -10,6 +10,7 @@
 //! answer given to a request with a `request_id` is remembered for its
 //! retries ([`RequestIds`]).
 
+use super::auth::Identity;
 use super::config::ServiceConfig;
 use super::convert;
 use super::cpu::blocking;
@@ -21,6 +22,7 @@ use super::pb;
 use super::pb::planner_service_server::PlannerService;
 use super::plan_cache::PlanCache;
 use super::planning::{check_endpoints, Planning};
+use super::quota::{Quotas, TenantQuota};
 use super::request_ids::{fingerprint as fnv_fingerprint, Begin, RequestIds};
 use super::status::ServiceError;
 use super::storage::{Storage, StorageError};
@@ -42,6 +44,8 @@ pub struct Api {
     flights: Arc<Flights>,
     watchers: Arc<Watchers>,
     planning: Planning,
+    /// Per-tenant quotas: the limits, PlanPath buckets, watcher counts.
+    quotas: Arc<Quotas>,
     /// PlanPath answers, as proto: a hit is an answer already converted, and
     /// the key is the request's canonical encoding (see [`PlanCache`]), so
     /// the cache lives here at the edge rather than in the domain.
@@ -104,11 +108,19 @@ impl Api {
             flights,
             watchers: Arc::new(Watchers::new(config.max_watchers, config.max_message_bytes)),
             planning: Planning::new(config.plan_workers),
+            quotas: Arc::new(Quotas::new(config.quotas.clone())),
             plan_cache: Arc::new(PlanCache::new(config.plan_cache_bytes)),
             request_ids,
             maps,
             stop,
         })
+    }
+
+    /// The quotas of the tenant making `request` (`default` when no
+    /// [`Identity`] is attached, as under `--auth none`).
+    fn quota<R>(&self, request: &Request<R>) -> TenantQuota {
+        let identity = request.extensions().get::<Identity>();
+        self.quotas.of(identity.map_or(super::auth::DEFAULT_TENANT, |i| i.tenant.as_str()))
     }
 
     /// The instant `request` must be answered by, counted from its arrival.
@@ -175,7 +187,11 @@ impl Api {
 
     /// The stored map version or the inline map the request names, or the
     /// cached answer to it.
-    async fn plan_target(&self, req: &pb::PlanPathRequest) -> Result<Resolved, ServiceError> {
+    async fn plan_target(
+        &self,
+        req: &pb::PlanPathRequest,
+        quota: &TenantQuota,
+    ) -> Result<Resolved, ServiceError> {
         match &req.target {
             None => Err(ServiceError::invalid("target", "set map_id or inline_map")),
             Some(pb::plan_path_request::Target::MapId(id)) => {
@@ -199,7 +215,7 @@ impl Api {
                     return Err(ServiceError::invalid("version", "applies to stored maps only"));
                 }
                 let map = convert::map_spec("inline_map", Some(spec))?;
-                self.maps.check_obstacles(map.obstacles.len())?;
+                self.maps.check_obstacles(map.obstacles.len(), quota)?;
                 let scene = Arc::new(blocking(move || Ok(Scene::new(map)?)).await?);
                 Ok(Resolved::Plan(PlanTarget { map_id: String::new(), version: 0, scene, cache_key: None }))
             }
@@ -266,16 +282,17 @@ async fn answer<T>(work: impl Future<Output = Result<T, ServiceError>>) -> Resul
 impl PlannerService for Api {
     async fn create_map(&self, request: Request<pb::CreateMapRequest>) -> Result<Response<pb::Map>, Status> {
         let deadline = self.deadline(&request);
+        let quota = self.quota(&request);
         answer(async {
             let mut req = request.into_inner();
             let request_id = std::mem::take(&mut req.request_id);
             let fingerprint = fingerprint("CreateMap", &req);
             let map = convert::map_spec("spec", req.spec.as_ref())?;
-            self.maps.check_obstacles(map.obstacles.len())?;
+            self.maps.check_obstacles(map.obstacles.len(), &quota)?;
             let api = self.clone();
             self.write(deadline, &request_id, fingerprint, move |gate| async move {
                 let maps = api.maps.clone();
-                let session = blocking(move || maps.create_map(&req.map_id, map, &gate)).await?;
+                let session = blocking(move || maps.create_map(&req.map_id, map, &gate, &quota)).await?;
                 tokio::spawn(api.flights.worker(&session, api.stop.clone()));
                 Ok(convert::pb_map(&session, &session.latest(), api.flights.count(&session)))
             })
@@ -337,6 +354,7 @@ impl PlannerService for Api {
         request: Request<pb::UpdateObstaclesRequest>,
     ) -> Result<Response<pb::UpdateObstaclesResponse>, Status> {
         let deadline = self.deadline(&request);
+        let quota = self.quota(&request);
         answer(async {
             let mut req = request.into_inner();
             let request_id = std::mem::take(&mut req.request_id);
@@ -347,7 +365,8 @@ impl PlannerService for Api {
             self.write(deadline, &request_id, fingerprint, move |gate| async move {
                 let (maps, s) = (api.maps.clone(), session.clone());
                 let expected = req.expected_version;
-                let version = blocking(move || maps.update_obstacles(&s, expected, &changes, &gate)).await?;
+                let version =
+                    blocking(move || maps.update_obstacles(&s, expected, &changes, &gate, &quota)).await?;
                 // On the map's stream before the answer: a watcher that
                 // resumes after it finds MAP_UPDATED.
                 api.flights.note_version(&session);
@@ -368,9 +387,11 @@ impl PlannerService for Api {
         request: Request<pb::PlanPathRequest>,
     ) -> Result<Response<pb::PlanPathResponse>, Status> {
         let deadline = self.deadline(&request);
+        let quota = self.quota(&request);
         answer(async {
+            self.quotas.take_plan(&quota, Instant::now())?;
             let req = request.into_inner();
-            let target = match self.plan_target(&req).await? {
+            let target = match self.plan_target(&req, &quota).await? {
                 Resolved::Cached(hit) => return Ok(pb::PlanPathResponse { cached: true, ..(*hit).clone() }),
                 Resolved::Plan(target) => target,
             };
@@ -378,7 +399,7 @@ impl PlannerService for Api {
             let goal = convert::point("goal", req.goal.as_ref())?;
             check_endpoints(target.scene.map(), &start, &goal)?;
             let setup = convert::plan_options(req.options.as_ref(), target.scene.map())?;
-            let planned = self.planning.plan(target.scene, start, goal, setup, deadline).await?;
+            let planned = self.planning.plan(target.scene, start, goal, setup, deadline, &quota).await?;
             let response = convert::pb_plan_answer(&planned, target.map_id, target.version);
             let response = fit(response, self.maps.config().max_message_bytes)?;
             if let Some(key) = target.cache_key {
@@ -394,6 +415,7 @@ impl PlannerService for Api {
         request: Request<pb::StartFlightRequest>,
     ) -> Result<Response<pb::Flight>, Status> {
         let deadline = self.deadline(&request);
+        let quota = self.quota(&request);
         answer(async {
             let mut req = request.into_inner();
             let request_id = std::mem::take(&mut req.request_id);
@@ -407,7 +429,7 @@ impl PlannerService for Api {
                 // The answer's size is checked before the commit: refused
                 // after it, the flight would exist though the call failed.
                 let fits = move |f: &FlightSession| fit(f.view(convert::pb_flight), max).map(drop);
-                let flight = blocking(move || flights.start(&session, spec, &gate, &fits)).await?;
+                let flight = blocking(move || flights.start(&session, spec, &gate, &fits, &quota)).await?;
                 Ok(flight.view(convert::pb_flight))
             })
             .await
@@ -455,6 +477,7 @@ impl PlannerService for Api {
         request: Request<pb::ReportProgressRequest>,
     ) -> Result<Response<pb::ReportProgressResponse>, Status> {
         let deadline = self.deadline(&request);
+        let quota = self.quota(&request);
         answer(async {
             let mut req = request.into_inner();
             let request_id = std::mem::take(&mut req.request_id);
@@ -468,7 +491,7 @@ impl PlannerService for Api {
             self.write(deadline, &request_id, fingerprint, move |gate| async move {
                 let (f, m) = (flight.clone(), map.clone());
                 let (event, map_version) =
-                    blocking(move || f.report(&maps, &m, position, &sensed, &gate)).await?;
+                    blocking(move || f.report(&maps, &m, position, &sensed, &gate, &quota)).await?;
                 registry.note_version(&map);
                 Ok(pb::ReportProgressResponse {
                     flight: Some(flight.view(convert::pb_flight)),
@@ -511,9 +534,10 @@ impl PlannerService for Api {
             if *self.stop.borrow() {
                 return Err(ServiceError::ShuttingDown);
             }
+            let quota = self.quota(&request);
             let req = request.into_inner();
             let flight = self.flights.get(&req.flight_id)?;
-            let slot = self.watchers.reserve()?;
+            let slot = self.watchers.reserve(self.quotas.open_watcher(&quota)?)?;
             Ok(ReceiverStream::new(watch_flight(slot, flight, req.after_seq, self.stop.clone())?))
         })
         .await
@@ -529,10 +553,11 @@ impl PlannerService for Api {
             if *self.stop.borrow() {
                 return Err(ServiceError::ShuttingDown);
             }
+            let quota = self.quota(&request);
             let req = request.into_inner();
             let map = self.maps.map(&req.map_id)?;
             let flights = self.flights.of_map(&map)?;
-            let slot = self.watchers.reserve()?;
+            let slot = self.watchers.reserve(self.quotas.open_watcher(&quota)?)?;
             Ok(ReceiverStream::new(watch_map(slot, map, flights, req.after_seq, self.stop.clone())?))
         })
         .await

@@ -574,15 +574,35 @@ pub fn warn_if_open(addr: Option<std::net::SocketAddr>, mode: &AuthMode, tls: bo
     }
 }
 
+/// A file read at startup and again on SIGHUP: the tokens file, the quota
+/// file (`super::quota`). A reload that fails keeps what is in force.
+pub trait Reload: Send + Sync {
+    /// Reads the file again, logging the outcome.
+    fn reload(&self);
+    /// What the file is, for the log.
+    fn what(&self) -> &'static str;
+}
+
+impl Reload for TokensFile {
+    fn reload(&self) {
+        let _ = TokensFile::reload(self);
+    }
+
+    fn what(&self) -> &'static str {
+        "the tokens file"
+    }
+}
+
 /// Reloads `file` on every SIGHUP, until the runtime stops. Returns once the
-/// handler is installed, so a SIGHUP sent after it returns is caught.
+/// handler is installed, so a SIGHUP sent after it returns is caught. Each
+/// file gets a task of its own; every one of them sees each signal.
 #[cfg(unix)]
-pub fn reload_on_sighup(file: Arc<TokensFile>) -> std::io::Result<tokio::task::JoinHandle<()>> {
+pub fn reload_on_sighup<F: Reload + 'static>(file: Arc<F>) -> std::io::Result<tokio::task::JoinHandle<()>> {
     let mut hup = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())?;
     Ok(tokio::spawn(async move {
         while hup.recv().await.is_some() {
-            tracing::info!("SIGHUP: reloading the tokens file");
-            let _ = file.reload();
+            tracing::info!("SIGHUP: reloading {}", file.what());
+            file.reload();
         }
     }))
 }

@@ -2,6 +2,7 @@
 //! environment variables; tests build them directly.
 
 use super::auth::AuthMode;
+use super::quota::{QuotaConfig, QuotaLimits};
 use super::storage::StoreChoice;
 use super::tls::TlsPem;
 use std::time::Duration;
@@ -69,6 +70,9 @@ pub struct ServiceConfig {
     /// How planner requests are authenticated (`--auth`); health and
     /// reflection never are.
     pub auth: AuthMode,
+    /// Per-tenant quotas (`--quota-*`, `--quota-file`), under the limits
+    /// above, which bound the server as a whole.
+    pub quotas: QuotaConfig,
 }
 
 impl Default for ServiceConfig {
@@ -95,8 +99,21 @@ impl Default for ServiceConfig {
             tls: None,
             store: StoreChoice::Memory,
             auth: AuthMode::None,
+            quotas: QuotaConfig {
+                defaults: QuotaLimits {
+                    plan_slots: default_plan_slots(default_plan_workers()),
+                    ..QuotaLimits::DEFAULT
+                },
+                file: None,
+            },
         }
     }
+}
+
+/// A tenant's plans at once by default: half of `plan_workers` (rounded
+/// up), so another tenant always finds a slot free of the first one's.
+pub fn default_plan_slots(plan_workers: usize) -> usize {
+    plan_workers.div_ceil(2).max(1)
 }
 
 /// Two PlanPath computations per core.

@@ -7,7 +7,8 @@ use super::config::ServiceConfig;
 use super::deadline::CommitGate;
 use super::feed::{MapFeed, Reservation};
 use super::flights::{take_off, FlightSession, FlightSpec};
-use super::status::{Limit, ServiceError};
+use super::quota::TenantQuota;
+use super::status::{Limit, Quota, ServiceError};
 use super::storage::{LoadedFlight, Storage};
 use super::store::{MapSession, Store};
 use dashmap::DashMap;
@@ -255,16 +256,23 @@ impl Flights {
         spec: FlightSpec,
         gate: &CommitGate,
         answer_fits: &dyn Fn(&FlightSession) -> Result<(), ServiceError>,
+        quota: &TenantQuota,
     ) -> Result<Arc<FlightSession>, ServiceError> {
         let latest = map.latest();
         let world = latest.map();
         world.validate_endpoint("start", &spec.start)?;
         world.validate_endpoint("goal", &spec.goal)?;
         gate.check()?;
-        Limit::Flights.reserve(&self.n_flights, self.max_flights)?;
+        let n = Limit::Flights.reserve(&self.n_flights, self.max_flights)?;
         let release = || {
             self.n_flights.fetch_sub(1, Ordering::AcqRel);
         };
+        // The count with this flight reserved (every active flight of the
+        // server until flights are counted per tenant).
+        if let Err(e) = quota.admit(Quota::Flights, n) {
+            release();
+            return Err(e);
+        }
         let flight = match take_off(world, &spec, self.flight_max_expansions, gate) {
             Ok(f) => f,
             Err(e) => {

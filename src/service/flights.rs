@@ -22,6 +22,7 @@ use super::event_log::Gap;
 use super::events::{Blocked, EventKind, FlightEvent, FlightView, Mode, Paths, Phase};
 use super::feed::MapFeed;
 use super::planning::PlanSetup;
+use super::quota::TenantQuota;
 use super::status::ServiceError;
 use super::storage::{FlightPlanning, FlightRecord, LoadedFlight, Storage};
 use super::store::{MapSession, MapVersion, ObstacleEdit, Store};
@@ -399,6 +400,7 @@ impl FlightSession {
         position: Option<Point>,
         sensed: &[ObstacleEdit],
         gate: &CommitGate,
+        quota: &TenantQuota,
     ) -> Result<(Option<Arc<FlightEvent>>, u64), ServiceError> {
         let mut inner = self.lock();
         if inner.state == State::Ended {
@@ -416,7 +418,7 @@ impl FlightSession {
             // take a flight lock, so this cannot deadlock.
             // The request id is recorded with the flight below, the last
             // part of the report.
-            store.update_obstacles(map, None, sensed, &gate.without_request())?.version()
+            store.update_obstacles(map, None, sensed, &gate.without_request(), quota)?.version()
         };
         let before = inner.clone();
         let ev = self.sync_locked(&mut inner, map, position, &own)?;

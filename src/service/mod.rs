@@ -14,8 +14,8 @@
 //!         watch -> convert                      convert, plan_cache
 //! domain  fleet -> flights -> feed -> event_log; feed, flights -> events
 //!         events -> planning;  fleet, flights -> store
-//! base    status, config, auth, tls, deadline, page, cpu, request_ids, storage
-//!         (used from any layer)
+//! base    status, config, auth, quota, fair, tls, deadline, page, cpu,
+//!         request_ids, storage (used from any layer)
 //! ```
 //!
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
@@ -43,6 +43,10 @@
 //! - [`store`]: map sessions as chains of immutable `Arc` versions.
 //! - [`planning`]: one PlanPath plan within its deadline, on a bounded
 //!   number of slots.
+//! - [`quota`]: per-tenant quotas (counts, the PlanPath rate, watcher
+//!   slots) from flags and a reloadable override file.
+//! - [`fair`]: the planning slots, admitted round robin across tenants
+//!   under a per-tenant cap.
 //! - [`request_ids`]: the answers of writes sent with a `request_id`, for
 //!   their retries (AIP-155), within a time window and a byte budget.
 //! - [`storage`]: the durable state (maps as deltas, flights, request ids)
@@ -63,6 +67,7 @@ pub mod cpu;
 pub mod deadline;
 pub mod event_log;
 pub mod events;
+pub mod fair;
 pub mod feed;
 pub mod fleet;
 pub mod flights;
@@ -70,6 +75,7 @@ pub mod health;
 pub mod page;
 pub mod plan_cache;
 pub mod planning;
+pub mod quota;
 pub mod request_ids;
 pub mod server;
 pub mod status;

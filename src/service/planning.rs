@@ -1,15 +1,18 @@
 //! PlanPath's domain: one plan on a scene, within the request's deadline,
-//! on one of a bounded number of planning slots.
+//! on one of a bounded number of planning slots, admitted fairly across
+//! tenants ([`super::fair`]).
 //!
 //! The handler resolves the target (a stored map version or an inline map)
 //! and converts the request; this module picks the planner, waits for a
-//! slot, runs [`tig_core::pipeline::plan_path`] on the blocking pool, and
+//! slot (in its tenant's queue, under its tenant's cap), runs [`tig_core::pipeline::plan_path`] on the blocking pool, and
 //! turns the pipeline's outcome into an answer or a [`ServiceError`]: "no
 //! path" is an answer, except when the deadline or a cancellation cut the
 //! search short, which are errors.
 
 use super::cpu::blocking;
 use super::deadline::CancelOnDrop;
+use super::fair::FairSlots;
+use super::quota::TenantQuota;
 use super::status::ServiceError;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -19,7 +22,6 @@ use tig_core::pipeline::{plan_path, PlanFailure, PlannedPath};
 use tig_core::planner::{Budget, NoPathReason, Planner, PlannerKind, STig};
 use tig_core::scene::Scene;
 use tig_core::smoothing::SmoothParams;
-use tokio::sync::Semaphore;
 
 /// How one plan is made: the planner, the smoothing and the budget.
 #[derive(Debug, Clone)]
@@ -79,16 +81,18 @@ pub fn named_obstacles(reason: &NoPathReason) -> &[ObstacleId] {
 #[derive(Clone)]
 pub struct Planning {
     /// Computations running at once (`ServiceConfig::plan_workers`).
-    slots: Arc<Semaphore>,
+    slots: FairSlots,
+    workers: usize,
 }
 
 impl Planning {
     pub fn new(workers: usize) -> Planning {
-        Planning { slots: Arc::new(Semaphore::new(workers.max(1))) }
+        Planning { slots: FairSlots::new(workers.max(1)), workers: workers.max(1) }
     }
 
     /// Plans from `start` to `goal` (already checked with
-    /// [`check_endpoints`]) on `scene`, answering by `deadline`.
+    /// [`check_endpoints`]) on `scene` for `quota`'s tenant, answering by
+    /// `deadline`.
     pub async fn plan(
         &self,
         scene: Arc<Scene>,
@@ -96,6 +100,7 @@ impl Planning {
         goal: Point,
         mut setup: PlanSetup,
         deadline: Instant,
+        quota: &TenantQuota,
     ) -> Result<PlanAnswer, ServiceError> {
         let cancel = CancelOnDrop::new();
         setup.budget.deadline = Some(deadline);
@@ -107,10 +112,12 @@ impl Planning {
         let planner_name = planner.name();
         let clearance = scene.clearance();
         let slots = self.slots.clone();
+        let (tenant, cap) = (quota.tenant().to_string(), quota.plan_slots(self.workers));
         let work = async move {
             // A slot first, so queued plans wait here, cheaply, instead
             // of as blocking threads that the OS keeps switching between.
-            let slot = slots.acquire_owned().await.map_err(|_| ServiceError::ShuttingDown)?;
+            // Dropped by the timeout below, a waiting plan leaves its queue.
+            let slot = slots.acquire(&tenant, cap).await.map_err(|_| ServiceError::ShuttingDown)?;
             blocking(move || {
                 let _slot = slot;
                 Ok(plan_path(&scene, planner.as_ref(), start, goal, setup.smoothing.as_ref(), &setup.budget))

@@ -48,11 +48,11 @@ impl Limit {
     }
 
     /// Takes one unit of `counter` if it is under `max`, or says that this
-    /// limit is reached.
-    pub fn reserve(self, counter: &AtomicUsize, max: usize) -> Result<(), ServiceError> {
+    /// limit is reached. The count with this unit taken.
+    pub fn reserve(self, counter: &AtomicUsize, max: usize) -> Result<usize, ServiceError> {
         counter
             .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| (n < max).then_some(n + 1))
-            .map(|_| ())
+            .map(|n| n + 1)
             .map_err(|_| ServiceError::LimitReached { limit: self, max })
     }
 
@@ -64,6 +64,51 @@ impl Limit {
             Limit::Watchers => "watch streams",
             Limit::MessageBytes => "bytes per message",
             Limit::Requests => "requests in progress",
+        }
+    }
+}
+
+/// A per-tenant quota (`super::quota`): what a tenant may hold or do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quota {
+    Maps,
+    ObstaclesPerMap,
+    Flights,
+    Watchers,
+    /// PlanPath computations one tenant runs at once.
+    PlanSlots,
+}
+
+impl Quota {
+    /// The `tig serve` flag that sets the default.
+    pub fn flag(self) -> &'static str {
+        match self {
+            Quota::Maps => "--quota-maps",
+            Quota::ObstaclesPerMap => "--quota-obstacles",
+            Quota::Flights => "--quota-flights",
+            Quota::Watchers => "--quota-watchers",
+            Quota::PlanSlots => "--quota-plan-slots",
+        }
+    }
+
+    /// The key of the quota in the quota file.
+    pub fn key(self) -> &'static str {
+        match self {
+            Quota::Maps => "maps",
+            Quota::ObstaclesPerMap => "obstacles",
+            Quota::Flights => "flights",
+            Quota::Watchers => "watchers",
+            Quota::PlanSlots => "plan_slots",
+        }
+    }
+
+    fn what(self) -> &'static str {
+        match self {
+            Quota::Maps => "maps",
+            Quota::ObstaclesPerMap => "obstacles per map",
+            Quota::Flights => "active flights",
+            Quota::Watchers => "watch streams",
+            Quota::PlanSlots => "plans at once",
         }
     }
 }
@@ -100,6 +145,20 @@ pub enum ServiceError {
     /// A configured limit would be exceeded.
     #[error("limit of {max} {} reached (raise it with {})", .limit.what(), .limit.flag())]
     LimitReached { limit: Limit, max: usize },
+    /// A tenant's count quota would be exceeded.
+    #[error(
+        "tenant {tenant}: quota of {limit} {} reached (set by {}, or `{}` in the quota file)",
+        .quota.what(), .quota.flag(), .quota.key()
+    )]
+    QuotaExceeded { tenant: String, quota: Quota, limit: usize },
+    /// A tenant sent PlanPath faster than its rate quota; a token is free
+    /// again after `retry_after_ms` (also in the [`RETRY_AFTER_KEY`] trailer).
+    #[error(
+        "tenant {tenant}: PlanPath rate quota of {per_s}/s (burst {burst}) reached: retry in \
+         {retry_after_ms} ms (set by --quota-plans-per-s and --quota-plan-burst, or `plans_per_s` and \
+         `plan_burst` in the quota file)"
+    )]
+    RateLimited { tenant: String, per_s: f64, burst: u32, retry_after_ms: u64 },
     /// The answer would be larger than the message limit. It is refused
     /// whole: a truncated path would not reach the goal.
     #[error(
@@ -172,6 +231,8 @@ impl ServiceError {
             ServiceError::FailedPrecondition(_) => Code::FailedPrecondition,
             ServiceError::LimitReached { .. } => Code::ResourceExhausted,
             ServiceError::ResponseTooLarge { .. } => Code::ResourceExhausted,
+            ServiceError::QuotaExceeded { .. } => Code::ResourceExhausted,
+            ServiceError::RateLimited { .. } => Code::ResourceExhausted,
             ServiceError::Plan(e) => match e {
                 PlanFailure::NoPath(no) => no_path_code(&no.reason),
                 PlanFailure::Rejected { .. } => Code::Internal,
@@ -249,14 +310,25 @@ pub const REASON_KEY: &str = "tig-error-reason";
 /// [`REASON_KEY`]'s value for a stale `expected_version`.
 pub const VERSION_MISMATCH: &str = "VERSION_MISMATCH";
 
+/// The trailer of a rate-limited request: milliseconds until the request
+/// would be admitted (an integer, rounded up).
+pub const RETRY_AFTER_KEY: &str = "tig-retry-after-ms";
+
 /// The status a client sees for `e`.
 pub fn to_status(e: ServiceError) -> Status {
     let stale = matches!(e, ServiceError::VersionMismatch { .. });
+    let retry_after = match &e {
+        ServiceError::RateLimited { retry_after_ms, .. } => Some(*retry_after_ms),
+        _ => None,
+    };
     let mut status = Status::new(e.code(), e.to_string());
     if stale {
         status
             .metadata_mut()
             .insert(REASON_KEY, tonic::metadata::MetadataValue::from_static(VERSION_MISMATCH));
+    }
+    if let Some(ms) = retry_after {
+        status.metadata_mut().insert(RETRY_AFTER_KEY, ms.into());
     }
     status
 }

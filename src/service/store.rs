@@ -23,7 +23,8 @@
 
 use super::config::ServiceConfig;
 use super::deadline::CommitGate;
-use super::status::{Limit, ServiceError};
+use super::quota::TenantQuota;
+use super::status::{Limit, Quota, ServiceError};
 use super::storage::{LoadedMap, Storage};
 use dashmap::DashMap;
 use std::collections::{HashMap, VecDeque};
@@ -301,14 +302,22 @@ impl Store {
         map_id: &str,
         map: Map,
         gate: &CommitGate,
+        quota: &TenantQuota,
     ) -> Result<Arc<MapSession>, ServiceError> {
         if !map_id.is_empty() {
             validate_id("map_id", map_id)?;
         }
-        self.check_obstacles(map.obstacles.len())?;
+        self.check_obstacles(map.obstacles.len(), quota)?;
         gate.check()?;
         let scene = Scene::new(map)?;
-        Limit::Maps.reserve(&self.n_maps, self.config.max_maps)?;
+        let n = Limit::Maps.reserve(&self.n_maps, self.config.max_maps)?;
+        // The count with this map reserved, so concurrent creations cannot
+        // pass the quota together. (All maps of the server until maps are
+        // counted per tenant.)
+        if let Err(e) = quota.admit(Quota::Maps, n) {
+            self.n_maps.fetch_sub(1, Ordering::Relaxed);
+            return Err(e);
+        }
         let id = if map_id.is_empty() {
             loop {
                 let id = format!("map-{}", self.next_map.fetch_add(1, Ordering::Relaxed));
@@ -418,6 +427,7 @@ impl Store {
         expected: Option<u64>,
         changes: &[ObstacleEdit],
         gate: &CommitGate,
+        quota: &TenantQuota,
     ) -> Result<Arc<MapVersion>, ServiceError> {
         let _writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
         gate.check()?;
@@ -434,7 +444,7 @@ impl Store {
         for edit in changes {
             apply(&mut map, &mut index, &edit.change, edit.requires)?;
         }
-        self.check_obstacles(map.obstacles.len())?;
+        self.check_obstacles(map.obstacles.len(), quota)?;
         let changed = changes.iter().map(|c| c.id().clone()).collect();
         let next = Arc::new(MapVersion::new(&session.id, latest.version + 1, Scene::new(map)?, changed));
         // The commit point, under the writer lock: a caller that gave up
@@ -472,14 +482,25 @@ impl Store {
         Ok(next)
     }
 
-    pub fn check_obstacles(&self, n: usize) -> Result<(), ServiceError> {
+    /// Whether a map of `n` obstacles is within `--max-obstacles` and the
+    /// tenant's quota.
+    pub fn check_obstacles(&self, n: usize, quota: &TenantQuota) -> Result<(), ServiceError> {
         if n > self.config.max_obstacles {
             return Err(ServiceError::LimitReached {
                 limit: Limit::ObstaclesPerMap,
                 max: self.config.max_obstacles,
             });
         }
-        Ok(())
+        quota.admit(Quota::ObstaclesPerMap, n)
+    }
+
+    /// Map sessions of the server.
+    pub fn len(&self) -> usize {
+        self.n_maps.load(Ordering::Relaxed)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 }
 
@@ -549,9 +570,11 @@ mod tests {
             clearance: Clearance::default(),
             obstacles: vec![obstacle(1, 20.0)],
         };
-        let session = store.create_map("m", map, &CommitGate::open()).unwrap();
-        let apply =
-            |edits: &[ObstacleEdit]| store.update_obstacles(&session, None, edits, &CommitGate::open());
+        let free = TenantQuota::unlimited("t");
+        let session = store.create_map("m", map, &CommitGate::open(), &free).unwrap();
+        let apply = |edits: &[ObstacleEdit]| {
+            store.update_obstacles(&session, None, edits, &CommitGate::open(), &free)
+        };
         let taken = apply(&[ObstacleEdit::add(obstacle(1, 30.0))]).unwrap_err();
         assert_eq!(taken.to_string(), "obstacle 1 already exists");
         let unknown = apply(&[ObstacleEdit::update(obstacle(2, 30.0))]).unwrap_err();

@@ -33,6 +33,7 @@ use super::events::{EventKind, FlightEvent, MapEvent, Phase};
 use super::fleet::MapFlights;
 use super::flights::FlightSession;
 use super::pb;
+use super::quota::TenantWatcher;
 use super::status::{Limit, ServiceError};
 use super::store::MapSession;
 use prost::Message;
@@ -61,15 +62,17 @@ impl Watchers {
         Watchers { open: AtomicUsize::new(0), max, max_event_bytes }
     }
 
-    /// A slot for one more stream, or RESOURCE_EXHAUSTED.
-    pub fn reserve(self: &Arc<Self>) -> Result<WatcherSlot, ServiceError> {
+    /// A slot for one more stream, or RESOURCE_EXHAUSTED; it holds the
+    /// tenant's slot of its watcher quota too.
+    pub fn reserve(self: &Arc<Self>, tenant: TenantWatcher) -> Result<WatcherSlot, ServiceError> {
         Limit::Watchers.reserve(&self.open, self.max)?;
-        Ok(WatcherSlot(self.clone()))
+        Ok(WatcherSlot(self.clone(), tenant))
     }
 }
 
-/// Releases a watcher's slot of `--max-watchers` when its task ends.
-pub struct WatcherSlot(Arc<Watchers>);
+/// Releases a watcher's slot of `--max-watchers`, and its tenant's, when
+/// its task ends (the stream ended, or its client went away).
+pub struct WatcherSlot(Arc<Watchers>, #[allow(dead_code)] TenantWatcher);
 
 impl WatcherSlot {
     /// Sends `event`, unless its encoding is over `--max-message-bytes`:

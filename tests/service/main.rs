@@ -27,6 +27,7 @@ mod health_load;
 mod lifecycle;
 mod maps;
 mod planning;
+mod quota;
 mod release;
 mod tls;
 mod watch;
