@@ -27,6 +27,20 @@ pub struct LoadgenArgs {
     /// Obstacle updates in the fleet phase (each waits for its replan).
     #[arg(long, default_value_t = 300)]
     updates: usize,
+    /// Instead of the phases: the fairness run. Tenant B (--token-b) sends distinct PlanPath at
+    /// --probe-per-s, alone and then while tenant A (--token-a) keeps --clients plans in flight;
+    /// reports B's p50/p99 in both and the p99 ratio (docs/figures.md).
+    #[arg(long, requires_all = ["token_a", "token_b"])]
+    fairness: bool,
+    /// With --fairness: the flooding tenant's bearer token.
+    #[arg(long, env = "TIG_LOADGEN_TOKEN_A")]
+    token_a: Option<String>,
+    /// With --fairness: the probing tenant's bearer token.
+    #[arg(long, env = "TIG_LOADGEN_TOKEN_B")]
+    token_b: Option<String>,
+    /// With --fairness: tenant B's PlanPath per second.
+    #[arg(long, default_value_t = 20.0)]
+    probe_per_s: f64,
     /// Print exactly one JSON object instead of a table, whatever happens
     /// (docs/cli.md lists its statuses).
     #[arg(long)]
@@ -55,6 +69,9 @@ fn load(args: &LoadgenArgs) -> Result<Status, Failure> {
         .enable_all()
         .build()
         .map_err(|e| Failure::new(Status::Unavailable, format!("cannot start the runtime: {e}")))?;
+    if args.fairness {
+        return runtime.block_on(fairness(args, endpoint));
+    }
     runtime.block_on(async {
         let mut channels = Vec::new();
         for _ in 0..args.connections {
@@ -114,4 +131,64 @@ fn load(args: &LoadgenArgs) -> Result<Status, Failure> {
         }
         Ok(status)
     })
+}
+
+/// `--fairness`: B alone, then B beside A's flood, and the ratio of B's p99s.
+async fn fairness(args: &LoadgenArgs, endpoint: tonic::transport::Endpoint) -> Result<Status, Failure> {
+    if !(args.probe_per_s > 0.0 && args.probe_per_s <= 1000.0) {
+        return Err(Failure::invalid(format!(
+            "--probe-per-s must be in (0, 1000], got {}",
+            args.probe_per_s
+        )));
+    }
+    let f = loadgen::fairness::Fairness {
+        flood_clients: args.clients,
+        probe_per_s: args.probe_per_s,
+        duration_s: args.duration_s,
+        token_a: args.token_a.clone().unwrap_or_default(),
+        token_b: args.token_b.clone().unwrap_or_default(),
+    };
+    let run_id = format!("fair-{}", std::process::id());
+    let r = loadgen::fairness::run(endpoint, args.connections, &run_id, &f)
+        .await
+        .map_err(|e| Failure::new(Status::Failed, format!("{e:#}")))?;
+    let errors = r.unloaded.errors + r.loaded.errors + r.flood.errors;
+    let status = if errors == 0 { Status::Ok } else { Status::Failed };
+    if args.json {
+        let mut summary = r.json();
+        summary["clients"] = args.clients.into();
+        summary["probe_per_s"] = args.probe_per_s.into();
+        summary["status"] = status.as_str().into();
+        outln!("{summary}");
+    } else {
+        outln!(
+            "fairness: tenant B at {}/s, alone and beside tenant A's {} plans in flight, {} s each",
+            args.probe_per_s,
+            args.clients,
+            args.duration_s
+        );
+        outln!(
+            "{:<22} {:>7} {:>7} {:>12} {:>10} {:>10}",
+            "phase",
+            "ok",
+            "errors",
+            "per second",
+            "p50 ms",
+            "p99 ms"
+        );
+        for p in [&r.unloaded, &r.loaded, &r.flood] {
+            outln!(
+                "{:<22} {:>7} {:>7} {:>12.0} {:>10.3} {:>10.3}",
+                p.name,
+                p.ok,
+                p.errors,
+                p.throughput(),
+                p.percentile(0.5).as_secs_f64() * 1e3,
+                p.percentile(0.99).as_secs_f64() * 1e3
+            );
+        }
+        outln!("A refused by its rate quota: {}", r.flood_limited);
+        outln!("B's p99 beside the flood / alone: {:.2}", r.ratio());
+    }
+    Ok(status)
 }

@@ -18,6 +18,8 @@
 //! latency statistics; `cli/loadgen.rs` parses the flags, opens the
 //! connections and prints.
 
+pub mod fairness;
+
 use crate::service::convert::{pb_map_spec, pb_point};
 use crate::service::pb;
 use crate::service::pb::planner_service_client::PlannerServiceClient;
@@ -43,6 +45,12 @@ pub enum LoadgenError {
     /// None of the first generated maps of the family had a path.
     #[error("no solvable {0} map among seeds 1..=20")]
     NoSolvableMap(&'static str),
+    /// A connection of the fairness run could not be opened.
+    #[error(transparent)]
+    Connect(#[from] tonic::transport::Error),
+    /// The fairness run's probe thread failed.
+    #[error("the probe: {0}")]
+    Probe(String),
 }
 
 /// What to run: clients per phase, seconds per phase, the fleet's size.

@@ -116,7 +116,7 @@ class AsyncPlannerClient:
                 err = from_rpc_error(e, name)
                 if not policy.should_retry(err, attempt):
                     raise err from e
-            await asyncio.sleep(policy.backoff_s(attempt))
+            await asyncio.sleep(policy.wait_s(err, attempt))
             attempt += 1
 
     async def _unary(self, name: str, request: Any, *, idempotent: bool, timeout: Any) -> Any:

@@ -253,7 +253,7 @@ class PlannerClient:
                 err = from_rpc_error(e, name)
                 if not policy.should_retry(err, attempt):
                     raise err from e
-            time.sleep(policy.backoff_s(attempt))
+            time.sleep(policy.wait_s(err, attempt))
             attempt += 1
 
     def _unary(self, name: str, request: Any, *, idempotent: bool, timeout: Any) -> Any:

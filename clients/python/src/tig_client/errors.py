@@ -21,7 +21,8 @@ FailedPrecondition    FAILED_PRECONDITION (start, goal or position inside an obs
 VersionMismatch       FAILED_PRECONDITION with trailer ``tig-error-reason: VERSION_MISMATCH``
                       (stale ``expected_version``: re-read and retry)
 Aborted               ABORTED (older servers sent this for a stale ``expected_version``)
-ResourceExhausted     RESOURCE_EXHAUSTED (a configured limit, or load shedding)
+ResourceExhausted     RESOURCE_EXHAUSTED (a configured limit, a tenant's quota, or load shedding);
+                      over a rate quota :attr:`~ResourceExhausted.retry_after_ms` says when to retry
 DeadlineExceeded      DEADLINE_EXCEEDED (the call's deadline passed)
 Cancelled             CANCELLED
 Unavailable           UNAVAILABLE (no connection, server shutting down)
@@ -78,7 +79,16 @@ class VersionMismatch(FailedPrecondition, Aborted):
 
 
 class ResourceExhausted(TigError):
-    pass
+    """RESOURCE_EXHAUSTED: a limit of the server or a quota of the tenant (the message names
+    it). Over a rate quota the server sends the trailer ``tig-retry-after-ms``:
+    :attr:`retry_after_ms` is then the milliseconds until a retry would be admitted, else
+    ``None``."""
+
+    def __init__(
+        self, code: grpc.StatusCode, message: str, method: str = "", retry_after_ms: int | None = None
+    ) -> None:
+        super().__init__(code, message, method)
+        self.retry_after_ms = retry_after_ms
 
 
 class DeadlineExceeded(TigError):
@@ -140,16 +150,25 @@ def error_class(code: grpc.StatusCode, reason: str = "") -> type[TigError]:
     return _BY_REASON.get((code, reason)) or _BY_CODE.get(code, TigError)
 
 
-def _reason(err: grpc.RpcError) -> str:
+#: The trailer of a rate-limited call: milliseconds until a retry would be admitted.
+RETRY_AFTER_KEY = "tig-retry-after-ms"
+
+
+def _trailer(err: grpc.RpcError, name: str) -> str:
     trailing = getattr(err, "trailing_metadata", None)
     try:
         metadata = trailing() if callable(trailing) else None
     except Exception:  # a call object without metadata (e.g. a test double)
         metadata = None
     for key, value in metadata or ():
-        if key == REASON_KEY:
+        if key == name:
             return value.decode() if isinstance(value, bytes) else str(value)
     return ""
+
+
+def _retry_after_ms(err: grpc.RpcError) -> int | None:
+    value = _trailer(err, RETRY_AFTER_KEY)
+    return int(value) if value.isdigit() else None
 
 
 def from_rpc_error(err: grpc.RpcError, method: str = "") -> TigError:
@@ -158,4 +177,7 @@ def from_rpc_error(err: grpc.RpcError, method: str = "") -> TigError:
     details = err.details() if hasattr(err, "details") else str(err)
     if code is None:
         code = grpc.StatusCode.UNKNOWN
-    return error_class(code, _reason(err))(code, details or "", method)
+    cls = error_class(code, _trailer(err, REASON_KEY))
+    if issubclass(cls, ResourceExhausted):
+        return cls(code, details or "", method, retry_after_ms=_retry_after_ms(err))
+    return cls(code, details or "", method)

@@ -61,6 +61,12 @@ class RetryPolicy:
         """The wait after failed attempt number ``attempt`` (1-based)."""
         return min(self.max_backoff_s, self.initial_backoff_s * self.multiplier ** (attempt - 1))
 
+    def wait_s(self, err: TigError, attempt: int) -> float:
+        """The wait before retrying after ``err``: the backoff, or longer when the server said
+        when a retry would be admitted (``ResourceExhausted.retry_after_ms``, a rate quota)."""
+        after_ms = getattr(err, "retry_after_ms", None)
+        return max(self.backoff_s(attempt), after_ms / 1000.0 if after_ms else 0.0)
+
     def should_retry(self, err: TigError, attempt: int) -> bool:
         return attempt < self.max_attempts and err.code in self.retry_on
 
