@@ -9,14 +9,13 @@
 //! plans on a map it created, with its own token; every answer is checked
 //! like the other phases' ([`super::plan_is_right`]).
 
-use super::{moved_query, plan_is_right, LoadgenError, Phase};
-use crate::service::convert::{pb_map_spec, pb_point};
+use super::{moved_query, plan_is_right, plan_request, LoadgenError, Phase};
+use crate::service::convert::pb_map_spec;
 use crate::service::pb;
 use crate::service::pb::planner_service_client::PlannerServiceClient;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tig_core::geometry::Point;
 use tig_core::map::MapFile;
 use tig_core::mapgen::{generate, Family};
 use tonic::transport::{Channel, Endpoint};
@@ -65,15 +64,6 @@ fn with_token<T>(token: &str, message: T) -> tonic::Request<T> {
         r.metadata_mut().insert("authorization", v);
     }
     r
-}
-
-fn plan_request(map_id: &str, start: &Point, goal: &Point) -> pb::PlanPathRequest {
-    pb::PlanPathRequest {
-        target: Some(pb::plan_path_request::Target::MapId(map_id.to_string())),
-        start: Some(pb_point(start)),
-        goal: Some(pb_point(goal)),
-        ..Default::default()
-    }
 }
 
 /// Creates `map_id` from the first short-family map whose query has a path.
