@@ -51,7 +51,7 @@ impl QuotaLimits {
     /// file.
     pub const DEFAULT: QuotaLimits = QuotaLimits {
         maps: 100,
-        obstacles: 10_000,
+        obstacles: 20_000,
         flights: 1_000,
         watchers: 100,
         plans_per_s: 100.0,
