@@ -7,10 +7,11 @@ use super::config::ServiceConfig;
 use super::deadline::CommitGate;
 use super::feed::{MapFeed, Reservation};
 use super::flights::{take_off, FlightSession, FlightSpec};
-use super::status::{Limit, ServiceError};
+use super::quota::TenantQuota;
+use super::status::{Limit, Quota, ServiceError};
 use super::storage::{LoadedFlight, Storage, Write};
 use super::store::{MapSession, Store};
-use super::tenant::{Counters, Scoped, Tenant};
+use super::tenant::{Counters, Live, Scoped, Tenant};
 use dashmap::DashMap;
 use std::collections::BTreeMap;
 use std::future::Future;
@@ -68,6 +69,8 @@ pub struct Flights {
     /// Active flights, counted before registration so that concurrent
     /// starts cannot overshoot the limit.
     n_flights: AtomicUsize,
+    /// The same per tenant: what the flight quota is checked against.
+    tenant_flights: Live,
     /// The `N` of the next `flight-N` id the server picks, per tenant.
     next_flight: Counters,
     storage: Arc<Storage>,
@@ -85,6 +88,7 @@ impl Flights {
             by_id: DashMap::new(),
             by_map: DashMap::new(),
             n_flights: AtomicUsize::new(0),
+            tenant_flights: Live::default(),
             next_flight: Counters::new(1),
         }
     }
@@ -179,6 +183,7 @@ impl Flights {
             ) {
                 Ok(session) => {
                     self.n_flights.fetch_add(1, Ordering::AcqRel);
+                    self.tenant_flights.add(&tenant);
                     self.by_id.insert(tenant.key(&id), session.clone());
                     map_flights.members().by_id.insert(id, session);
                     restored += 1;
@@ -277,6 +282,7 @@ impl Flights {
         spec: FlightSpec,
         gate: &CommitGate,
         answer_fits: &dyn Fn(&FlightSession) -> Result<(), ServiceError>,
+        quota: &TenantQuota,
     ) -> Result<Arc<FlightSession>, ServiceError> {
         let latest = map.latest();
         let world = latest.map();
@@ -284,9 +290,17 @@ impl Flights {
         world.validate_endpoint("goal", &spec.goal)?;
         gate.check()?;
         Limit::Flights.reserve(&self.n_flights, self.max_flights)?;
+        // The tenant's count with this flight reserved, so concurrent starts
+        // cannot pass the quota together.
+        let n = self.tenant_flights.add(map.tenant());
         let release = || {
             self.n_flights.fetch_sub(1, Ordering::AcqRel);
+            self.tenant_flights.remove(map.tenant());
         };
+        if let Err(e) = quota.admit(Quota::Flights, n) {
+            release();
+            return Err(e);
+        }
         let flight = match take_off(world, &spec, self.flight_max_expansions, gate) {
             Ok(f) => f,
             Err(e) => {
@@ -399,6 +413,7 @@ impl Flights {
         let key = flight.tenant().key(flight.id());
         if self.by_id.remove_if(&key, |_, f| std::ptr::eq(Arc::as_ptr(f), flight)).is_some() {
             self.n_flights.fetch_sub(1, Ordering::AcqRel);
+            self.tenant_flights.remove(flight.tenant());
         }
         if let Some(map) = map {
             if let Some(map_flights) = self.by_map.get(&map.key()).map(|f| f.value().clone()) {

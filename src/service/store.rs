@@ -30,9 +30,10 @@
 
 use super::config::ServiceConfig;
 use super::deadline::CommitGate;
-use super::status::{Limit, ServiceError};
+use super::quota::TenantQuota;
+use super::status::{Limit, Quota, ServiceError};
 use super::storage::{LoadedMap, Storage};
-use super::tenant::{Counters, Scoped, Tenant};
+use super::tenant::{Counters, Live, Scoped, Tenant};
 use dashmap::DashMap;
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
@@ -237,6 +238,8 @@ pub struct Store {
     /// Maps created and not deleted, counted before insertion so that
     /// concurrent creates cannot overshoot the limit.
     n_maps: AtomicUsize,
+    /// The same per tenant: what the map quota is checked against.
+    tenant_maps: Live,
     /// The `N` of the next `map-N` id the server picks, per tenant.
     next_map: Counters,
     next_created: Counters,
@@ -251,6 +254,7 @@ impl Store {
             compactor: Compactor::start(storage.clone(), maps.clone()),
             maps,
             n_maps: AtomicUsize::new(0),
+            tenant_maps: Live::default(),
             next_map: Counters::new(1),
             next_created: Counters::new(0),
             storage,
@@ -320,6 +324,7 @@ impl Store {
                 restored_seq: Some(loaded.feed_mark),
             });
             self.n_maps.fetch_add(1, Ordering::Relaxed);
+            self.tenant_maps.add(&loaded.tenant);
             self.next_created.raise(&loaded.tenant, loaded.created + 1);
             self.maps.insert((loaded.tenant, loaded.id), session);
         }
@@ -338,14 +343,22 @@ impl Store {
         map_id: &str,
         map: Map,
         gate: &CommitGate,
+        quota: &TenantQuota,
     ) -> Result<Arc<MapSession>, ServiceError> {
         if !map_id.is_empty() {
             validate_id("map_id", map_id)?;
         }
-        self.check_obstacles(map.obstacles.len())?;
+        self.check_obstacles(map.obstacles.len(), quota)?;
         gate.check()?;
         let scene = Scene::new(map)?;
         Limit::Maps.reserve(&self.n_maps, self.config.max_maps)?;
+        // The tenant's count with this map reserved, so concurrent creations
+        // cannot pass the quota together.
+        let n = self.tenant_maps.add(tenant);
+        if let Err(e) = quota.admit(Quota::Maps, n) {
+            self.release(tenant);
+            return Err(e);
+        }
         let id = if map_id.is_empty() {
             loop {
                 let id = format!("map-{}", self.next_map.take(tenant));
@@ -372,7 +385,7 @@ impl Store {
         });
         match self.maps.entry(tenant.key(&id)) {
             dashmap::Entry::Occupied(_) => {
-                self.n_maps.fetch_sub(1, Ordering::Relaxed);
+                self.release(tenant);
                 Err(ServiceError::AlreadyExists { kind: "map", id })
             }
             dashmap::Entry::Vacant(slot) => {
@@ -384,13 +397,19 @@ impl Store {
                 w.create_map(&id, session.created, session.latest().map());
                 gate.record(&mut w);
                 if let Err(e) = gate.commit().and_then(|()| Ok(self.storage.commit(w)?)) {
-                    self.n_maps.fetch_sub(1, Ordering::Relaxed);
+                    self.release(tenant);
                     return Err(e);
                 }
                 slot.insert(session.clone());
                 Ok(session)
             }
         }
+    }
+
+    /// Gives back a map counted for `tenant`.
+    fn release(&self, tenant: &Tenant) {
+        self.n_maps.fetch_sub(1, Ordering::Relaxed);
+        self.tenant_maps.remove(tenant);
     }
 
     /// `tenant`'s map session `map_id`; an id that breaks the id rule is
@@ -444,7 +463,7 @@ impl Store {
         if self.maps.remove_if(&tenant.key(map_id), |_, s| Arc::ptr_eq(s, &session)).is_none() {
             return Err(ServiceError::not_found("map", map_id));
         }
-        self.n_maps.fetch_sub(1, Ordering::Relaxed);
+        self.release(tenant);
         // Before the writer is released, and before the caller takes the
         // map's flights: a flight that starts later sees the flag.
         session.deleted.store(true, Ordering::SeqCst);
@@ -465,6 +484,7 @@ impl Store {
         expected: Option<u64>,
         changes: &[ObstacleEdit],
         gate: &CommitGate,
+        quota: &TenantQuota,
     ) -> Result<Arc<MapVersion>, ServiceError> {
         let _writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
         gate.check()?;
@@ -481,7 +501,7 @@ impl Store {
         for edit in changes {
             apply(&mut map, &mut index, &edit.change, edit.requires)?;
         }
-        self.check_obstacles(map.obstacles.len())?;
+        self.check_obstacles(map.obstacles.len(), quota)?;
         let changed = changes.iter().map(|c| c.id().clone()).collect();
         let next = Arc::new(MapVersion::new(&session.id, latest.version + 1, Scene::new(map)?, changed));
         // The commit point, under the writer lock: a caller that gave up
@@ -512,14 +532,25 @@ impl Store {
         Ok(next)
     }
 
-    pub fn check_obstacles(&self, n: usize) -> Result<(), ServiceError> {
+    /// Whether a map of `n` obstacles is within `--max-obstacles` and the
+    /// tenant's quota.
+    pub fn check_obstacles(&self, n: usize, quota: &TenantQuota) -> Result<(), ServiceError> {
         if n > self.config.max_obstacles {
             return Err(ServiceError::LimitReached {
                 limit: Limit::ObstaclesPerMap,
                 max: self.config.max_obstacles,
             });
         }
-        Ok(())
+        quota.admit(Quota::ObstaclesPerMap, n)
+    }
+
+    /// Map sessions of the server.
+    pub fn len(&self) -> usize {
+        self.n_maps.load(Ordering::Relaxed)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 }
 
@@ -652,11 +683,13 @@ mod tests {
     fn edits_apply_in_order_all_or_nothing_with_their_preconditions() {
         let storage = Arc::new(Storage::open(&super::super::storage::StoreChoice::Memory).unwrap());
         let store = Store::new(ServiceConfig::default(), storage);
+        let free = TenantQuota::unlimited("t");
         let session = store
-            .create_map(&Tenant::default_tenant(), "m", one_obstacle_map(), &CommitGate::open())
+            .create_map(&Tenant::default_tenant(), "m", one_obstacle_map(), &CommitGate::open(), &free)
             .unwrap();
-        let apply =
-            |edits: &[ObstacleEdit]| store.update_obstacles(&session, None, edits, &CommitGate::open());
+        let apply = |edits: &[ObstacleEdit]| {
+            store.update_obstacles(&session, None, edits, &CommitGate::open(), &free)
+        };
         let taken = apply(&[ObstacleEdit::add(obstacle(1, 30.0))]).unwrap_err();
         assert_eq!(taken.to_string(), "obstacle 1 already exists");
         let unknown = apply(&[ObstacleEdit::update(obstacle(2, 30.0))]).unwrap_err();
@@ -684,12 +717,13 @@ mod tests {
         let storage = Arc::new(Storage::open(&super::super::storage::StoreChoice::Memory).unwrap());
         let config = ServiceConfig { max_versions: 2, ..ServiceConfig::default() };
         let store = Store::new(config, storage.clone());
+        let free = TenantQuota::unlimited("t");
         let session = store
-            .create_map(&Tenant::default_tenant(), "m", one_obstacle_map(), &CommitGate::open())
+            .create_map(&Tenant::default_tenant(), "m", one_obstacle_map(), &CommitGate::open(), &free)
             .unwrap();
         for i in 0..10 {
             let edit = [ObstacleEdit::upsert(obstacle(100 + i, 30.0 + i as f64))];
-            store.update_obstacles(&session, None, &edit, &CommitGate::open()).unwrap();
+            store.update_obstacles(&session, None, &edit, &CommitGate::open(), &free).unwrap();
         }
         // Version 11, versions 10 and 11 retained: the compactor was asked
         // each time 4 (twice 2) deltas were stored, and folds up to the

@@ -90,9 +90,51 @@ impl Counters {
     }
 }
 
+/// How many live resources (maps, or active flights) each tenant holds:
+/// the count its quota is checked against. One `DashMap` entry per tenant
+/// that holds any, so an addition and its check hold one entry's lock.
+#[derive(Default)]
+pub struct Live(DashMap<Tenant, usize>);
+
+impl Live {
+    /// Counts one more for `tenant`; the count with it.
+    pub fn add(&self, tenant: &Tenant) -> usize {
+        let mut n = self.0.entry(tenant.clone()).or_insert(0);
+        *n += 1;
+        *n
+    }
+
+    /// Counts one fewer for `tenant`.
+    pub fn remove(&self, tenant: &Tenant) {
+        if let dashmap::Entry::Occupied(mut n) = self.0.entry(tenant.clone()) {
+            *n.get_mut() = n.get().saturating_sub(1);
+            if *n.get() == 0 {
+                n.remove();
+            }
+        }
+    }
+
+    pub fn of(&self, tenant: &Tenant) -> usize {
+        self.0.get(tenant).map_or(0, |n| *n)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn live_counts_are_per_tenant_and_go_back_to_zero() {
+        let live = Live::default();
+        let (a, b) = (Tenant::new("a"), Tenant::new("b"));
+        assert_eq!((live.add(&a), live.add(&a), live.add(&b)), (1, 2, 1));
+        live.remove(&a);
+        assert_eq!((live.of(&a), live.of(&b)), (1, 1));
+        live.remove(&a);
+        live.remove(&a);
+        assert_eq!(live.of(&a), 0);
+        assert_eq!(live.add(&a), 1, "a removal below zero is not remembered");
+    }
 
     #[test]
     fn each_tenant_counts_on_its_own() {

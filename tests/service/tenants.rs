@@ -409,3 +409,34 @@ async fn data_stored_before_tenants_is_tenant_default() {
     drop(c);
     server.shutdown().await;
 }
+
+#[tokio::test]
+async fn one_tenant_at_its_map_and_flight_quota_leaves_the_other_free() {
+    use tig_planner::service::quota::{QuotaConfig, QuotaLimits};
+    let dir = TempDir::new("tenants-quota");
+    let limits = QuotaLimits { maps: 1, flights: 1, ..QuotaLimits::UNLIMITED };
+    let config = ServiceConfig {
+        auth: tokens(&dir),
+        store: StoreChoice::Memory,
+        quotas: QuotaConfig { defaults: limits, file: None },
+        ..support::config()
+    };
+    let server = Server::start(config).await;
+    let mut c = server.client().await;
+    c.create_map(by(A, create_req("depot", corridor()))).await.unwrap();
+    let (k, msg) = code(c.create_map(by(A, create_req("yard", corridor()))).await);
+    assert_eq!(k, Code::ResourceExhausted, "{msg}");
+    assert!(msg.contains("tenant acme: quota of 1 maps"), "{msg}");
+    c.start_flight(by(A, flight_req("depot", "f", 20.0))).await.unwrap();
+    let (k, msg) = code(c.start_flight(by(A, flight_req("depot", "g", 30.0))).await);
+    assert_eq!(k, Code::ResourceExhausted, "{msg}");
+    // globex counts its own maps and flights, not acme's.
+    c.create_map(by(B, create_req("depot", corridor()))).await.unwrap();
+    c.start_flight(by(B, flight_req("depot", "f", 20.0))).await.unwrap();
+    // And acme has room again once its map is gone (its flight with it).
+    c.delete_map(by(A, pb::DeleteMapRequest { map_id: "depot".into(), ..Default::default() })).await.unwrap();
+    c.create_map(by(A, create_req("yard", corridor()))).await.unwrap();
+    c.start_flight(by(A, flight_req("yard", "g", 30.0))).await.unwrap();
+    drop(c);
+    server.shutdown().await;
+}

@@ -92,6 +92,23 @@ impl RedbSnapshot {
     }
 }
 
+impl Snapshot for RedbSnapshot {
+    fn visit(&self, from: &[u8], visit: &mut Visitor<'_>) -> Result<(), StorageError> {
+        for entry in self.table.range(from..).map_err(|e| self.fail(e))? {
+            let (k, v) = entry.map_err(|e| self.fail(e))?;
+            if !visit(k.value(), v.value())? {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError> {
+        let found = self.table.get(key).map_err(|e| self.fail(e))?;
+        Ok(found.map(|v| v.value().to_vec()))
+    }
+}
+
 impl RedbBackend {
     /// Opens (or creates) `dir/tig.redb`, creating `dir` if needed.
     pub fn open(dir: &Path) -> Result<RedbBackend, StorageError> {
@@ -466,22 +483,5 @@ mod tests {
         }
         let after = backend.batch_stats();
         assert_eq!((after.batches - before.batches, after.txns - before.txns), (2, 9));
-    }
-}
-
-impl Snapshot for RedbSnapshot {
-    fn visit(&self, from: &[u8], visit: &mut Visitor<'_>) -> Result<(), StorageError> {
-        for entry in self.table.range(from..).map_err(|e| self.fail(e))? {
-            let (k, v) = entry.map_err(|e| self.fail(e))?;
-            if !visit(k.value(), v.value())? {
-                break;
-            }
-        }
-        Ok(())
-    }
-
-    fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError> {
-        let found = self.table.get(key).map_err(|e| self.fail(e))?;
-        Ok(found.map(|v| v.value().to_vec()))
     }
 }
