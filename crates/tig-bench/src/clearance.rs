@@ -11,6 +11,9 @@
 //! defect of the cover (issue 13); the count of those is printed as well.
 //! Pair distances are sampled (720 boundary points, then the closest refined),
 //! which is a measurement, not a check: the verifier decides every path.
+//! Obstacles whose multi-shape cover did not fit within the overshoot (and
+//! have the single cover, [`tig_core::geometry::offset::Cover::fitted`])
+//! are counted as `unfitted`.
 
 use crate::stats::median;
 use std::fmt::Write as _;
@@ -39,6 +42,10 @@ pub struct FamilyCost {
     /// The widest closed gap beyond `2 r`, metres, and its map.
     pub widest_m: f64,
     pub widest_map: String,
+    /// Obstacles planned around the single cover because no multi-shape
+    /// cover fitted, and the most shapes one obstacle has.
+    pub unfitted: usize,
+    pub max_shapes: usize,
 }
 
 /// Smallest sampled distance from the boundary of `p` to `q` (negative when
@@ -65,24 +72,41 @@ fn gap(p: &Ellipse, q: &Ellipse) -> f64 {
     }
 }
 
-/// Closed corridors of one map: `(closed, defects, widest gap beyond 2 r)`.
-fn closures(file: &MapFile) -> (usize, usize, f64) {
+/// Closed corridors of one map: `(closed, defects, widest gap beyond 2 r)`,
+/// and the scene's unfitted obstacles and most shapes per obstacle.
+fn closures(file: &MapFile) -> (usize, usize, f64, usize, usize) {
     let r = file.map.safety_margin;
     let mut offset = file.map.clone();
     offset.clearance = Clearance::Offset;
     let scene = Scene::new(offset).expect("generated maps are valid");
-    let covers = scene.inflated();
+    let n = scene.n_obstacles();
     let real: Vec<Ellipse> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
     let allowed = 2.0 * r + (0.05 * r).max(0.1);
     let (mut closed, mut defects, mut widest) = (0, 0, 0.0f64);
-    let boxes: Vec<(Point, Point)> = covers.iter().map(|e| e.bounding_box()).collect();
-    for i in 0..covers.len() {
-        for j in i + 1..covers.len() {
+    let shape_box = |e: &Ellipse| e.bounding_box();
+    let boxes: Vec<(Point, Point)> = (0..n)
+        .map(|i| {
+            let bs: Vec<(Point, Point)> = scene.obstacle_shapes(i).iter().map(shape_box).collect();
+            let lo = bs.iter().fold(Point::new(f64::INFINITY, f64::INFINITY), |m, b| Point::new(m.x.min(b.0.x), m.y.min(b.0.y)));
+            let hi = bs.iter().fold(Point::new(f64::NEG_INFINITY, f64::NEG_INFINITY), |m, b| Point::new(m.x.max(b.1.x), m.y.max(b.1.y)));
+            (lo, hi)
+        })
+        .collect();
+    let meet = |p: &Ellipse, q: &Ellipse| {
+        let (a, b) = (p.bounding_box(), q.bounding_box());
+        !(a.1.x < b.0.x || b.1.x < a.0.x || a.1.y < b.0.y || b.1.y < a.0.y) && gap(p, q) <= 0.0
+    };
+    for i in 0..n {
+        for j in i + 1..n {
             let (a, b) = (boxes[i], boxes[j]);
             if a.1.x < b.0.x || b.1.x < a.0.x || a.1.y < b.0.y || b.1.y < a.0.y {
                 continue;
             }
-            if gap(&covers[i], &covers[j]) > 0.0 {
+            let touching = scene
+                .obstacle_shapes(i)
+                .iter()
+                .any(|p| scene.obstacle_shapes(j).iter().any(|q| meet(p, q)));
+            if !touching {
                 continue;
             }
             let d = gap(&real[i], &real[j]);
@@ -95,7 +119,8 @@ fn closures(file: &MapFile) -> (usize, usize, f64) {
             }
         }
     }
-    (closed, defects, widest)
+    let most = (0..n).map(|i| scene.obstacle_shapes(i).len()).max().unwrap_or(0);
+    (closed, defects, widest, scene.unfitted_obstacles(), most)
 }
 
 /// The comparison on `files` (one family).
@@ -105,6 +130,7 @@ pub fn family_cost(family: &str, files: &[MapFile]) -> FamilyCost {
     let (mut solved_eq1, mut solved_offset) = (0, 0);
     let (mut min_eq1, mut min_offset) = (f64::INFINITY, f64::INFINITY);
     let (mut closed, mut defects, mut widest, mut widest_map) = (0, 0, 0.0f64, String::new());
+    let (mut unfitted, mut max_shapes) = (0, 0);
     for file in files {
         let r = file.map.safety_margin.max(f64::MIN_POSITIVE);
         let plan = |clearance| {
@@ -126,9 +152,11 @@ pub fn family_cost(family: &str, files: &[MapFile]) -> FamilyCost {
             lengths.push(o.raw.length_m / e.raw.length_m);
             times.push(o.plan_time.as_secs_f64() / e.plan_time.as_secs_f64().max(1e-9));
         }
-        let (c, d, w) = closures(file);
+        let (c, d, w, u, m) = closures(file);
         closed += c;
         defects += d;
+        unfitted += u;
+        max_shapes = max_shapes.max(m);
         if w > widest {
             (widest, widest_map) = (w, file.map.name.clone());
         }
@@ -146,6 +174,8 @@ pub fn family_cost(family: &str, files: &[MapFile]) -> FamilyCost {
         defects,
         widest_m: widest,
         widest_map,
+        unfitted,
+        max_shapes,
     }
 }
 
@@ -158,7 +188,7 @@ pub fn run(maps: u64) -> (Vec<FamilyCost>, String) {
     let mut text = String::new();
     let _ = writeln!(
         text,
-        "{:<14} {:>4} {:>7} {:>7} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9}  widest on",
+        "{:<14} {:>4} {:>7} {:>7} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9} {:>8} {:>6}  widest on",
         "family",
         "maps",
         "ok eq1",
@@ -169,12 +199,14 @@ pub fn run(maps: u64) -> (Vec<FamilyCost>, String) {
         "real/r o",
         "closed",
         "defects",
-        "widest m"
+        "widest m",
+        "unfitted",
+        "shapes"
     );
     for c in &rows {
         let _ = writeln!(
             text,
-            "{:<14} {:>4} {:>7} {:>7} {:>8.4} {:>8.3} {:>9.4} {:>9.4} {:>6} {:>7} {:>9.3}  {}",
+            "{:<14} {:>4} {:>7} {:>7} {:>8.4} {:>8.3} {:>9.4} {:>9.4} {:>6} {:>7} {:>9.3} {:>8} {:>6}  {}",
             c.family,
             c.maps,
             c.solved_eq1,
@@ -186,6 +218,8 @@ pub fn run(maps: u64) -> (Vec<FamilyCost>, String) {
             c.closed,
             c.defects,
             c.widest_m,
+            c.unfitted,
+            c.max_shapes,
             c.widest_map
         );
     }

@@ -30,7 +30,7 @@ fn first_hit(c: &mut Criterion) {
         // the brute-force first hit agrees with the grid's.
         let hit = scene.first_hit(&file.start, &file.goal).expect("the straight line is blocked");
         let brute = scene
-            .inflated()
+            .shapes()
             .iter()
             .enumerate()
             .filter_map(|(i, e)| match e.segment_hit(&file.start, &file.goal) {
@@ -39,7 +39,7 @@ fn first_hit(c: &mut Criterion) {
             })
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .unwrap();
-        assert_eq!(hit.obstacle_idx, brute.1);
+        assert_eq!(hit.shape_idx, brute.1);
         c.bench_function(&format!("first_hit {family}"), |b| {
             b.iter(|| scene.first_hit(black_box(&file.start), black_box(&file.goal)))
         });

@@ -329,7 +329,7 @@ impl PathMetrics {
             length_m: length(path),
             turning_rad: turning(path),
             turning_paper_rad: turning_paper_eq6(path),
-            min_clearance_inflated_m: min_clearance_metered(path, scene.inflated(), meter)?,
+            min_clearance_inflated_m: min_clearance_metered(path, scene.shapes(), meter)?,
             min_clearance_real_m: min_clearance_metered(path, &real, meter)?,
             n_waypoints: path.len(),
         })
@@ -485,7 +485,7 @@ mod tests {
             obstacles: vec![wall.clone()],
         })
         .unwrap();
-        let inflated = scene.inflated()[0];
+        let inflated = scene.shapes()[0];
         // A path tangent to the inflated boundary just off the tip.
         let phi = 0.3f64;
         let touch = inflated.boundary_point(phi);

@@ -1,7 +1,20 @@
-//! A validated map prepared for planning: the inflated ellipses and a uniform
-//! grid over the bounds that answers "which obstacle does this segment hit
-//! first" while touching only the cells the segment crosses, so a query's
-//! cost depends on the obstacles near the segment, not on the map's size.
+//! A validated map prepared for planning: the shapes the planners avoid and
+//! a uniform grid over the bounds that answers "which shape does this
+//! segment hit first" while touching only the cells the segment crosses, so
+//! a query's cost depends on the shapes near the segment, not on the map's
+//! size.
+//!
+//! **Shapes and obstacles.** Under [`Clearance::Eq1`] each obstacle has one
+//! shape, its Eq. 1 ellipse. Under [`Clearance::Offset`] an elongated
+//! obstacle has several ([`crate::geometry::offset::cover`]), which overlap.
+//! The planners, the smoothing, the tangent graph and the connectivity grid
+//! work on shapes (indices into [`Scene::shapes`]; the geometry index and
+//! grid below say "obstacle" for "shape"); everything a user reads names
+//! obstacles (indices into the map's obstacles, [`Scene::obstacle_id`]):
+//! [`Scene::shape_obstacle`] maps one to the other, and the queries that
+//! answer in obstacles ([`Scene::containing_obstacle`],
+//! [`Scene::obstacles_hit`], [`Hit::obstacle_idx`]) name each at most once.
+//! The shapes of one obstacle are consecutive.
 //!
 //! Memory is linear in the obstacle count. The grid has about two cells per
 //! obstacle (at most `2 n + 8,200` cells, 4 bytes each), and an obstacle is
@@ -19,17 +32,19 @@
 //! share it by reference (the service shares it across threads by `Arc`).
 
 use crate::geometry::boxes::Aabb;
-use crate::geometry::offset::offset_cover;
+use crate::geometry::offset::cover;
 use crate::geometry::tolerance::{CLEAR_DEPTH_REL, TANGENT_GROWTH};
 use crate::geometry::{Ellipse, Point, SegmentHit};
 use crate::map::{Clearance, Map, MapError, ObstacleId};
 use std::borrow::Cow;
 use std::collections::HashSet;
 
-/// The first obstacle a segment enters.
+/// The first shape a segment enters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hit {
-    /// Index into the scene's obstacles (map order).
+    /// Index into [`Scene::shapes`].
+    pub shape_idx: usize,
+    /// The obstacle the shape belongs to (map order).
     pub obstacle_idx: usize,
     /// Segment parameter in `[0, 1]` where the segment enters it.
     pub t: f64,
@@ -43,9 +58,17 @@ pub struct Scene {
     /// is itself closer ([`Scene::for_query`]).
     required: Vec<f64>,
     /// What the planners avoid: the Eq. 1 ellipses, or under the offset
-    /// model the covers of the offset regions ([`offset_cover`]).
-    inflated: Vec<Ellipse>,
-    /// Bounding boxes of `inflated`, for a cheap reject before the exact test.
+    /// model the covers of the offset regions ([`cover`]), each obstacle's
+    /// consecutive.
+    shapes: Vec<Ellipse>,
+    /// The obstacle of each shape.
+    owner: Vec<u32>,
+    /// Obstacle `i` has shapes `first_shape[i]..first_shape[i + 1]`.
+    first_shape: Vec<u32>,
+    /// Obstacles whose offset cover did not fit within the overshoot and
+    /// have the single cover instead ([`crate::geometry::offset::Cover::fitted`]).
+    unfitted: usize,
+    /// Bounding boxes of `shapes`, for a cheap reject before the exact test.
     boxes: Vec<Aabb>,
     grid: Grid,
 }
@@ -112,7 +135,7 @@ impl Scene {
     /// };
     /// let scene = Scene::new(map).unwrap();
     /// // The planner sees the obstacle grown by the margin.
-    /// assert_eq!(scene.inflated()[0].a, 11.0);
+    /// assert_eq!(scene.shapes()[0].a, 11.0);
     /// assert!(scene.is_clear(&tig_core::geometry::Point::new(10.0, 10.0), &tig_core::geometry::Point::new(90.0, 10.0)));
     ///
     /// // An invalid map is refused with a reason.
@@ -127,15 +150,26 @@ impl Scene {
     }
 
     fn build(map: Map, required: Vec<f64>) -> Scene {
-        let inflated = match map.clearance {
-            Clearance::Eq1 => map.inflated_ellipses(),
-            Clearance::Offset => {
-                map.obstacles.iter().zip(&required).map(|(o, &r)| offset_cover(&o.ellipse(), r)).collect()
+        let (mut shapes, mut owner, mut first_shape, mut unfitted) = (Vec::new(), Vec::new(), vec![0u32], 0);
+        match map.clearance {
+            Clearance::Eq1 => {
+                shapes = map.inflated_ellipses();
+                owner = (0..shapes.len() as u32).collect();
+                first_shape.extend(1..=shapes.len() as u32);
             }
-        };
-        let grid = Grid::build(&map, &inflated, MAX_CELLS_PER_OBSTACLE);
-        let boxes = inflated.iter().map(Aabb::of_ellipse).collect();
-        Scene { map, required, inflated, boxes, grid }
+            Clearance::Offset => {
+                for (i, (o, &r)) in map.obstacles.iter().zip(&required).enumerate() {
+                    let c = cover(&o.ellipse(), r);
+                    unfitted += usize::from(!c.fitted);
+                    owner.extend(std::iter::repeat_n(i as u32, c.shapes.len()));
+                    shapes.extend(c.shapes);
+                    first_shape.push(shapes.len() as u32);
+                }
+            }
+        }
+        let grid = Grid::build(&map, &shapes, MAX_CELLS_PER_OBSTACLE);
+        let boxes = shapes.iter().map(Aabb::of_ellipse).collect();
+        Scene { map, required, shapes, owner, first_shape, unfitted, boxes, grid }
     }
 
     pub fn map(&self) -> &Map {
@@ -154,11 +188,38 @@ impl Scene {
         self.required[idx]
     }
 
-    /// The shapes the planners avoid, in map order: the obstacles inflated
-    /// by Eq. 1, or under [`Clearance::Offset`] the cover of each one's
-    /// offset region at its required clearance.
-    pub fn inflated(&self) -> &[Ellipse] {
-        &self.inflated
+    /// The shapes the planners avoid, obstacle by obstacle in map order:
+    /// the obstacles inflated by Eq. 1 (one each), or under
+    /// [`Clearance::Offset`] the cover of each one's offset region at its
+    /// required clearance (one or more each).
+    pub fn shapes(&self) -> &[Ellipse] {
+        &self.shapes
+    }
+
+    pub fn n_shapes(&self) -> usize {
+        self.shapes.len()
+    }
+
+    /// The obstacle (index in map order) shape `shape` belongs to.
+    pub fn shape_obstacle(&self, shape: usize) -> usize {
+        self.owner[shape] as usize
+    }
+
+    /// The id of the obstacle shape `shape` belongs to.
+    pub fn shape_id(&self, shape: usize) -> &ObstacleId {
+        self.obstacle_id(self.shape_obstacle(shape))
+    }
+
+    /// The shapes of obstacle `obstacle`.
+    pub fn obstacle_shapes(&self, obstacle: usize) -> &[Ellipse] {
+        &self.shapes[self.first_shape[obstacle] as usize..self.first_shape[obstacle + 1] as usize]
+    }
+
+    /// Obstacles whose offset cover did not fit within the overshoot
+    /// ([`crate::geometry::offset::overshoot_m`]) and are planned around
+    /// the single cover instead, which may close corridors beside them.
+    pub fn unfitted_obstacles(&self) -> usize {
+        self.unfitted
     }
 
     /// The scene a query from `start` to `goal` plans on, and a warning per
@@ -177,7 +238,7 @@ impl Scene {
         }
         let mut lowered = Vec::new();
         for (which, p) in [("start", start), ("goal", goal)] {
-            for idx in self.near(p, 0.0) {
+            for idx in self.near_obstacles(p, 0.0) {
                 let real = self.map.obstacles[idx].ellipse();
                 let distance_m = real.signed_distance(p);
                 // This endpoint's own need, whatever the other one lowered.
@@ -218,15 +279,15 @@ impl Scene {
     }
 
     pub fn n_obstacles(&self) -> usize {
-        self.inflated.len()
+        self.map.obstacles.len()
     }
 
     pub fn obstacle_id(&self, idx: usize) -> &ObstacleId {
         &self.map.obstacles[idx].id
     }
 
-    /// Obstacle registrations the index holds: cell entries plus large
-    /// obstacles, at most [`MAX_CELLS_PER_OBSTACLE`] per obstacle.
+    /// Shape registrations the index holds: cell entries plus large
+    /// shapes, at most [`MAX_CELLS_PER_OBSTACLE`] per shape.
     pub fn index_entries(&self) -> usize {
         self.grid.items.len() + self.grid.large.len()
     }
@@ -237,19 +298,19 @@ impl Scene {
         self.grid.nx * self.grid.ny
     }
 
-    /// The first inflated obstacle whose open interior the segment enters.
+    /// The first shape whose open interior the segment enters.
     pub fn first_hit(&self, p: &Point, q: &Point) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         self.visit(p, q, |idx, t_in, _| {
             if best.is_none_or(|b| t_in < b.t) {
-                best = Some(Hit { obstacle_idx: idx, t: t_in });
+                best = Some(Hit { shape_idx: idx, obstacle_idx: self.shape_obstacle(idx), t: t_in });
             }
             best.map(|b| b.t)
         });
         best
     }
 
-    /// Whether the segment stays outside every inflated obstacle.
+    /// Whether the segment stays outside every shape.
     pub fn is_clear(&self, p: &Point, q: &Point) -> bool {
         let mut clear = true;
         self.visit(p, q, |_, _, _| {
@@ -264,33 +325,49 @@ impl Scene {
         path.windows(2).all(|w| self.is_clear(&w[0], &w[1]))
     }
 
-    /// Every inflated obstacle the segment enters, unordered.
-    pub fn all_hits(&self, p: &Point, q: &Point) -> Vec<usize> {
+    /// Every obstacle one of whose shapes the segment enters, each once,
+    /// in map order.
+    pub fn obstacles_hit(&self, p: &Point, q: &Point) -> Vec<usize> {
         let mut hits = Vec::new();
         self.visit(p, q, |idx, _, _| {
-            hits.push(idx);
+            hits.push(self.shape_obstacle(idx));
             None
         });
+        hits.sort_unstable();
+        hits.dedup();
         hits
     }
 
-    /// An inflated obstacle whose open interior contains `p`, if any.
-    pub fn containing(&self, p: &Point) -> Option<usize> {
+    /// A shape whose open interior contains `p`, if any.
+    pub fn containing_shape(&self, p: &Point) -> Option<usize> {
         if !self.grid.covers(p) {
-            return self.inflated.iter().position(|e| e.contains(p));
+            return self.shapes.iter().position(|e| e.contains(p));
         }
         let (ix, iy) = self.grid.cell_of(p);
         let mut large: Vec<Large> = self.grid.large_meeting((ix, iy), (ix, iy)).collect();
-        self.grid.cell_merged(ix, iy, &mut large).map(|i| i as usize).find(|&i| self.inflated[i].contains(p))
+        self.grid.cell_merged(ix, iy, &mut large).map(|i| i as usize).find(|&i| self.shapes[i].contains(p))
     }
 
-    /// The indices of obstacles whose inflated bounding box comes within
-    /// `radius` of `p` (a superset of those whose ellipse does).
-    pub fn near(&self, p: &Point, radius: f64) -> Vec<usize> {
+    /// The obstacle one of whose shapes contains `p` in its open interior.
+    pub fn containing_obstacle(&self, p: &Point) -> Option<usize> {
+        self.containing_shape(p).map(|s| self.shape_obstacle(s))
+    }
+
+    /// The obstacles with a shape whose bounding box comes within `radius`
+    /// of `p`, each once, in map order.
+    pub fn near_obstacles(&self, p: &Point, radius: f64) -> Vec<usize> {
+        let mut out: Vec<usize> = self.near_shapes(p, radius).into_iter().map(|s| self.shape_obstacle(s)).collect();
+        out.dedup();
+        out
+    }
+
+    /// The indices of shapes whose bounding box comes within `radius` of
+    /// `p` (a superset of those whose ellipse does), increasing.
+    pub fn near_shapes(&self, p: &Point, radius: f64) -> Vec<usize> {
         let mut out: Vec<usize> = Vec::new();
         let (lo, hi) = (Point::new(p.x - radius, p.y - radius), Point::new(p.x + radius, p.y + radius));
         if !(self.grid.covers(&lo) && self.grid.covers(&hi)) {
-            return (0..self.inflated.len()).collect();
+            return (0..self.shapes.len()).collect();
         }
         let (x0, y0) = self.grid.cell_of(&lo);
         let (x1, y1) = self.grid.cell_of(&hi);
@@ -318,9 +395,9 @@ impl Scene {
             if !seg_box.may_overlap(&self.boxes[idx as usize]) {
                 return None;
             }
-            match self.inflated[idx as usize].segment_hit(p, q) {
+            match self.shapes[idx as usize].segment_hit(p, q) {
                 SegmentHit::Enters { t_in, t_out } => {
-                    let e = &self.inflated[idx as usize];
+                    let e = &self.shapes[idx as usize];
                     if e.segment_min_implicit(p, q) < 1.0 - CLEAR_DEPTH_REL {
                         f(idx as usize, t_in, t_out)
                     } else {
@@ -333,7 +410,7 @@ impl Scene {
         if !(self.grid.covers(p) && self.grid.covers(q)) {
             // Segments leaving the bounds are rare (planners reject such
             // waypoints); test them against everything rather than clip.
-            for idx in 0..self.inflated.len() as u32 {
+            for idx in 0..self.shapes.len() as u32 {
                 if let Some(cut) = test(idx, &mut f) {
                     if cut == f64::NEG_INFINITY {
                         return;
@@ -451,10 +528,12 @@ impl std::fmt::Display for EndpointWarning {
 /// The largest clearance at most `upper` whose offset cover leaves `p`
 /// outside, beyond the band the planners grow tangents by (a point in the
 /// band has no usable tangents): the path can then start at `p`. Covers
-/// grow with the clearance, so bisection finds it; at 0 the cover is the
-/// obstacle itself, which `p` is outside.
+/// grow with the clearance (about: each shape lies between the offset
+/// regions at `c` and `c + tau`), so bisection finds one such clearance,
+/// which is all the path needs; at 0 the cover is the obstacle itself,
+/// which `p` is outside.
 fn clearance_leaving(real: &Ellipse, p: &Point, upper: f64) -> f64 {
-    let holds = |c: f64| offset_cover(real, c).grown(4.0 * TANGENT_GROWTH).contains(p);
+    let holds = |c: f64| cover(real, c).shapes.iter().any(|s| s.grown(4.0 * TANGENT_GROWTH).contains(p));
     if !holds(upper) {
         return upper;
     }
@@ -676,11 +755,11 @@ mod tests {
         assert_eq!(hit.obstacle_idx, 1);
         assert!((hit.t - (300.0 - 21.0 - 10.0) / 980.0).abs() < 1e-12);
         assert!(s.is_clear(&Point::new(10.0, 10.0), &Point::new(990.0, 10.0)));
-        assert_eq!(s.containing(&Point::new(600.0, 510.0)), Some(0));
+        assert_eq!(s.containing_shape(&Point::new(600.0, 510.0)), Some(0));
     }
 
     fn brute_first_hit(s: &Scene, p: &Point, q: &Point) -> Option<(usize, f64)> {
-        s.inflated()
+        s.shapes()
             .iter()
             .enumerate()
             .filter_map(|(i, e)| match e.segment_hit(p, q) {
@@ -697,7 +776,7 @@ mod tests {
     /// the index was before large obstacles had a list of their own.
     fn stamped(s: &Scene) -> Scene {
         let mut all = s.clone();
-        all.grid = Grid::build(&s.map, &s.inflated, usize::MAX);
+        all.grid = Grid::build(&s.map, &s.shapes, usize::MAX);
         assert!(all.grid.large.is_empty());
         all
     }
@@ -724,8 +803,8 @@ mod tests {
             let (p, q) = (Point::new(250.0, 750.0), Point::new(750.0, 250.0));
             assert_eq!(s.first_hit(&p, &q).map(|h| h.obstacle_idx), Some(0));
             assert_eq!(s.first_hit(&p, &q), all.first_hit(&p, &q));
-            assert_eq!(s.all_hits(&p, &q), all.all_hits(&p, &q));
-            assert_eq!(s.containing(&Point::new(300.0, 700.0)), Some(0));
+            assert_eq!(s.obstacles_hit(&p, &q), all.obstacles_hit(&p, &q));
+            assert_eq!(s.containing_shape(&Point::new(300.0, 700.0)), Some(0));
         }
     }
 
@@ -745,9 +824,9 @@ mod tests {
                 let (p, q) = (Point::new(x0, y0), Point::new(x1, y1));
                 prop_assert_eq!(s.first_hit(&p, &q), all.first_hit(&p, &q));
                 prop_assert_eq!(s.is_clear(&p, &q), all.is_clear(&p, &q));
-                prop_assert_eq!(s.all_hits(&p, &q), all.all_hits(&p, &q));
-                prop_assert_eq!(s.containing(&p), all.containing(&p));
-                prop_assert_eq!(s.near(&p, radius), all.near(&p, radius));
+                prop_assert_eq!(s.obstacles_hit(&p, &q), all.obstacles_hit(&p, &q));
+                prop_assert_eq!(s.containing_shape(&p), all.containing_shape(&p));
+                prop_assert_eq!(s.near_shapes(&p, radius), all.near_shapes(&p, radius));
             }
         }
 
@@ -763,9 +842,9 @@ mod tests {
                 let brute = brute_first_hit(&s, &p, &q);
                 prop_assert_eq!(grid.map(|g| g.1), brute.map(|b| b.1));
                 prop_assert_eq!(s.is_clear(&p, &q), brute.is_none());
-                let mut all = s.all_hits(&p, &q);
+                let mut all = s.obstacles_hit(&p, &q);
                 all.sort_unstable();
-                let mut want: Vec<usize> = s.inflated().iter().enumerate().filter(|(_, e)| e.segment_enters(&p, &q) && e.segment_min_implicit(&p, &q) < 1.0 - CLEAR_DEPTH_REL).map(|(i, _)| i).collect();
+                let mut want: Vec<usize> = s.shapes().iter().enumerate().filter(|(_, e)| e.segment_enters(&p, &q) && e.segment_min_implicit(&p, &q) < 1.0 - CLEAR_DEPTH_REL).map(|(i, _)| i).collect();
                 want.sort_unstable();
                 prop_assert_eq!(all, want);
             }

@@ -115,11 +115,13 @@ fn verify_metered(
     // Shrinking both semi-axes by the allowed depth is the inflated ellipse
     // minus (about) a band of that depth: entering the shrunk ellipse means
     // entering the inflated one by more than the depth.
+    // Under Eq. 1 each obstacle has one shape, its inflated ellipse.
     let shrunk: Vec<_> =
-        scene.inflated().iter().map(|e| e.inflated(-COLLISION_DEPTH_M.min(0.5 * e.a.min(e.b)))).collect();
+        scene.shapes().iter().map(|e| e.inflated(-COLLISION_DEPTH_M.min(0.5 * e.a.min(e.b)))).collect();
     let sweep = BoxSweep::of_ellipses(&shrunk);
-    first_violation(path, &sweep, meter, |segment, obstacle_idx, p, q| {
-        let SegmentHit::Enters { t_in, t_out } = shrunk[obstacle_idx].segment_hit(p, q) else { return None };
+    first_violation(path, &sweep, meter, |segment, shape, p, q| {
+        let SegmentHit::Enters { t_in, t_out } = shrunk[shape].segment_hit(p, q) else { return None };
+        let obstacle_idx = scene.shape_obstacle(shape);
         let obstacle_id = scene.obstacle_id(obstacle_idx).to_string();
         Some(Violation::Collision { segment, obstacle_idx, obstacle_id, t_in, t_out })
     })
@@ -244,7 +246,7 @@ mod tests {
             let s = crate::scene::test_scene(100.0, 1.0, &obstacles);
             let path: Vec<Point> = path.into_iter().map(|(x, y)| Point::new(x, y)).collect();
             let scan = path.windows(2).enumerate().find_map(|(segment, w)| {
-                s.inflated().iter().enumerate().find_map(|(i, e)| {
+                s.shapes().iter().enumerate().find_map(|(i, e)| {
                     let e = e.inflated(-COLLISION_DEPTH_M.min(0.5 * e.a.min(e.b)));
                     e.segment_enters(&w[0], &w[1]).then_some((segment, i))
                 })
@@ -274,7 +276,7 @@ mod tests {
         };
         let eq1 = Scene::new(map(Clearance::Eq1)).unwrap();
         let offset = Scene::new(map(Clearance::Offset)).unwrap();
-        let e = eq1.inflated()[0];
+        let e = eq1.shapes()[0];
         let t = std::f64::consts::FRAC_PI_4 * 0.4;
         let touch = e.boundary_point(t);
         // The tangent there, as a long segment.

@@ -182,7 +182,7 @@ proptest! {
         // Start and goal exactly on (a hair outside) the inflated boundaries of
         // the first two obstacles.
         let scene = scene_of(obstacles, 3.0, 300.0);
-        let on = |i: usize, phi: f64| scene.inflated()[i].grown(1e-12).boundary_point(phi);
+        let on = |i: usize, phi: f64| scene.shapes()[i].grown(1e-12).boundary_point(phi);
         let (start, goal) = (on(0, phi_s), on(1, phi_g));
         prop_assume!(scene.map().validate_endpoint("start", &start).is_ok());
         prop_assume!(scene.map().validate_endpoint("goal", &goal).is_ok());

@@ -93,7 +93,7 @@ pub fn fly_with_planner(
         let sensed = !sensed_idx.is_empty();
         known.obstacles.extend(sensed_idx.into_iter().map(|idx| world.map().obstacles[idx].clone()));
         let scene = Scene::new(known.clone()).expect("known obstacles are valid");
-        if let Some(idx) = scene.containing(&pos) {
+        if let Some(idx) = scene.containing_obstacle(&pos) {
             let obstacle = scene.obstacle_id(idx).clone();
             break Outcome::Collision { popup_too_close: appeared.contains(&obstacle), obstacle };
         }

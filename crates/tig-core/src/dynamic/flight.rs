@@ -234,7 +234,7 @@ impl Flight {
             self.move_to(p);
         }
         let t0 = Instant::now();
-        if let Some(idx) = self.scene.containing(&self.position()) {
+        if let Some(idx) = self.scene.containing_obstacle(&self.position()) {
             return Ok(Update::VehicleInside { obstacle: self.scene.obstacle_id(idx).clone() });
         }
         // With no obstacle change only the segments leaving the new position
@@ -269,12 +269,12 @@ impl Flight {
         let (first, last) = (blocked[0], *blocked.last().unwrap());
         // The splice runs between vertices outside every obstacle: a pop-up
         // may have swallowed the vertices at the ends of the blocked stretch.
-        let from = (0..=first).rev().find(|&i| self.scene.containing(&self.raw[i]).is_none()).unwrap_or(0);
-        let Some(to) = (last + 1..self.raw.len()).find(|&i| self.scene.containing(&self.raw[i]).is_none())
+        let from = (0..=first).rev().find(|&i| self.scene.containing_shape(&self.raw[i]).is_none()).unwrap_or(0);
+        let Some(to) = (last + 1..self.raw.len()).find(|&i| self.scene.containing_shape(&self.raw[i]).is_none())
         else {
             let obstacle = self
                 .scene
-                .containing(&self.goal)
+                .containing_obstacle(&self.goal)
                 .map_or_else(|| blocked_by[0].clone(), |i| self.scene.obstacle_id(i).clone());
             return Ok(Update::Unreachable { reason: NoPathReason::GoalCovered { obstacle }, blocked_by });
         };
@@ -307,7 +307,7 @@ impl Flight {
         // path threaded a gap the pop-up now fills. So the splice may also
         // start at the vehicle and rejoin at the next free vertex; the
         // shortest of these local repairs wins.
-        let next_free = (to + 1..self.raw.len()).find(|&i| self.scene.containing(&self.raw[i]).is_none());
+        let next_free = (to + 1..self.raw.len()).find(|&i| self.scene.containing_shape(&self.raw[i]).is_none());
         let froms = if from > 0 { vec![from, 0] } else { vec![0] };
         let tos: Vec<usize> = std::iter::once(to).chain(next_free).collect();
         let best = froms
@@ -388,7 +388,7 @@ impl Flight {
 
     fn blockers(&self, segments: &[usize]) -> Vec<ObstacleId> {
         let mut idx: Vec<usize> =
-            segments.iter().flat_map(|&i| self.scene.all_hits(&self.raw[i], &self.raw[i + 1])).collect();
+            segments.iter().flat_map(|&i| self.scene.obstacles_hit(&self.raw[i], &self.raw[i + 1])).collect();
         idx.sort_unstable();
         idx.dedup();
         idx.into_iter().map(|i| self.scene.obstacle_id(i).clone()).collect()
@@ -396,7 +396,7 @@ impl Flight {
 
     fn blockers_of(&self, polyline: &[Point]) -> Vec<ObstacleId> {
         let mut idx: Vec<usize> =
-            polyline.windows(2).flat_map(|w| self.scene.all_hits(&w[0], &w[1])).collect();
+            polyline.windows(2).flat_map(|w| self.scene.obstacles_hit(&w[0], &w[1])).collect();
         idx.sort_unstable();
         idx.dedup();
         idx.into_iter().map(|i| self.scene.obstacle_id(i).clone()).collect()

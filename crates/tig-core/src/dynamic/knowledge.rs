@@ -76,19 +76,24 @@ impl Sensor {
         }
     }
 
-    /// The obstacles of `world` (indices, in [`Scene::near`] order) that the
-    /// vehicle senses at `at` and that are not in `known` yet; they are
-    /// added to `known`. In [`Mode::Known`] every obstacle is sensed.
+    /// The obstacles of `world` (indices, in map order) that the vehicle
+    /// senses at `at` and that are not in `known` yet; they are added to
+    /// `known`. In [`Mode::Known`] every obstacle is sensed; else those in
+    /// range by [`Sensor::in_range`], whatever the clearance model (the
+    /// obstacle's Eq. 1 ellipse, as the service's flights sense).
     pub fn sense_new(&self, world: &Scene, at: &Point, known: &mut HashSet<ObstacleId>) -> Vec<usize> {
         let candidates = match self.mode {
-            Mode::Known => (0..world.map().obstacles.len()).collect(),
-            Mode::Partial | Mode::Unknown => world.near(at, self.range_m),
+            Mode::Known => (0..world.n_obstacles()).collect(),
+            // The Eq. 1 ellipse lies inside the obstacle's shapes, so their
+            // boxes find every candidate.
+            Mode::Partial | Mode::Unknown => world.near_obstacles(at, self.range_m),
         };
+        let margin = world.map().safety_margin;
         let mut out = Vec::new();
         for idx in candidates {
             let id = world.obstacle_id(idx);
             if !known.contains(id)
-                && (self.mode == Mode::Known || self.in_range_of_inflated(&world.inflated()[idx], at))
+                && (self.mode == Mode::Known || self.in_range(&world.map().obstacles[idx], margin, at))
             {
                 known.insert(id.clone());
                 out.push(idx);

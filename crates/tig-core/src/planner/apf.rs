@@ -77,9 +77,9 @@ impl Apf {
         let to_goal = goal - p;
         let mut f = to_goal / to_goal.norm().max(1e-12);
         let d0 = self.params.influence_m;
-        for idx in scene.near(p, d0) {
+        for idx in scene.near_shapes(p, d0) {
             meter.check()?;
-            let e = &scene.inflated()[idx];
+            let e = &scene.shapes()[idx];
             let d = e.signed_distance(p);
             if d >= d0 {
                 continue;

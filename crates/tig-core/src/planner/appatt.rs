@@ -28,7 +28,7 @@ pub struct Appatt;
 
 /// Why one side's waypoint cannot be built.
 fn side_waypoint(scene: &Scene, obstacle: usize, c: &Point, t: &Point, left: bool) -> Result<Point, String> {
-    let e = scene.inflated()[obstacle].grown(TANGENT_GROWTH);
+    let e = scene.shapes()[obstacle].grown(TANGENT_GROWTH);
     let (Some(tc), Some(tt)) = (e.tangent_points(c), e.tangent_points(t)) else {
         return Err("the node or the target touches the obstacle".into());
     };
@@ -57,10 +57,10 @@ fn side_waypoint(scene: &Scene, obstacle: usize, c: &Point, t: &Point, left: boo
     if !scene.map().bounds.contains(&w) {
         return Err("the tangent intersection lies outside the map (Fig. 3a)".into());
     }
-    if let Some(other) = scene.containing(&w) {
+    if let Some(other) = scene.containing_shape(&w) {
         return Err(format!(
             "the tangent intersection lies inside obstacle {} (overlapping obstacles)",
-            scene.obstacle_id(other)
+            scene.shape_id(other)
         ));
     }
     Ok(w)
@@ -98,7 +98,7 @@ impl Planner for Appatt {
                     steps,
                 );
             }
-            let sides = [true, false].map(|left| side_waypoint(scene, hit.obstacle_idx, &c, &t, left));
+            let sides = [true, false].map(|left| side_waypoint(scene, hit.shape_idx, &c, &t, left));
             let best = sides.iter().filter_map(|r| r.as_ref().ok()).min_by(|a, b| {
                 ((*a - c).norm() + (t - *a).norm()).total_cmp(&((*b - c).norm() + (t - *b).norm()))
             });

@@ -86,7 +86,7 @@ impl Grid {
         // Half the diagonal, plus a hair so a move that only grazes counts as blocked.
         let reach = h * std::f64::consts::FRAC_1_SQRT_2 * (1.0 + 1e-9) + 1e-9;
         let mut meter = budget.meter(ROWS_PER_CHECK);
-        for e in scene.inflated() {
+        for e in scene.shapes() {
             meter.check()?;
             let (lo, hi) = e.bounding_box();
             let min_axis = e.a.min(e.b);

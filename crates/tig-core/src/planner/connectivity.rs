@@ -1,7 +1,9 @@
 //! A fast proof that no path exists, and the wall it names: a conservative
 //! occupancy grid over the bounds where a cell counts as blocked by an
-//! obstacle only when its inflated ellipse contains all four of the cell's
-//! corners (an ellipse is convex, so then it contains the whole cell).
+//! obstacle only when one of its planning shapes (its inflated ellipse, or
+//! under the offset model one ellipse of its cover) contains all four of the
+//! cell's corners (an ellipse is convex, so then it contains the whole
+//! cell). Walls, and their minimality, are over obstacles, not shapes.
 //!
 //! **What "separates" means.** A set of obstacles separates `start` from
 //! `goal` when, on this grid with a cell blocked iff one member of the set
@@ -183,8 +185,11 @@ impl Grid {
         let (cw, ch) = (b.width() / nx as f64, b.height() / ny as f64);
         let corner = |ix: usize, iy: usize| Point::new(b.min.x + ix as f64 * cw, b.min.y + iy as f64 * ch);
         let half_diag = 0.5 * cw.hypot(ch);
-        // (obstacle, cell) for every cell an obstacle swallows.
+        // (obstacle, cell) for every cell one of an obstacle's shapes
+        // swallows: the grid, its walls and their minimality are over
+        // obstacles, whatever their shapes.
         let mut swallowed: Vec<(u32, u32)> = Vec::new();
+        let mut here: Vec<u32> = Vec::new();
         for iy in 0..ny {
             for ix in 0..nx {
                 meter.check()?;
@@ -192,14 +197,17 @@ impl Grid {
                     [corner(ix, iy), corner(ix + 1, iy), corner(ix, iy + 1), corner(ix + 1, iy + 1)];
                 let center = corners[0] + Vector::new(0.5 * cw, 0.5 * ch);
                 let c = (iy * nx + ix) as u32;
-                swallowed.extend(
-                    scene
-                        .near(&center, half_diag)
-                        .into_iter()
-                        .filter(|&i| corners.iter().all(|p| scene.inflated()[i].contains(p)))
-                        .take(MAX_SWALLOWERS)
-                        .map(|i| (i as u32, c)),
-                );
+                here.clear();
+                for s in scene.near_shapes(&center, half_diag) {
+                    let o = scene.shape_obstacle(s) as u32;
+                    if here.len() < MAX_SWALLOWERS
+                        && here.last() != Some(&o)
+                        && corners.iter().all(|p| scene.shapes()[s].contains(p))
+                    {
+                        here.push(o);
+                    }
+                }
+                swallowed.extend(here.iter().map(|&o| (o, c)));
             }
         }
         swallowed.sort_unstable();

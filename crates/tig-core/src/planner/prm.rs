@@ -95,7 +95,7 @@ impl Planner for Prm {
             meter.check().map_err(|r| stopped(r, 0))?;
             draws += 1;
             let p = Point::new(rng.range(b.min.x, b.max.x), rng.range(b.min.y, b.max.y));
-            if scene.containing(&p).is_none() {
+            if scene.containing_shape(&p).is_none() {
                 nodes.push(p);
             }
         }

@@ -112,7 +112,7 @@ impl Planner for RrtStar {
                 continue;
             }
             let new = if d > step { pos[nearest] + (sample - pos[nearest]) * (step / d) } else { sample };
-            if scene.containing(&new).is_some() || !scene.is_clear(&pos[nearest], &new) {
+            if scene.containing_shape(&new).is_some() || !scene.is_clear(&pos[nearest], &new) {
                 continue;
             }
             let n = pos.len() as f64 + 1.0;

@@ -413,7 +413,7 @@ impl<'a> Search<'a> {
         let scene = self.scene;
         let (d, bin) = (self.params.virtual_margin_m, self.params.angle_bin_rad);
         *self.shapes.entry(obstacle).or_insert_with(|| {
-            let e = scene.inflated()[obstacle as usize];
+            let e = scene.shapes()[obstacle as usize];
             let grown = e.grown(TANGENT_GROWTH);
             (grown, grown.inflated(d.max(wrap_margin_floor(&grown, bin))))
         })
@@ -492,8 +492,8 @@ impl<'a> Search<'a> {
             // Tangents only toward the goal miss corridors that start by
             // leaving the goal's direction; the neighbours of the obstacle
             // being wrapped are where such corridors begin.
-            let e = self.scene.inflated()[w.obstacle as usize];
-            for m in self.scene.near(&p, e.a.max(e.b)) {
+            let e = self.scene.shapes()[w.obstacle as usize];
+            for m in self.scene.near_shapes(&p, e.a.max(e.b)) {
                 meter.check()?;
                 let m = m as u32;
                 if m != w.obstacle && !explored_obstacles.contains(&m) {
@@ -508,7 +508,7 @@ impl<'a> Search<'a> {
                 out.push(Candidate { pos: target, wrap, depth });
                 continue;
             };
-            let blocker = hit.obstacle_idx as u32;
+            let blocker = hit.shape_idx as u32;
             // The clipped twin of a virtual waypoint blocked beyond its own
             // tangent point: halfway between passing its obstacle and the
             // obstacle that blocks it.
@@ -541,7 +541,7 @@ impl<'a> Search<'a> {
         let bounds = self.scene.map().bounds;
         let (grown, virt) = self.shapes(obstacle);
         let Some(tangents) =
-            grown.tangent_points(p).or_else(|| self.scene.inflated()[obstacle as usize].tangent_points(p))
+            grown.tangent_points(p).or_else(|| self.scene.shapes()[obstacle as usize].tangent_points(p))
         else {
             return;
         };
@@ -587,15 +587,15 @@ fn lift(scene: &Scene, p: Point) -> Point {
     let mut q = p;
     for _ in 0..4 {
         let hugged: Vec<usize> = scene
-            .near(&q, 0.0)
+            .near_shapes(&q, 0.0)
             .into_iter()
-            .filter(|&i| scene.inflated()[i].grown(TANGENT_GROWTH).contains(&q))
+            .filter(|&i| scene.shapes()[i].grown(TANGENT_GROWTH).contains(&q))
             .collect();
         let Some(&i) = hugged.first() else { return q };
-        let e = scene.inflated()[i];
+        let e = scene.shapes()[i];
         q = e.grown(3.0 * TANGENT_GROWTH).boundary_point(e.eccentric_angle(&q));
     }
-    if scene.near(&q, 0.0).iter().any(|&i| scene.inflated()[i].grown(TANGENT_GROWTH).contains(&q)) {
+    if scene.near_shapes(&q, 0.0).iter().any(|&i| scene.shapes()[i].grown(TANGENT_GROWTH).contains(&q)) {
         p
     } else {
         q
@@ -707,7 +707,7 @@ fn rewrap(scene: &Scene, path: &mut Route, meter: &mut Meter) -> Result<(), NoPa
             j += 1;
         }
         let (prev, next) = (path[i - 1].0, path[j + 1].0);
-        let grown = scene.inflated()[wrap.obstacle as usize].grown(TANGENT_GROWTH);
+        let grown = scene.shapes()[wrap.obstacle as usize].grown(TANGENT_GROWTH);
         if let Some(chain) = wrap_chain(&grown, &prev, &path[i].0, &next) {
             let old: f64 = std::iter::once(prev)
                 .chain(path[i..=j].iter().map(|v| v.0))

@@ -37,7 +37,7 @@ const MAX_SUBDIVISION_NODES: usize = 4096;
 /// against the whole scene: the reference for [`curve_is_clear_among`].
 #[cfg(test)]
 pub(super) fn curve_is_clear(scene: &Scene, curve: &QuadBezier) -> bool {
-    let ellipses = scene.inflated();
+    let ellipses = scene.shapes();
     let mut stack = vec![(*curve, 0u32)];
     let mut nodes = 0usize;
     while let Some((c, depth)) = stack.pop() {
@@ -49,7 +49,7 @@ pub(super) fn curve_is_clear(scene: &Scene, curve: &QuadBezier) -> bool {
         let centre = b.center();
         let radius = 0.5 * Vector::new(b.max_x - b.min_x, b.max_y - b.min_y).norm();
         let mut blocked = false;
-        for idx in scene.near(&centre, radius) {
+        for idx in scene.near_shapes(&centre, radius) {
             let e = &ellipses[idx];
             // The piece's end points lie on the curve: inside means a real
             // collision, and no amount of subdividing will clear it.
@@ -196,7 +196,7 @@ impl Nearby {
 /// many obstacles it tested.
 fn collect_nearby(scene: &Scene, hull: &QuadBezier, out: &mut Vec<Nearby>) -> usize {
     out.clear();
-    let ellipses = scene.inflated();
+    let ellipses = scene.shapes();
     let b = hull.control_box();
     let corners = [b.min_x, b.min_y, b.max_x, b.max_y];
     if !corners.iter().all(|v| v.is_finite()) {
@@ -207,7 +207,7 @@ fn collect_nearby(scene: &Scene, hull: &QuadBezier, out: &mut Vec<Nearby>) -> us
     let margin = HULL_MARGIN_REL * (1.0 + scale);
     let centre = b.center();
     let radius = 0.5 * (b.max_x - b.min_x).max(b.max_y - b.min_y) + margin;
-    let candidates = scene.near(&centre, radius);
+    let candidates = scene.near_shapes(&centre, radius);
     for &idx in &candidates {
         let near = Nearby::new(&ellipses[idx], margin);
         if near.may_touch(hull) {
@@ -376,7 +376,7 @@ mod tests {
         ) {
             let s = scene([0.0, 0.0, 300.0, 300.0], 2.0, &obstacles);
             let start = Point::new(start.0, start.1);
-            prop_assume!(s.containing(&start).is_none());
+            prop_assume!(s.containing_shape(&start).is_none());
             let raw = clear_zigzag(&s, start, &steps);
             let path = RawPath::new(&raw);
             let mut scratch = Scratch::default();
@@ -385,7 +385,7 @@ mod tests {
                 let hull = turn.curve(turn.max_cut);
                 collect_nearby(&s, &hull, &mut scratch.nearby);
                 // Every obstacle whose interior meets the hull is collected.
-                for e in s.inflated() {
+                for e in s.shapes() {
                     if triangle_touches(e, &hull.p0, &hull.p1, &hull.p2) {
                         prop_assert!(scratch.nearby.iter().any(|n| n.e == *e));
                     }

@@ -16,7 +16,7 @@ pub(super) fn scene(bounds: [f64; 4], margin: f64, obstacles: &[(f64, f64, f64, 
 pub(super) fn dense_sampling_collides(scene: &Scene, curve: &QuadBezier, n: usize) -> bool {
     (0..=n).any(|i| {
         let p = curve.eval(i as f64 / n as f64);
-        scene.inflated().iter().any(|e| e.implicit(&p) < 1.0 - 1e-9)
+        scene.shapes().iter().any(|e| e.implicit(&p) < 1.0 - 1e-9)
     })
 }
 
@@ -56,12 +56,12 @@ fn step_targets(s: &Scene, p: Point, step: &Step) -> Vec<Point> {
     match *step {
         Step::To(x, y) => vec![Point::new(x, y)],
         Step::Tangent { obstacle, left, beyond } => {
-            let e = s.inflated()[obstacle % s.n_obstacles()].grown(1e-6);
+            let e = s.shapes()[obstacle % s.n_shapes()].grown(1e-6);
             let Some(t) = e.tangent_points(&p) else { return vec![] };
             vec![p + ((if left { t.left } else { t.right }) - p) * beyond]
         }
         Step::Wrap { obstacle, left, sweep_rad, beyond_m } => {
-            let e = s.inflated()[obstacle % s.n_obstacles()].grown(1e-6);
+            let e = s.shapes()[obstacle % s.n_shapes()].grown(1e-6);
             let Some(t) = e.tangent_points(&p) else { return vec![] };
             let t1 = if left { t.left } else { t.right };
             let d1 = (t1 - p).normalize();

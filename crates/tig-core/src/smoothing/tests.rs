@@ -204,7 +204,7 @@ proptest! {
     ) {
         let s = scene([0.0, 0.0, 300.0, 300.0], 2.0, &obstacles);
         let start = Point::new(start.0, start.1);
-        prop_assume!(s.containing(&start).is_none());
+        prop_assume!(s.containing_shape(&start).is_none());
         let raw = clear_zigzag(&s, start, &steps);
         prop_assert_eq!(verify_polyline(&s, &raw), Ok(()));
         let params = SmoothParams { min_turn_radius_m: radius, sample_spacing_m: spacing, sample_lines };
@@ -334,7 +334,7 @@ proptest! {
     ) {
         let old_scene = scene([0.0, 0.0, 300.0, 300.0], 2.0, &obstacles);
         let start = Point::new(start.0, start.1);
-        prop_assume!(old_scene.containing(&start).is_none());
+        prop_assume!(old_scene.containing_shape(&start).is_none());
         let raw = clear_zigzag(&old_scene, start, &steps);
         prop_assume!(raw.len() >= 3);
         let params = SmoothParams { min_turn_radius_m: radius, sample_spacing_m: spacing, sample_lines: false };
@@ -366,7 +366,7 @@ proptest! {
         // Keep the part that is still clear in the new scene.
         let clear_legs = new_raw.windows(2).take_while(|w| new_scene.is_clear(&w[0], &w[1])).count();
         new_raw.truncate(clear_legs + 1);
-        prop_assume!(new_raw.len() >= 2 && new_scene.containing(&new_raw[0]).is_none());
+        prop_assume!(new_raw.len() >= 2 && new_scene.containing_shape(&new_raw[0]).is_none());
 
         let fresh = smooth(&new_scene, &new_raw, &params);
         let (out, reused) = resmooth_reusing(&new_scene, &new_raw, &params, &previous, &raw);

@@ -59,10 +59,10 @@ impl<'a> Graph<'a> {
         tol_m: f64,
         budget: &Budget,
     ) -> Result<Self, NoPathReason> {
-        let n = scene.n_obstacles();
+        let n = scene.n_shapes();
         let mut g = Graph {
             scene,
-            shapes: scene.inflated().iter().map(|e| BitangentShape::new(&e.grown(TANGENT_GROWTH))).collect(),
+            shapes: scene.shapes().iter().map(|e| BitangentShape::new(&e.grown(TANGENT_GROWTH))).collect(),
             nodes: vec![start, goal],
             adjacency: vec![Vec::new(), Vec::new()],
             on_obstacle: vec![Vec::new(); n],
@@ -218,7 +218,7 @@ impl<'a> Graph<'a> {
             }
             let delta = sweep / k.max(1) as f64;
             let arc_blocked =
-                (0..=k).any(|j| self.scene.containing(&e.boundary_point(phi0 + j as f64 * delta)).is_some());
+                (0..=k).any(|j| self.scene.containing_shape(&e.boundary_point(phi0 + j as f64 * delta)).is_some());
             if arc_blocked || tol <= MIN_ARC_TOLERANCE_M {
                 return None;
             }

@@ -68,7 +68,7 @@ fn visibility_reference(s: &Scene, start: Point, goal: Point, m: usize) -> (f64,
     let r = (1.0 + 1e-9) / (PI / m as f64).cos();
     let mut pts = vec![start, goal];
     let mut offset: f64 = 0.0;
-    for e in s.inflated() {
+    for e in s.shapes() {
         offset = offset.max((r - 1.0) * e.a.max(e.b));
         // An end point hugging the ellipse sits between it and its
         // polygon; turning the polygon so that an edge passes through it
@@ -80,12 +80,12 @@ fn visibility_reference(s: &Scene, start: Point, goal: Point, m: usize) -> (f64,
         for j in 0..m {
             let phi = phase + TAU * j as f64 / m as f64;
             let p = e.local_to_world(&Vector::new(e.a * r * phi.cos(), e.b * r * phi.sin()));
-            if bounds.contains(&p) && s.inflated().iter().all(|f| !f.contains(&p)) {
+            if bounds.contains(&p) && s.shapes().iter().all(|f| !f.contains(&p)) {
                 pts.push(p);
             }
         }
     }
-    let clear = |p: &Point, q: &Point| s.inflated().iter().all(|e| !e.segment_enters(p, q));
+    let clear = |p: &Point, q: &Point| s.shapes().iter().all(|e| !e.segment_enters(p, q));
     let n = pts.len();
     let mut dist = vec![f64::INFINITY; n];
     let mut done = vec![false; n];
@@ -158,7 +158,7 @@ fn overlapping_ellipses_are_wrapped_as_one() {
     let specs = [(90.0, 100.0, 30.0, 10.0, 0.3), (120.0, 100.0, 10.0, 35.0, 0.0)];
     let s = scene(&specs);
     let shapes: Vec<BitangentShape> =
-        s.inflated().iter().map(|e| BitangentShape::new(&e.grown(TANGENT_GROWTH))).collect();
+        s.shapes().iter().map(|e| BitangentShape::new(&e.grown(TANGENT_GROWTH))).collect();
     let bts = bitangents(&shapes[0], &shapes[1]);
     assert!(bts.iter().all(|b| b.kind == BitangentKind::Outer), "{bts:?}");
     assert_eq!(bts.len(), 2);
@@ -194,7 +194,7 @@ fn start_on_the_inflated_boundary_hugs_it() {
     let s = scene(&[(100.0, 100.0, 20.0, 20.0, 0.0)]);
     let (r, d) = (22.0f64, 60.0f64);
     let start = Point::new(100.0 - r, 100.0);
-    assert_eq!(s.inflated()[0].implicit(&start), 1.0);
+    assert_eq!(s.shapes()[0].implicit(&start), 1.0);
     let opt = optimum(&s, start, Point::new(100.0 + d, 100.0));
     let want = r * (PI - (r / d).acos()) + (d * d - r * r).sqrt();
     assert!(rel_err(opt.exact_length_m, want) < 1e-6, "{} vs {want}", opt.exact_length_m);
@@ -206,7 +206,7 @@ fn start_on_the_inflated_boundary_hugs_it() {
 #[test]
 fn start_hugging_an_ellipse_next_to_another() {
     let s = scene(&[(80.0, 100.0, 30.0, 12.0, 0.5), (130.0, 110.0, 15.0, 25.0, 0.0)]);
-    let e = s.inflated()[0];
+    let e = s.shapes()[0];
     let start = e.boundary_point(2.0);
     assert!(!e.contains(&start));
     assert_matches_reference(&s, start, Point::new(190.0, 120.0));
