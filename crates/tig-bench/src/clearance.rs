@@ -87,8 +87,12 @@ fn closures(file: &MapFile) -> (usize, usize, f64, usize, usize) {
     let boxes: Vec<(Point, Point)> = (0..n)
         .map(|i| {
             let bs: Vec<(Point, Point)> = scene.obstacle_shapes(i).iter().map(shape_box).collect();
-            let lo = bs.iter().fold(Point::new(f64::INFINITY, f64::INFINITY), |m, b| Point::new(m.x.min(b.0.x), m.y.min(b.0.y)));
-            let hi = bs.iter().fold(Point::new(f64::NEG_INFINITY, f64::NEG_INFINITY), |m, b| Point::new(m.x.max(b.1.x), m.y.max(b.1.y)));
+            let lo = bs.iter().fold(Point::new(f64::INFINITY, f64::INFINITY), |m, b| {
+                Point::new(m.x.min(b.0.x), m.y.min(b.0.y))
+            });
+            let hi = bs.iter().fold(Point::new(f64::NEG_INFINITY, f64::NEG_INFINITY), |m, b| {
+                Point::new(m.x.max(b.1.x), m.y.max(b.1.y))
+            });
             (lo, hi)
         })
         .collect();
@@ -102,10 +106,8 @@ fn closures(file: &MapFile) -> (usize, usize, f64, usize, usize) {
             if a.1.x < b.0.x || b.1.x < a.0.x || a.1.y < b.0.y || b.1.y < a.0.y {
                 continue;
             }
-            let touching = scene
-                .obstacle_shapes(i)
-                .iter()
-                .any(|p| scene.obstacle_shapes(j).iter().any(|q| meet(p, q)));
+            let touching =
+                scene.obstacle_shapes(i).iter().any(|p| scene.obstacle_shapes(j).iter().any(|q| meet(p, q)));
             if !touching {
                 continue;
             }

@@ -356,7 +356,8 @@ impl Scene {
     /// The obstacles with a shape whose bounding box comes within `radius`
     /// of `p`, each once, in map order.
     pub fn near_obstacles(&self, p: &Point, radius: f64) -> Vec<usize> {
-        let mut out: Vec<usize> = self.near_shapes(p, radius).into_iter().map(|s| self.shape_obstacle(s)).collect();
+        let mut out: Vec<usize> =
+            self.near_shapes(p, radius).into_iter().map(|s| self.shape_obstacle(s)).collect();
         out.dedup();
         out
     }

@@ -269,8 +269,10 @@ impl Flight {
         let (first, last) = (blocked[0], *blocked.last().unwrap());
         // The splice runs between vertices outside every obstacle: a pop-up
         // may have swallowed the vertices at the ends of the blocked stretch.
-        let from = (0..=first).rev().find(|&i| self.scene.containing_shape(&self.raw[i]).is_none()).unwrap_or(0);
-        let Some(to) = (last + 1..self.raw.len()).find(|&i| self.scene.containing_shape(&self.raw[i]).is_none())
+        let from =
+            (0..=first).rev().find(|&i| self.scene.containing_shape(&self.raw[i]).is_none()).unwrap_or(0);
+        let Some(to) =
+            (last + 1..self.raw.len()).find(|&i| self.scene.containing_shape(&self.raw[i]).is_none())
         else {
             let obstacle = self
                 .scene
@@ -307,7 +309,8 @@ impl Flight {
         // path threaded a gap the pop-up now fills. So the splice may also
         // start at the vehicle and rejoin at the next free vertex; the
         // shortest of these local repairs wins.
-        let next_free = (to + 1..self.raw.len()).find(|&i| self.scene.containing_shape(&self.raw[i]).is_none());
+        let next_free =
+            (to + 1..self.raw.len()).find(|&i| self.scene.containing_shape(&self.raw[i]).is_none());
         let froms = if from > 0 { vec![from, 0] } else { vec![0] };
         let tos: Vec<usize> = std::iter::once(to).chain(next_free).collect();
         let best = froms

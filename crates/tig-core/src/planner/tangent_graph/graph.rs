@@ -217,8 +217,8 @@ impl<'a> Graph<'a> {
                 return Some(tol);
             }
             let delta = sweep / k.max(1) as f64;
-            let arc_blocked =
-                (0..=k).any(|j| self.scene.containing_shape(&e.boundary_point(phi0 + j as f64 * delta)).is_some());
+            let arc_blocked = (0..=k)
+                .any(|j| self.scene.containing_shape(&e.boundary_point(phi0 + j as f64 * delta)).is_some());
             if arc_blocked || tol <= MIN_ARC_TOLERANCE_M {
                 return None;
             }
