@@ -136,9 +136,9 @@ fn scaled_maps_get_paths_whose_length_scales() {
 }
 
 /// Under the offset model every solvable shipped map gets raw and smoothed
-/// paths at least the margin from every real obstacle. narrow_a is left
-/// out: the one-ellipse cover closes its corridor (2 r + 1 m wide), the
-/// defect docs/figures.md records.
+/// paths at least the margin from every real obstacle, narrow_a (a corridor
+/// 2 r + 1 m wide between two long walls, which the one-ellipse cover
+/// closed) included.
 #[test]
 fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
     use tig_core::map::Clearance;
@@ -148,9 +148,6 @@ fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
     let mut planned = 0;
     for (name, text) in example_maps() {
         let Ok(mut file) = MapFile::from_json(&text) else { continue };
-        if name == "narrow_a.json" {
-            continue;
-        }
         file.map.clearance = Clearance::Offset;
         let scene = Scene::new(file.map.clone()).unwrap();
         let smoothing = SmoothParams::default();
@@ -168,5 +165,5 @@ fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
         }
         planned += 1;
     }
-    assert!(planned >= 8, "{planned}");
+    assert!(planned >= 9, "{planned}");
 }

@@ -122,12 +122,13 @@ pub fn offset_cover(e: &Ellipse, r: f64) -> Ellipse {
     e.inflated(r + cover_excess(e, r))
 }
 
-/// Most shapes [`cover`] uses for one obstacle: the flank ellipse and 23
+/// Most shapes [`cover`] uses for one obstacle: the flank ellipse and 31
 /// links toward each tip. The links shorten geometrically toward the tip
 /// (by about 0.7 to 0.8 each on the suite's thin walls), so this fits the
-/// suite's walls up to the narrow passage's 700 m x 6 m at a 5 m margin (43
-/// shapes); a 120 m x 1 m wall at 2 m takes 27.
-pub const MAX_SHAPES: usize = 47;
+/// walls of the suite and the shipped maps: a 120 m x 1 m wall at a 2 m
+/// margin takes 27, the narrow-passage family's 700 m x 6 m at 5 m 43, and
+/// narrow_a's 1,064 m x 12 m at 5 m 59.
+pub const MAX_SHAPES: usize = 63;
 
 /// Samples of the quarter offset curve the chains are fitted on, twice
 /// over (see [`tip_chain`]).
@@ -428,7 +429,14 @@ mod tests {
     #[test]
     fn the_suites_thin_walls_fit_with_a_chain() {
         // (a, b, r): thin-walls, u-trap and narrow-passage extremes.
-        for (a, b, r) in [(60.0, 0.5, 2.0), (20.0, 2.0, 2.0), (43.0, 2.0, 3.0), (350.0, 3.0, 5.0)] {
+        for (a, b, r) in [
+            (60.0, 0.5, 2.0),
+            (20.0, 2.0, 2.0),
+            (43.0, 2.0, 3.0),
+            (350.0, 3.0, 5.0),
+            (532.0, 6.0, 5.0),
+            (357.0, 6.0, 5.0),
+        ] {
             let e = Ellipse::new(Point::new(1.0, 2.0), a, b, 0.7);
             let c = cover(&e, r);
             assert!(c.fitted, "{a} x {b} at {r}");
