@@ -113,11 +113,14 @@ fn arb_obstacle(size: f64) -> impl Strategy<Value = (f64, f64, f64, f64, f64)> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    // Under offset a thin obstacle has up to a few dozen planning shapes,
+    // and the tangent graph checked here is quadratic in shapes (seconds
+    // per map in a debug build): fewer cases and obstacles than below.
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
     #[test]
     fn offset_paths_keep_the_margin_from_thin_rotated_overlapping_ellipses(
-        obstacles in prop::collection::vec((20.0..280.0f64, 20.0..280.0f64, 3.0..60.0f64, 0.05..3.0f64, -PI..PI), 1..14),
+        obstacles in prop::collection::vec((20.0..280.0f64, 20.0..280.0f64, 3.0..60.0f64, 0.05..3.0f64, -PI..PI), 1..8),
         margin in 0.2..6.0f64,
         s in (0.0..300.0f64, 0.0..300.0f64),
         g in (0.0..300.0f64, 0.0..300.0f64),
@@ -131,9 +134,9 @@ proptest! {
 
     #[test]
     fn offset_endpoints_near_the_boundary_leave_outward(
-        obstacles in prop::collection::vec((20.0..280.0f64, 20.0..280.0f64, 3.0..60.0f64, 0.05..3.0f64, -PI..PI), 1..14),
+        obstacles in prop::collection::vec((20.0..280.0f64, 20.0..280.0f64, 3.0..60.0f64, 0.05..3.0f64, -PI..PI), 1..8),
         margin in 0.2..6.0f64,
-        ends in ((0usize..14, -PI..PI, 0.0..1.0f64), (0usize..14, -PI..PI, 0.0..1.0f64)),
+        ends in ((0usize..8, -PI..PI, 0.0..1.0f64), (0usize..8, -PI..PI, 0.0..1.0f64)),
     ) {
         let scene = scene_with(obstacles.clone(), margin, 300.0, Clearance::Offset);
         let place = |(k, angle, frac): (usize, f64, f64)| near_boundary(&obstacles[k % obstacles.len()], margin, angle, frac);
@@ -142,6 +145,11 @@ proptest! {
         prop_assume!(scene.map().validate_endpoint("goal", &goal).is_ok());
         check_offset(&scene, start, goal)?;
     }
+
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
 
     #[test]
     fn random_maps_give_verified_paths(

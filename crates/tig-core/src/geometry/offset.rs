@@ -132,7 +132,7 @@ pub const MAX_SHAPES: usize = 63;
 
 /// Samples of the quarter offset curve the chains are fitted on, twice
 /// over (see [`tip_chain`]).
-const FIT_SAMPLES: usize = 8192;
+const FIT_SAMPLES: usize = 2048;
 
 /// How far past the offset region at distance `r` a planning shape may
 /// reach, metres: `0.4 max(0.1 m, 0.05 r)`. A corridor between two
@@ -254,7 +254,7 @@ fn tip_chain(a: f64, b: f64, r: f64, grow: f64) -> Option<Vec<(f64, f64, f64)>> 
                 return None;
             }
             let (mut lo, mut hi) = (c_lo, c_hi);
-            for _ in 0..40 {
+            for _ in 0..30 {
                 let mid = 0.5 * (lo + hi);
                 if holds(link(mid, sub), target) {
                     lo = mid;
@@ -278,7 +278,7 @@ fn tip_chain(a: f64, b: f64, r: f64, grow: f64) -> Option<Vec<(f64, f64, f64)>> 
         let target = (low + 2).min(last);
         // A coarse geometric scan of lengths, then a golden refinement
         // around the best (the reach is close to unimodal in the length).
-        let n_scan = 24;
+        let n_scan = 16;
         let lengths: Vec<f64> = (0..=n_scan).map(|k| a * (1e-4f64).powf(k as f64 / n_scan as f64)).collect();
         let score =
             |sub: f64| best_for(sub, target).map_or(f64::INFINITY, |(_, j)| j as f64 - 1e-9 * sub / a);
@@ -289,7 +289,7 @@ fn tip_chain(a: f64, b: f64, r: f64, grow: f64) -> Option<Vec<(f64, f64, f64)>> 
         }
         let (lo, hi) = (lengths[(k + 1).min(n_scan)], lengths[k.saturating_sub(1)]);
         let mut g = GoldenSection::new(&score, lo, hi, INV_PHI);
-        for _ in 0..24 {
+        for _ in 0..14 {
             if g.f1 <= g.f2 {
                 g.keep_left(&score);
             } else {
