@@ -546,7 +546,9 @@ fn clearance_leaving(real: &Ellipse, p: &Point, upper: f64) -> f64 {
         } else {
             lo = mid;
         }
-        if hi - lo <= 1e-9 * upper {
+        // A thousandth of the clearance: each step builds a cover, which
+        // for a long wall is dozens of fitted shapes.
+        if hi - lo <= 1e-3 * upper {
             break;
         }
     }

@@ -167,3 +167,39 @@ fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
     }
     assert!(planned >= 9, "{planned}");
 }
+
+/// Under the offset model, a generated map of every family of `tig bench
+/// suite` (the paper's and the hard ones, one seed each) gets raw and
+/// smoothed paths at least the margin from every real obstacle. (Fat
+/// elongated obstacles of the random families may keep the single cover,
+/// `Scene::unfitted_obstacles`; that costs corridors, never clearance.)
+#[test]
+fn generated_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
+    use tig_core::map::Clearance;
+    use tig_core::mapgen::{generate, generate_hard, Family, HardFamily};
+    use tig_core::metrics::min_clearance;
+    use tig_core::pipeline::plan_path;
+    use tig_core::smoothing::SmoothParams;
+    let files: Vec<MapFile> = Family::ALL
+        .iter()
+        .map(|&f| generate(f, 7))
+        .chain(HardFamily::ALL.iter().map(|&f| generate_hard(f, 7)))
+        .collect();
+    for mut file in files {
+        let name = file.map.name.clone();
+        file.map.clearance = Clearance::Offset;
+        let scene = Scene::new(file.map.clone()).unwrap();
+        let smoothing = SmoothParams::default();
+        let Ok(path) =
+            plan_path(&scene, &STig::default(), file.start, file.goal, Some(&smoothing), &Budget::default())
+        else {
+            panic!("{name} has no path under offset");
+        };
+        let real: Vec<_> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
+        let r = file.map.safety_margin;
+        for poly in [&path.waypoints, path.flyable()] {
+            let d = min_clearance(poly, &real);
+            assert!(d >= r - 1e-6, "{name}: {d} m to a real obstacle, margin {r}");
+        }
+    }
+}
