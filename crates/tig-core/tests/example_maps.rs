@@ -135,35 +135,45 @@ fn scaled_maps_get_paths_whose_length_scales() {
     assert!(planned >= 40, "only {planned} scaled maps planned");
 }
 
+/// Plans `file` under the offset model with S-TIG and smoothing; `false`
+/// when there is no path, else checks that the raw and the smoothed path
+/// keep the margin from every real obstacle.
+fn offset_keeps_the_margin(name: &str, mut file: MapFile) -> bool {
+    use tig_core::map::Clearance;
+    use tig_core::metrics::min_clearance;
+    use tig_core::pipeline::plan_path;
+    use tig_core::smoothing::SmoothParams;
+    file.map.clearance = Clearance::Offset;
+    let scene = Scene::new(file.map.clone()).unwrap();
+    let smoothing = SmoothParams::default();
+    let Ok(path) =
+        plan_path(&scene, &STig::default(), file.start, file.goal, Some(&smoothing), &Budget::default())
+    else {
+        return false;
+    };
+    let real: Vec<_> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
+    let r = file.map.safety_margin;
+    for poly in [&path.waypoints, path.flyable()] {
+        let d = min_clearance(poly, &real);
+        assert!(d >= r - 1e-6, "{name}: {d} m to a real obstacle, margin {r}");
+    }
+    true
+}
+
 /// Under the offset model every solvable shipped map gets raw and smoothed
 /// paths at least the margin from every real obstacle, narrow_a (a corridor
 /// 2 r + 1 m wide between two long walls, which the one-ellipse cover
 /// closed) included.
 #[test]
 fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
-    use tig_core::map::Clearance;
-    use tig_core::metrics::min_clearance;
-    use tig_core::pipeline::plan_path;
-    use tig_core::smoothing::SmoothParams;
     let mut planned = 0;
     for (name, text) in example_maps() {
-        let Ok(mut file) = MapFile::from_json(&text) else { continue };
-        file.map.clearance = Clearance::Offset;
-        let scene = Scene::new(file.map.clone()).unwrap();
-        let smoothing = SmoothParams::default();
-        let Ok(path) =
-            plan_path(&scene, &STig::default(), file.start, file.goal, Some(&smoothing), &Budget::default())
-        else {
+        let Ok(file) = MapFile::from_json(&text) else { continue };
+        if offset_keeps_the_margin(&name, file) {
+            planned += 1;
+        } else {
             assert_eq!(name, "unreachable_a.json", "{name} has no path under offset");
-            continue;
-        };
-        let real: Vec<_> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
-        let r = file.map.safety_margin;
-        for poly in [&path.waypoints, path.flyable()] {
-            let d = min_clearance(poly, &real);
-            assert!(d >= r - 1e-6, "{name}: {d} m to a real obstacle, margin {r}");
         }
-        planned += 1;
     }
     assert!(planned >= 9, "{planned}");
 }
@@ -175,31 +185,14 @@ fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
 /// `Scene::unfitted_obstacles`; that costs corridors, never clearance.)
 #[test]
 fn generated_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
-    use tig_core::map::Clearance;
     use tig_core::mapgen::{generate, generate_hard, Family, HardFamily};
-    use tig_core::metrics::min_clearance;
-    use tig_core::pipeline::plan_path;
-    use tig_core::smoothing::SmoothParams;
     let files: Vec<MapFile> = Family::ALL
         .iter()
         .map(|&f| generate(f, 7))
         .chain(HardFamily::ALL.iter().map(|&f| generate_hard(f, 7)))
         .collect();
-    for mut file in files {
+    for file in files {
         let name = file.map.name.clone();
-        file.map.clearance = Clearance::Offset;
-        let scene = Scene::new(file.map.clone()).unwrap();
-        let smoothing = SmoothParams::default();
-        let Ok(path) =
-            plan_path(&scene, &STig::default(), file.start, file.goal, Some(&smoothing), &Budget::default())
-        else {
-            panic!("{name} has no path under offset");
-        };
-        let real: Vec<_> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
-        let r = file.map.safety_margin;
-        for poly in [&path.waypoints, path.flyable()] {
-            let d = min_clearance(poly, &real);
-            assert!(d >= r - 1e-6, "{name}: {d} m to a real obstacle, margin {r}");
-        }
+        assert!(offset_keeps_the_margin(&name, file), "{name} has no path under offset");
     }
 }

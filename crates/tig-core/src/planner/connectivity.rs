@@ -43,7 +43,7 @@ use crate::scene::Scene;
 use std::collections::{HashMap, VecDeque};
 
 /// Cells classified between two looks at the budget: each is a
-/// [`Scene::near`] query and a containment test per obstacle near it.
+/// [`Scene::near_shapes`] query and a containment test per obstacle near it.
 const CELLS_PER_CHECK: u32 = 16;
 /// Cells of a flood fill, or of a candidate obstacle in the reduction,
 /// between two looks at the budget.

@@ -190,7 +190,7 @@ impl Nearby {
 }
 
 /// Collects into `out` the inflated obstacles that may touch the closed
-/// control triangle of `hull`: a [`Scene::near`] query over its box, then a
+/// control triangle of `hull`: a [`Scene::near_shapes`] query over its box, then a
 /// box and an exact triangle test against each ellipse grown by the margin.
 /// A triangle with a non-finite corner keeps every obstacle. Returns how
 /// many obstacles it tested.

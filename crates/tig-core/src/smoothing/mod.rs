@@ -36,7 +36,7 @@
 //! Cost. Every candidate curve, every piece its check splits it into and
 //! every chord sampled from it lies in the control triangle of the largest
 //! cut, so each turn first collects the few inflated obstacles that can touch
-//! that triangle ([`Scene::near`] on its box, then an exact triangle test with
+//! that triangle ([`Scene::near_shapes`] on its box, then an exact triangle test with
 //! a margin far above rounding) and checks its candidates against only those,
 //! by the very tests the scene would apply: the verdicts are the scene-wide
 //! ones. A turn that no obstacle touches takes its largest cut at once; the
@@ -175,7 +175,7 @@ pub struct SmoothedPath {
 ///
 /// The returned polyline passes [`crate::verify::verify_polyline`] whenever the
 /// raw path does. See the module docs for how each cut is chosen. Cost: one
-/// [`Scene::near`] query and a triangle test per nearby obstacle for every
+/// [`Scene::near_shapes`] query and a triangle test per nearby obstacle for every
 /// turn; a turn whose largest control triangle touches no inflated obstacle
 /// is done then. The others search among the obstacles that touch it
 /// (usually one or two): a few to a few dozen candidate cuts (about 45 at
