@@ -492,11 +492,17 @@ impl<'a> Search<'a> {
             // Tangents only toward the goal miss corridors that start by
             // leaving the goal's direction; the neighbours of the obstacle
             // being wrapped are where such corridors begin.
+            // The other shapes of the wrapped one's obstacle (under the
+            // offset model) are no neighbours: they are met as blockers.
             let e = self.scene.shapes()[w.obstacle as usize];
+            let own = self.scene.shape_obstacle(w.obstacle as usize);
             for m in self.scene.near_shapes(&p, e.a.max(e.b)) {
                 meter.check()?;
+                if self.scene.shape_obstacle(m) == own {
+                    continue;
+                }
                 let m = m as u32;
-                if m != w.obstacle && !explored_obstacles.contains(&m) {
+                if !explored_obstacles.contains(&m) {
                     explored_obstacles.push(m);
                     self.push_tangent_targets(&p, m, 1, &mut to_explore);
                 }
