@@ -135,38 +135,64 @@ fn scaled_maps_get_paths_whose_length_scales() {
     assert!(planned >= 40, "only {planned} scaled maps planned");
 }
 
-/// Under the offset model every solvable shipped map gets raw and smoothed
-/// paths at least the margin from every real obstacle. narrow_a is left
-/// out: the one-ellipse cover closes its corridor (2 r + 1 m wide), the
-/// defect docs/figures.md records.
-#[test]
-fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
+/// Plans `file` under the offset model with S-TIG and smoothing; `false`
+/// when there is no path, else checks that the raw and the smoothed path
+/// keep the margin from every real obstacle.
+fn offset_keeps_the_margin(name: &str, mut file: MapFile) -> bool {
     use tig_core::map::Clearance;
     use tig_core::metrics::min_clearance;
     use tig_core::pipeline::plan_path;
     use tig_core::smoothing::SmoothParams;
+    file.map.clearance = Clearance::Offset;
+    let scene = Scene::new(file.map.clone()).unwrap();
+    let smoothing = SmoothParams::default();
+    let Ok(path) =
+        plan_path(&scene, &STig::default(), file.start, file.goal, Some(&smoothing), &Budget::default())
+    else {
+        return false;
+    };
+    let real: Vec<_> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
+    let r = file.map.safety_margin;
+    for poly in [&path.waypoints, path.flyable()] {
+        let d = min_clearance(poly, &real);
+        assert!(d >= r - 1e-6, "{name}: {d} m to a real obstacle, margin {r}");
+    }
+    true
+}
+
+/// Under the offset model every solvable shipped map gets raw and smoothed
+/// paths at least the margin from every real obstacle, narrow_a (a corridor
+/// 2 r + 1 m wide between two long walls, which the one-ellipse cover
+/// closed) included.
+#[test]
+fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
     let mut planned = 0;
     for (name, text) in example_maps() {
-        let Ok(mut file) = MapFile::from_json(&text) else { continue };
-        if name == "narrow_a.json" {
-            continue;
-        }
-        file.map.clearance = Clearance::Offset;
-        let scene = Scene::new(file.map.clone()).unwrap();
-        let smoothing = SmoothParams::default();
-        let Ok(path) =
-            plan_path(&scene, &STig::default(), file.start, file.goal, Some(&smoothing), &Budget::default())
-        else {
+        let Ok(file) = MapFile::from_json(&text) else { continue };
+        if offset_keeps_the_margin(&name, file) {
+            planned += 1;
+        } else {
             assert_eq!(name, "unreachable_a.json", "{name} has no path under offset");
-            continue;
-        };
-        let real: Vec<_> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
-        let r = file.map.safety_margin;
-        for poly in [&path.waypoints, path.flyable()] {
-            let d = min_clearance(poly, &real);
-            assert!(d >= r - 1e-6, "{name}: {d} m to a real obstacle, margin {r}");
         }
-        planned += 1;
     }
-    assert!(planned >= 8, "{planned}");
+    assert!(planned >= 9, "{planned}");
+}
+
+/// Under the offset model, a generated map of every family of `tig bench
+/// suite` (the paper's and the hard ones, one seed each) gets raw and
+/// smoothed paths at least the margin from every real obstacle. (Fat
+/// elongated obstacles of the random families may keep the single cover,
+/// `Scene::unfitted_obstacles`; that costs corridors, never clearance.)
+#[test]
+fn generated_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
+    use tig_core::mapgen::{generate, generate_hard, Family, HardFamily};
+    let files: Vec<MapFile> = Family::ALL
+        .iter()
+        .map(|&f| generate(f, 7))
+        .chain(HardFamily::ALL.iter().map(|&f| generate_hard(f, 7)))
+        .collect();
+    for file in files {
+        let name = file.map.name.clone();
+        assert!(offset_keeps_the_margin(&name, file), "{name} has no path under offset");
+    }
 }
