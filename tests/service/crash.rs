@@ -32,6 +32,8 @@ pub(crate) fn start(dir: &std::path::Path) -> Tig {
         .arg("--data-dir")
         .arg(dir)
         .args(["--max-versions", &MAX_VERSIONS.to_string()])
+        // These tests fill a store, not a tenant's quota.
+        .args(["--quota-maps", "0", "--quota-flights", "0", "--quota-plans-per-s", "0"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
