@@ -20,7 +20,9 @@ def serve(store, data_dir, *extra):
     """Starts `tig serve` on port 0; returns (process, address, spawn time)."""
     t0 = time.monotonic()
     p = subprocess.Popen([tig, "serve", "--store", store, "--data-dir", data_dir, "--addr", "127.0.0.1:0",
-                          "--log-format", "json", *extra], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                          "--log-format", "json",
+                          # The store is measured, not a tenant's quotas.
+                          "--quota-maps", "0", "--quota-flights", "0", "--quota-plans-per-s", "0", *extra], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     for line in p.stderr:
         if '"addr":"' in line:
             addr = line.split('"addr":"')[1].split('"')[0]
