@@ -122,8 +122,7 @@ impl Api {
         })
     }
 
-    /// The quotas of the tenant making `request` (`default` when no
-    /// [`Identity`] is attached, as under `--auth none`).
+    /// `tenant`'s quotas (the flags', or its entry in the quota file).
     fn quota(&self, tenant: &Tenant) -> TenantQuota {
         self.quotas.of(tenant.as_str())
     }
