@@ -120,25 +120,27 @@ pub struct ServeArgs {
     /// With --auth tokens: the tokens file (docs/service.md, Authentication), reloaded on SIGHUP.
     #[arg(long, env = "TIG_TOKENS_FILE")]
     tokens_file: Option<PathBuf>,
-    /// Per-tenant quota: map sessions one tenant may hold (0: no quota; --max-maps still bounds the server).
-    #[arg(long, env = "TIG_QUOTA_MAPS", default_value_t = QuotaLimits::DEFAULT.maps)]
-    quota_maps: usize,
+    /// Per-tenant quota: map sessions one tenant may hold (0: no quota; --max-maps still bounds the
+    /// server). Every --quota-* left unset is the shared-service default under --auth jwt|tokens
+    /// (docs/service.md, Quotas) and no quota under --auth none (one tenant: the --max-* limits).
+    #[arg(long, env = "TIG_QUOTA_MAPS")]
+    quota_maps: Option<usize>,
     /// Per-tenant quota: obstacles in one map of a tenant (0: no quota).
-    #[arg(long, env = "TIG_QUOTA_OBSTACLES", default_value_t = QuotaLimits::DEFAULT.obstacles)]
-    quota_obstacles: usize,
+    #[arg(long, env = "TIG_QUOTA_OBSTACLES")]
+    quota_obstacles: Option<usize>,
     /// Per-tenant quota: active flights of one tenant (0: no quota).
-    #[arg(long, env = "TIG_QUOTA_FLIGHTS", default_value_t = QuotaLimits::DEFAULT.flights)]
-    quota_flights: usize,
+    #[arg(long, env = "TIG_QUOTA_FLIGHTS")]
+    quota_flights: Option<usize>,
     /// Per-tenant quota: open watch streams of one tenant (0: no quota).
-    #[arg(long, env = "TIG_QUOTA_WATCHERS", default_value_t = QuotaLimits::DEFAULT.watchers)]
-    quota_watchers: usize,
+    #[arg(long, env = "TIG_QUOTA_WATCHERS")]
+    quota_watchers: Option<usize>,
     /// Per-tenant quota: PlanPath requests per second, sustained (0: no rate limit); over it,
     /// RESOURCE_EXHAUSTED with a tig-retry-after-ms trailer.
-    #[arg(long, env = "TIG_QUOTA_PLANS_PER_S", default_value_t = QuotaLimits::DEFAULT.plans_per_s)]
-    quota_plans_per_s: f64,
+    #[arg(long, env = "TIG_QUOTA_PLANS_PER_S")]
+    quota_plans_per_s: Option<f64>,
     /// Per-tenant quota: PlanPath requests a tenant may send at once after being idle (>= 1).
-    #[arg(long, env = "TIG_QUOTA_PLAN_BURST", default_value_t = QuotaLimits::DEFAULT.plan_burst)]
-    quota_plan_burst: u32,
+    #[arg(long, env = "TIG_QUOTA_PLAN_BURST")]
+    quota_plan_burst: Option<u32>,
     /// Per-tenant quota: PlanPath computations of one tenant at once (default: half of
     /// --plan-workers, rounded up; 0: all of them).
     #[arg(long, env = "TIG_QUOTA_PLAN_SLOTS")]
@@ -184,21 +186,27 @@ impl ServeArgs {
     /// The quota defaults from the flags, and the override file read and
     /// checked before the server starts.
     fn quotas(&self) -> anyhow::Result<QuotaConfig> {
-        anyhow::ensure!(
-            self.quota_plans_per_s.is_finite() && self.quota_plans_per_s >= 0.0,
-            "--quota-plans-per-s must be a number >= 0, got {}",
-            self.quota_plans_per_s
-        );
-        anyhow::ensure!(self.quota_plan_burst >= 1, "--quota-plan-burst must be at least 1");
-        let defaults = QuotaLimits {
-            maps: self.quota_maps,
-            obstacles: self.quota_obstacles,
-            flights: self.quota_flights,
-            watchers: self.quota_watchers,
-            plans_per_s: self.quota_plans_per_s,
-            plan_burst: self.quota_plan_burst,
-            plan_slots: self.quota_plan_slots.unwrap_or_else(|| default_plan_slots(self.plan_workers.max(1))),
+        // Quotas keep tenants from each other; a server of one tenant
+        // (`--auth none`) has only its `--max-*` limits unless asked.
+        let (base, slots) = match self.auth.as_str() {
+            "none" => (QuotaLimits::UNLIMITED, 0),
+            _ => (QuotaLimits::DEFAULT, default_plan_slots(self.plan_workers.max(1))),
         };
+        let defaults = QuotaLimits {
+            maps: self.quota_maps.unwrap_or(base.maps),
+            obstacles: self.quota_obstacles.unwrap_or(base.obstacles),
+            flights: self.quota_flights.unwrap_or(base.flights),
+            watchers: self.quota_watchers.unwrap_or(base.watchers),
+            plans_per_s: self.quota_plans_per_s.unwrap_or(base.plans_per_s),
+            plan_burst: self.quota_plan_burst.unwrap_or(base.plan_burst),
+            plan_slots: self.quota_plan_slots.unwrap_or(slots),
+        };
+        anyhow::ensure!(
+            defaults.plans_per_s.is_finite() && defaults.plans_per_s >= 0.0,
+            "--quota-plans-per-s must be a number >= 0, got {}",
+            defaults.plans_per_s
+        );
+        anyhow::ensure!(defaults.plan_burst >= 1, "--quota-plan-burst must be at least 1");
         let file = self.quota_file.as_deref().map(QuotaFile::load).transpose()?.map(Arc::new);
         Ok(QuotaConfig { defaults, file })
     }
@@ -325,4 +333,37 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     // Blocking tasks still finishing a cancelled plan are not waited for.
     runtime.shutdown_timeout(Duration::from_millis(100));
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cmd {
+        #[command(flatten)]
+        serve: ServeArgs,
+    }
+
+    fn quotas(args: &[&str]) -> QuotaLimits {
+        let cmd = Cmd::try_parse_from(std::iter::once("serve").chain(args.iter().copied())).unwrap();
+        cmd.serve.quotas().unwrap().defaults
+    }
+
+    #[test]
+    fn unset_quotas_are_the_shared_defaults_with_auth_and_none_without() {
+        let open = quotas(&[]);
+        assert_eq!((open.maps, open.flights, open.plans_per_s, open.plan_slots), (0, 0, 0.0, 0));
+        let shared = quotas(&["--auth", "tokens", "--plan-workers", "4"]);
+        assert_eq!(shared.maps, QuotaLimits::DEFAULT.maps);
+        assert_eq!(shared.plans_per_s, QuotaLimits::DEFAULT.plans_per_s);
+        assert_eq!(shared.plan_slots, 2);
+        // A flag set is kept in either mode.
+        let asked = quotas(&["--quota-maps", "3", "--quota-plans-per-s", "5"]);
+        assert_eq!((asked.maps, asked.plans_per_s, asked.flights), (3, 5.0, 0));
+        assert!(
+            Cmd::try_parse_from(["serve", "--quota-plans-per-s=-1"]).is_ok_and(|c| c.serve.quotas().is_err())
+        );
+    }
 }
