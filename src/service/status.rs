@@ -48,11 +48,11 @@ impl Limit {
     }
 
     /// Takes one unit of `counter` if it is under `max`, or says that this
-    /// limit is reached. The count with this unit taken.
-    pub fn reserve(self, counter: &AtomicUsize, max: usize) -> Result<usize, ServiceError> {
+    /// limit is reached.
+    pub fn reserve(self, counter: &AtomicUsize, max: usize) -> Result<(), ServiceError> {
         counter
             .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| (n < max).then_some(n + 1))
-            .map(|n| n + 1)
+            .map(drop)
             .map_err(|_| ServiceError::LimitReached { limit: self, max })
     }
 

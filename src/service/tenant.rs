@@ -113,10 +113,6 @@ impl Live {
             }
         }
     }
-
-    pub fn of(&self, tenant: &Tenant) -> usize {
-        self.0.get(tenant).map_or(0, |n| *n)
-    }
 }
 
 #[cfg(test)]
@@ -129,10 +125,10 @@ mod tests {
         let (a, b) = (Tenant::new("a"), Tenant::new("b"));
         assert_eq!((live.add(&a), live.add(&a), live.add(&b)), (1, 2, 1));
         live.remove(&a);
-        assert_eq!((live.of(&a), live.of(&b)), (1, 1));
-        live.remove(&a);
-        live.remove(&a);
-        assert_eq!(live.of(&a), 0);
+        assert_eq!((live.add(&a), live.add(&b)), (2, 2), "each tenant's own count");
+        for _ in 0..3 {
+            live.remove(&a);
+        }
         assert_eq!(live.add(&a), 1, "a removal below zero is not remembered");
     }
 

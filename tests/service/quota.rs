@@ -8,6 +8,7 @@
 //! Every tenant works only on maps it created, so the tests stay true once
 //! maps are kept per tenant.
 
+use crate::auth::client;
 use crate::support::{
     self, change, circle, code, corridor, create, low_lane_flight, num, p, plan_on, Server,
 };
@@ -15,10 +16,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tig_planner::service::auth::{token_line, AuthMode, Scope, TokensFile};
 use tig_planner::service::pb;
-use tig_planner::service::pb::planner_service_client::PlannerServiceClient;
 use tig_planner::service::quota::{QuotaConfig, QuotaFile, QuotaLimits};
 use tig_planner::service::ServiceConfig;
-use tonic::transport::Channel;
 use tonic::Code;
 
 /// A server (under `--auth none`: one tenant, `default`) with `limits` as
@@ -190,22 +189,6 @@ async fn the_plan_rate_answers_with_a_retry_after_that_is_enough_to_wait() {
     server.shutdown().await;
 }
 
-/// Adds the bearer token to each call.
-type AddToken = Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send + Sync>;
-type Authed = PlannerServiceClient<tonic::service::interceptor::InterceptedService<Channel, AddToken>>;
-
-/// A client sending `token` with every call (ignored under `--auth none`).
-async fn authed(server: &Server, token: &str) -> Authed {
-    let channel =
-        tonic::transport::Endpoint::from_shared(server.addr.clone()).unwrap().connect().await.unwrap();
-    let header: tonic::metadata::MetadataValue<_> = format!("Bearer {token}").parse().unwrap();
-    let add: AddToken = Box::new(move |mut r: tonic::Request<()>| {
-        r.metadata_mut().insert("authorization", header.clone());
-        Ok(r)
-    });
-    PlannerServiceClient::with_interceptor(channel, add)
-}
-
 #[cfg(unix)]
 #[tokio::test]
 async fn the_quota_file_overrides_one_tenant_and_a_sighup_reload_changes_it() {
@@ -228,8 +211,10 @@ async fn the_quota_file_overrides_one_tenant_and_a_sighup_reload_changes_it() {
         ..support::config()
     };
     let server = Server::start(config).await;
-    let (mut big, mut small) =
-        (authed(&server, "tig_big-token").await, authed(&server, "tig_small-token").await);
+    let (mut big, mut small) = (
+        client(&server, Some("tig_big-token".into())).await,
+        client(&server, Some("tig_small-token".into())).await,
+    );
     for (c, id) in [(&mut big, "big-depot"), (&mut small, "small-depot")] {
         c.create_map(pb::CreateMapRequest {
             map_id: id.into(),
