@@ -20,6 +20,7 @@ use super::config::ServiceConfig;
 use super::convert;
 use super::cpu::blocking;
 use super::deadline::{request_deadline, Arrived, Caller, CommitGate};
+use super::events::{FlightEvent, FlightView};
 use super::fleet::Flights;
 use super::flights::FlightSession;
 use super::page::{page_request, page_token};
@@ -31,7 +32,7 @@ use super::quota::{Quotas, TenantQuota};
 use super::request_ids::{fingerprint as fnv_fingerprint, Begin, RequestIds};
 use super::status::ServiceError;
 use super::storage::{export, Storage, StorageError};
-use super::store::Store;
+use super::store::{MapSession, MapVersion, Store};
 use super::tenant::Tenant;
 use super::watch::{watch_flight, watch_map, WatchItem, Watchers};
 use prost::Message;
@@ -136,9 +137,10 @@ impl Api {
     /// The frame of every write. With a `request_id` `tenant` sent before
     /// for the same request (`fingerprint`), answers what the first one got; else
     /// runs `work` as a task of its own, which commits through its gate only
-    /// while the caller waits and, on success, remembers the answer under
-    /// the id. The task outlives a caller that went away, so an answer that
-    /// was committed is always remembered.
+    /// while the caller waits (with the answer as of the commit recorded
+    /// under the id in the same transaction) and, on success, remembers the
+    /// answer under the id. The task outlives a caller that went away, so an
+    /// answer that was committed is always remembered.
     async fn write<T, W, F>(
         &self,
         deadline: Instant,
@@ -165,8 +167,8 @@ impl Api {
             if let Ok(answer) = &result {
                 if let Some(saving) = ticket.finish(answer.encode_to_vec()) {
                     // Saved before the answer leaves, so a retry after a
-                    // restart gets it; only a crash between the write's
-                    // commit and this one loses it (see `request_ids`).
+                    // restart gets it; a crash before this save leaves the
+                    // answer recorded with the write (see `request_ids`).
                     let _ = tokio::task::spawn_blocking(move || saving.run()).await;
                 }
             }
@@ -243,6 +245,40 @@ fn fit<T: prost::Message>(answer: T, max: usize) -> Result<T, ServiceError> {
     Ok(answer)
 }
 
+/// CreateMap's answer: the map as it is now.
+fn map_answer(session: &MapSession, flights: &Flights) -> pb::Map {
+    convert::pb_map(session, &session.latest(), flights.count(session))
+}
+
+fn deleted_answer(n_flights_ended: usize) -> pb::DeleteMapResponse {
+    pb::DeleteMapResponse { n_flights_ended: n_flights_ended as u32 }
+}
+
+fn updated_answer(
+    session: &MapSession,
+    version: &MapVersion,
+    flights: &Flights,
+) -> pb::UpdateObstaclesResponse {
+    pb::UpdateObstaclesResponse {
+        map_id: session.id().to_string(),
+        version: version.version(),
+        n_obstacles: version.map().obstacles.len() as u32,
+        n_flights: flights.count(session) as u32,
+    }
+}
+
+fn reported_answer(
+    flight: pb::Flight,
+    event: Option<&FlightEvent>,
+    map_version: u64,
+) -> pb::ReportProgressResponse {
+    pb::ReportProgressResponse {
+        flight: Some(flight),
+        event: event.map(convert::pb_flight_event),
+        map_version,
+    }
+}
+
 /// What a retry must match to be answered from the request-id log: the RPC
 /// and the request's encoding (its `request_id` already taken out). A 64-bit
 /// hash ([`super::request_ids::fingerprint`], fixed since it is stored), so
@@ -309,11 +345,13 @@ impl PlannerService for Api {
             self.maps.check_obstacles(map.obstacles.len(), &quota)?;
             let api = self.clone();
             self.write(deadline, &tenant.clone(), &request_id, fingerprint, move |gate| async move {
-                let maps = api.maps.clone();
+                let (maps, flights) = (api.maps.clone(), api.flights.clone());
+                let answer = move |s: &MapSession| map_answer(s, &flights).encode_to_vec();
                 let session =
-                    blocking(move || maps.create_map(&tenant, &req.map_id, map, &gate, &quota)).await?;
+                    blocking(move || maps.create_map(&tenant, &req.map_id, map, &gate, &quota, &answer))
+                        .await?;
                 tokio::spawn(api.flights.worker(&session, api.stop.clone()));
-                Ok(convert::pb_map(&session, &session.latest(), api.flights.count(&session)))
+                Ok(map_answer(&session, &api.flights))
             })
             .await
         })
@@ -363,11 +401,12 @@ impl PlannerService for Api {
             let api = self.clone();
             self.write(deadline, &tenant.clone(), &request_id, fingerprint, move |gate| async move {
                 let (flights, maps) = (api.flights.clone(), api.maps.clone());
+                let answer = |n: usize| deleted_answer(n).encode_to_vec();
                 let ended = blocking(move || {
-                    flights.delete_map(&maps, &tenant, &req.map_id, req.expected_version, &gate)
+                    flights.delete_map(&maps, &tenant, &req.map_id, req.expected_version, &gate, &answer)
                 })
                 .await?;
-                Ok(pb::DeleteMapResponse { n_flights_ended: ended as u32 })
+                Ok(deleted_answer(ended))
             })
             .await
         })
@@ -389,19 +428,17 @@ impl PlannerService for Api {
             let session = self.maps.map(&tenant, &req.map_id)?;
             let api = self.clone();
             self.write(deadline, &tenant, &request_id, fingerprint, move |gate| async move {
-                let (maps, s) = (api.maps.clone(), session.clone());
+                let (maps, s, flights) = (api.maps.clone(), session.clone(), api.flights.clone());
                 let expected = req.expected_version;
-                let version =
-                    blocking(move || maps.update_obstacles(&s, expected, &changes, &gate, &quota)).await?;
+                let version = blocking(move || {
+                    let answer = |v: &MapVersion| updated_answer(&s, v, &flights).encode_to_vec();
+                    maps.update_obstacles(&s, expected, &changes, &gate, &quota, &answer)
+                })
+                .await?;
                 // On the map's stream before the answer: a watcher that
                 // resumes after it finds MAP_UPDATED.
                 api.flights.note_version(&session);
-                Ok(pb::UpdateObstaclesResponse {
-                    map_id: session.id().to_string(),
-                    version: version.version(),
-                    n_obstacles: version.map().obstacles.len() as u32,
-                    n_flights: api.flights.count(&session) as u32,
-                })
+                Ok(updated_answer(&session, &version, &api.flights))
             })
             .await
         })
@@ -456,8 +493,9 @@ impl PlannerService for Api {
             self.write(deadline, &tenant, &request_id, fingerprint, move |gate| async move {
                 // The answer's size is checked before the commit: refused
                 // after it, the flight would exist though the call failed.
-                let fits = move |f: &FlightSession| fit(f.view(convert::pb_flight), max).map(drop);
-                let flight = blocking(move || flights.start(&session, spec, &gate, &fits, &quota)).await?;
+                let answer =
+                    move |f: &FlightSession| Ok(fit(f.view(convert::pb_flight), max)?.encode_to_vec());
+                let flight = blocking(move || flights.start(&session, spec, &gate, &answer, &quota)).await?;
                 Ok(flight.view(convert::pb_flight))
             })
             .await
@@ -522,14 +560,15 @@ impl PlannerService for Api {
             let registry = self.flights.clone();
             self.write(deadline, &tenant, &request_id, fingerprint, move |gate| async move {
                 let (f, m) = (flight.clone(), map.clone());
-                let (event, map_version) =
-                    blocking(move || f.report(&maps, &m, position, &sensed, &gate, &quota)).await?;
-                registry.note_version(&map);
-                Ok(pb::ReportProgressResponse {
-                    flight: Some(flight.view(convert::pb_flight)),
-                    event: event.map(|e| convert::pb_flight_event(&e)),
-                    map_version,
+                let (event, map_version) = blocking(move || {
+                    let answer = |view: &FlightView<'_>, event: Option<&FlightEvent>, map_version| {
+                        reported_answer(convert::pb_flight(view), event, map_version).encode_to_vec()
+                    };
+                    f.report(&maps, &m, position, &sensed, &gate, &quota, &answer)
                 })
+                .await?;
+                registry.note_version(&map);
+                Ok(reported_answer(flight.view(convert::pb_flight), event.as_deref(), map_version))
             })
             .await
         })
@@ -549,7 +588,8 @@ impl PlannerService for Api {
             let api = self.clone();
             self.write(deadline, &tenant.clone(), &request_id, fingerprint, move |gate| async move {
                 let (flights, maps) = (api.flights.clone(), api.maps.clone());
-                blocking(move || flights.end(&maps, &tenant, &req.flight_id, &gate)).await?;
+                let answer = || pb::EndFlightResponse {}.encode_to_vec();
+                blocking(move || flights.end(&maps, &tenant, &req.flight_id, &gate, &answer)).await?;
                 Ok(pb::EndFlightResponse {})
             })
             .await

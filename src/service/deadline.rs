@@ -169,6 +169,9 @@ pub struct RequestKey {
     /// When the request arrived, Unix milliseconds (the log's time to live
     /// counts from it after a restart).
     pub at_unix_ms: u64,
+    /// The answer recorded with the write ([`CommitGate::record`]), so the
+    /// answer given can skip a second save when it is the same.
+    pub recorded: std::sync::OnceLock<Vec<u8>>,
 }
 
 impl CommitGate {
@@ -190,11 +193,18 @@ impl CommitGate {
         CommitGate { request: None, ..self.clone() }
     }
 
-    /// Adds the write's `request_id` record (without its answer, which the
-    /// edge builds after the commit) to `write`.
-    pub fn record(&self, write: &mut Write) {
+    /// Adds the write's `request_id` record to `write`, with its answer as
+    /// `answer` encodes it from what the write made: in the write's own
+    /// transaction, so a server that dies after the commit and before the
+    /// answer leaves still has the answer for the retry. `answer` runs only
+    /// for a write sent with an id, inside the writer's critical section.
+    pub fn record(&self, write: &mut Write, answer: impl FnOnce() -> Vec<u8>) {
         if let Some(r) = &self.request {
-            write.request(&r.id, r.fingerprint, r.at_unix_ms, None);
+            let bytes = answer();
+            write.request(&r.id, r.fingerprint, r.at_unix_ms, Some(&bytes));
+            // Recorded once per write: a write whose commit fails is
+            // answered with its error and never finished.
+            let _ = r.recorded.set(bytes);
         }
     }
 

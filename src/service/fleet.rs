@@ -246,8 +246,11 @@ impl Flights {
         map_id: &str,
         expected: Option<u64>,
         gate: &CommitGate,
+        answer: &dyn Fn(usize) -> Vec<u8>,
     ) -> Result<usize, ServiceError> {
-        let session = store.delete_map(tenant, map_id, expected, gate)?;
+        // The flights the deletion ends, as of its commit.
+        let n_ended = |map: &MapSession| answer(self.count(map));
+        let session = store.delete_map(tenant, map_id, expected, gate, &n_ended)?;
         let version = session.latest().version();
         let Some((_, map_flights)) = self.by_map.remove(&session.key()) else { return Ok(0) };
         let flights: Vec<Arc<FlightSession>> = {
@@ -273,15 +276,16 @@ impl Flights {
     }
 
     /// Plans the initial path and registers the flight on `map`, if `gate`
-    /// still lets it commit once the path is planned and `answer_fits`
-    /// accepts the planned flight (the answer's size, checked before the
-    /// commit so that a refused answer changes nothing). CPU: plans.
+    /// still lets it commit once the path is planned and `answer` accepts
+    /// the planned flight: it encodes the answer (for the gate's request
+    /// record) or refuses it (its size), before the commit, so that a
+    /// refused answer changes nothing. CPU: plans.
     pub fn start(
         &self,
         map: &MapSession,
         spec: FlightSpec,
         gate: &CommitGate,
-        answer_fits: &dyn Fn(&FlightSession) -> Result<(), ServiceError>,
+        answer: &dyn Fn(&FlightSession) -> Result<Vec<u8>, ServiceError>,
         quota: &TenantQuota,
     ) -> Result<Arc<FlightSession>, ServiceError> {
         let latest = map.latest();
@@ -336,10 +340,13 @@ impl Flights {
             map_flights.feed.clone(),
             self.storage.clone(),
         );
-        if let Err(e) = answer_fits(&session) {
-            release();
-            return Err(e);
-        }
+        let encoded = match answer(&session) {
+            Ok(answer) => answer,
+            Err(e) => {
+                release();
+                return Err(e);
+            }
+        };
         match self.by_id.entry(tenant.key(&id)) {
             dashmap::Entry::Occupied(_) => {
                 release();
@@ -351,7 +358,7 @@ impl Flights {
                 // Durable before it is visible, under the entry's lock.
                 let mut w = self.storage.write(tenant);
                 session.start_record(&mut w, self.next_flight.peek(tenant));
-                gate.record(&mut w);
+                gate.record(&mut w, || encoded);
                 if let Err(e) = gate.commit().and_then(|()| Ok(self.storage.commit(w)?)) {
                     release();
                     return Err(e);
@@ -387,19 +394,20 @@ impl Flights {
     }
 
     /// Ends `tenant`'s flight and forgets it; NOT_FOUND if it had already
-    /// ended.
+    /// ended. `answer` encodes the answer, for the gate's request record.
     pub fn end(
         &self,
         store: &Store,
         tenant: &Tenant,
         flight_id: &str,
         gate: &CommitGate,
+        answer: &dyn Fn() -> Vec<u8>,
     ) -> Result<(), ServiceError> {
         let flight = self.get(tenant, flight_id)?;
         gate.commit()?;
         let mut w = self.storage.write(tenant);
         w.end_flight(flight.id());
-        gate.record(&mut w);
+        gate.record(&mut w, answer);
         self.storage.commit(w)?;
         if !flight.end() {
             return Err(ServiceError::not_found("flight", flight.id()));

@@ -338,7 +338,11 @@ impl FlightSession {
     /// Calls `f` with the flight as it is now, under the flight's lock (so
     /// the view is consistent and nothing is copied for it).
     pub fn view<R>(&self, f: impl FnOnce(&FlightView<'_>) -> R) -> R {
-        let inner = self.lock();
+        self.view_of(&self.lock(), f)
+    }
+
+    /// [`FlightSession::view`] under a lock the caller holds.
+    fn view_of<R>(&self, inner: &Inner, f: impl FnOnce(&FlightView<'_>) -> R) -> R {
         f(&FlightView {
             flight_id: &self.id,
             map_id: &self.map_id,
@@ -402,6 +406,9 @@ impl FlightSession {
     /// with its new position. Returns the event and the map's version. All
     /// checks come first: a refused report changes nothing. The map update
     /// (or, without one, the move) is the commit point `gate` guards.
+    /// `answer` encodes the answer from the flight as the report leaves it,
+    /// the event and the map's version, for the gate's request record.
+    #[allow(clippy::too_many_arguments)]
     pub fn report(
         &self,
         store: &Store,
@@ -410,6 +417,7 @@ impl FlightSession {
         sensed: &[ObstacleEdit],
         gate: &CommitGate,
         quota: &TenantQuota,
+        answer: &dyn Fn(&FlightView<'_>, Option<&FlightEvent>, u64) -> Vec<u8>,
     ) -> Result<(Option<Arc<FlightEvent>>, u64), ServiceError> {
         let mut inner = self.lock();
         if inner.state == State::Ended {
@@ -427,13 +435,16 @@ impl FlightSession {
             // take a flight lock, so this cannot deadlock.
             // The request id is recorded with the flight below, the last
             // part of the report.
-            store.update_obstacles(map, None, sensed, &gate.without_request(), quota)?.version()
+            store
+                .update_obstacles(map, None, sensed, &gate.without_request(), quota, &|_| Vec::new())?
+                .version()
         };
         let before = inner.clone();
         let ev = self.sync_locked(&mut inner, map, position, &own)?;
+        let map_version = version.max(inner.map_version);
         let mut w = self.storage.write(&self.tenant);
         self.save(&mut inner, &mut w, false);
-        gate.record(&mut w);
+        gate.record(&mut w, || self.view_of(&inner, |v| answer(v, ev.as_deref(), map_version)));
         if let Err(e) = self.storage.commit(w) {
             // The flight goes back to its last saved state (event numbers
             // keep counting: an event already sent keeps its number).
@@ -443,7 +454,7 @@ impl FlightSession {
             return Err(e.into());
         }
         inner.known_dirty = false;
-        Ok((ev, version.max(inner.map_version)))
+        Ok((ev, map_version))
     }
 
     fn sync_locked(

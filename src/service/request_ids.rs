@@ -16,12 +16,18 @@
 //! push it out (64 MiB, `--request-id-cache-mb`), whichever comes first.
 //!
 //! A domain structure of plain bytes, with no proto type in it, kept in the
-//! store too: the id's record (its fingerprint) is written in the same
-//! transaction as the write it answers ([`super::deadline::CommitGate::record`]),
-//! and the answer right after the write is answered, in a transaction of its
-//! own. So after a crash a retry never applies a write twice; if the crash
-//! came between the two transactions, the retry is told the write was
-//! applied and its answer lost (FAILED_PRECONDITION: read the state instead).
+//! store too: the id's record (its fingerprint and the answer, encoded from
+//! what the write made at its commit point) is written in the same
+//! transaction as the write it answers ([`super::deadline::CommitGate::record`]).
+//! So after a crash a retry never applies a write twice, and a server that
+//! died after the commit and before the answer left answers the retry with
+//! that answer. When the answer finally given differs from the recorded one
+//! (a flight that was replanned after its start committed, a flight count
+//! that changed meanwhile), it is saved again in a transaction of its own
+//! before it leaves; a crash between the two leaves the recorded answer,
+//! which tells what the write did as of its commit. Records of older builds
+//! may lack the answer: their retry is told the write was applied and its
+//! answer lost (FAILED_PRECONDITION: read the state instead).
 //! Fingerprints are [`fingerprint`] (64-bit FNV-1a), fixed because they are
 //! stored: a hash that changed between builds would refuse every retry after
 //! an upgrade.
@@ -105,7 +111,8 @@ struct Entry {
 #[derive(Clone)]
 enum Answer {
     Given(Arc<[u8]>),
-    /// Applied before a restart, its answer not saved.
+    /// Applied before a restart by a build that saved answers apart from
+    /// their writes, its answer not saved.
     Lost,
 }
 
@@ -211,7 +218,12 @@ impl RequestIds {
         let serial = inner.next_serial;
         inner.next_serial += 1;
         inner.entries.insert(scoped.clone(), Entry { fingerprint, serial, answer: None });
-        let key = Arc::new(RequestKey { id: id.to_string(), fingerprint, at_unix_ms: unix_ms() });
+        let key = Arc::new(RequestKey {
+            id: id.to_string(),
+            fingerprint,
+            at_unix_ms: unix_ms(),
+            recorded: Default::default(),
+        });
         Ok(Begin::Fresh(Ticket { held: Some((self.clone(), scoped, serial)), key: Some(key) }))
     }
 
@@ -277,9 +289,10 @@ impl Ticket {
         self.key.clone()
     }
 
-    /// Remembers `answer` as the answer to this id. Returns the save of the
-    /// answer (and the deletion of ids that left the log) for the caller
-    /// to run off the async threads: the write itself is durable already.
+    /// Remembers `answer` as the answer to this id. Returns what is left to
+    /// save, if anything (the answer, unless the write recorded the same
+    /// one, and the deletion of ids that left the log), for the caller to
+    /// run off the async threads: the write itself is durable already.
     pub fn finish(mut self, answer: Vec<u8>) -> Option<Saving> {
         let (log, id, serial) = self.held.take()?;
         let key = self.key.take()?;
@@ -293,7 +306,9 @@ impl Ticket {
             while inner.bytes + size > log.budget_bytes && !inner.order.is_empty() {
                 inner.evict_front();
             }
-            w.request(&id.1, key.fingerprint, key.at_unix_ms, Some(&answer));
+            if key.recorded.get() != Some(&answer) {
+                w.request(&id.1, key.fingerprint, key.at_unix_ms, Some(&answer));
+            }
             if let Some(e) = inner.entries.get_mut(&id).filter(|e| e.serial == serial) {
                 e.answer = Some((Answer::Given(answer.into()), Instant::now()));
                 inner.bytes += size;
@@ -303,7 +318,7 @@ impl Ticket {
         let forgotten = std::mem::take(&mut inner.forgotten);
         drop(inner);
         forget_all(&log.storage, &mut w, forgotten);
-        Some(Saving { storage: log.storage.clone(), write: w })
+        (!w.is_empty()).then(|| Saving { storage: log.storage.clone(), write: w })
     }
 }
 
@@ -314,8 +329,8 @@ pub struct Saving {
 }
 
 impl Saving {
-    /// Saves; a failure only costs a restarted server this id's answer
-    /// (its retry is then told the write was applied), so it is logged.
+    /// Saves; a failure only leaves a restarted server the answer recorded
+    /// with the write (what it did as of its commit), so it is logged.
     pub fn run(self) {
         if let Err(e) = self.storage.commit(self.write) {
             tracing::warn!(error = %e, "could not save a request id's answer");

@@ -20,9 +20,12 @@
 //! Compaction runs on a thread of its own (`Compactor`): an update only
 //! appends its delta, and once a map has twice `--max-versions` deltas
 //! stored, the compactor writes the oldest retained version as the map's
-//! new base and deletes the deltas before it. It takes the map's `writer`
-//! for that one commit (so a deletion cannot fall between its check and its
-//! write), never a lock plans take.
+//! new base and deletes the deltas before it. It takes no lock a write or a
+//! plan takes: the rebase is a compare-and-set on the stored base record
+//! (read just before), so a deletion, or a deletion and a new map of the
+//! same id, that falls between the read and the commit makes the rebase a
+//! conflict that changes nothing, and an update never waits for it (an
+//! update only appends a delta past the versions a rebase touches).
 //!
 //! The store knows nothing of flights: [`super::flights`] keeps each map's
 //! flights and reads [`MapSession::is_deleted`], which a deletion sets before
@@ -32,7 +35,7 @@ use super::config::ServiceConfig;
 use super::deadline::CommitGate;
 use super::quota::TenantQuota;
 use super::status::{Limit, Quota, ServiceError};
-use super::storage::{LoadedMap, Storage};
+use super::storage::{LoadedMap, Storage, StorageError};
 use super::tenant::{Counters, Live, Scoped, Tenant};
 use dashmap::DashMap;
 use std::collections::{BTreeMap, HashMap, VecDeque};
@@ -149,10 +152,11 @@ pub struct MapSession {
     /// The latest version number; wakes the map's flight worker.
     changed: watch::Sender<u64>,
     /// The version the store keeps in full (later ones as deltas); changed
-    /// only under `writer`.
+    /// only by the compactor.
     stored_base: AtomicU64,
     /// Set while a compaction of this map is queued, so an update queues it
-    /// once.
+    /// once; the compactor reads and writes `stored_base` only while it is
+    /// set, one map at a time.
     compaction_queued: AtomicBool,
     /// For a map restored from the store: at least the last number of its
     /// event sequence given out before the restart. `None` for a map this
@@ -336,7 +340,9 @@ impl Store {
 
     /// Validates `map` and stores it as `tenant`'s version 1, if `gate`
     /// still lets it commit once the scene is built. Empty `map_id` picks
-    /// `map-N`, counting `tenant`'s ids only. CPU: builds the scene.
+    /// `map-N`, counting `tenant`'s ids only. `answer` encodes the answer
+    /// from the new session, for the gate's request record. CPU: builds the
+    /// scene.
     pub fn create_map(
         &self,
         tenant: &Tenant,
@@ -344,6 +350,7 @@ impl Store {
         map: Map,
         gate: &CommitGate,
         quota: &TenantQuota,
+        answer: &dyn Fn(&MapSession) -> Vec<u8>,
     ) -> Result<Arc<MapSession>, ServiceError> {
         if !map_id.is_empty() {
             validate_id("map_id", map_id)?;
@@ -395,7 +402,7 @@ impl Store {
                 // reserved while the store commits.
                 let mut w = self.storage.write(tenant);
                 w.create_map(&id, session.created, session.latest().map());
-                gate.record(&mut w);
+                gate.record(&mut w, || answer(&session));
                 if let Err(e) = gate.commit().and_then(|()| Ok(self.storage.commit(w)?)) {
                     self.release(tenant);
                     return Err(e);
@@ -435,13 +442,15 @@ impl Store {
     }
 
     /// Removes the map (if still at `expected`) and marks it deleted; the
-    /// caller ends its flights.
+    /// caller ends its flights. `answer` encodes the answer from the
+    /// session, for the gate's request record.
     pub fn delete_map(
         &self,
         tenant: &Tenant,
         map_id: &str,
         expected: Option<u64>,
         gate: &CommitGate,
+        answer: &dyn Fn(&MapSession) -> Vec<u8>,
     ) -> Result<Arc<MapSession>, ServiceError> {
         let session = self.map(tenant, map_id)?;
         // Under the writer lock no update can slip in between the version
@@ -458,7 +467,7 @@ impl Store {
         gate.commit()?;
         let mut w = self.storage.write(tenant);
         w.delete_map(map_id);
-        gate.record(&mut w);
+        gate.record(&mut w, || answer(&session));
         self.storage.commit(w)?;
         if self.maps.remove_if(&tenant.key(map_id), |_, s| Arc::ptr_eq(s, &session)).is_none() {
             return Err(ServiceError::not_found("map", map_id));
@@ -477,7 +486,8 @@ impl Store {
 
     /// Applies `changes` in order to the latest version, all or nothing, as
     /// one new version, if `gate` still lets it commit once the scene is
-    /// built. CPU: builds the scene.
+    /// built. `answer` encodes the answer from the new version, for the
+    /// gate's request record. CPU: builds the scene.
     pub fn update_obstacles(
         &self,
         session: &MapSession,
@@ -485,6 +495,7 @@ impl Store {
         changes: &[ObstacleEdit],
         gate: &CommitGate,
         quota: &TenantQuota,
+        answer: &dyn Fn(&MapVersion) -> Vec<u8>,
     ) -> Result<Arc<MapVersion>, ServiceError> {
         let _writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
         gate.check()?;
@@ -510,7 +521,7 @@ impl Store {
         let mut w = self.storage.write(&session.tenant);
         let core_changes: Vec<ObstacleChange> = changes.iter().map(|e| e.change.clone()).collect();
         w.append_version(&session.id, next.version, &core_changes);
-        gate.record(&mut w);
+        gate.record(&mut w, || answer(&next));
         self.storage.commit(w)?;
         {
             let mut history = session.history.write().unwrap_or_else(|e| e.into_inner());
@@ -591,25 +602,32 @@ impl Compactor {
     }
 }
 
-/// Makes the oldest retained version of `session` its stored base.
+/// Makes the oldest retained version of `session` its stored base, if the
+/// stored base is still the one this session wrote (see the module docs).
 fn compact(storage: &Storage, session: &MapSession) {
     let Some(oldest) = session.history.read().unwrap_or_else(|e| e.into_inner()).front().cloned() else {
         return;
     };
     let base = session.stored_base.load(Ordering::Relaxed);
-    if oldest.version <= base {
+    if oldest.version <= base || session.is_deleted() {
         return;
     }
-    // Built before the writer is taken: the map's JSON is the slow part.
+    let stored = match storage.stored_base(&session.tenant, &session.id) {
+        Ok(Some(stored)) => stored,
+        // Deleted since the check above.
+        Ok(None) => return,
+        Err(e) => {
+            tracing::warn!(map = %session.id, error = %e, "compaction could not read the map; the deltas stay");
+            return;
+        }
+    };
     let mut w = storage.write(&session.tenant);
-    w.rebase(&session.id, session.created, base + 1, oldest.version, oldest.map());
-    let _writer = session.writer.lock().unwrap_or_else(|e| e.into_inner());
-    if session.is_deleted() {
-        // Its records are gone; a rebase now would bring the base back.
-        return;
-    }
+    w.rebase(&session.id, stored, base + 1, oldest.version, session.created, oldest.map());
     match storage.commit(w) {
         Ok(()) => session.stored_base.store(oldest.version, Ordering::Relaxed),
+        // The map was deleted (and maybe created again) meanwhile: its
+        // records are not this session's to fold.
+        Err(StorageError::Conflict(_)) => {}
         Err(e) => tracing::warn!(map = %session.id, error = %e, "compaction failed; the deltas stay"),
     }
 }
@@ -663,10 +681,17 @@ fn change_id(c: &ObstacleChange) -> &ObstacleId {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::service::storage::memory::MemoryBackend;
+    use crate::service::storage::{keys, Backend, Check, Entry, Snapshot, StoreChoice, Txn, DEFAULT_TENANT};
     use tig_core::map::{Bounds, Clearance};
 
     fn obstacle(id: i64, x: f64) -> Obstacle {
         Obstacle { id: ObstacleId::Int(id), x, y: 50.0, a: 5.0, b: 3.0, theta: 0.0 }
+    }
+
+    /// For writes sent without a request id: no answer is recorded.
+    fn no_answer<T: ?Sized>(_: &T) -> Vec<u8> {
+        Vec::new()
     }
 
     fn one_obstacle_map() -> Map {
@@ -685,10 +710,17 @@ mod tests {
         let store = Store::new(ServiceConfig::default(), storage);
         let free = TenantQuota::unlimited("t");
         let session = store
-            .create_map(&Tenant::default_tenant(), "m", one_obstacle_map(), &CommitGate::open(), &free)
+            .create_map(
+                &Tenant::default_tenant(),
+                "m",
+                one_obstacle_map(),
+                &CommitGate::open(),
+                &free,
+                &no_answer,
+            )
             .unwrap();
         let apply = |edits: &[ObstacleEdit]| {
-            store.update_obstacles(&session, None, edits, &CommitGate::open(), &free)
+            store.update_obstacles(&session, None, edits, &CommitGate::open(), &free, &no_answer)
         };
         let taken = apply(&[ObstacleEdit::add(obstacle(1, 30.0))]).unwrap_err();
         assert_eq!(taken.to_string(), "obstacle 1 already exists");
@@ -719,11 +751,18 @@ mod tests {
         let store = Store::new(config, storage.clone());
         let free = TenantQuota::unlimited("t");
         let session = store
-            .create_map(&Tenant::default_tenant(), "m", one_obstacle_map(), &CommitGate::open(), &free)
+            .create_map(
+                &Tenant::default_tenant(),
+                "m",
+                one_obstacle_map(),
+                &CommitGate::open(),
+                &free,
+                &no_answer,
+            )
             .unwrap();
         for i in 0..10 {
             let edit = [ObstacleEdit::upsert(obstacle(100 + i, 30.0 + i as f64))];
-            store.update_obstacles(&session, None, &edit, &CommitGate::open(), &free).unwrap();
+            store.update_obstacles(&session, None, &edit, &CommitGate::open(), &free, &no_answer).unwrap();
         }
         // Version 11, versions 10 and 11 retained: the compactor was asked
         // each time 4 (twice 2) deltas were stored, and folds up to the
@@ -745,5 +784,153 @@ mod tests {
         let m = again.map(&t, "m").unwrap();
         assert_eq!((m.latest().version(), m.latest().map().obstacles.len()), (11, 11));
         assert_eq!(m.version(10).unwrap().map().obstacles.len(), 10);
+    }
+
+    /// A memory backend whose rebases (the compactor's commits) wait while
+    /// `hold` is set.
+    #[derive(Default)]
+    struct HeldRebases {
+        inner: MemoryBackend,
+        /// (hold, rebases waiting)
+        hold: Mutex<(bool, usize)>,
+        changed: std::sync::Condvar,
+    }
+
+    impl HeldRebases {
+        fn set_hold(&self, on: bool) {
+            self.hold.lock().unwrap().0 = on;
+            self.changed.notify_all();
+        }
+
+        /// Waits (up to 10 s) until exactly `n` rebases wait.
+        fn wait_for_waiting(&self, n: usize) -> bool {
+            let hold = self.hold.lock().unwrap();
+            let ten_s = std::time::Duration::from_secs(10);
+            let (hold, _) = self.changed.wait_timeout_while(hold, ten_s, |h| h.1 != n).unwrap();
+            hold.1 == n
+        }
+    }
+
+    impl Backend for HeldRebases {
+        fn commit(&self, txn: &Txn) -> Result<(), StorageError> {
+            // Only a rebase checks a stored map record.
+            let maps = keys::prefix(DEFAULT_TENANT, keys::Kind::Map);
+            let rebase = txn.checks.iter().any(|c| matches!(c, Check::Equals(k, _) if k.starts_with(&maps)));
+            if rebase {
+                let mut hold = self.hold.lock().unwrap();
+                hold.1 += 1;
+                self.changed.notify_all();
+                hold = self.changed.wait_while(hold, |h| h.0).unwrap();
+                hold.1 -= 1;
+                self.changed.notify_all();
+            }
+            self.inner.commit(txn)
+        }
+        fn scan(&self, prefix: &[u8]) -> Result<Vec<Entry>, StorageError> {
+            self.inner.scan(prefix)
+        }
+        fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError> {
+            self.inner.get(key)
+        }
+        fn snapshot(&self) -> Result<Box<dyn Snapshot>, StorageError> {
+            self.inner.snapshot()
+        }
+        fn describe(&self) -> String {
+            "memory with held rebases".into()
+        }
+    }
+
+    /// A store of `max_versions` 2 on a backend whose rebases can be held,
+    /// with map `m` at version 5: its first compaction is queued.
+    fn held_compaction() -> (Arc<HeldRebases>, Arc<Storage>, Store, Arc<MapSession>) {
+        let backend = Arc::new(HeldRebases::default());
+        backend.set_hold(true);
+        let storage = Arc::new(Storage::open(&StoreChoice::Backend(backend.clone())).unwrap());
+        let store =
+            Store::new(ServiceConfig { max_versions: 2, ..ServiceConfig::default() }, storage.clone());
+        let free = TenantQuota::unlimited("t");
+        let t = Tenant::default_tenant();
+        let session =
+            store.create_map(&t, "m", one_obstacle_map(), &CommitGate::open(), &free, &no_answer).unwrap();
+        for i in 0..4 {
+            let edit = [ObstacleEdit::upsert(obstacle(100 + i, 30.0 + i as f64))];
+            store.update_obstacles(&session, None, &edit, &CommitGate::open(), &free, &no_answer).unwrap();
+        }
+        assert!(backend.wait_for_waiting(1), "the compactor's rebase reached the store");
+        (backend, storage, store, session)
+    }
+
+    #[test]
+    fn an_update_never_waits_for_its_maps_compaction() {
+        let (backend, storage, store, session) = held_compaction();
+        let free = TenantQuota::unlimited("t");
+        // The rebase of versions 2..=4 waits in the store; the map's
+        // updates go on beside it (they used to wait for the map's writer
+        // lock, which the compactor held for its commit).
+        let (done, finished) = std::sync::mpsc::channel();
+        std::thread::scope(|scope| {
+            scope.spawn(|| {
+                for i in 4..8 {
+                    let edit = [ObstacleEdit::upsert(obstacle(100 + i, 30.0 + i as f64))];
+                    let v =
+                        store.update_obstacles(&session, None, &edit, &CommitGate::open(), &free, &no_answer);
+                    done.send(v.map(|v| v.version())).unwrap();
+                }
+            });
+            for want in 6..=9 {
+                let got = finished.recv_timeout(std::time::Duration::from_secs(10));
+                assert_eq!(got, Ok(Ok(want)), "an update waited for the held compaction");
+            }
+        });
+        backend.set_hold(false);
+        let t = std::time::Instant::now();
+        let loaded = loop {
+            let loaded = storage.load().unwrap().maps.pop().unwrap();
+            if loaded.base_version > 1 || t.elapsed() > std::time::Duration::from_secs(10) {
+                break loaded;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        };
+        // The rebase went in between the updates: versions still contiguous.
+        assert!(loaded.base_version >= 4, "base {}", loaded.base_version);
+        assert_eq!(loaded.base_version + loaded.deltas.len() as u64, 9);
+        assert_eq!(loaded.base.obstacles.len() as u64, loaded.base_version);
+    }
+
+    #[test]
+    fn a_compaction_that_loses_to_a_deletion_changes_nothing() {
+        let (backend, storage, store, _session) = held_compaction();
+        let free = TenantQuota::unlimited("t");
+        let t = Tenant::default_tenant();
+        // While the rebase waits, the map is deleted and made again under
+        // the same id: the old map's base must not come back over it.
+        store.delete_map(&t, "m", None, &CommitGate::open(), &no_answer).unwrap();
+        let mut fresh = one_obstacle_map();
+        fresh.obstacles[0].x = 70.0;
+        store.create_map(&t, "m", fresh, &CommitGate::open(), &free, &no_answer).unwrap();
+        backend.set_hold(false);
+        assert!(backend.wait_for_waiting(0));
+        // The compactor is done with the map once its queue is empty: a
+        // second map's compaction queued after it lands.
+        let other = store
+            .create_map(&t, "other", one_obstacle_map(), &CommitGate::open(), &free, &no_answer)
+            .unwrap();
+        for i in 0..4 {
+            let edit = [ObstacleEdit::upsert(obstacle(100 + i, 30.0 + i as f64))];
+            store.update_obstacles(&other, None, &edit, &CommitGate::open(), &free, &no_answer).unwrap();
+        }
+        let t0 = std::time::Instant::now();
+        let loaded = loop {
+            let loaded = storage.load().unwrap();
+            let done = loaded.maps.iter().any(|m| m.id == "other" && m.base_version > 1);
+            if done || t0.elapsed() > std::time::Duration::from_secs(10) {
+                break loaded;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        };
+        let m = loaded.maps.iter().find(|m| m.id == "m").unwrap();
+        assert_eq!((m.base_version, m.deltas.len()), (1, 0), "the new map, untouched");
+        assert_eq!(m.base.obstacles[0].x, 70.0);
+        assert!(loaded.maps.iter().any(|m| m.id == "other" && m.base_version > 1), "the compactor went on");
     }
 }

@@ -6,8 +6,12 @@
 //! kill is there whole or not at all (no half batch), that each map's
 //! retained versions are contiguous and hold exactly the obstacles the
 //! client wrote, and that every flight is back with its last reported
-//! position and a clear path. 20 kills by default; `TIG_CRASH_KILLS=N` for
-//! a longer run.
+//! position and a clear path. Every write carries a `request_id`, and the
+//! write in flight at the kill is retried with it after the restart: the
+//! retry succeeds and the write is then there exactly once, whether it had
+//! committed before the kill (its answer lost: the retry gets the answer
+//! recorded with the commit) or not (the retry applies it). 20 kills by
+//! default; `TIG_CRASH_KILLS=N` for a longer run.
 
 use crate::durable::TempDir;
 use crate::support::*;
@@ -143,22 +147,26 @@ fn next_op(model: &Model, rng: &mut SplitMix64, n: &mut u64) -> Op {
     Op::CreateMap(format!("m{n}"))
 }
 
-async fn send(c: &mut Client, model: &Model, op: &Op) -> Result<(), tonic::Status> {
+/// Sends `op` with request id `rid`.
+async fn send(c: &mut Client, model: &Model, op: &Op, rid: &str) -> Result<(), tonic::Status> {
+    let request_id = rid.to_string();
     match op {
         Op::CreateMap(id) => {
-            c.create_map(pb::CreateMapRequest {
-                map_id: id.clone(),
-                spec: Some(corridor()),
-                ..Default::default()
-            })
-            .await?;
+            c.create_map(pb::CreateMapRequest { map_id: id.clone(), spec: Some(corridor()), request_id })
+                .await?;
         }
         Op::Update { map, add: ids } => {
             let version = model.maps[map].len() as u64;
             // A batch of three obstacles in the top lane, clear of the flights.
             let changes =
                 ids.iter().map(|&i| add(circle(num(i), 20.0 + (i % 360) as f64, 175.0, 3.0))).collect();
-            change(c, map, Some(version), changes).await?;
+            c.update_obstacles(pb::UpdateObstaclesRequest {
+                map_id: map.clone(),
+                expected_version: Some(version),
+                changes,
+                request_id,
+            })
+            .await?;
         }
         Op::Start { map, flight } => {
             c.start_flight(pb::StartFlightRequest {
@@ -166,6 +174,7 @@ async fn send(c: &mut Client, model: &Model, op: &Op) -> Result<(), tonic::Statu
                 flight_id: flight.clone(),
                 start: Some(p(10.0, 20.0)),
                 goal: Some(p(390.0, 20.0)),
+                request_id,
                 ..Default::default()
             })
             .await?;
@@ -174,15 +183,17 @@ async fn send(c: &mut Client, model: &Model, op: &Op) -> Result<(), tonic::Statu
             c.report_progress(pb::ReportProgressRequest {
                 flight_id: flight.clone(),
                 position: Some(p(*x, 20.0)),
-                ..Default::default()
+                sensed: vec![],
+                request_id,
             })
             .await?;
         }
         Op::End(id) => {
-            c.end_flight(pb::EndFlightRequest { flight_id: id.clone(), ..Default::default() }).await?;
+            c.end_flight(pb::EndFlightRequest { flight_id: id.clone(), request_id }).await?;
         }
         Op::Delete(id) => {
-            c.delete_map(pb::DeleteMapRequest { map_id: id.clone(), ..Default::default() }).await?;
+            c.delete_map(pb::DeleteMapRequest { map_id: id.clone(), expected_version: None, request_id })
+                .await?;
         }
     }
     Ok(())
@@ -252,7 +263,7 @@ async fn every_acknowledged_write_survives_sigkill() {
     let mut rng = SplitMix64::new(0x5eed_c4a5);
     let mut model = Model::default();
     let mut n = 0;
-    let (mut acked_total, mut pending_seen) = (0, 0);
+    let (mut acked_total, mut pending_seen, mut retried) = (0, 0, 0);
     for round in 0..kills {
         let mut tig = start(&dir.0);
         let mut c = connect(&tig.addr).await;
@@ -265,29 +276,30 @@ async fn every_acknowledged_write_survives_sigkill() {
         let t = Instant::now();
         let pending = loop {
             let op = next_op(&model, &mut rng, &mut n);
+            let rid = format!("w{n}");
             if t.elapsed() >= kill_after {
                 // Kill while this write is on its way.
                 let mut c2 = c.clone();
                 let m2 = model.clone();
                 let send_task = tokio::spawn(async move {
                     let op = op;
-                    let r = send(&mut c2, &m2, &op).await;
-                    (op, r)
+                    let r = send(&mut c2, &m2, &op, &rid).await;
+                    (op, rid, r)
                 });
                 tokio::time::sleep(Duration::from_micros(rng.next_u64() % 3000)).await;
                 tig.child.kill().unwrap();
                 let _ = tig.child.wait();
-                let (op, r) = send_task.await.unwrap();
+                let (op, rid, r) = send_task.await.unwrap();
                 match r {
                     Ok(()) => {
                         model.apply(&op);
                         acked_total += 1;
                         break None;
                     }
-                    Err(_) => break Some(op),
+                    Err(_) => break Some((op, rid)),
                 }
             }
-            match send(&mut c, &model, &op).await {
+            match send(&mut c, &model, &op, &rid).await {
                 Ok(()) => {
                     model.apply(&op);
                     acked_total += 1;
@@ -296,21 +308,38 @@ async fn every_acknowledged_write_survives_sigkill() {
                 Err(e) => panic!("round {round}: {e:?}"),
             }
         };
-        // The write that got no answer happened whole or not at all.
-        if let Some(op) = pending {
+        // The write that got no answer happened whole or not at all, and
+        // its retry under the same id makes it happen exactly once.
+        if let Some((op, rid)) = pending {
             let tig = start(&dir.0);
             let mut c = connect(&tig.addr).await;
             let mut after = model.clone();
             after.apply(&op);
-            match (matches(&mut c, &model).await, matches(&mut c, &after).await) {
-                (Ok(()), _) => {}
-                (_, Ok(())) => {
-                    model = after;
-                    pending_seen += 1;
-                }
+            let applied = match (matches(&mut c, &model).await, matches(&mut c, &after).await) {
+                (Ok(()), _) => false,
+                (_, Ok(())) => true,
                 (Err(a), Err(b)) => {
                     panic!("round {round}: neither before ({a}) nor after ({b}) the unanswered write")
                 }
+            };
+            pending_seen += usize::from(applied);
+            match send(&mut c, &model, &op, &rid).await {
+                Ok(()) => {
+                    model = after;
+                    retried += 1;
+                }
+                // Refused as any first attempt may be (a limit): only a
+                // write that had not been applied. An applied one must get
+                // its answer, not an error.
+                Err(e)
+                    if !applied
+                        && (e.code() == Code::ResourceExhausted || e.code() == Code::FailedPrecondition) => {}
+                Err(e) => panic!(
+                    "round {round}: the retry of the unanswered write (applied: {applied}) failed: {e:?}"
+                ),
+            }
+            if let Err(e) = matches(&mut c, &model).await {
+                panic!("round {round}, after the retry: {e}");
             }
             let mut tig = tig;
             tig.child.kill().unwrap();
@@ -322,7 +351,8 @@ async fn every_acknowledged_write_survives_sigkill() {
     matches(&mut c, &model).await.unwrap();
     check_flights_clear(&mut c, &model).await;
     eprintln!(
-        "{kills} kills, {acked_total} acknowledged writes, {pending_seen} unanswered writes found applied"
+        "{kills} kills, {acked_total} acknowledged writes, {pending_seen} unanswered writes found applied, \
+         {retried} retried under their id"
     );
     assert!(acked_total > kills as usize, "the client wrote between the kills");
     tig.child.kill().unwrap();

@@ -10,7 +10,9 @@ use std::sync::Arc;
 use std::time::Duration;
 use tig_planner::service::pb;
 use tig_planner::service::storage::memory::MemoryBackend;
-use tig_planner::service::storage::{Backend, Entry, Snapshot, StorageError, StoreChoice, Txn};
+use tig_planner::service::storage::{
+    keys, Backend, Entry, Snapshot, StorageError, StoreChoice, Txn, DEFAULT_TENANT,
+};
 use tonic::Code;
 
 /// A fresh directory under the system's temporary directory, removed on drop.
@@ -370,5 +372,153 @@ async fn concurrent_writers_on_redb_each_get_every_next_version() {
     for p in &phases {
         assert!(p.ok > 0 && p.errors == 0, "{}: {} ok, {} errors", p.name, p.ok, p.errors);
     }
+    server.shutdown().await;
+}
+
+/// A memory backend that keeps a copy of what it holds right after the
+/// commit that writes the record of request id `watch`: the disk of a
+/// server that died after that write's commit and before its answer left
+/// (before any later commit, such as an answer saved apart).
+#[derive(Default)]
+struct DiskAtCommit {
+    inner: MemoryBackend,
+    watch: std::sync::Mutex<Option<Vec<u8>>>,
+    image: std::sync::Mutex<Option<Vec<Entry>>>,
+}
+
+impl DiskAtCommit {
+    fn watch(&self, request_id: &str) {
+        *self.image.lock().unwrap() = None;
+        *self.watch.lock().unwrap() = Some(keys::key(DEFAULT_TENANT, keys::Kind::Request, request_id));
+    }
+
+    /// A store holding what the disk held right after the watched commit.
+    fn image(&self) -> StoreChoice {
+        let entries = self.image.lock().unwrap().take().expect("the watched write committed");
+        let copy = MemoryBackend::new();
+        copy.commit(&Txn { puts: entries, ..Txn::default() }).unwrap();
+        StoreChoice::Backend(Arc::new(copy))
+    }
+}
+
+impl Backend for DiskAtCommit {
+    fn commit(&self, txn: &Txn) -> Result<(), StorageError> {
+        self.inner.commit(txn)?;
+        let mut watch = self.watch.lock().unwrap();
+        if watch.as_ref().is_some_and(|k| txn.puts.iter().any(|(p, _)| p == k)) {
+            *watch = None;
+            *self.image.lock().unwrap() = Some(self.inner.scan(b"")?);
+        }
+        Ok(())
+    }
+    fn scan(&self, prefix: &[u8]) -> Result<Vec<Entry>, StorageError> {
+        self.inner.scan(prefix)
+    }
+    fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>, StorageError> {
+        self.inner.get(key)
+    }
+    fn snapshot(&self) -> Result<Box<dyn Snapshot>, StorageError> {
+        self.inner.snapshot()
+    }
+    fn describe(&self) -> String {
+        "memory, imaged at a commit".into()
+    }
+}
+
+/// A server restarted on `store` answers `retry` (the same request, the
+/// same id) as the first server answered it; and the retry changed nothing.
+async fn retried_after_the_crash<T, F, Fut>(store: StoreChoice, retry: F) -> T
+where
+    F: FnOnce(Client) -> Fut,
+    Fut: std::future::Future<Output = Result<tonic::Response<T>, tonic::Status>>,
+{
+    let server = Server::start(on(store)).await;
+    let answer = retry(server.client().await).await.map(|r| r.into_inner());
+    server.shutdown().await;
+    match answer {
+        Ok(a) => a,
+        Err(e) => panic!("the retry after the crash failed: {:?} {}", e.code(), e.message()),
+    }
+}
+
+/// "Applied, answer lost": a server that dies after a write committed and
+/// before its answer left has the answer in the write's own commit, so the
+/// retry with the same `request_id` gets it: no second write, no error. For
+/// every write RPC, on a copy of the store taken right after the commit.
+#[tokio::test]
+async fn a_write_whose_answer_never_left_is_answered_from_its_own_commit() {
+    let disk = Arc::new(DiskAtCommit::default());
+    let server = Server::start(on(StoreChoice::Backend(disk.clone()))).await;
+    let mut c = server.client().await;
+
+    let create =
+        pb::CreateMapRequest { map_id: "m".into(), spec: Some(corridor()), request_id: "r-create".into() };
+    disk.watch("r-create");
+    let first = c.create_map(create.clone()).await.unwrap().into_inner();
+    let again =
+        retried_after_the_crash(disk.image(), |mut c| async move { c.create_map(create).await }).await;
+    assert_eq!(again, first, "CreateMap");
+
+    let update = pb::UpdateObstaclesRequest {
+        map_id: "m".into(),
+        expected_version: Some(1),
+        changes: vec![add(circle(num(50), 200.0, 170.0, 5.0))],
+        request_id: "r-update".into(),
+    };
+    disk.watch("r-update");
+    let first = c.update_obstacles(update.clone()).await.unwrap().into_inner();
+    let image = disk.image();
+    let again =
+        retried_after_the_crash(image.clone(), |mut c| async move { c.update_obstacles(update).await }).await;
+    assert_eq!((again.clone(), first.version), (first, 2), "UpdateObstacles");
+    let server2 = Server::start(on(image)).await;
+    let m = server2.client().await.get_map(pb::GetMapRequest { map_id: "m".into(), version: 0 }).await;
+    assert_eq!(m.unwrap().into_inner().version, 2, "the retry was not applied a second time");
+    server2.shutdown().await;
+
+    let start = pb::StartFlightRequest {
+        map_id: "m".into(),
+        flight_id: "f".into(),
+        start: Some(p(10.0, 20.0)),
+        goal: Some(p(390.0, 20.0)),
+        request_id: "r-start".into(),
+        ..Default::default()
+    };
+    disk.watch("r-start");
+    let first = c.start_flight(start.clone()).await.unwrap().into_inner();
+    let again =
+        retried_after_the_crash(disk.image(), |mut c| async move { c.start_flight(start).await }).await;
+    // The flight as it committed: STARTED (and its number) came after the
+    // commit, so only `seq` may be behind the answer given.
+    assert!(again.seq <= first.seq, "{} > {}", again.seq, first.seq);
+    assert_eq!(pb::Flight { seq: first.seq, ..again }, first, "StartFlight");
+
+    let report = pb::ReportProgressRequest {
+        flight_id: "f".into(),
+        position: Some(p(60.0, 20.0)),
+        sensed: vec![circle(num(99), 300.0, 170.0, 4.0)],
+        request_id: "r-report".into(),
+    };
+    disk.watch("r-report");
+    let first = c.report_progress(report.clone()).await.unwrap().into_inner();
+    let again =
+        retried_after_the_crash(disk.image(), |mut c| async move { c.report_progress(report).await }).await;
+    assert_eq!(again, first, "ReportProgress");
+
+    let end = pb::EndFlightRequest { flight_id: "f".into(), request_id: "r-end".into() };
+    disk.watch("r-end");
+    let first = c.end_flight(end.clone()).await.unwrap().into_inner();
+    let again = retried_after_the_crash(disk.image(), |mut c| async move { c.end_flight(end).await }).await;
+    assert_eq!(again, first, "EndFlight (without the id, NOT_FOUND)");
+
+    low_lane_flight(&mut c, "m", "g").await;
+    let delete =
+        pb::DeleteMapRequest { map_id: "m".into(), request_id: "r-delete".into(), ..Default::default() };
+    disk.watch("r-delete");
+    let first = c.delete_map(delete.clone()).await.unwrap().into_inner();
+    let again =
+        retried_after_the_crash(disk.image(), |mut c| async move { c.delete_map(delete).await }).await;
+    assert_eq!((again.clone(), first.n_flights_ended), (first, 1), "DeleteMap");
+    drop(c);
     server.shutdown().await;
 }

@@ -16,6 +16,10 @@ tig, work, what = sys.argv[1], sys.argv[2], sys.argv[3]
 duration = sys.argv[sys.argv.index("--duration-s") + 1] if "--duration-s" in sys.argv else "3"
 
 
+# The redb backend's "store closed" log lines (batches, txns per fsync, batch and wait quantiles).
+closed = []
+
+
 def serve(store, data_dir, *extra):
     """Starts `tig serve` on port 0; returns (process, address, spawn time)."""
     t0 = time.monotonic()
@@ -29,7 +33,8 @@ def serve(store, data_dir, *extra):
             break
     else:
         sys.exit(f"tig serve exited: {p.wait()}")
-    threading.Thread(target=lambda: [None for _ in p.stderr], daemon=True).start()
+    threading.Thread(target=lambda: [closed.append(l) for l in p.stderr if '"store closed"' in l],
+                     daemon=True).start()
     return p, addr, t0
 
 
@@ -85,6 +90,7 @@ if what == "writers":
         out = subprocess.run([tig, "loadgen", "--addr", addr, "--writers", "1,8,64", "--duration-s", duration,
                               "--json"], capture_output=True, text=True)
         p.send_signal(signal.SIGTERM); p.wait()
+        time.sleep(0.2)  # the log thread reads the last lines
         summary = json.loads(out.stdout)
         if summary["status"] != "ok":
             sys.exit(f"loadgen on {store}: {summary}")
@@ -96,6 +102,11 @@ if what == "writers":
             ratio = ph["throughput_per_s"] / rows["memory"][phase]["throughput_per_s"]
             print(f"{phase:<30} {store:<7} {ph['p50_us'] / 1e3:>8.3f} {ph['p99_us'] / 1e3:>8.3f} "
                   f"{ph['throughput_per_s']:>8.0f} {ratio:>9.2f}")
+    for line in closed:
+        f = json.loads(line).get("fields", {})
+        print("redb over the run (all phases): " + ", ".join(
+            f"{k} {f[k]}" for k in ["batches", "txns", "max_batch", "batch_p50_us", "batch_p99_us",
+                                    "wait_p50_us", "wait_p99_us"] if k in f))
 elif what == "restart":
     d = fresh("restart")
     p, addr, _ = serve("redb", d, "--max-maps", "2000")

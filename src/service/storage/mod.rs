@@ -33,9 +33,9 @@
 //! Invariants: a map's versions are contiguous (the deltas after its base
 //! are exactly `base + 1 ..= head`, checked at every load); an update is one
 //! transaction whose check is "head is still `version - 1`", so two writers
-//! can never both make version N; a write's `request_id` record is in the
-//! same transaction as the write, so a retry after a crash never applies it
-//! twice. A map's deltas are its ordered sequence of changes, keyed by
+//! can never both make version N; a write's `request_id` record, with the
+//! answer as of the commit, is in the same transaction as the write, so a
+//! retry after a crash never applies it twice and gets that answer. A map's deltas are its ordered sequence of changes, keyed by
 //! version; a per-map event log (flight changes too) is one more kind
 //! `(tenant, event, map id, seq)` with the same layout.
 //!
@@ -204,6 +204,10 @@ impl std::fmt::Debug for StoreChoice {
         }
     }
 }
+
+/// A map's stored base record as read by [`Storage::stored_base`], opaque:
+/// what a [`Write::rebase`] checks is still there.
+pub struct StoredBase(Vec<u8>);
 
 /// A map as stored: the oldest retained version in full.
 #[derive(Serialize, Deserialize)]
@@ -398,6 +402,12 @@ impl Storage {
     /// Whether the store can write, now and on every change.
     pub fn writable(&self) -> tokio::sync::watch::Receiver<bool> {
         self.writable.subscribe()
+    }
+
+    /// Map `id`'s stored base record as it is now, for a [`Write::rebase`]
+    /// to check; `None` when the map is not stored.
+    pub fn stored_base(&self, tenant: &Tenant, id: &str) -> Result<Option<StoredBase>, StorageError> {
+        Ok(self.backend.get(&keys::key(tenant.as_str(), Kind::Map, id))?.map(StoredBase))
     }
 
     /// A small write that tells whether the store can write again.
@@ -601,6 +611,11 @@ impl Write {
         &self.tenant
     }
 
+    /// Whether it holds nothing to commit.
+    pub fn is_empty(&self) -> bool {
+        self.txn.is_empty()
+    }
+
     /// Adds `other`'s records (of its own tenant) to this write, to commit
     /// in one transaction: housekeeping that spans tenants.
     pub fn join(&mut self, other: Write) -> &mut Self {
@@ -638,9 +653,20 @@ impl Write {
 
     /// Makes `map` (version `base_version` of `id`) the stored base and drops
     /// the deltas from `from` up to it: retention, so a map's records stay
-    /// bounded by the versions kept.
-    pub fn rebase(&mut self, id: &str, created: u64, from: u64, base_version: u64, map: &Map) -> &mut Self {
+    /// bounded by the versions kept. Refused (a conflict) unless the stored
+    /// base is still `stored`: a compare-and-set, so a rebase needs no lock
+    /// against the map's deletion.
+    pub fn rebase(
+        &mut self,
+        id: &str,
+        stored: StoredBase,
+        from: u64,
+        base_version: u64,
+        created: u64,
+        map: &Map,
+    ) -> &mut Self {
         let t = self.tenant.as_str();
+        self.txn.checks.push(Check::Equals(keys::key(t, Kind::Map, id), stored.0));
         self.txn.puts.push((
             keys::key(t, Kind::Map, id),
             json(&MapRecord { created, base_version, map: map.clone() }),

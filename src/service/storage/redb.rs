@@ -64,6 +64,13 @@ struct Shared {
     queued: AtomicUsize,
     batches: AtomicU64,
     txns: AtomicU64,
+    /// How long each batch's redb transaction took, begin to durable (the
+    /// fsync is most of it), and how long each caller waited for its
+    /// result (queued behind the batch in hand, then its own batch): logged
+    /// when the store closes, to tell the disk's share of a write's latency.
+    batch_us: Histogram,
+    wait_us: Histogram,
+    max_batch: AtomicUsize,
 }
 
 /// One caller's txn and where its result goes.
@@ -126,6 +133,9 @@ impl RedbBackend {
             queued: AtomicUsize::new(0),
             batches: AtomicU64::new(0),
             txns: AtomicU64::new(0),
+            batch_us: Histogram::new(),
+            wait_us: Histogram::new(),
+            max_batch: AtomicUsize::new(0),
         });
         let (queue, jobs) = mpsc::channel();
         let worker = shared.clone();
@@ -172,8 +182,20 @@ impl Drop for RedbBackend {
             let _ = t.join();
         }
         let BatchStats { batches, txns } = self.batch_stats();
-        // How much the group commit shared: txns per fsync over the run.
-        tracing::info!(file = %self.shared.path.display(), batches, txns, "store closed");
+        let s = &self.shared;
+        // How much the group commit shared (txns per fsync over the run),
+        // and where a write's time in the store went.
+        tracing::info!(
+            file = %s.path.display(),
+            batches,
+            txns,
+            max_batch = s.max_batch.load(Ordering::Relaxed),
+            batch_p50_us = s.batch_us.quantile(0.5),
+            batch_p99_us = s.batch_us.quantile(0.99),
+            wait_p50_us = s.wait_us.quantile(0.5),
+            wait_p99_us = s.wait_us.quantile(0.99),
+            "store closed"
+        );
     }
 }
 
@@ -188,8 +210,11 @@ impl Shared {
                 batch.push(job);
             }
             self.queued.fetch_sub(batch.len(), Ordering::Relaxed);
+            self.max_batch.fetch_max(batch.len(), Ordering::Relaxed);
             let txns: Vec<&Txn> = batch.iter().map(|j| &j.txn).collect();
+            let t = std::time::Instant::now();
             let results = self.commit_batch(&txns);
+            self.batch_us.record(t.elapsed());
             self.batches.fetch_add(1, Ordering::Relaxed);
             self.txns.fetch_add(batch.len() as u64, Ordering::Relaxed);
             for (job, result) in batch.into_iter().zip(results) {
@@ -276,12 +301,16 @@ impl Backend for RedbBackend {
         let queue = self.queue.as_ref().ok_or_else(stopped)?;
         let (reply, result) = mpsc::sync_channel(1);
         // A copy: the caller keeps its txn, the committer needs one it owns.
+        let job = Job { txn: txn.clone(), reply };
+        let t = std::time::Instant::now();
         self.shared.queued.fetch_add(1, Ordering::Relaxed);
-        if queue.send(Job { txn: txn.clone(), reply }).is_err() {
+        if queue.send(job).is_err() {
             self.shared.queued.fetch_sub(1, Ordering::Relaxed);
             return Err(stopped());
         }
-        result.recv().unwrap_or_else(|_| Err(stopped()))
+        let r = result.recv().unwrap_or_else(|_| Err(stopped()));
+        self.shared.wait_us.record(t.elapsed());
+        r
     }
 
     fn commit_batch(&self, txns: &[&Txn]) -> Vec<Result<(), StorageError>> {
@@ -322,6 +351,64 @@ impl Backend for RedbBackend {
         let path = &self.shared.path;
         let size = std::fs::metadata(path).map_or(0, |m| m.len());
         format!("redb file {} ({:.1} MiB)", path.display(), size as f64 / (1024.0 * 1024.0))
+    }
+}
+
+/// A histogram of durations in microseconds: exact below 32 µs, then 32
+/// buckets per doubling (each about 3% wide), up to `u64::MAX` µs. Lock
+/// free, so callers record beside each other.
+struct Histogram {
+    counts: Box<[AtomicU64]>,
+}
+
+/// Sub-buckets per doubling, as a power of two.
+const SUB_BITS: u32 = 5;
+const SUB: u64 = 1 << SUB_BITS;
+
+impl Histogram {
+    fn new() -> Histogram {
+        let n = SUB as usize * (65 - SUB_BITS as usize);
+        Histogram { counts: (0..n).map(|_| AtomicU64::new(0)).collect() }
+    }
+
+    fn bucket(us: u64) -> usize {
+        if us < SUB {
+            return us as usize;
+        }
+        let octave = 63 - us.leading_zeros(); // at least SUB_BITS
+        let sub = (us >> (octave - SUB_BITS)) - SUB;
+        (SUB + u64::from(octave - SUB_BITS) * SUB + sub) as usize
+    }
+
+    /// The smallest duration in bucket `i`.
+    fn lower(i: usize) -> u64 {
+        let i = i as u64;
+        if i < SUB {
+            return i;
+        }
+        let (octave, sub) = ((i - SUB) / SUB, (i - SUB) % SUB);
+        (SUB + sub) << octave
+    }
+
+    fn record(&self, d: std::time::Duration) {
+        let us = u64::try_from(d.as_micros()).unwrap_or(u64::MAX);
+        self.counts[Histogram::bucket(us)].fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// The `q` quantile in microseconds, to about 3% (the lower edge of its
+    /// bucket); 0 when nothing was recorded.
+    fn quantile(&self, q: f64) -> u64 {
+        let counts: Vec<u64> = self.counts.iter().map(|c| c.load(Ordering::Relaxed)).collect();
+        let n: u64 = counts.iter().sum();
+        let rank = ((q * n as f64).ceil() as u64).clamp(1, n.max(1));
+        let mut seen = 0;
+        for (i, c) in counts.iter().enumerate() {
+            seen += c;
+            if seen >= rank {
+                return Histogram::lower(i);
+            }
+        }
+        0
     }
 }
 
@@ -400,6 +487,23 @@ mod tests {
 
     fn put(key: &str, value: &str) -> Txn {
         Txn { puts: vec![(key.into(), value.into())], ..Txn::default() }
+    }
+
+    #[test]
+    fn the_histogram_is_exact_below_32_us_and_within_3_percent_above() {
+        let h = Histogram::new();
+        assert_eq!(h.quantile(0.99), 0, "empty");
+        for us in [0, 1, 31, 32, 33, 1000, 123_456, u64::MAX] {
+            let lower = Histogram::lower(Histogram::bucket(us));
+            assert!(lower <= us && us - lower <= us / 32, "{us} -> {lower}");
+        }
+        for us in 1..=1000 {
+            h.record(std::time::Duration::from_micros(us));
+        }
+        assert_eq!(h.quantile(0.0), 1);
+        let (p50, p99) = (h.quantile(0.5), h.quantile(0.99));
+        assert!((485..=500).contains(&p50), "{p50}");
+        assert!((960..=990).contains(&p99), "{p99}");
     }
 
     #[test]
