@@ -840,6 +840,16 @@ mod tests {
         }
     }
 
+    /// Lets held rebases go when dropped, so a failed assertion ends its
+    /// test instead of leaving writers blocked behind the hold.
+    struct Release<'a>(&'a HeldRebases);
+
+    impl Drop for Release<'_> {
+        fn drop(&mut self) {
+            self.0.set_hold(false);
+        }
+    }
+
     /// A store of `max_versions` 2 on a backend whose rebases can be held,
     /// with map `m` at version 5: its first compaction is queued.
     fn held_compaction() -> (Arc<HeldRebases>, Arc<Storage>, Store, Arc<MapSession>) {
@@ -869,6 +879,7 @@ mod tests {
         // lock, which the compactor held for its commit).
         let (done, finished) = std::sync::mpsc::channel();
         std::thread::scope(|scope| {
+            let _release = Release(&backend);
             scope.spawn(|| {
                 for i in 4..8 {
                     let edit = [ObstacleEdit::upsert(obstacle(100 + i, 30.0 + i as f64))];
@@ -882,7 +893,6 @@ mod tests {
                 assert_eq!(got, Ok(Ok(want)), "an update waited for the held compaction");
             }
         });
-        backend.set_hold(false);
         let t = std::time::Instant::now();
         let loaded = loop {
             let loaded = storage.load().unwrap().maps.pop().unwrap();
@@ -903,12 +913,21 @@ mod tests {
         let free = TenantQuota::unlimited("t");
         let t = Tenant::default_tenant();
         // While the rebase waits, the map is deleted and made again under
-        // the same id: the old map's base must not come back over it.
-        store.delete_map(&t, "m", None, &CommitGate::open(), &no_answer).unwrap();
-        let mut fresh = one_obstacle_map();
-        fresh.obstacles[0].x = 70.0;
-        store.create_map(&t, "m", fresh, &CommitGate::open(), &free, &no_answer).unwrap();
-        backend.set_hold(false);
+        // the same id (neither waits for the compaction): the old map's
+        // base must not come back over it.
+        let (done, finished) = std::sync::mpsc::channel();
+        std::thread::scope(|scope| {
+            let _release = Release(&backend);
+            scope.spawn(|| {
+                let deleted = store.delete_map(&t, "m", None, &CommitGate::open(), &no_answer).map(drop);
+                let mut fresh = one_obstacle_map();
+                fresh.obstacles[0].x = 70.0;
+                let made = store.create_map(&t, "m", fresh, &CommitGate::open(), &free, &no_answer).map(drop);
+                done.send((deleted, made)).unwrap();
+            });
+            let got = finished.recv_timeout(std::time::Duration::from_secs(10));
+            assert_eq!(got, Ok((Ok(()), Ok(()))), "the deletion waited for the held compaction");
+        });
         assert!(backend.wait_for_waiting(0));
         // The compactor is done with the map once its queue is empty: a
         // second map's compaction queued after it lands.
