@@ -1,6 +1,9 @@
 # The durable store's figures (issue 12), each against fresh servers started by this script.
-# Usage: python store_figures.py TIG_BINARY WORK_DIR writers|restart|rss [--duration-s S]
-#   writers: `tig loadgen --writers 1,8,64` against --store memory, then --store redb (same run)
+# Usage: python store_figures.py TIG_BINARY WORK_DIR writers|restart|rss|fsync [--duration-s S]
+#   writers: `tig loadgen --writers 1,8,64` against --store memory, then --store redb (same run),
+#            after the fsync probe below (the disk's own tail in the same session)
+#   fsync:   the disk alone: 2,000 rounds of a 4 KiB pwrite and fdatasync in WORK_DIR, what a
+#            commit cannot be faster than
 #   restart: 1,000 maps x 100 obstacles and 1,000 active flights on redb; SIGKILL; seconds from
 #            the restarted process's spawn to health SERVING with everything listed again
 #   rss:     VmRSS of a server holding 10,000 maps x 100 obstacles, --store memory and redb
@@ -76,13 +79,41 @@ def rss_kb(pid):
             return int(line.split()[1])
 
 
+def fsync_probe(rounds=2000):
+    """The quantiles of a bare 4 KiB write + fdatasync on WORK_DIR's disk, in ms."""
+    path = os.path.join(work, "fsync-probe.dat")
+    fd = os.open(path, os.O_CREAT | os.O_RDWR | os.O_TRUNC, 0o644)
+    block = bytearray(4096)
+    for i in range(64):
+        os.pwrite(fd, block, i * 4096)
+    os.fsync(fd)
+    times = []
+    for i in range(rounds):
+        block[0] = i % 256
+        t = time.perf_counter()
+        os.pwrite(fd, block, (i % 64) * 4096)
+        os.fdatasync(fd)
+        times.append((time.perf_counter() - t) * 1e3)
+    os.close(fd)
+    os.unlink(path)
+    times.sort()
+    q = lambda f: times[min(len(times) - 1, int(f * len(times)))]
+    print(f"bare 4 KiB write + fdatasync, {rounds} rounds: p50 {q(0.5):.3f} ms, p90 {q(0.9):.3f}, "
+          f"p99 {q(0.99):.3f}, p99.9 {q(0.999):.3f}, max {times[-1]:.3f} (load average {os.getloadavg()[0]:.1f})")
+
+
 def fresh(name):
     d = os.path.join(work, name)
     shutil.rmtree(d, ignore_errors=True)
     return d
 
 
-if what == "writers":
+if what == "fsync":
+    os.makedirs(work, exist_ok=True)
+    fsync_probe()
+elif what == "writers":
+    os.makedirs(work, exist_ok=True)
+    fsync_probe()
     rows = {}
     for store in ["memory", "redb"]:
         p, addr, _ = serve(store, fresh(f"writers-{store}"))
@@ -143,4 +174,4 @@ elif what == "rss":
             p.send_signal(signal.SIGTERM); p.wait()
         shutil.rmtree(d, ignore_errors=True)
 else:
-    sys.exit(f"usage: {sys.argv[0]} TIG_BINARY WORK_DIR writers|restart|rss [--duration-s S]")
+    sys.exit(f"usage: {sys.argv[0]} TIG_BINARY WORK_DIR writers|restart|rss|fsync [--duration-s S]")
