@@ -694,6 +694,23 @@ mod tests {
         Vec::new()
     }
 
+    /// Map `id` of one obstacle, the default tenant's.
+    fn create(store: &Store, id: &str) -> Arc<MapSession> {
+        let free = TenantQuota::unlimited("t");
+        let t = Tenant::default_tenant();
+        store.create_map(&t, id, one_obstacle_map(), &CommitGate::open(), &free, &no_answer).unwrap()
+    }
+
+    /// A new version of `session` with obstacle `id` added.
+    fn add_obstacle(store: &Store, session: &MapSession, id: i64) -> u64 {
+        let edit = [ObstacleEdit::upsert(obstacle(id, id as f64 - 70.0))];
+        let free = TenantQuota::unlimited("t");
+        store
+            .update_obstacles(session, None, &edit, &CommitGate::open(), &free, &no_answer)
+            .unwrap()
+            .version()
+    }
+
     fn one_obstacle_map() -> Map {
         Map {
             name: "t".into(),
@@ -709,16 +726,7 @@ mod tests {
         let storage = Arc::new(Storage::open(&super::super::storage::StoreChoice::Memory).unwrap());
         let store = Store::new(ServiceConfig::default(), storage);
         let free = TenantQuota::unlimited("t");
-        let session = store
-            .create_map(
-                &Tenant::default_tenant(),
-                "m",
-                one_obstacle_map(),
-                &CommitGate::open(),
-                &free,
-                &no_answer,
-            )
-            .unwrap();
+        let session = create(&store, "m");
         let apply = |edits: &[ObstacleEdit]| {
             store.update_obstacles(&session, None, edits, &CommitGate::open(), &free, &no_answer)
         };
@@ -750,16 +758,7 @@ mod tests {
         let config = ServiceConfig { max_versions: 2, ..ServiceConfig::default() };
         let store = Store::new(config, storage.clone());
         let free = TenantQuota::unlimited("t");
-        let session = store
-            .create_map(
-                &Tenant::default_tenant(),
-                "m",
-                one_obstacle_map(),
-                &CommitGate::open(),
-                &free,
-                &no_answer,
-            )
-            .unwrap();
+        let session = create(&store, "m");
         for i in 0..10 {
             let edit = [ObstacleEdit::upsert(obstacle(100 + i, 30.0 + i as f64))];
             store.update_obstacles(&session, None, &edit, &CommitGate::open(), &free, &no_answer).unwrap();
@@ -858,13 +857,9 @@ mod tests {
         let storage = Arc::new(Storage::open(&StoreChoice::Backend(backend.clone())).unwrap());
         let store =
             Store::new(ServiceConfig { max_versions: 2, ..ServiceConfig::default() }, storage.clone());
-        let free = TenantQuota::unlimited("t");
-        let t = Tenant::default_tenant();
-        let session =
-            store.create_map(&t, "m", one_obstacle_map(), &CommitGate::open(), &free, &no_answer).unwrap();
+        let session = create(&store, "m");
         for i in 0..4 {
-            let edit = [ObstacleEdit::upsert(obstacle(100 + i, 30.0 + i as f64))];
-            store.update_obstacles(&session, None, &edit, &CommitGate::open(), &free, &no_answer).unwrap();
+            add_obstacle(&store, &session, 100 + i);
         }
         assert!(backend.wait_for_waiting(1), "the compactor's rebase reached the store");
         (backend, storage, store, session)
@@ -931,12 +926,9 @@ mod tests {
         assert!(backend.wait_for_waiting(0));
         // The compactor is done with the map once its queue is empty: a
         // second map's compaction queued after it lands.
-        let other = store
-            .create_map(&t, "other", one_obstacle_map(), &CommitGate::open(), &free, &no_answer)
-            .unwrap();
+        let other = create(&store, "other");
         for i in 0..4 {
-            let edit = [ObstacleEdit::upsert(obstacle(100 + i, 30.0 + i as f64))];
-            store.update_obstacles(&other, None, &edit, &CommitGate::open(), &free, &no_answer).unwrap();
+            add_obstacle(&store, &other, 100 + i);
         }
         let t0 = std::time::Instant::now();
         let loaded = loop {
