@@ -102,6 +102,10 @@ pub struct FlightSession {
     feed: Arc<MapFeed>,
 }
 
+/// Encodes a progress report's answer from the flight as the report left
+/// it, the event the report published and the map's version.
+pub type ReportAnswer = dyn Fn(&FlightView<'_>, Option<&FlightEvent>, u64) -> Vec<u8>;
+
 /// What `StartFlight` asked for, checked.
 pub struct FlightSpec {
     pub flight_id: String,
@@ -417,7 +421,7 @@ impl FlightSession {
         sensed: &[ObstacleEdit],
         gate: &CommitGate,
         quota: &TenantQuota,
-        answer: &dyn Fn(&FlightView<'_>, Option<&FlightEvent>, u64) -> Vec<u8>,
+        answer: &ReportAnswer,
     ) -> Result<(Option<Arc<FlightEvent>>, u64), ServiceError> {
         let mut inner = self.lock();
         if inner.state == State::Ended {

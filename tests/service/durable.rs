@@ -470,7 +470,7 @@ async fn a_write_whose_answer_never_left_is_answered_from_its_own_commit() {
     let image = disk.image();
     let again =
         retried_after_the_crash(image.clone(), |mut c| async move { c.update_obstacles(update).await }).await;
-    assert_eq!((again.clone(), first.version), (first, 2), "UpdateObstacles");
+    assert_eq!((again, first.version), (first, 2), "UpdateObstacles");
     let server2 = Server::start(on(image)).await;
     let m = server2.client().await.get_map(pb::GetMapRequest { map_id: "m".into(), version: 0 }).await;
     assert_eq!(m.unwrap().into_inner().version, 2, "the retry was not applied a second time");
@@ -518,7 +518,7 @@ async fn a_write_whose_answer_never_left_is_answered_from_its_own_commit() {
     let first = c.delete_map(delete.clone()).await.unwrap().into_inner();
     let again =
         retried_after_the_crash(disk.image(), |mut c| async move { c.delete_map(delete).await }).await;
-    assert_eq!((again.clone(), first.n_flights_ended), (first, 1), "DeleteMap");
+    assert_eq!((again, first.n_flights_ended), (first, 1), "DeleteMap");
     drop(c);
     server.shutdown().await;
 }
