@@ -11,6 +11,7 @@ use std::time::Duration;
 use tig_planner::service::auth::reload_on_sighup;
 use tig_planner::service::auth::{AuthMode, JwtVerifier, TokensFile};
 use tig_planner::service::config::default_plan_slots;
+use tig_planner::service::metrics::Metrics;
 use tig_planner::service::quota::{QuotaConfig, QuotaFile, QuotaLimits};
 use tig_planner::service::storage::StoreChoice;
 use tig_planner::service::tls::TlsPem;
@@ -148,6 +149,10 @@ pub struct ServeArgs {
     /// Per-tenant overrides of the --quota-* values (JSON, docs/service.md, Quotas), reloaded on SIGHUP.
     #[arg(long, env = "TIG_QUOTA_FILE")]
     quota_file: Option<PathBuf>,
+    /// Serve Prometheus metrics at http://HOST:PORT/metrics, a plain HTTP listener of its own
+    /// (docs/metrics.md); off when unset. Port 0 picks a free port (logged).
+    #[arg(long, env = "TIG_METRICS_ADDR", value_name = "HOST:PORT")]
+    metrics_addr: Option<String>,
 }
 
 impl ServeArgs {
@@ -180,6 +185,7 @@ impl ServeArgs {
             },
             auth: self.auth()?,
             quotas: self.quotas()?,
+            metrics: if self.metrics_addr.is_some() { Metrics::new() } else { Metrics::default() },
         })
     }
 
@@ -317,6 +323,14 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
             .await
             .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.addr))?;
         tracing::info!(addr = %listener.local_addr()?, "listening");
+        if let Some(addr) = &args.metrics_addr {
+            let metrics = tokio::net::TcpListener::bind(addr)
+                .await
+                .map_err(|e| anyhow::anyhow!("cannot listen on --metrics-addr {addr}: {e}"))?;
+            tracing::info!(addr = %metrics.local_addr()?, "serving metrics at /metrics");
+            // Ends with the runtime, after the server has stopped.
+            tokio::spawn(service::metrics::http::serve(metrics, config.metrics.clone()));
+        }
         #[cfg(unix)]
         {
             let sighup = |e: std::io::Error| anyhow::anyhow!("cannot listen for SIGHUP: {e}");

@@ -22,11 +22,12 @@ use super::cpu::blocking;
 use super::deadline::{request_deadline, Arrived, Caller, CommitGate};
 use super::fleet::Flights;
 use super::flights::FlightSession;
+use super::metrics::{Census, Metrics};
 use super::page::{page_request, page_token};
 use super::pb;
 use super::pb::planner_service_server::PlannerService;
 use super::plan_cache::PlanCache;
-use super::planning::{check_endpoints, Planning};
+use super::planning::{check_endpoints, PlanAnswer, Planning};
 use super::quota::{Quotas, TenantQuota};
 use super::request_ids::{fingerprint as fnv_fingerprint, Begin, RequestIds};
 use super::status::ServiceError;
@@ -61,6 +62,7 @@ pub struct Api {
     request_ids: Arc<RequestIds>,
     /// Turns true when the server begins to shut down.
     stop: watch::Receiver<bool>,
+    metrics: Metrics,
 }
 
 /// What PlanPath plans on.
@@ -88,7 +90,7 @@ impl Api {
     /// inside a tokio runtime (it spawns the map workers). CPU and I/O:
     /// call it before serving.
     pub fn open(config: ServiceConfig, stop: watch::Receiver<bool>) -> Result<Api, OpenError> {
-        let storage = Arc::new(Storage::open(&config.store)?);
+        let storage = Arc::new(Storage::open(&config.store)?.measured(config.metrics.clone()));
         let loaded = storage.load()?;
         let (n_maps, n_flights, n_requests) =
             (loaded.maps.len(), loaded.flights.len(), loaded.requests.len());
@@ -110,16 +112,50 @@ impl Api {
             request_ids = n_requests,
             "store opened"
         );
-        Ok(Api {
+        let api = Api {
             flights,
-            watchers: Arc::new(Watchers::new(config.max_watchers, config.max_message_bytes)),
+            watchers: Arc::new(Watchers::new(
+                config.max_watchers,
+                config.max_message_bytes,
+                config.metrics.clone(),
+            )),
             planning: Planning::new(config.plan_workers),
             quotas: Arc::new(Quotas::new(config.quotas.clone())),
             plan_cache: Arc::new(PlanCache::new(config.plan_cache_bytes)),
             request_ids,
             maps,
             stop,
-        })
+            metrics: config.metrics.clone(),
+        };
+        api.sample_census();
+        Ok(api)
+    }
+
+    /// Has each scrape read what exists now from this server's registries
+    /// (held weakly: once the server is gone, the gauges read 0).
+    fn sample_census(&self) {
+        let (maps, flights) = (Arc::downgrade(&self.maps), Arc::downgrade(&self.flights));
+        let (watchers, quotas) = (Arc::downgrade(&self.watchers), Arc::downgrade(&self.quotas));
+        self.metrics.sample_with(move || {
+            let (maps, flights) = (maps.upgrade()?, flights.upgrade()?);
+            let (watchers, quotas) = (watchers.upgrade()?, quotas.upgrade()?);
+            let mut tenants: std::collections::BTreeMap<String, (usize, usize, usize)> = Default::default();
+            for (tenant, n) in maps.tenant_counts() {
+                tenants.entry(tenant.as_str().to_string()).or_default().0 = n;
+            }
+            for (tenant, n) in flights.tenant_counts() {
+                tenants.entry(tenant.as_str().to_string()).or_default().1 = n;
+            }
+            for (tenant, n) in quotas.watchers_by_tenant() {
+                tenants.entry(tenant).or_default().2 = n;
+            }
+            Some(Census {
+                maps: maps.len(),
+                flights: flights.len(),
+                watchers: watchers.open(),
+                tenants: tenants.into_iter().map(|(t, (m, f, w))| (t, m, f, w)).collect(),
+            })
+        });
     }
 
     /// `tenant`'s quotas (the flags', or its entry in the quota file).
@@ -206,7 +242,11 @@ impl Api {
                 // Only complete answers are stored, so a hit is the
                 // answer this same request got before, checks included.
                 let key = PlanCache::key(session.tenant().as_str(), session.created(), v.version(), req);
-                if let Some(hit) = self.plan_cache.get(&key) {
+                let hit = self.plan_cache.get(&key);
+                if self.plan_cache.is_enabled() {
+                    self.metrics.plan_cache(hit.is_some());
+                }
+                if let Some(hit) = hit {
                     return Ok(Resolved::Cached(hit));
                 }
                 Ok(Resolved::Plan(PlanTarget {
@@ -427,6 +467,12 @@ impl PlannerService for Api {
             check_endpoints(target.scene.map(), &start, &goal)?;
             let setup = convert::plan_options(req.options.as_ref(), target.scene.map())?;
             let planned = self.planning.plan(target.scene, start, goal, setup, deadline, &quota).await?;
+            match &planned {
+                PlanAnswer::Path(p) => self.metrics.plan(p.planner, true, p.plan_time, p.expansions),
+                PlanAnswer::NoPath { planner, plan_time, expansions, .. } => {
+                    self.metrics.plan(planner, false, *plan_time, *expansions)
+                }
+            }
             let response = convert::pb_plan_answer(&planned, target.map_id, target.version);
             let response = fit(response, self.maps.config().max_message_bytes)?;
             if let Some(key) = target.cache_key {

@@ -2,6 +2,7 @@
 //! environment variables; tests build them directly.
 
 use super::auth::AuthMode;
+use super::metrics::Metrics;
 use super::quota::{QuotaConfig, QuotaLimits};
 use super::storage::StoreChoice;
 use super::tls::TlsPem;
@@ -77,6 +78,10 @@ pub struct ServiceConfig {
     /// Per-tenant quotas (`--quota-*`, `--quota-file`), under the limits
     /// above, which bound the server as a whole.
     pub quotas: QuotaConfig,
+    /// Where the server records its metrics (`--metrics-addr`); off by
+    /// default, and then nothing is recorded. The `/metrics` listener is
+    /// its caller's ([`super::metrics::http::serve`]).
+    pub metrics: Metrics,
 }
 
 impl Default for ServiceConfig {
@@ -111,6 +116,7 @@ impl Default for ServiceConfig {
                 },
                 file: None,
             },
+            metrics: Metrics::default(),
         }
     }
 }

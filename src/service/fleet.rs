@@ -7,6 +7,7 @@ use super::config::ServiceConfig;
 use super::deadline::CommitGate;
 use super::feed::{MapFeed, Reservation};
 use super::flights::{take_off, FlightSession, FlightSpec};
+use super::metrics::Metrics;
 use super::quota::TenantQuota;
 use super::status::{Limit, Quota, ServiceError};
 use super::storage::{LoadedFlight, Storage, Write};
@@ -74,6 +75,8 @@ pub struct Flights {
     /// The `N` of the next `flight-N` id the server picks, per tenant.
     next_flight: Counters,
     storage: Arc<Storage>,
+    /// Where the flights count their replans.
+    metrics: Metrics,
 }
 
 impl Flights {
@@ -90,7 +93,22 @@ impl Flights {
             n_flights: AtomicUsize::new(0),
             tenant_flights: Live::default(),
             next_flight: Counters::new(1),
+            metrics: config.metrics.clone(),
         }
+    }
+
+    /// Active flights of the server.
+    pub fn len(&self) -> usize {
+        self.n_flights.load(Ordering::Acquire)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Active flights per tenant that has any.
+    pub fn tenant_counts(&self) -> Vec<(Tenant, usize)> {
+        self.tenant_flights.counts()
     }
 
     /// The flights of `map`; NOT_FOUND once the map is deleted.
@@ -180,6 +198,7 @@ impl Flights {
                 self.watch_buffer,
                 map_flights.feed.clone(),
                 self.storage.clone(),
+                self.metrics.clone(),
             ) {
                 Ok(session) => {
                     self.n_flights.fetch_add(1, Ordering::AcqRel);
@@ -335,6 +354,7 @@ impl Flights {
             self.watch_buffer,
             map_flights.feed.clone(),
             self.storage.clone(),
+            self.metrics.clone(),
         );
         if let Err(e) = answer_fits(&session) {
             release();

@@ -21,6 +21,7 @@ use super::deadline::CommitGate;
 use super::event_log::Gap;
 use super::events::{Blocked, EventKind, FlightEvent, FlightView, Mode, Paths, Phase};
 use super::feed::MapFeed;
+use super::metrics::Metrics;
 use super::planning::PlanSetup;
 use super::quota::TenantQuota;
 use super::status::ServiceError;
@@ -100,6 +101,8 @@ pub struct FlightSession {
     events: broadcast::Sender<Arc<FlightEvent>>,
     /// The map's stream, which numbers the flight's events.
     feed: Arc<MapFeed>,
+    /// Where its replans are counted.
+    metrics: Metrics,
 }
 
 /// What `StartFlight` asked for, checked.
@@ -168,6 +171,7 @@ impl FlightSession {
         watch_buffer: usize,
         feed: Arc<MapFeed>,
         storage: Arc<Storage>,
+        metrics: Metrics,
     ) -> Arc<FlightSession> {
         Arc::new(FlightSession {
             tenant: map.tenant().clone(),
@@ -194,6 +198,7 @@ impl FlightSession {
             }),
             events: broadcast::channel(watch_buffer).0,
             feed,
+            metrics,
         })
     }
 
@@ -207,6 +212,7 @@ impl FlightSession {
         watch_buffer: usize,
         feed: Arc<MapFeed>,
         storage: Arc<Storage>,
+        metrics: Metrics,
     ) -> Result<Arc<FlightSession>, ServiceError> {
         let LoadedFlight { tenant, id, record, known } = loaded;
         let world = map.latest();
@@ -245,6 +251,7 @@ impl FlightSession {
             }),
             events: broadcast::channel(watch_buffer).0,
             feed,
+            metrics,
         }))
     }
 
@@ -519,6 +526,9 @@ impl FlightSession {
             Update::Clear => None,
             Update::Replanned(r) => {
                 inner.state = State::Active;
+                // Counted before the event leaves, so a watcher that saw
+                // it finds it counted.
+                self.metrics.replan(Some(r.kind));
                 Some(self.publish(inner, EventKind::Replanned(r)))
             }
             Update::Unreachable { reason, blocked_by } => {
@@ -542,6 +552,7 @@ impl FlightSession {
             return None;
         }
         inner.state = State::Blocked(reason.clone());
+        self.metrics.replan(None);
         Some(self.publish(inner, EventKind::Blocked { reason, blocked_by }))
     }
 

@@ -15,7 +15,7 @@
 //! domain  fleet -> flights -> feed -> event_log; feed, flights -> events
 //!         events -> planning;  fleet, flights -> store
 //! base    status, config, auth, quota, fair, tls, deadline, page, cpu,
-//!         request_ids, storage, tenant (used from any layer)
+//!         request_ids, storage, tenant, metrics (used from any layer)
 //! ```
 //!
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
@@ -60,6 +60,8 @@
 //! - [`cpu`]: CPU-heavy work on the blocking pool.
 //! - [`config`]: limits and tunables.
 //! - [`tls`]: TLS and mutual TLS from PEM files, checked at startup.
+//! - [`metrics`]: the Prometheus metrics (gRPC calls, plans, replans,
+//!   watchers, store commits) and the `/metrics` listener.
 
 pub mod api;
 pub mod auth;
@@ -74,6 +76,7 @@ pub mod feed;
 pub mod fleet;
 pub mod flights;
 pub mod health;
+pub mod metrics;
 pub mod page;
 pub mod plan_cache;
 pub mod planning;

@@ -317,6 +317,12 @@ impl Quotas {
         Ok(TenantWatcher { quotas: self.clone(), tenant: quota.tenant.clone() })
     }
 
+    /// Open watch streams per tenant that has any.
+    pub fn watchers_by_tenant(&self) -> Vec<(String, usize)> {
+        let open = self.watchers.lock().unwrap_or_else(|e| e.into_inner());
+        open.iter().filter(|(_, n)| **n > 0).map(|(t, n)| (t.clone(), *n)).collect()
+    }
+
     /// Open watch streams of `tenant`.
     pub fn watchers_open(&self, tenant: &str) -> usize {
         self.watchers.lock().unwrap_or_else(|e| e.into_inner()).get(tenant).copied().unwrap_or(0)

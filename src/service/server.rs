@@ -1,6 +1,7 @@
 //! The server: the planner service plus `grpc.health.v1` and server
 //! reflection (v1 and v1alpha, since grpcurl 1.8 speaks only v1alpha), with a
-//! per-request timeout, a tracing span per RPC and HTTP/2 keep-alive pings.
+//! per-request timeout, a tracing span per RPC and HTTP/2 keep-alive pings,
+//! and, with metrics on, every call counted ([`super::metrics::grpc`]).
 //!
 //! Only the planner service sits behind the global concurrency limit
 //! (`Shed`): a request that finds all `--concurrency-limit` slots taken is
@@ -21,6 +22,7 @@ use super::auth::{warn_if_open, Authenticate};
 use super::config::ServiceConfig;
 use super::deadline::Arrived;
 use super::health::health_server;
+use super::metrics::grpc::GrpcMetricsLayer;
 use super::pb;
 use super::pb::planner_service_server::PlannerServiceServer;
 use super::status::{to_status, Limit, ServiceError};
@@ -86,7 +88,19 @@ pub async fn run(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()?;
 
+    // Outermost, so it sees each call as the client will: the codes
+    // `oversize_is_exhausted` rewrites, auth's refusals, the limit's sheds.
+    let metrics = GrpcMetricsLayer::new(
+        &config.metrics,
+        &[
+            pb::FILE_DESCRIPTOR_SET,
+            tonic_health::pb::FILE_DESCRIPTOR_SET,
+            tonic_reflection::pb::v1::FILE_DESCRIPTOR_SET,
+            tonic_reflection::pb::v1alpha::FILE_DESCRIPTOR_SET,
+        ],
+    );
     let layers = ServiceBuilder::new()
+        .option_layer(metrics)
         .map_request(|mut request: http::Request<Body>| {
             request.extensions_mut().insert(Arrived(Instant::now()));
             request

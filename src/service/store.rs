@@ -552,6 +552,11 @@ impl Store {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+
+    /// Map sessions per tenant that holds any.
+    pub fn tenant_counts(&self) -> Vec<(Tenant, usize)> {
+        self.tenant_maps.counts()
+    }
 }
 
 /// The thread that folds old deltas into a map's stored base (see the

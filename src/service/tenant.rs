@@ -104,6 +104,11 @@ impl Live {
         *n
     }
 
+    /// Every tenant that holds any, with its count (for the metrics).
+    pub fn counts(&self) -> Vec<(Tenant, usize)> {
+        self.0.iter().map(|e| (e.key().clone(), *e.value())).collect()
+    }
+
     /// Counts one fewer for `tenant`.
     pub fn remove(&self, tenant: &Tenant) {
         if let dashmap::Entry::Occupied(mut n) = self.0.entry(tenant.clone()) {

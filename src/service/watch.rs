@@ -32,6 +32,7 @@ use super::event_log::Gap;
 use super::events::{EventKind, FlightEvent, MapEvent, Phase};
 use super::fleet::MapFlights;
 use super::flights::FlightSession;
+use super::metrics::Metrics;
 use super::pb;
 use super::quota::TenantWatcher;
 use super::status::{Limit, ServiceError};
@@ -55,11 +56,18 @@ pub struct Watchers {
     max: usize,
     /// `--max-message-bytes`: no event sent may be larger.
     max_event_bytes: usize,
+    /// Where RESYNCs are counted.
+    metrics: Metrics,
 }
 
 impl Watchers {
-    pub fn new(max: usize, max_event_bytes: usize) -> Watchers {
-        Watchers { open: AtomicUsize::new(0), max, max_event_bytes }
+    pub fn new(max: usize, max_event_bytes: usize, metrics: Metrics) -> Watchers {
+        Watchers { open: AtomicUsize::new(0), max, max_event_bytes, metrics }
+    }
+
+    /// Open streams now.
+    pub fn open(&self) -> usize {
+        self.open.load(Ordering::Acquire)
     }
 
     /// A slot for one more stream, or RESOURCE_EXHAUSTED; it holds the
@@ -75,6 +83,13 @@ impl Watchers {
 pub struct WatcherSlot(Arc<Watchers>, #[allow(dead_code)] TenantWatcher);
 
 impl WatcherSlot {
+    /// Counts a RESYNC about to be sent on a map's (or a flight's) stream,
+    /// because the client fell behind (`lagged`) or resumed from before the
+    /// log.
+    fn resynced(&self, map: bool, lagged: bool) {
+        self.0.metrics.resynced(map, lagged);
+    }
+
     /// Sends `event`, unless its encoding is over `--max-message-bytes`:
     /// then the stream ends with RESOURCE_EXHAUSTED naming the limit (an
     /// event cut short, or skipped without a RESYNC, would mislead the
@@ -162,6 +177,7 @@ pub fn watch_flight(
                 seen = snap.seq;
                 let ended = snap.state == pb::FlightState::Ended as i32;
                 if let Start::Resync(missed) = begin {
+                    slot.resynced(false, false);
                     if slot.send(&tx, resync(&snap, missed)).await.is_err() {
                         return;
                     }
@@ -206,6 +222,7 @@ pub fn watch_flight(
                     let snap = flight.view(pb_snapshot_event);
                     seen = snap.seq;
                     let ended = snap.state == pb::FlightState::Ended as i32;
+                    slot.resynced(false, true);
                     if slot.send(&tx, resync(&snap, missed)).await.is_err()
                         || slot.send(&tx, snap).await.is_err()
                         || ended
@@ -278,6 +295,7 @@ pub fn watch_map(
         let begun = match begin {
             Start::Snapshot => send_snapshots(&slot, &tx, &map, &flights, &mut seen, None).await,
             Start::Resync(missed) => {
+                slot.resynced(true, false);
                 send_snapshots(&slot, &tx, &map, &flights, &mut seen, Some(missed)).await
             }
             Start::Replay(logged) => {
@@ -309,6 +327,7 @@ pub fn watch_map(
                 }
                 Err(broadcast::error::RecvError::Closed) => return,
                 Err(broadcast::error::RecvError::Lagged(missed)) => {
+                    slot.resynced(true, true);
                     if send_snapshots(&slot, &tx, &map, &flights, &mut seen, Some(missed)).await.is_err() {
                         return;
                     }

@@ -48,6 +48,7 @@ pub mod keys;
 pub mod memory;
 pub mod redb;
 
+use super::metrics::Metrics;
 use super::tenant::Tenant;
 use keys::Kind;
 use serde::{Deserialize, Serialize};
@@ -322,6 +323,8 @@ pub struct Storage {
     /// Whether the last commit went through (false after an I/O failure or
     /// a full disk): health follows it.
     writable: tokio::sync::watch::Sender<bool>,
+    /// Where the time of each commit is recorded.
+    metrics: Metrics,
 }
 
 impl Storage {
@@ -332,9 +335,15 @@ impl Storage {
             StoreChoice::Redb(dir) => Arc::new(redb::RedbBackend::open(dir)?),
             StoreChoice::Backend(b) => b.clone(),
         };
-        let storage = Storage { backend, writable: tokio::sync::watch::channel(true).0 };
+        let storage =
+            Storage { backend, writable: tokio::sync::watch::channel(true).0, metrics: Metrics::default() };
         storage.check_schema()?;
         Ok(storage)
+    }
+
+    /// The same store, recording how long each commit takes into `metrics`.
+    pub fn measured(self, metrics: Metrics) -> Storage {
+        Storage { metrics, ..self }
     }
 
     pub fn describe(&self) -> String {
@@ -375,7 +384,10 @@ impl Storage {
         if w.txn.is_empty() {
             return Ok(());
         }
-        self.observe(self.backend.commit(&w.txn))
+        let started = std::time::Instant::now();
+        let result = self.backend.commit(&w.txn);
+        self.metrics.store_commit(started.elapsed());
+        self.observe(result)
     }
 
     fn observe(&self, r: Result<(), StorageError>) -> Result<(), StorageError> {
