@@ -215,15 +215,15 @@ impl Metrics {
         // appear at their first plan.
         let default_planner = PlannerKind::STig.name();
         for outcome in ["path", "no_path"] {
-            plan_seconds.get_or_create(&PlanLabels { planner: default_planner, outcome });
+            drop(plan_seconds.get_or_create(&PlanLabels { planner: default_planner, outcome }));
         }
-        plan_expansions.get_or_create(&PlannerLabels { planner: default_planner });
+        drop(plan_expansions.get_or_create(&PlannerLabels { planner: default_planner }));
         for kind in REPLAN_KINDS {
-            replans.get_or_create(&KindLabels { kind });
+            drop(replans.get_or_create(&KindLabels { kind }));
         }
         for stream in ["flight", "map"] {
             for cause in ["lagged", "compacted"] {
-                resynced.get_or_create(&ResyncLabels { stream, cause });
+                drop(resynced.get_or_create(&ResyncLabels { stream, cause }));
             }
         }
         Metrics(Some(Arc::new(Inner {
