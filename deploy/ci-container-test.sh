@@ -69,6 +69,8 @@ run_id="tigci$$"
 export TIG_IMAGE="tig-planner:$run_id"
 TIG_PORT="$("$py" -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
 export TIG_PORT
+TIG_METRICS_PORT="$("$py" -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
+export TIG_METRICS_PORT
 addr="127.0.0.1:$TIG_PORT"
 compose=("${compose_cmd[@]}" -p "$run_id" -f deploy/docker-compose.yml)
 
@@ -163,6 +165,23 @@ grpcurl -plaintext "${auth[@]}" -d '{"map_id": "ci-map", "start": {"x": 5, "y": 
 rc="$(grpcurl_rc "${auth[@]}" -d '{"map_id": "missing"}' "$addr" tig.v1.PlannerService/GetMap)"
 echo "GetMap of a missing map: grpcurl exit $rc (64 + NOT_FOUND = 69)"
 [ "$rc" -eq 69 ]
+
+step "metrics: the published /metrics counts the calls above"
+"$py" - "127.0.0.1:$TIG_METRICS_PORT" <<'EOF'
+import sys, urllib.request
+text = urllib.request.urlopen(f"http://{sys.argv[1]}/metrics", timeout=10).read().decode()
+def value(series):
+    return next((float(l.rsplit(" ", 1)[1]) for l in text.splitlines() if l.rsplit(" ", 1)[0] == series), 0.0)
+svc = 'grpc_service="tig.v1.PlannerService"'
+def handled(method, code):
+    return value(f'grpc_server_handled_total{{grpc_type="unary",{svc},grpc_method="{method}",grpc_code="{code}"}}')
+assert handled("CreateMap", "Unauthenticated") == 1, text
+assert handled("CreateMap", "PermissionDenied") == 1, text
+assert handled("CreateMap", "OK") == 1 and handled("PlanPath", "OK") == 1, text
+assert handled("GetMap", "NotFound") == 1, text
+assert value("tig_maps") == 1, text
+print("metrics: CreateMap OK, Unauthenticated and PermissionDenied, PlanPath OK, GetMap NotFound; tig_maps 1")
+EOF
 
 step "Python client: the dispatcher example on the dispatcher's token"
 "$py" clients/python/examples/dispatcher.py --addr "$addr" --timeout 30 --token-file "$work/dispatcher.token" \

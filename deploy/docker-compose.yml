@@ -95,8 +95,12 @@ services:
       TIG_JWT_KEY: /auth/jwt.pub
       TIG_JWT_ISSUER: ${TIG_JWT_ISSUER:-tig-compose}
       TIG_JWT_AUDIENCE: ${TIG_JWT_AUDIENCE:-tig-planner}
+      # Prometheus metrics at http://planner:9464/metrics (docs/metrics.md):
+      # plain HTTP, no token; keep it inside the network that scrapes it.
+      TIG_METRICS_ADDR: 0.0.0.0:9464
     ports:
       - "${TIG_HOST_ADDR:-127.0.0.1}:${TIG_PORT:-50051}:50051"
+      - "${TIG_HOST_ADDR:-127.0.0.1}:${TIG_METRICS_PORT:-9464}:9464"
     healthcheck:
       # The binary answers the probe itself (grpc.health.v1 Check of the
       # planner service, which turns NOT_SERVING when shutdown starts): the

@@ -105,6 +105,7 @@ fn serve_memory(addr: &str) -> std::process::Child {
         .env_remove("TIG_TLS_KEY")
         .env_remove("TIG_TLS_CLIENT_CA")
         .env_remove("TIG_AUTH")
+        .env_remove("TIG_METRICS_ADDR")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -520,4 +521,53 @@ fn backup_of_a_running_server_is_a_file_import_accepts() {
     assert_eq!(run.code, Some(0), "{}", run.stderr);
     let _ = std::fs::remove_dir_all(&target);
     let _ = std::fs::remove_file(&file);
+}
+
+#[test]
+fn serve_with_metrics_addr_serves_metrics_and_refuses_an_address_it_cannot_bind() {
+    let addr = format!("127.0.0.1:{}", closed_port());
+    let metrics = format!("127.0.0.1:{}", closed_port());
+    let mut server = Command::new(env!("CARGO_BIN_EXE_tig"))
+        .args(["serve", "--store", "memory", "--addr", &addr, "--metrics-addr", &metrics])
+        .env_remove("TIG_AUTH")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    while tig(&["health", "--addr", &addr, "--json"]).code != Some(0) && t.elapsed() < Duration::from_secs(60)
+    {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let scrape = (|| {
+        use std::io::Read as _;
+        let mut s = std::net::TcpStream::connect(&metrics).ok()?;
+        s.write_all(
+            format!("GET /metrics HTTP/1.1\r\nHost: {metrics}\r\nConnection: close\r\n\r\n").as_bytes(),
+        )
+        .ok()?;
+        let mut text = String::new();
+        s.read_to_string(&mut text).ok()?;
+        Some(text)
+    })();
+    let _ = server.kill();
+    let _ = server.wait();
+    let text = scrape.expect("an answer from --metrics-addr");
+    assert!(text.starts_with("HTTP/1.1 200"), "{text}");
+    // The health checks above, counted (at least the one that found it SERVING).
+    let check = "grpc_server_handled_total{grpc_type=\"unary\",grpc_service=\"grpc.health.v1.Health\",\
+                 grpc_method=\"Check\",grpc_code=\"OK\"}";
+    let n: f64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix(check))
+        .unwrap_or_else(|| panic!("no {check} in {text}"))
+        .trim()
+        .parse()
+        .unwrap();
+    assert!(n >= 1.0, "{text}");
+
+    let run =
+        tig(&["serve", "--store", "memory", "--addr", "127.0.0.1:0", "--metrics-addr", "not-an-address"]);
+    assert_eq!(run.code, Some(1), "{}", run.stderr);
+    assert!(run.stderr.contains("--metrics-addr not-an-address"), "{}", run.stderr);
 }
