@@ -51,6 +51,16 @@ enum Command {
 fn main() -> ExitCode {
     let args = match Args::try_parse() {
         Ok(args) => args,
+        Err(e)
+            if e.use_stderr()
+                && cli::logging::json_requested(std::env::args_os(), std::env::var_os("TIG_LOG_FORMAT")) =>
+        {
+            // `tig serve --log-format json`: its logs are JSON lines, and so is this one.
+            let message = e.render().to_string();
+            let first = message.lines().next().unwrap_or_default().trim_start_matches("error: ");
+            eprintln!("{}", cli::logging::fatal_json(first, cli::report::Status::Usage.as_str()));
+            return cli::report::Status::Usage.exit();
+        }
         Err(e) => return cli::report::usage(&e, cli::report::json_requested(std::env::args_os())),
     };
     // The subcommands with --json report every failure themselves; the

@@ -17,6 +17,7 @@ pub mod export;
 pub mod gen;
 pub mod health;
 pub mod loadgen;
+pub mod logging;
 pub mod plan;
 pub mod report;
 pub mod serve;

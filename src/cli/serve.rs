@@ -3,6 +3,8 @@
 //! variable (`TIG_*`), for containers.
 
 use super::connect::read_pem;
+use super::logging::{self, LogFormat};
+use super::report::Status;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -27,6 +29,10 @@ pub struct ServeArgs {
     /// Log filter (tracing-subscriber EnvFilter syntax), e.g. info or tig_planner=debug.
     #[arg(long, env = "TIG_LOG", default_value = "info")]
     log: String,
+    /// Level of the HTTP/2, gRPC and TLS libraries' own logs (h2, hyper, tower, tonic, rustls),
+    /// whatever --log says, unless --log names the crate itself (e.g. --log info,h2=debug).
+    #[arg(long, env = "TIG_LOG_DEPS", default_value = "warn")]
+    log_deps: String,
     /// Where maps, versions, flights and request ids are kept: redb (on disk in --data-dir, every
     /// acknowledged write fsynced) or memory (lost when the server stops).
     #[arg(long, env = "TIG_STORE", default_value = "redb", value_parser = ["redb", "memory"])]
@@ -145,6 +151,14 @@ pub struct ServeArgs {
     /// --plan-workers, rounded up; 0: all of them).
     #[arg(long, env = "TIG_QUOTA_PLAN_SLOTS")]
     quota_plan_slots: Option<usize>,
+    /// Export the tracing spans (one `rpc` span per request, `plan` inside PlanPath) over OTLP/gRPC
+    /// to this collector, e.g. http://127.0.0.1:4317 (off when unset).
+    #[arg(long, env = "TIG_OTLP_ENDPOINT")]
+    otlp_endpoint: Option<String>,
+    /// Access log lines per second at most (one line per RPC at info, target tig::access); the
+    /// lines over it are counted and one summary line a second says how many (0: no access log).
+    #[arg(long, env = "TIG_ACCESS_LOG_PER_S", default_value_t = ServiceConfig::default().access_log_per_s)]
+    access_log_per_s: u32,
     /// Per-tenant overrides of the --quota-* values (JSON, docs/service.md, Quotas), reloaded on SIGHUP.
     #[arg(long, env = "TIG_QUOTA_FILE")]
     quota_file: Option<PathBuf>,
@@ -180,6 +194,7 @@ impl ServeArgs {
             },
             auth: self.auth()?,
             quotas: self.quotas()?,
+            access_log_per_s: self.access_log_per_s,
         })
     }
 
@@ -277,13 +292,6 @@ impl ServeArgs {
     }
 }
 
-fn init_logging(format: &str, filter: &str) -> anyhow::Result<()> {
-    let filter = tracing_subscriber::EnvFilter::try_new(filter)?;
-    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
-    let result = if format == "json" { builder.json().try_init() } else { builder.try_init() };
-    result.map_err(|e| anyhow::anyhow!("logging: {e}"))
-}
-
 /// Resolves on SIGINT or SIGTERM.
 async fn shutdown_signal() {
     let interrupt = tokio::signal::ctrl_c();
@@ -308,11 +316,34 @@ async fn shutdown_signal() {
     }
 }
 
+/// Serves until SIGINT or SIGTERM. A failure to start is the run's error,
+/// which under `--log-format json` is one JSON line on stderr like every
+/// other log line (exit 1) rather than the plain `tig: ...` line.
 pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
-    init_logging(&args.log_format, &args.log)?;
-    let config = args.config()?;
+    match serve(args) {
+        Err(e) if LogFormat::parse(&args.log_format) == LogFormat::Json => {
+            eprintln!("{}", logging::fatal_json(&format!("{e:#}"), Status::Invalid.as_str()));
+            Ok(Status::Invalid.exit())
+        }
+        result => result.map(|()| ExitCode::SUCCESS),
+    }
+}
+
+fn serve(args: &ServeArgs) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-    runtime.block_on(async {
+    // The OTLP exporter's channel runs on this runtime.
+    let inside = runtime.enter();
+    let (export, provider) = match args.otlp_endpoint.as_deref().map(logging::otlp).transpose()? {
+        Some((layer, provider)) => (Some(layer), Some(provider)),
+        None => (None, None),
+    };
+    let format = LogFormat::parse(&args.log_format);
+    logging::init(format, logging::filter(&args.log, &args.log_deps)?, export)?;
+    if let Some(endpoint) = &args.otlp_endpoint {
+        tracing::info!(endpoint = %endpoint, "exporting spans over OTLP");
+    }
+    let config = args.config()?;
+    let served = runtime.block_on(async {
         let listener = tokio::net::TcpListener::bind(&args.addr)
             .await
             .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.addr))?;
@@ -329,10 +360,15 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         }
         service::run(listener, config, shutdown_signal()).await?;
         anyhow::Ok(())
-    })?;
+    });
+    // The last batch of spans, sent while the runtime still runs.
+    if let Err(e) = provider.map_or(Ok(()), |p| p.shutdown()) {
+        tracing::warn!(error = %e, "OTLP: the last spans were not exported");
+    }
+    drop(inside);
     // Blocking tasks still finishing a cancelled plan are not waited for.
     runtime.shutdown_timeout(Duration::from_millis(100));
-    Ok(ExitCode::SUCCESS)
+    served
 }
 
 #[cfg(test)]

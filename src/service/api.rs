@@ -15,6 +15,7 @@
 //! answer given to a request with a `request_id` is remembered for its
 //! retries ([`RequestIds`]).
 
+use super::access_log::{Note, Subject};
 use super::auth::Identity;
 use super::config::ServiceConfig;
 use super::convert;
@@ -255,11 +256,55 @@ fn fingerprint(rpc: &str, request: &impl Message) -> u64 {
 /// auth layer puts in every planner request (tenant `default` under
 /// `--auth none`). A request without one did not pass that layer: refused,
 /// never served as some tenant.
-fn tenant_of<R>(request: &Request<R>) -> Result<Tenant, ServiceError> {
+///
+/// Also notes the tenant and the map or flight the request names for its
+/// access log line ([`Note`]): every handler reads its tenant first.
+fn tenant_of<R: Subject>(request: &Request<R>) -> Result<Tenant, ServiceError> {
     match request.extensions().get::<Identity>() {
-        Some(identity) => Ok(Tenant::new(&identity.tenant)),
+        Some(identity) => {
+            if let Some(note) = request.extensions().get::<Note>() {
+                note.record(&identity.tenant, request.get_ref());
+            }
+            Ok(Tenant::new(&identity.tenant))
+        }
         None => Err(ServiceError::Internal("a planner request without a verified caller".into())),
     }
+}
+
+/// The map and flight ids each request names, for the access log.
+macro_rules! subjects {
+    ($($request:ident: $map:expr, $flight:expr;)*) => {$(
+        impl Subject for pb::$request {
+            fn map_id(&self) -> &str {
+                let f: fn(&pb::$request) -> &str = $map;
+                f(self)
+            }
+            fn flight_id(&self) -> &str {
+                let f: fn(&pb::$request) -> &str = $flight;
+                f(self)
+            }
+        }
+    )*};
+}
+
+subjects! {
+    CreateMapRequest: |r| &r.map_id, |_| "";
+    GetMapRequest: |r| &r.map_id, |_| "";
+    ListMapsRequest: |_| "", |_| "";
+    DeleteMapRequest: |r| &r.map_id, |_| "";
+    UpdateObstaclesRequest: |r| &r.map_id, |_| "";
+    PlanPathRequest: |r| match &r.target {
+        Some(pb::plan_path_request::Target::MapId(id)) => id.as_str(),
+        _ => "",
+    }, |_| "";
+    StartFlightRequest: |r| &r.map_id, |r| &r.flight_id;
+    GetFlightRequest: |_| "", |r| &r.flight_id;
+    ListFlightsRequest: |r| &r.map_id, |_| "";
+    ReportProgressRequest: |_| "", |r| &r.flight_id;
+    EndFlightRequest: |_| "", |r| &r.flight_id;
+    WatchFlightRequest: |_| "", |r| &r.flight_id;
+    WatchMapRequest: |r| &r.map_id, |_| "";
+    BackupRequest: |_| "", |_| "";
 }
 
 /// Why the service could not start on its store.

@@ -572,10 +572,10 @@ fn bearer(headers: &http::HeaderMap) -> Result<&str, Refused> {
 /// Logs loudly when anyone who can reach `addr` may do anything: no auth,
 /// no TLS, an address other hosts can reach.
 pub fn warn_if_open(addr: Option<std::net::SocketAddr>, mode: &AuthMode, tls: bool) {
-    let exposed = addr.is_some_and(|a| !a.ip().is_loopback());
-    if matches!(mode, AuthMode::None) && !tls && exposed {
+    let Some(addr) = addr.filter(|a| !a.ip().is_loopback()) else { return };
+    if matches!(mode, AuthMode::None) && !tls {
         tracing::warn!(
-            ?addr,
+            %addr,
             "AUTH IS OFF on a non-loopback address without TLS: anyone who can reach this port can \
              read, change and delete every map and flight (use --auth jwt or --auth tokens)"
         );

@@ -77,6 +77,9 @@ pub struct ServiceConfig {
     /// Per-tenant quotas (`--quota-*`, `--quota-file`), under the limits
     /// above, which bound the server as a whole.
     pub quotas: QuotaConfig,
+    /// Access log lines per second at most (`--access-log-per-s`); the
+    /// rest are counted in a summary line. 0: no access log.
+    pub access_log_per_s: u32,
 }
 
 impl Default for ServiceConfig {
@@ -111,6 +114,7 @@ impl Default for ServiceConfig {
                 },
                 file: None,
             },
+            access_log_per_s: 100,
         }
     }
 }

@@ -3,10 +3,14 @@
 
 use super::status::ServiceError;
 
-/// Runs `f` on the blocking pool; a panic there becomes INTERNAL instead of
-/// taking the server down.
+/// Runs `f` on the blocking pool, in the caller's tracing span (so its logs
+/// and spans stay in the request's trace); a panic there becomes INTERNAL
+/// instead of taking the server down.
 pub async fn blocking<T: Send + 'static>(
     f: impl FnOnce() -> Result<T, ServiceError> + Send + 'static,
 ) -> Result<T, ServiceError> {
-    tokio::task::spawn_blocking(f).await.map_err(|e| ServiceError::Internal(format!("task failed: {e}")))?
+    let span = tracing::Span::current();
+    tokio::task::spawn_blocking(move || span.in_scope(f))
+        .await
+        .map_err(|e| ServiceError::Internal(format!("task failed: {e}")))?
 }

@@ -15,7 +15,8 @@
 //! domain  fleet -> flights -> feed -> event_log; feed, flights -> events
 //!         events -> planning;  fleet, flights -> store
 //! base    status, config, auth, quota, fair, tls, deadline, page, cpu,
-//!         request_ids, storage, tenant (used from any layer)
+//!         request_ids, storage, tenant, trace, access_log (used from
+//!         any layer)
 //! ```
 //!
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
@@ -60,7 +61,12 @@
 //! - [`cpu`]: CPU-heavy work on the blocking pool.
 //! - [`config`]: limits and tunables.
 //! - [`tls`]: TLS and mutual TLS from PEM files, checked at startup.
+//! - [`trace`]: each RPC's span, the caller's W3C `traceparent` as its
+//!   parent, its trace id in the logs and the `tig-trace-id` header.
+//! - [`access_log`]: one rate-limited line per RPC (method, code, latency,
+//!   map or flight, tenant, trace id).
 
+pub mod access_log;
 pub mod api;
 pub mod auth;
 pub mod config;
@@ -85,6 +91,7 @@ pub mod storage;
 pub mod store;
 pub mod tenant;
 pub mod tls;
+pub mod trace;
 pub mod watch;
 
 pub use config::ServiceConfig;

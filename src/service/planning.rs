@@ -120,6 +120,9 @@ impl Planning {
             let slot = slots.acquire(&tenant, cap).await.map_err(|_| ServiceError::ShuttingDown)?;
             blocking(move || {
                 let _slot = slot;
+                // The planning itself, apart from the wait for a slot, in a
+                // request's trace.
+                let _span = tracing::info_span!("plan", planner = planner_name).entered();
                 Ok(plan_path(&scene, planner.as_ref(), start, goal, setup.smoothing.as_ref(), &setup.budget))
             })
             .await

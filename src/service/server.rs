@@ -1,6 +1,8 @@
 //! The server: the planner service plus `grpc.health.v1` and server
 //! reflection (v1 and v1alpha, since grpcurl 1.8 speaks only v1alpha), with a
-//! per-request timeout, a tracing span per RPC and HTTP/2 keep-alive pings.
+//! per-request timeout, a tracing span per RPC that continues the caller's
+//! trace ([`super::trace`]), an access log line per RPC
+//! ([`super::access_log`]) and HTTP/2 keep-alive pings.
 //!
 //! Only the planner service sits behind the global concurrency limit
 //! (`Shed`): a request that finds all `--concurrency-limit` slots taken is
@@ -16,8 +18,9 @@
 //! replans are cancelled, and in-flight requests get at most `drain_timeout`
 //! to finish.
 
+use super::access_log::AccessLogLayer;
 use super::api::Api;
-use super::auth::{warn_if_open, Authenticate};
+use super::auth::{warn_if_open, AuthMode, Authenticate};
 use super::config::ServiceConfig;
 use super::deadline::Arrived;
 use super::health::health_server;
@@ -25,6 +28,7 @@ use super::pb;
 use super::pb::planner_service_server::PlannerServiceServer;
 use super::status::{to_status, Limit, ServiceError};
 use super::tls::TlsError;
+use super::trace::TraceLayer;
 use std::convert::Infallible;
 use std::future::Future;
 use std::pin::Pin;
@@ -86,7 +90,11 @@ pub async fn run(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()?;
 
+    // Outermost the trace (every line of a request is in its span), then
+    // the access log, which reads the trace id the trace put in the request.
     let layers = ServiceBuilder::new()
+        .layer(TraceLayer)
+        .layer(AccessLogLayer::new(config.access_log_per_s, !matches!(config.auth, AuthMode::None)))
         .map_request(|mut request: http::Request<Body>| {
             request.extensions_mut().insert(Arrived(Instant::now()));
             request
@@ -119,7 +127,8 @@ pub async fn run(
         Some(t) if t.mutual() => "mutual",
         Some(_) => "on",
     };
-    tracing::info!(?addr, tls, auth = config.auth.name(), "serving tig.v1.PlannerService");
+    let shown = addr.map_or_else(|| "unknown".to_string(), |a| a.to_string());
+    tracing::info!(addr = %shown, tls, auth = config.auth.name(), "serving tig.v1.PlannerService");
     warn_if_open(addr, &config.auth, config.tls.is_some());
     let serve = builder
         .timeout(config.request_timeout)
@@ -128,7 +137,6 @@ pub async fn run(
         // and give back their watcher and planning slots.
         .http2_keepalive_interval(config.http2_keepalive_interval)
         .http2_keepalive_timeout(Some(config.http2_keepalive_timeout))
-        .trace_fn(|req| tracing::info_span!("rpc", method = %req.uri().path()))
         .layer(layers)
         .add_service(health_service)
         .add_service(reflection_v1)
@@ -148,7 +156,10 @@ pub async fn run(
             } else {
                 std::future::pending::<()>().await;
             }
-        } => tracing::warn!(?drain, "drain timeout: closing the remaining connections"),
+        } => tracing::warn!(
+            drain_ms = drain.as_millis() as u64,
+            "drain timeout: closing the remaining connections"
+        ),
     }
     tracing::info!("stopped");
     Ok(())

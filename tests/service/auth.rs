@@ -4,12 +4,10 @@
 //! claim renamed; the scope table end to end; health and reflection open;
 //! the loud warning of an open server; static tokens reloaded on SIGHUP.
 
-use crate::support::{self, circle, corridor, create, num, p, plan_on, Server};
+use crate::support::{self, circle, corridor, create, num, p, plan_on, Server, Tig};
 use base64::Engine as _;
 use jsonwebtoken::{Algorithm, EncodingKey, Header};
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use tig_planner::service::auth::{
@@ -587,75 +585,6 @@ async fn static_tokens_reload_on_sighup_and_a_bad_file_keeps_the_old_set() {
     hup.abort();
     server.shutdown().await;
     let _ = std::fs::remove_dir_all(dir);
-}
-
-/// The real `tig serve`, its log (stderr, JSON) read line by line on a thread.
-struct Tig {
-    child: std::process::Child,
-    /// `http://127.0.0.1:PORT`, whatever address it bound.
-    addr: String,
-    log: std::sync::mpsc::Receiver<String>,
-    /// The lines read so far.
-    lines: Vec<String>,
-}
-
-impl Tig {
-    fn serve(args: &[&str]) -> Tig {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_tig"))
-            .args(["serve", "--store", "memory", "--log-format", "json"])
-            .args(args)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("tig serve starts");
-        let (tx, log) = std::sync::mpsc::channel();
-        let stderr = child.stderr.take().unwrap();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                let _ = tx.send(line);
-            }
-        });
-        let mut tig = Tig { child, addr: String::new(), log, lines: Vec::new() };
-        let port = loop {
-            let line = tig.next_line().expect("the server logs its address");
-            if let Some(i) = line.find("\"addr\":\"") {
-                let rest = &line[i + 8..];
-                let addr = &rest[..rest.find('"').unwrap()];
-                break addr.rsplit_once(':').unwrap().1.to_string();
-            }
-        };
-        tig.addr = format!("http://127.0.0.1:{port}");
-        tig
-    }
-
-    fn next_line(&mut self) -> Option<String> {
-        let line = self.log.recv_timeout(Duration::from_secs(20)).ok()?;
-        self.lines.push(line.clone());
-        Some(line)
-    }
-
-    /// SIGTERM once it serves, then every line it logged, up to its exit.
-    fn stop(mut self) -> Vec<String> {
-        // Its SIGTERM handler is in place once it answers (before, the
-        // signal would kill it outright).
-        let serving = (0..100).any(|_| {
-            let health = Command::new(env!("CARGO_BIN_EXE_tig"))
-                .args(["health", "--addr", self.addr.trim_start_matches("http://")])
-                .output()
-                .unwrap();
-            health.status.success() || {
-                std::thread::sleep(Duration::from_millis(50));
-                false
-            }
-        });
-        assert!(serving, "{:#?}", self.lines);
-        let ok =
-            Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status().unwrap().success();
-        assert!(ok);
-        while self.next_line().is_some() {}
-        assert!(self.child.wait().unwrap().success());
-        self.lines
-    }
 }
 
 #[test]

@@ -28,6 +28,7 @@ mod flights;
 mod health_load;
 mod lifecycle;
 mod maps;
+mod observability;
 mod planning;
 mod quota;
 mod release;

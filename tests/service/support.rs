@@ -2,6 +2,8 @@
 //! small builders for maps, obstacles and requests, the example maps, and
 //! reading the answers back (the stored scene, error codes, stream events).
 
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use tig_core::geometry::Point;
 use tig_core::map::{Bounds, Map, MapFile, Obstacle, ObstacleId};
@@ -52,6 +54,101 @@ impl Server {
             .unwrap()
             .unwrap();
         t.elapsed()
+    }
+}
+
+/// The real `tig serve`, its log (stderr) read line by line on a thread.
+pub struct Tig {
+    pub child: std::process::Child,
+    /// `http://127.0.0.1:PORT`, whatever address it bound.
+    pub addr: String,
+    log: std::sync::mpsc::Receiver<String>,
+    /// The lines read so far.
+    pub lines: Vec<String>,
+}
+
+impl Tig {
+    /// `tig serve --store memory --log-format json ARGS`.
+    pub fn serve(args: &[&str]) -> Tig {
+        Tig::serve_with(&[&["--log-format", "json"][..], args].concat(), &[])
+    }
+
+    /// `tig serve --store memory ARGS` with `env` set, once it logged the
+    /// address it listens on (text or JSON).
+    pub fn serve_with(args: &[&str], env: &[(&str, &str)]) -> Tig {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_tig"))
+            .args(["serve", "--store", "memory"])
+            .args(args)
+            .env_remove("TIG_LOG_FORMAT")
+            .envs(env.iter().copied())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("tig serve starts");
+        let (tx, log) = std::sync::mpsc::channel();
+        let stderr = child.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                let _ = tx.send(line);
+            }
+        });
+        let mut tig = Tig { child, addr: String::new(), log, lines: Vec::new() };
+        let port = loop {
+            let line = tig.next_line().expect("the server logs its address");
+            if !line.contains("listening") {
+                continue;
+            }
+            let Some(i) =
+                line.find("\"addr\":\"").map(|i| i + 8).or_else(|| line.find("addr=").map(|i| i + 5))
+            else {
+                continue;
+            };
+            let rest = &line[i..];
+            let addr = &rest[..rest.find(['"', ' ']).unwrap_or(rest.len())];
+            break addr.rsplit_once(':').unwrap().1.to_string();
+        };
+        tig.addr = format!("http://127.0.0.1:{port}");
+        tig
+    }
+
+    pub fn next_line(&mut self) -> Option<String> {
+        let line = self.log.recv_timeout(Duration::from_secs(20)).ok()?;
+        self.lines.push(line.clone());
+        Some(line)
+    }
+
+    /// Reads the lines logged within `wait`, into [`Tig::lines`].
+    pub fn read_for(&mut self, wait: Duration) {
+        let until = Instant::now() + wait;
+        while let Some(left) = until.checked_duration_since(Instant::now()) {
+            match self.log.recv_timeout(left) {
+                Ok(line) => self.lines.push(line),
+                Err(_) => return,
+            }
+        }
+    }
+
+    /// SIGTERM once it serves, then every line it logged, up to its exit.
+    pub fn stop(mut self) -> Vec<String> {
+        // Its SIGTERM handler is in place once it answers (before, the
+        // signal would kill it outright).
+        let serving = (0..100).any(|_| {
+            let health = Command::new(env!("CARGO_BIN_EXE_tig"))
+                .args(["health", "--addr", self.addr.trim_start_matches("http://")])
+                .output()
+                .unwrap();
+            health.status.success() || {
+                std::thread::sleep(Duration::from_millis(50));
+                false
+            }
+        });
+        assert!(serving, "{:#?}", self.lines);
+        let ok =
+            Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status().unwrap().success();
+        assert!(ok);
+        while self.next_line().is_some() {}
+        assert!(self.child.wait().unwrap().success());
+        self.lines
     }
 }
 
