@@ -82,6 +82,9 @@ pub struct ServiceConfig {
     /// default, and then nothing is recorded. The `/metrics` listener is
     /// its caller's ([`super::metrics::http::serve`]).
     pub metrics: Metrics,
+    /// Access log lines per second at most (`--access-log-per-s`); the
+    /// rest are counted in a summary line. 0: no access log.
+    pub access_log_per_s: u32,
 }
 
 impl Default for ServiceConfig {
@@ -117,6 +120,7 @@ impl Default for ServiceConfig {
                 file: None,
             },
             metrics: Metrics::default(),
+            access_log_per_s: 100,
         }
     }
 }

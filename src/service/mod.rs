@@ -15,7 +15,8 @@
 //! domain  fleet -> flights -> feed -> event_log; feed, flights -> events
 //!         events -> planning;  fleet, flights -> store
 //! base    status, config, auth, quota, fair, tls, deadline, page, cpu,
-//!         request_ids, storage, tenant, metrics (used from any layer)
+//!         request_ids, storage, tenant, metrics, trace, access_log
+//!         (used from any layer)
 //! ```
 //!
 //! - [`server`]: `run(listener, config, shutdown)`: health, reflection,
@@ -62,7 +63,12 @@
 //! - [`tls`]: TLS and mutual TLS from PEM files, checked at startup.
 //! - [`metrics`]: the Prometheus metrics (gRPC calls, plans, replans,
 //!   watchers, store commits) and the `/metrics` listener.
+//! - [`trace`]: each RPC's span, the caller's W3C `traceparent` as its
+//!   parent, its trace id in the logs and the `tig-trace-id` header.
+//! - [`access_log`]: one rate-limited line per RPC (method, code, latency,
+//!   map or flight, tenant, trace id).
 
+pub mod access_log;
 pub mod api;
 pub mod auth;
 pub mod config;
@@ -88,6 +94,7 @@ pub mod storage;
 pub mod store;
 pub mod tenant;
 pub mod tls;
+pub mod trace;
 pub mod watch;
 
 pub use config::ServiceConfig;

@@ -1,7 +1,9 @@
 //! The server: the planner service plus `grpc.health.v1` and server
 //! reflection (v1 and v1alpha, since grpcurl 1.8 speaks only v1alpha), with a
-//! per-request timeout, a tracing span per RPC and HTTP/2 keep-alive pings,
-//! and, with metrics on, every call counted ([`super::metrics::grpc`]).
+//! per-request timeout, a tracing span per RPC that continues the caller's
+//! trace ([`super::trace`]), with metrics on every call counted
+//! ([`super::metrics::grpc`]), an access log line per RPC
+//! ([`super::access_log`]) and HTTP/2 keep-alive pings.
 //!
 //! Only the planner service sits behind the global concurrency limit
 //! (`Shed`): a request that finds all `--concurrency-limit` slots taken is
@@ -17,8 +19,9 @@
 //! replans are cancelled, and in-flight requests get at most `drain_timeout`
 //! to finish.
 
+use super::access_log::AccessLogLayer;
 use super::api::Api;
-use super::auth::{warn_if_open, Authenticate};
+use super::auth::{warn_if_open, AuthMode, Authenticate};
 use super::config::ServiceConfig;
 use super::deadline::Arrived;
 use super::health::health_server;
@@ -27,6 +30,7 @@ use super::pb;
 use super::pb::planner_service_server::PlannerServiceServer;
 use super::status::{to_status, Limit, ServiceError};
 use super::tls::TlsError;
+use super::trace::TraceLayer;
 use std::convert::Infallible;
 use std::future::Future;
 use std::pin::Pin;
@@ -88,8 +92,11 @@ pub async fn run(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()?;
 
-    // Outermost, so it sees each call as the client will: the codes
-    // `oversize_is_exhausted` rewrites, auth's refusals, the limit's sheds.
+    // Outermost the trace (every line of a request is in its span), then
+    // the metrics, which see each call as the client will (the codes
+    // `oversize_is_exhausted` rewrites, auth's refusals, the limit's sheds),
+    // then the access log, which reads the trace id the trace put in the
+    // request.
     let metrics = GrpcMetricsLayer::new(
         &config.metrics,
         &[
@@ -100,7 +107,9 @@ pub async fn run(
         ],
     );
     let layers = ServiceBuilder::new()
+        .layer(TraceLayer)
         .option_layer(metrics)
+        .layer(AccessLogLayer::new(config.access_log_per_s, !matches!(config.auth, AuthMode::None)))
         .map_request(|mut request: http::Request<Body>| {
             request.extensions_mut().insert(Arrived(Instant::now()));
             request
@@ -133,7 +142,8 @@ pub async fn run(
         Some(t) if t.mutual() => "mutual",
         Some(_) => "on",
     };
-    tracing::info!(?addr, tls, auth = config.auth.name(), "serving tig.v1.PlannerService");
+    let shown = addr.map_or_else(|| "unknown".to_string(), |a| a.to_string());
+    tracing::info!(addr = %shown, tls, auth = config.auth.name(), "serving tig.v1.PlannerService");
     warn_if_open(addr, &config.auth, config.tls.is_some());
     let serve = builder
         .timeout(config.request_timeout)
@@ -142,7 +152,6 @@ pub async fn run(
         // and give back their watcher and planning slots.
         .http2_keepalive_interval(config.http2_keepalive_interval)
         .http2_keepalive_timeout(Some(config.http2_keepalive_timeout))
-        .trace_fn(|req| tracing::info_span!("rpc", method = %req.uri().path()))
         .layer(layers)
         .add_service(health_service)
         .add_service(reflection_v1)
@@ -162,7 +171,10 @@ pub async fn run(
             } else {
                 std::future::pending::<()>().await;
             }
-        } => tracing::warn!(?drain, "drain timeout: closing the remaining connections"),
+        } => tracing::warn!(
+            drain_ms = drain.as_millis() as u64,
+            "drain timeout: closing the remaining connections"
+        ),
     }
     tracing::info!("stopped");
     Ok(())

@@ -29,6 +29,7 @@ mod health_load;
 mod lifecycle;
 mod maps;
 mod metrics;
+mod observability;
 mod planning;
 mod quota;
 mod release;
