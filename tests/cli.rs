@@ -189,6 +189,23 @@ fn plan_reads_the_map_from_standard_input_for_a_dash() {
 }
 
 #[test]
+fn simulate_reads_the_map_or_the_popups_from_standard_input_for_a_dash() {
+    let text = std::fs::read(example("short_a.json")).unwrap();
+    let v = tig_with_stdin(&["simulate", "-", "--json"], &text).expect(0, "ok");
+    assert_eq!(v["outcome"], "reached");
+    let popups =
+        br#"{"popups": [{"id": "drop", "x": 5, "y": 5, "a": 4, "b": 4, "theta": 0, "appear_at_s": 0}]}"#;
+    let open = scratch(
+        "open-field-stdin.json",
+        br#"{"bounds": [0, 0, 100, 100], "safety_margin": 1, "start": [5, 5], "goal": [95, 95], "obstacles": []}"#,
+    );
+    let v = tig_with_stdin(&["simulate", &open, "--popups", "-", "--json"], popups).expect(3, "collision");
+    assert_eq!(v["collision"]["obstacle"], "drop");
+    let v = tig_with_stdin(&["simulate", "-", "--popups", "-", "--json"], &text).expect(1, "invalid");
+    assert!(v["error"].as_str().unwrap().contains("standard input"), "{v}");
+}
+
+#[test]
 fn simulate_reports_invalid_input_and_never_says_ok_unless_reached() {
     map_input_failures(&["simulate", "--mode", "partial"]);
     let short = example("short_a.json");
@@ -275,6 +292,71 @@ fn usage_errors_exit_64_and_help_exits_0() {
     }
 }
 
+/// Every subcommand, `bench`'s suites and `token`'s own subcommands: a
+/// mistyped flag is a usage error (exit 64, never 2, the code for "no
+/// path"), with nothing on stdout, or with `--json` exactly the one object
+/// with status `usage`; `--help` and `help SUBCOMMAND` exit 0. The table
+/// must name every subcommand `tig --help` lists.
+#[test]
+fn a_mistyped_flag_is_a_usage_error_in_every_subcommand() {
+    let short = example("short_a.json");
+    // (arguments with the mistyped flag, whether the subcommand has --json)
+    let cases: &[(&[&str], bool)] = &[
+        (&["plan", &short, "--thorugh"], true),
+        (&["gen", "--family", "short", "--seed", "1", "--ot", "x.json"], false),
+        (&["simulate", &short, "--popup", "p.json"], true),
+        (&["bench", "--map", "3"], false),
+        (&["bench", "suite", "--optimun"], false),
+        (&["bench", "paper", "--outt", "d"], false),
+        (&["serve", "--adr", "127.0.0.1:0"], false),
+        (&["health", "--adress", "127.0.0.1:1"], true),
+        (&["loadgen", "--client", "3"], true),
+        (&["token", "--kye", "k.pem"], false),
+        (&["token", "keygen", "--privat", "k.pem"], false),
+        (&["token", "hash", "--tennant", "acme"], false),
+        (&["export", "--data-dirr", "d"], false),
+        (&["import", "--data-dirr", "d", "f.jsonl"], false),
+        (&["backup", "--ad", "127.0.0.1:1"], false),
+    ];
+    let help = tig(&["--help"]);
+    let commands: Vec<&str> = help
+        .stdout
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .collect();
+    assert!(commands.len() >= 11, "{}", help.stdout);
+    for command in &commands {
+        assert!(
+            cases.iter().any(|(args, _)| args[0] == *command),
+            "no mistyped-flag case for `tig {command}`"
+        );
+        for args in [&[command, "--help"][..], &["help", command]] {
+            let run = tig(args);
+            assert_eq!(run.code, Some(0), "{args:?}: {}", run.stderr);
+            assert!(run.stdout.contains("Usage: tig"), "{args:?}: {}", run.stdout);
+        }
+    }
+    for (args, has_json) in cases {
+        let run = tig(args);
+        assert_eq!(run.code, Some(64), "{args:?}: {}", run.stderr);
+        assert!(
+            run.stdout.is_empty() && run.stderr.contains("unexpected argument"),
+            "{args:?}: {}",
+            run.stderr
+        );
+        if *has_json {
+            let mut with_json = args.to_vec();
+            with_json.push("--json");
+            let v = tig(&with_json).expect(64, "usage");
+            assert!(v["error"].as_str().unwrap().contains("unexpected argument"), "{args:?}: {v}");
+        }
+    }
+}
+
 #[test]
 fn health_reports_invalid_flags_and_an_absent_server() {
     let addr = format!("127.0.0.1:{}", closed_port());
@@ -335,6 +417,16 @@ fn gen_reports_an_unwritable_output_with_exit_1() {
     assert_eq!(map.code, Some(0));
     let v = tig_with_stdin(&["plan", "-", "--json"], map.stdout.as_bytes()).json();
     assert!(matches!(v["status"].as_str(), Some("ok" | "no_path")), "{v}");
+    // `--help` and the error for a wrong family list every family there is.
+    let names = tig_core::mapgen::Family::ALL.map(tig_core::mapgen::Family::name).join(", ");
+    let help = tig(&["gen", "--help"]);
+    assert!(help.stdout.contains(&format!("[possible values: {names}]")), "{}", help.stdout);
+    let wrong = tig(&["gen", "--family", "huge", "--seed", "1"]);
+    assert_eq!(wrong.code, Some(64));
+    assert!(wrong.stderr.contains(&names), "{}", wrong.stderr);
+    let map = tig(&["gen", "--family", "dense-large", "--seed", "2"]);
+    assert_eq!(map.code, Some(0), "{}", map.stderr);
+    assert!(map.stdout.contains("dense-large-2"), "{}", &map.stdout[..200.min(map.stdout.len())]);
 }
 
 #[test]

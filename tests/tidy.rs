@@ -273,11 +273,14 @@ fn proto_types_stay_in_the_service_edge() {
 }
 
 #[test]
-fn the_bench_harnesses_reach_no_runtime_or_rpc_crate() {
+fn the_bench_harnesses_reach_no_runtime_rpc_or_terminal_crate() {
     let lock = std::fs::read_to_string(root().join("Cargo.lock")).unwrap();
     let reached = reachable_packages(&lock, "tig-bench");
     assert!(reached.contains("tig-core"), "the lock-file walk found tig-bench's dependencies: {reached:?}");
-    let forbidden = ["tokio", "tonic", "prost", "dashmap", "hyper", "h2", "tower", "mio", "tig-planner"];
+    // Nor a terminal crate: the command line draws the progress the
+    // harnesses report through `tig_bench::Progress`.
+    let forbidden =
+        ["tokio", "tonic", "prost", "dashmap", "hyper", "h2", "tower", "mio", "tig-planner", "indicatif", "console"];
     let found: Vec<_> = forbidden.iter().filter(|f| reached.contains(**f)).collect();
     assert!(found.is_empty(), "tig-bench runs the core only, but it reaches {found:?}");
 }

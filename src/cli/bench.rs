@@ -4,8 +4,10 @@
 //! `tig_bench` crate. Build with `--release`; the numbers are
 //! single-threaded.
 
+use super::progress::Bar;
 use std::process::ExitCode;
 use tig_bench::timing::{self, Sample};
+use tig_bench::Progress as _;
 use tig_core::dynamic::Mode;
 use tig_core::mapgen::{generate, scaling_map, Family};
 use tig_core::planner::{Planner, PlannerKind, STig, STigParams};
@@ -72,7 +74,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         Suite::Paper => super::bench_paper::run(&args.out),
         Suite::Extended => super::bench_suite::run(args.maps_or(100), &args.out),
         Suite::Clearance => {
-            let (_, text) = tig_bench::clearance::run(args.maps_or(20));
+            let bar = Bar::new("maps");
+            let (_, text) = tig_bench::clearance::run(args.maps_or(20), &bar);
+            drop(bar);
             outln!("{text}");
             Ok(ExitCode::SUCCESS)
         }
@@ -93,26 +97,32 @@ fn run_static(args: &BenchArgs) -> anyhow::Result<ExitCode> {
         args.repeat
     );
     outln!("{}", timing::header());
+    let bar = Bar::new("maps");
+    let scaling: &[usize] = if args.no_scaling { &[] } else { &[100, 1_000, 10_000] };
+    bar.add_total(Family::ALL.len() as u64 * args.maps_or(50) + 5 * scaling.len() as u64);
     for family in Family::ALL {
         let samples: Vec<Sample> = (1..=args.maps_or(50))
             .map(|seed| {
                 let file = generate(family, seed);
                 let sample = timing::run_map(&stig, &file, args.repeat, args.optimum);
                 if sample.missed_optimum {
-                    outln!("  {}: S-TIG found no path but the optimum exists", file.map.name);
+                    bar.suspend(|| outln!("  {}: S-TIG found no path but the optimum exists", file.map.name));
                 }
+                bar.done(&file.map.name);
                 sample
             })
             .collect();
-        outln!("{}", timing::row(&family.to_string(), &samples));
+        bar.suspend(|| outln!("{}", timing::row(&family.to_string(), &samples)));
     }
-    if !args.no_scaling {
-        for n in [100, 1_000, 10_000] {
-            let samples: Vec<_> = (1..=5)
-                .map(|seed| timing::run_map(&stig, &scaling_map(n, 10_000.0, seed), args.repeat, false))
-                .collect();
-            outln!("{}", timing::row(&format!("scaling {n} / 10 km"), &samples));
-        }
+    for &n in scaling {
+        let samples: Vec<_> = (1..=5)
+            .map(|seed| {
+                let sample = timing::run_map(&stig, &scaling_map(n, 10_000.0, seed), args.repeat, false);
+                bar.done(&format!("scaling {n}, seed {seed}"));
+                sample
+            })
+            .collect();
+        bar.suspend(|| outln!("{}", timing::row(&format!("scaling {n} / 10 km"), &samples)));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -124,9 +134,12 @@ fn run_dynamic(args: &BenchArgs) -> anyhow::Result<ExitCode> {
     for line in tig_bench::dynamic::header(args.maps_or(50), &params) {
         outln!("{line}");
     }
+    let bar = Bar::new("flights");
+    bar.add_total(Family::ALL.len() as u64 * 2 * args.maps_or(50));
     for family in Family::ALL {
         for mode in [Mode::Partial, Mode::Unknown] {
-            outln!("{}", tig_bench::dynamic::row(family, mode, args.maps_or(50), &params)?);
+            let row = tig_bench::dynamic::row(family, mode, args.maps_or(50), &params, &bar)?;
+            bar.suspend(|| outln!("{row}"));
         }
     }
     Ok(ExitCode::SUCCESS)

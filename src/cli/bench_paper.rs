@@ -2,11 +2,13 @@
 //! prints the tables and writes `paper.json`, `paper.csv`, `tables.txt` and
 //! one SVG per case into `--out`.
 
+use super::progress::Bar;
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 use tig_bench::paper::{self, Cell};
+use tig_bench::Progress as _;
 use tig_core::dynamic::Mode;
 
 fn write(dir: &Path, name: &str, text: &str) -> anyhow::Result<()> {
@@ -18,11 +20,15 @@ pub fn run(out_dir: &PathBuf) -> anyhow::Result<ExitCode> {
     let t0 = Instant::now();
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let mut all: Vec<Cell> = Vec::new();
+    // 16 static cases, then 16 dynamic ones flown twice (unknown, pop-ups).
+    let bar = Bar::new("cases");
+    bar.add_total(16 + 32);
     for case in 1..=16 {
         let (file, cells) = paper::run_static_case(case);
         let title = format!("C{case} ({})", paper::family_of(case));
         write(out_dir, &format!("C{case:02}.svg"), &paper::svg_case(&file, &[], &cells, &title))?;
         all.extend(cells);
+        bar.done(&title);
     }
     for case in 17..=32 {
         for mode in [Mode::Unknown, Mode::Partial] {
@@ -35,8 +41,10 @@ pub fn run(out_dir: &PathBuf) -> anyhow::Result<ExitCode> {
                 &paper::svg_case(&file, &popups, &cells, &title),
             )?;
             all.extend(cells);
+            bar.done(&title);
         }
     }
+    drop(bar);
     let report = paper::render(&all, t0.elapsed());
     outln!("{}", report.text);
     if let Some(slow) = paper::slowest_static(&all) {

@@ -6,8 +6,10 @@ use tig_core::mapgen::{generate, Family};
 
 #[derive(clap::Args)]
 pub struct GenArgs {
-    /// Map family: short (500 m), large (1000 m), sparse (~10% covered) or dense (>60% covered).
-    #[arg(long)]
+    /// Map family (the paper's, section 5.1): 500 m maps short (20-30 %
+    /// covered), sparse (~10 %) and dense (>60 %); 1000 m maps large and
+    /// dense-large.
+    #[arg(long, value_parser = family_parser())]
     family: Family,
     /// Seed; the same family and seed always give the same map.
     #[arg(long)]
@@ -15,6 +17,14 @@ pub struct GenArgs {
     /// Write the map here instead of standard output.
     #[arg(long)]
     out: Option<std::path::PathBuf>,
+}
+
+/// The family names clap lists in `--help` and in its error for a wrong
+/// one, taken from [`Family::ALL`] so a new family shows up by itself.
+fn family_parser() -> impl clap::builder::TypedValueParser<Value = Family> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(Family::ALL.map(Family::name))
+        .map(|name| name.parse::<Family>().expect("every listed name parses"))
 }
 
 pub fn run(args: &GenArgs) -> anyhow::Result<ExitCode> {

@@ -18,6 +18,7 @@ pub mod gen;
 pub mod health;
 pub mod loadgen;
 pub mod plan;
+pub mod progress;
 pub mod report;
 pub mod serve;
 pub mod simulate;

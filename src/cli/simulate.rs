@@ -217,3 +217,47 @@ fn picture(file: &MapFile, popups: &[Popup], params: &SimParams, r: &SimResult) 
     ));
     svg.finish()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tig_core::map::ObstacleId;
+    use tig_core::planner::NoPathReason;
+
+    /// Every way a flight ends, and every way it cannot start, against its
+    /// status and exit code: only a reached goal is `ok`.
+    #[test]
+    fn only_a_reached_goal_is_ok_for_every_outcome() {
+        let flown = |outcome| SimResult {
+            outcome,
+            trajectory: Vec::new(),
+            initial_path: Vec::new(),
+            replans: Vec::new(),
+            appeared: Vec::new(),
+            flown_length_m: 0.0,
+            turning_rad: 0.0,
+            time_s: 0.0,
+        };
+        let unreachable = Outcome::Unreachable { reason: "walled off".into(), wall: None };
+        let collision = Outcome::Collision { obstacle: ObstacleId::Int(3), popup_too_close: true };
+        for (outcome, word, status, code) in [
+            (Outcome::Reached, "reached", Status::Ok, 0),
+            (unreachable, "unreachable", Status::Unreachable, 2),
+            (collision, "collision", Status::Collision, 3),
+        ] {
+            let (w, s) = outcome_status(&outcome);
+            assert_eq!((w, s, s.exit_code()), (word, status, code));
+            let v = result_json(w, s, &flown(outcome));
+            assert_eq!((v["status"].as_str(), v["outcome"].as_str()), (Some(status.as_str()), Some(word)));
+        }
+        let no_start = SimError::Flight(FlightError::NoInitialPath(NoPathReason::SearchExhausted));
+        assert_eq!(sim_failure(&no_start).status, Status::Unreachable);
+        for e in [
+            SimError::Flight(FlightError::UnknownObstacle(ObstacleId::Int(1))),
+            SimError::BadPopup(ObstacleId::Int(1), "outside the bounds".into()),
+            SimError::BadParam("speed"),
+        ] {
+            assert_eq!(sim_failure(&e).status, Status::Invalid, "{e}");
+        }
+    }
+}

@@ -549,8 +549,8 @@ impl PlannerService for Api {
             let api = self.clone();
             self.write(deadline, &tenant.clone(), &request_id, fingerprint, move |gate| async move {
                 let (flights, maps) = (api.flights.clone(), api.maps.clone());
-                blocking(move || flights.end(&maps, &tenant, &req.flight_id, &gate)).await?;
-                Ok(pb::EndFlightResponse {})
+                let ended = blocking(move || flights.end(&maps, &tenant, &req.flight_id, &gate)).await?;
+                Ok(pb::EndFlightResponse { flight: Some(ended.view(convert::pb_flight)) })
             })
             .await
         })

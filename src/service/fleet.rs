@@ -386,15 +386,15 @@ impl Flights {
         Ok(session)
     }
 
-    /// Ends `tenant`'s flight and forgets it; NOT_FOUND if it had already
-    /// ended.
+    /// Ends `tenant`'s flight and forgets it, giving it back as it ended;
+    /// NOT_FOUND if it had already ended.
     pub fn end(
         &self,
         store: &Store,
         tenant: &Tenant,
         flight_id: &str,
         gate: &CommitGate,
-    ) -> Result<(), ServiceError> {
+    ) -> Result<Arc<FlightSession>, ServiceError> {
         let flight = self.get(tenant, flight_id)?;
         gate.commit()?;
         let mut w = self.storage.write(tenant);
@@ -405,7 +405,7 @@ impl Flights {
             return Err(ServiceError::not_found("flight", flight.id()));
         }
         self.forget(store.map(tenant, flight.map_id()).ok().as_deref(), &flight);
-        Ok(())
+        Ok(flight)
     }
 
     /// Removes an ended flight from the registry and its map.

@@ -200,8 +200,19 @@ async fn ending_flights_and_deleting_maps_end_their_streams() {
     let mut wm =
         c.watch_map(pb::WatchMapRequest { map_id: "m".into(), after_seq: None }).await.unwrap().into_inner();
     next_event(&mut wa).await;
-    c.end_flight(pb::EndFlightRequest { flight_id: "a".into(), ..Default::default() }).await.unwrap();
-    assert_eq!(next_event(&mut wa).await.kind, pb::EventKind::Ended as i32);
+    let ended = c
+        .end_flight(pb::EndFlightRequest { flight_id: "a".into(), ..Default::default() })
+        .await
+        .unwrap()
+        .into_inner()
+        .flight
+        .expect("EndFlight answers with the flight");
+    let event = next_event(&mut wa).await;
+    assert_eq!(event.kind, pb::EventKind::Ended as i32);
+    // The answer is the flight as it ended: its state, where it was, and
+    // the number of the ENDED event its watchers got.
+    assert_eq!((ended.flight_id.as_str(), ended.state), ("a", pb::FlightState::Ended as i32));
+    assert_eq!((ended.seq, ended.position), (event.seq, Some(p(10.0, 20.0))));
     assert!(wa.message().await.unwrap().is_none());
     let (k, _) =
         code(c.end_flight(pb::EndFlightRequest { flight_id: "a".into(), ..Default::default() }).await);

@@ -164,8 +164,10 @@ async fn a_write_retried_with_its_request_id_gets_the_first_answer() {
     assert_eq!((first.map_version, again), (3, first.clone()));
     assert_eq!(version(&mut c, "m").await, Ok(3), "the sensed obstacle went in once");
     let end = pb::EndFlightRequest { flight_id: "f".into(), request_id: "end-1".into() };
-    c.end_flight(end.clone()).await.unwrap();
-    c.end_flight(end).await.expect("the retry is not NOT_FOUND");
+    let first = c.end_flight(end.clone()).await.unwrap().into_inner();
+    let ended = first.flight.as_ref().expect("EndFlight answers with the flight as it ended");
+    assert_eq!((ended.flight_id.as_str(), ended.state), ("f", pb::FlightState::Ended as i32));
+    assert_eq!(c.end_flight(end).await.expect("the retry is not NOT_FOUND").into_inner(), first);
     let delete =
         pb::DeleteMapRequest { map_id: "m".into(), expected_version: Some(3), request_id: "delete-1".into() };
     c.delete_map(delete.clone()).await.unwrap();

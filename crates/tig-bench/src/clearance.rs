@@ -15,7 +15,8 @@
 //! have the single cover, [`tig_core::geometry::offset::Cover::fitted`])
 //! are counted as `unfitted`.
 
-use crate::stats::median;
+use crate::stats::{fixed, median};
+use crate::Progress;
 use std::fmt::Write as _;
 use tig_core::geometry::{Ellipse, Point};
 use tig_core::map::{Clearance, MapFile};
@@ -125,8 +126,8 @@ fn closures(file: &MapFile) -> (usize, usize, f64, usize, usize) {
     (closed, defects, widest, scene.unfitted_obstacles(), most)
 }
 
-/// The comparison on `files` (one family).
-pub fn family_cost(family: &str, files: &[MapFile]) -> FamilyCost {
+/// The comparison on `files` (one family), telling `progress` of each map.
+pub fn family_cost(family: &str, files: &[MapFile], progress: &dyn Progress) -> FamilyCost {
     let stig = STig::default();
     let (mut lengths, mut times) = (Vec::new(), Vec::new());
     let (mut solved_eq1, mut solved_offset) = (0, 0);
@@ -162,6 +163,7 @@ pub fn family_cost(family: &str, files: &[MapFile]) -> FamilyCost {
         if w > widest {
             (widest, widest_map) = (w, file.map.name.clone());
         }
+        progress.done(&file.map.name);
     }
     FamilyCost {
         family: family.to_string(),
@@ -181,12 +183,18 @@ pub fn family_cost(family: &str, files: &[MapFile]) -> FamilyCost {
     }
 }
 
-/// Every family of the suite with `maps` maps each, as a text table.
-pub fn run(maps: u64) -> (Vec<FamilyCost>, String) {
-    let mut rows = Vec::new();
-    for (family, files) in crate::suite::groups(maps) {
-        rows.push(family_cost(&family, &files));
-    }
+/// Every family of the suite with `maps` maps each, and its [`table`].
+pub fn run(maps: u64, progress: &dyn Progress) -> (Vec<FamilyCost>, String) {
+    let groups = crate::suite::groups(maps);
+    progress.add_total(groups.iter().map(|g| g.1.len() as u64).sum());
+    let rows: Vec<FamilyCost> =
+        groups.iter().map(|(family, files)| family_cost(family, files, progress)).collect();
+    let text = table(&rows);
+    (rows, text)
+}
+
+/// The rows as a text table; a median or minimum over no map is N/A.
+pub fn table(rows: &[FamilyCost]) -> String {
     let mut text = String::new();
     let _ = writeln!(
         text,
@@ -205,18 +213,18 @@ pub fn run(maps: u64) -> (Vec<FamilyCost>, String) {
         "unfitted",
         "shapes"
     );
-    for c in &rows {
+    for c in rows {
         let _ = writeln!(
             text,
-            "{:<14} {:>4} {:>7} {:>7} {:>8.4} {:>8.3} {:>9.4} {:>9.4} {:>6} {:>7} {:>9.3} {:>8} {:>6}  {}",
+            "{:<14} {:>4} {:>7} {:>7} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9.3} {:>8} {:>6}  {}",
             c.family,
             c.maps,
             c.solved_eq1,
             c.solved_offset,
-            c.length_ratio,
-            c.time_ratio,
-            c.min_real_eq1_over_r,
-            c.min_real_offset_over_r,
+            fixed(c.length_ratio, 4),
+            fixed(c.time_ratio, 3),
+            fixed(c.min_real_eq1_over_r, 4),
+            fixed(c.min_real_offset_over_r, 4),
             c.closed,
             c.defects,
             c.widest_m,
@@ -225,5 +233,33 @@ pub fn run(maps: u64) -> (Vec<FamilyCost>, String) {
             c.widest_map
         );
     }
-    (rows, text)
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A family where neither model found a path has nothing to take a
+    /// median or a minimum of: N/A, not NaN or inf.
+    #[test]
+    fn a_family_with_no_solved_map_prints_na() {
+        let files = [tig_core::mapgen::generate(tig_core::mapgen::Family::Short, 1)];
+        let solved = family_cost("short", &files, &());
+        assert_eq!((solved.solved_eq1, solved.solved_offset), (1, 1));
+        let none = FamilyCost {
+            solved_eq1: 0,
+            solved_offset: 0,
+            length_ratio: f64::NAN,
+            time_ratio: f64::NAN,
+            min_real_eq1_over_r: f64::INFINITY,
+            min_real_offset_over_r: f64::INFINITY,
+            ..solved.clone()
+        };
+        let text = table(&[solved, none]);
+        let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split_whitespace().collect()).collect();
+        assert!(rows[0][4].parse::<f64>().unwrap() > 0.99, "{text}");
+        assert_eq!(rows[1][4..8], ["N/A"; 4], "{text}");
+        assert!(!text.contains("NaN") && !text.contains("inf"), "{text}");
+    }
 }

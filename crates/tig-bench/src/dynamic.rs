@@ -4,6 +4,7 @@
 //! existed.
 
 use crate::stats::{quantile, us};
+use crate::Progress;
 use tig_core::dynamic::{popups_across_path, simulate, Mode, Outcome, SimError, SimParams};
 use tig_core::mapgen::{generate, Family};
 use tig_core::metrics;
@@ -42,8 +43,14 @@ pub fn header(maps: u64, params: &SimParams) -> [String; 2] {
 }
 
 /// One row: `family`'s seeds 1..=`maps` flown in `mode` (partial: three
-/// pop-ups across the S-TIG path).
-pub fn row(family: Family, mode: Mode, maps: u64, params: &SimParams) -> Result<String, DynamicError> {
+/// pop-ups across the S-TIG path), telling `progress` of each flight.
+pub fn row(
+    family: Family,
+    mode: Mode,
+    maps: u64,
+    params: &SimParams,
+    progress: &dyn Progress,
+) -> Result<String, DynamicError> {
     let params = SimParams { mode, ..params.clone() };
     let mut times = Vec::new();
     let mut ratios = Vec::new();
@@ -68,6 +75,7 @@ pub fn row(family: Family, mode: Mode, maps: u64, params: &SimParams) -> Result<
                 ratios.push(r.flown_length_m / metrics::length(&plan.waypoints));
             }
         }
+        progress.done(&file.map.name);
     }
     times.sort();
     ratios.sort_by(f64::total_cmp);
@@ -92,7 +100,7 @@ mod tests {
 
     #[test]
     fn an_unknown_short_map_is_reached_no_shorter_than_the_known_map_path_allows() {
-        let row = row(Family::Short, Mode::Unknown, 1, &params()).unwrap();
+        let row = row(Family::Short, Mode::Unknown, 1, &params(), &()).unwrap();
         assert!(row.starts_with("short    unknown "), "{row}");
         assert!(row.ends_with("1 reached, 0 unreachable, 0 collisions"), "{row}");
         let cols: Vec<&str> = row.split_whitespace().collect();

@@ -18,6 +18,12 @@
 //! - [`suite`]: `tig bench suite`: every planner on N seeded maps per family
 //!   and hard family, against the exact optimum, with the targets S-TIG is
 //!   held to.
+//! - [`clearance`]: `tig bench clearance`: the offset clearance model
+//!   against Eq. 1 on the suite's maps.
+//!
+//! The long harnesses report how far they are through a [`Progress`] the
+//! caller supplies (the command line's progress bar); the crate itself
+//! draws nothing.
 
 pub mod clearance;
 pub mod dynamic;
@@ -31,4 +37,19 @@ use tig_core::geometry::Point;
 /// Points as JSON arrays `[[x, y], ...]`.
 pub fn points_json(points: &[Point]) -> serde_json::Value {
     serde_json::Value::Array(points.iter().map(|p| serde_json::json!([p.x, p.y])).collect())
+}
+
+/// How far a long harness is, told to whoever shows it (`tig bench` draws a
+/// progress bar on a terminal). The harnesses call it from their worker
+/// threads, hence `Sync`; `()` shows nothing.
+pub trait Progress: Sync {
+    /// `units` more units of work (maps, cases) are ahead.
+    fn add_total(&self, units: u64);
+    /// One unit is done; `what` names it (its family, case or map).
+    fn done(&self, what: &str);
+}
+
+impl Progress for () {
+    fn add_total(&self, _units: u64) {}
+    fn done(&self, _what: &str) {}
 }

@@ -19,7 +19,7 @@
 //! checked by the exact verifier in the same run.
 
 use crate::points_json;
-use crate::stats::quantile;
+use crate::stats::{fixed, quantile};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
@@ -325,8 +325,16 @@ fn summary(
         let mean =
             |v: &Vec<f64>| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
         let (l, t, r) = (mean(&d[0]), mean(&d[1]), mean(&d[2]));
-        let _ =
-            writeln!(out, "  {:<18} {:>6} {:>10.2} {:>10.2} {:>10.2}  {:>7}", other, d[0].len(), l, t, r, na);
+        let _ = writeln!(
+            out,
+            "  {:<18} {:>6} {:>10} {:>10} {:>10}  {:>7}",
+            other,
+            d[0].len(),
+            fixed(l, 2),
+            fixed(t, 2),
+            fixed(r, 2),
+            na
+        );
         rows.push(
             json!({"ours": ours, "vs": other, "cases": d[0].len(), "length_reduction_pct": nan_null(l),
             "time_reduction_pct": nan_null(t), "turning_reduction_pct": nan_null(r), "vs_failed": na}),
@@ -494,6 +502,27 @@ mod tests {
         assert_eq!(report.json["elapsed_s"], 2.0);
         let svg = svg_case(&file, &[], &cells, "C1 (short)");
         assert!(svg.contains("C1 (short)") && svg.contains("tangent-graph"));
+    }
+
+    /// APF failed the one case: nothing to average, so the summary says
+    /// N/A (null in the JSON), never NaN.
+    #[test]
+    fn a_summary_with_no_case_both_solved_prints_na_not_nan() {
+        let path = vec![Point::new(0.0, 0.0), Point::new(1.0, 0.0)];
+        let ms = Duration::from_millis(1);
+        let cells = [
+            cell(1, "2", Family::Short, "s-tig", Ok(path), ms, None),
+            cell(1, "2", Family::Short, "apf", Err("local minimum".into()), ms, None),
+        ];
+        let mut out = String::new();
+        let rows = summary(&mut out, "Summary", &cells, "s-tig", &["apf"]);
+        let line = out.lines().nth(2).unwrap();
+        assert_eq!(
+            line.split_whitespace().collect::<Vec<_>>(),
+            ["apf", "0", "N/A", "N/A", "N/A", "1"],
+            "{out}"
+        );
+        assert_eq!(rows[0]["length_reduction_pct"], serde_json::Value::Null);
     }
 
     #[test]

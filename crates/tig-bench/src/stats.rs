@@ -17,6 +17,17 @@ pub fn median(v: &mut [f64]) -> f64 {
     quantile(v, 0.5).unwrap_or(f64::NAN)
 }
 
+/// `x` with `decimals` digits, or `N/A` when it is not a finite number (the
+/// median of nothing, a ratio with nothing to compare): tables never print
+/// NaN or inf.
+pub fn fixed(x: f64, decimals: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.decimals$}")
+    } else {
+        "N/A".to_string()
+    }
+}
+
 /// Microseconds, for the tables.
 pub fn us(d: std::time::Duration) -> f64 {
     d.as_secs_f64() * 1e6
@@ -48,5 +59,10 @@ mod tests {
         assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
         assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), 3.0);
         assert!(median(&mut []).is_nan());
+        assert_eq!(fixed(median(&mut []), 3), "N/A");
+        assert_eq!(
+            (fixed(f64::INFINITY, 1), fixed(1.23456, 2), fixed(-0.5, 0)),
+            ("N/A".into(), "1.23".into(), "-0".into())
+        );
     }
 }

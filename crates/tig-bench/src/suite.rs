@@ -9,13 +9,14 @@
 //! miss is reported, not hidden. The command line prints the text and
 //! writes `suite.txt` and `suite.csv`.
 
-use crate::stats::median;
+use crate::stats::{fixed, median};
+use crate::Progress;
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
 use tig_core::map::MapFile;
 use tig_core::mapgen::{generate, generate_hard, Family, HardFamily};
 use tig_core::pipeline::{plan_path, PlanFailure};
-use tig_core::planner::{Budget, PlannerKind, TangentGraph};
+use tig_core::planner::{Budget, NoPathReason, PlannerKind, TangentGraph};
 use tig_core::scene::Scene;
 
 /// One planner on one map.
@@ -24,7 +25,17 @@ pub struct Run {
     /// Length over the optimum; NaN when the planner found a path on a map
     /// without one; `None` when it found none.
     pub length_ratio: Option<f64>,
-    pub time: Duration,
+    /// The plan time, or why there is none: the planner refused the map
+    /// without searching (grid A* on a map whose grid exceeds its cell
+    /// budget), or its path failed the exact check. A refusal is a failure,
+    /// not a fast answer, and stays out of the time statistics.
+    pub time: Result<Duration, String>,
+}
+
+impl Run {
+    fn secs(&self) -> Option<f64> {
+        self.time.as_ref().ok().map(Duration::as_secs_f64)
+    }
 }
 
 /// Every planner on one map, in [`PlannerKind::ALL`] order.
@@ -42,22 +53,34 @@ pub fn run_map(file: &MapFile) -> MapResult {
     let scene = Scene::new(file.map.clone()).expect("generated maps are valid");
     let opt = TangentGraph::default().optimal_path(&scene, file.start, file.goal, &Budget::default());
     let optimum = opt.as_ref().ok().map(|o| o.exact_length_m);
-    let mut runs = Vec::new();
     let mut rejected = Vec::new();
-    for kind in PlannerKind::ALL {
-        let planner = kind.planner();
-        let r = plan_path(&scene, planner.as_ref(), file.start, file.goal, None, &Budget::default());
-        let (ratio, time) = match r {
-            Ok(p) => (optimum.map(|o| p.raw.length_m / o).or(Some(f64::NAN)), p.plan_time),
-            Err(PlanFailure::NoPath(no)) => (None, no.stats.plan_time),
-            Err(e @ PlanFailure::Rejected { .. }) => {
-                rejected.push(format!("{}: {e}", file.map.name));
-                (None, Duration::ZERO)
-            }
-        };
-        runs.push(Run { length_ratio: ratio, time });
-    }
+    let runs = PlannerKind::ALL.map(|kind| run_planner(&scene, kind, file, optimum, &mut rejected)).to_vec();
     MapResult { solvable: optimum.is_some(), runs, rejected }
+}
+
+/// `kind` on `file`'s query, its length over `optimum`; a path that fails
+/// the exact check is added to `rejected`.
+fn run_planner(
+    scene: &Scene,
+    kind: PlannerKind,
+    file: &MapFile,
+    optimum: Option<f64>,
+    rejected: &mut Vec<String>,
+) -> Run {
+    let planner = kind.planner();
+    let r = plan_path(scene, planner.as_ref(), file.start, file.goal, None, &Budget::default());
+    let (length_ratio, time) = match r {
+        Ok(p) => (optimum.map(|o| p.raw.length_m / o).or(Some(f64::NAN)), Ok(p.plan_time)),
+        Err(PlanFailure::NoPath(no)) => match no.reason {
+            NoPathReason::GridTooLarge { .. } => (None, Err(no.reason.to_string())),
+            _ => (None, Ok(no.stats.plan_time)),
+        },
+        Err(e @ PlanFailure::Rejected { .. }) => {
+            rejected.push(format!("{}: {e}", file.map.name));
+            (None, Err("its path failed the exact check".to_string()))
+        }
+    };
+    Run { length_ratio, time }
 }
 
 /// The suite's maps, grouped by family then hard family (seeds 1..=`maps`).
@@ -75,8 +98,8 @@ pub fn groups(maps: u64) -> Vec<(String, Vec<MapFile>)> {
     groups
 }
 
-/// [`run_map`] on every file, in file order.
-pub fn run_group(files: &[MapFile]) -> Vec<MapResult> {
+/// [`run_map`] on every file, in file order, telling `progress` of each map.
+pub fn run_group(files: &[MapFile], progress: &dyn Progress) -> Vec<MapResult> {
     // Two workers (the machine has two cores); each map's planners run
     // one after another on one worker, so its time ratios compare like with like.
     let mut results: Vec<(usize, MapResult)> = std::thread::scope(|s| {
@@ -88,7 +111,11 @@ pub fn run_group(files: &[MapFile]) -> Vec<MapResult> {
                         .enumerate()
                         .skip(w)
                         .step_by(2)
-                        .map(|(i, f)| (i, run_map(f)))
+                        .map(|(i, f)| {
+                            let result = run_map(f);
+                            progress.done(&f.map.name);
+                            (i, result)
+                        })
                         .collect::<Vec<_>>()
                 })
             })
@@ -97,6 +124,15 @@ pub fn run_group(files: &[MapFile]) -> Vec<MapResult> {
     });
     results.sort_by_key(|r| r.0);
     results.into_iter().map(|r| r.1).collect()
+}
+
+/// Planner `i`'s time over S-TIG's on each map where both found a path.
+fn time_over_stig(results: &[MapResult], i: usize, stig: usize) -> Vec<f64> {
+    results
+        .iter()
+        .filter(|r| r.runs[stig].length_ratio.is_some() && r.runs[i].length_ratio.is_some())
+        .filter_map(|r| Some(r.runs[i].secs()? / r.runs[stig].secs()?.max(1e-9)))
+        .collect()
 }
 
 fn column(kind: PlannerKind) -> usize {
@@ -120,6 +156,7 @@ pub fn group_report(family: &str, n_maps: usize, results: &[MapResult]) -> Group
     let (stig, astar, tg) =
         (column(PlannerKind::STig), column(PlannerKind::AStar), column(PlannerKind::TangentGraph));
     let solvable = results.iter().filter(|r| r.solvable).count();
+    let mut failed = Vec::new();
     let _ = writeln!(text, "{family}: {} maps, {solvable} solvable (tangent graph)", n_maps);
     let _ = writeln!(
         text,
@@ -132,19 +169,31 @@ pub fn group_report(family: &str, n_maps: usize, results: &[MapResult]) -> Group
             results.iter().filter(|r| r.solvable).filter_map(|r| r.runs[i].length_ratio).collect();
         let worst = ratios.iter().cloned().fold(f64::NAN, f64::max);
         let med = median(&mut ratios);
-        let mut times: Vec<f64> = results.iter().map(|r| r.runs[i].time.as_secs_f64() * 1e3).collect();
-        let mut over: Vec<f64> = results
-            .iter()
-            .filter(|r| r.runs[stig].length_ratio.is_some() && r.runs[i].length_ratio.is_some())
-            .map(|r| r.runs[i].time.as_secs_f64() / r.runs[stig].time.as_secs_f64().max(1e-9))
-            .collect();
+        let mut times: Vec<f64> = results.iter().filter_map(|r| r.runs[i].secs()).map(|t| t * 1e3).collect();
+        let mut over = time_over_stig(results, i, stig);
         let (tmed, omed) = (median(&mut times), median(&mut over));
         let _ = writeln!(
             text,
-            "  {name:<18} {:>4}/{:<4} {med:>11.4} {worst:>11.4} {tmed:>12.3} {omed:>14.1}",
-            solved, solvable
+            "  {name:<18} {:>4}/{:<4} {:>11} {:>11} {:>12} {:>14}",
+            solved,
+            solvable,
+            fixed(med, 4),
+            fixed(worst, 4),
+            fixed(tmed, 3),
+            fixed(omed, 1)
         );
-        let _ = writeln!(csv, "{family},{name},{solvable},{solved},{med:.6},{worst:.6},{tmed:.4},{omed:.3}");
+        let _ = writeln!(
+            csv,
+            "{family},{name},{solvable},{solved},{},{},{},{}",
+            fixed(med, 6),
+            fixed(worst, 6),
+            fixed(tmed, 4),
+            fixed(omed, 3)
+        );
+        let failures: Vec<&String> = results.iter().filter_map(|r| r.runs[i].time.as_ref().err()).collect();
+        if let Some(first) = failures.first() {
+            failed.push(format!("  {name} failed on {} of {} maps: {first}", failures.len(), n_maps));
+        }
         if i == stig {
             if solved < solvable {
                 misses.push(format!("{family}: S-TIG solved {solved} of {solvable} solvable maps"));
@@ -157,12 +206,11 @@ pub fn group_report(family: &str, n_maps: usize, results: &[MapResult]) -> Group
             }
         }
     }
+    for line in failed {
+        let _ = writeln!(text, "{line}");
+    }
     for (other, factor, label) in [(astar, 100.0, "grid A*"), (tg, 1.0, "the tangent graph")] {
-        let mut over: Vec<f64> = results
-            .iter()
-            .filter(|r| r.runs[stig].length_ratio.is_some() && r.runs[other].length_ratio.is_some())
-            .map(|r| r.runs[other].time.as_secs_f64() / r.runs[stig].time.as_secs_f64().max(1e-9))
-            .collect();
+        let mut over = time_over_stig(results, other, stig);
         if over.is_empty() {
             misses.push(format!(
                 "{family}: no map where both S-TIG and {label} found a path: time not compared"
@@ -189,8 +237,9 @@ pub struct Report {
     pub no_rejected_path: bool,
 }
 
-/// Runs the suite on `maps` maps per family and hard family.
-pub fn run(maps: u64) -> Report {
+/// Runs the suite on `maps` maps per family and hard family, telling
+/// `progress` of each map.
+pub fn run(maps: u64, progress: &dyn Progress) -> Report {
     let t0 = Instant::now();
     let mut text = String::new();
     let mut csv = String::from(
@@ -198,8 +247,10 @@ pub fn run(maps: u64) -> Report {
     );
     let mut misses = Vec::new();
     let mut rejected_all = Vec::new();
-    for (family, files) in &groups(maps) {
-        let group = group_report(family, files.len(), &run_group(files));
+    let groups = groups(maps);
+    progress.add_total(groups.iter().map(|g| g.1.len() as u64).sum());
+    for (family, files) in &groups {
+        let group = group_report(family, files.len(), &run_group(files, progress));
         text.push_str(&group.text);
         csv.push_str(&group.csv);
         misses.extend(group.misses);
@@ -234,7 +285,7 @@ mod tests {
             .map(|k| {
                 let (ratio, ms) =
                     overrides.iter().find(|o| o.0 == *k).map_or((Some(1.0), 50), |o| (o.1, o.2));
-                Run { length_ratio: ratio, time: Duration::from_millis(ms) }
+                Run { length_ratio: ratio, time: Ok(Duration::from_millis(ms)) }
             })
             .collect();
         MapResult { solvable, runs, rejected: Vec::new() }
@@ -271,5 +322,47 @@ mod tests {
         // 50 ms is not 100 times slower than S-TIG's 1-2 ms.
         assert_eq!(report.misses.len(), 1, "{:?}", report.misses);
         assert!(report.misses[0].contains("grid A*"), "{:?}", report.misses);
+    }
+
+    /// Grid A* refuses a 5 km map (its grid exceeds the cell budget) in a
+    /// microsecond: that is a failure with its reason, not a 0.001 ms time,
+    /// and a column with nothing to take the median of is N/A, never NaN.
+    #[test]
+    fn a_refused_map_is_a_failure_not_a_time_and_empty_columns_are_na() {
+        let refused = |mut m: MapResult| {
+            m.runs[column(PlannerKind::AStar)] =
+                Run { length_ratio: None, time: Err("the 25000000-cell grid exceeds the budget".into()) };
+            m
+        };
+        let results = [refused(map(true, &[])), refused(map(true, &[]))];
+        let report = group_report("1200-on-5km", results.len(), &results);
+        assert_eq!(csv_row(&report, "astar"), ["1200-on-5km", "astar", "2", "0", "N/A", "N/A", "N/A", "N/A"]);
+        let row = report.text.lines().find(|l| l.trim_start().starts_with("astar ")).unwrap();
+        assert_eq!(row.split_whitespace().collect::<Vec<_>>(), ["astar", "0/2", "N/A", "N/A", "N/A", "N/A"]);
+        assert!(
+            report
+                .text
+                .contains("  astar failed on 2 of 2 maps: the 25000000-cell grid exceeds the budget\n"),
+            "{}",
+            report.text
+        );
+        assert!(!report.text.contains("NaN") && !report.csv.contains("NaN"), "{}", report.text);
+        assert!(
+            report.misses.iter().any(|m| m.contains("grid A*") && m.contains("not compared")),
+            "{:?}",
+            report.misses
+        );
+    }
+
+    /// The real refusal: grid A* on a map of the 5 km hard family.
+    #[test]
+    fn grid_astar_on_a_5_km_map_is_refused_with_its_reason() {
+        let file = generate_hard(HardFamily::Many, 1);
+        let scene = Scene::new(file.map.clone()).unwrap();
+        let mut rejected = Vec::new();
+        let run = run_planner(&scene, PlannerKind::AStar, &file, Some(5000.0), &mut rejected);
+        let reason = run.time.unwrap_err();
+        assert!(reason.contains("grid exceeds the budget"), "{reason}");
+        assert_eq!((run.length_ratio, rejected.len()), (None, 0));
     }
 }

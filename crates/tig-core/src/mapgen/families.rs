@@ -80,9 +80,9 @@ impl fmt::Display for Family {
     }
 }
 
-/// A family name that is not one of `short`, `large`, `sparse`, `dense`.
+/// A family name that is not one of [`Family::ALL`]'s.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown map family {0:?} (expected short, large, sparse or dense)")]
+#[error("unknown map family {0:?} (expected one of {names})", names = Family::ALL.map(Family::name).join(", "))]
 pub struct UnknownFamily(pub String);
 
 impl FromStr for Family {

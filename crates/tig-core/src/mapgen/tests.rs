@@ -255,3 +255,12 @@ fn coverage_counts_overlaps_once() {
     let half = coverage(&map(vec![disc(0, 0.0)]), 400);
     assert!((half - one / 2.0).abs() < 0.002, "{half}");
 }
+
+#[test]
+fn every_family_parses_by_its_name_and_an_unknown_name_lists_them_all() {
+    for family in Family::ALL {
+        assert_eq!(family.name().parse::<Family>(), Ok(family));
+    }
+    let e = "huge".parse::<Family>().unwrap_err().to_string();
+    assert_eq!(e, r#"unknown map family "huge" (expected one of short, large, sparse, dense, dense-large)"#);
+}

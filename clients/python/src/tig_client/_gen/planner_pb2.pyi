@@ -550,8 +550,10 @@ class EndFlightRequest(_message.Message):
     def __init__(self, flight_id: _Optional[str] = ..., request_id: _Optional[str] = ...) -> None: ...
 
 class EndFlightResponse(_message.Message):
-    __slots__ = ()
-    def __init__(self) -> None: ...
+    __slots__ = ("flight",)
+    FLIGHT_FIELD_NUMBER: _ClassVar[int]
+    flight: Flight
+    def __init__(self, flight: _Optional[_Union[Flight, _Mapping]] = ...) -> None: ...
 
 class WatchFlightRequest(_message.Message):
     __slots__ = ("flight_id", "after_seq")
