@@ -28,22 +28,31 @@ command -v grpcurl >/dev/null || fail "grpcurl is not on PATH after pip install"
 cargo build --quiet --bin tig
 tig="${CARGO_TARGET_DIR:-target}/debug/tig"
 work="$(mktemp -d)"
-"$tig" serve --store memory --addr 127.0.0.1:0 --log-format json >"$work/serve.log" 2>&1 &
-server=$!
+server=""
 cleanup() {
-    kill "$server" 2>/dev/null || true
+    [ -n "$server" ] && kill "$server" 2>/dev/null || true
     [ -n "${watcher:-}" ] && kill "$watcher" 2>/dev/null || true
     rm -rf "$work"
 }
 trap cleanup EXIT
 
-addr=""
-for _ in $(seq 100); do
-    addr="$(grep -o '"addr":"127.0.0.1:[0-9]*"' "$work/serve.log" | head -1 | cut -d'"' -f4 || true)"
-    [ -n "$addr" ] && break
-    sleep 0.1
-done
-[ -n "$addr" ] || fail "the server did not log its address: $(cat "$work/serve.log")"
+# `tig serve --addr 127.0.0.1:0 --log-format json ARGS...` logging to
+# $work/NAME.log; sets $server (its pid) and $addr (the port it logged).
+start_server() {
+    local name="$1"
+    shift
+    "$tig" serve --addr 127.0.0.1:0 --log-format json "$@" >"$work/$name.log" 2>&1 &
+    server=$!
+    addr=""
+    for _ in $(seq 100); do
+        addr="$(grep -o '"addr":"127.0.0.1:[0-9]*"' "$work/$name.log" | head -1 | cut -d'"' -f4 || true)"
+        [ -n "$addr" ] && break
+        sleep 0.1
+    done
+    [ -n "$addr" ] || fail "the $name server did not log its address: $(cat "$work/$name.log")"
+}
+
+start_server serve --store memory
 for _ in $(seq 50); do "$tig" health --addr "$addr" >/dev/null && break; sleep 0.1; done
 "$tig" health --addr "$addr" | grep -q SERVING && ok "tig health --addr $addr: SERVING" || fail "tig health --addr $addr: SERVING"
 
@@ -128,16 +137,7 @@ watcher=""
 
 # Auth: a second server with --auth jwt, a key pair and tokens from `tig token`.
 "$tig" token keygen --private "$work/jwt.key" --public "$work/jwt.pub" || fail "tig token keygen"
-"$tig" serve --addr 127.0.0.1:0 --log-format json --auth jwt --jwt-issuer https://id.test --jwt-audience tig \
-    --jwt-key "$work/jwt.pub" >"$work/serve-auth.log" 2>&1 &
-server=$!
-addr=""
-for _ in $(seq 100); do
-    addr="$(grep -o '"addr":"127.0.0.1:[0-9]*"' "$work/serve-auth.log" | head -1 | cut -d'"' -f4 || true)"
-    [ -n "$addr" ] && break
-    sleep 0.1
-done
-[ -n "$addr" ] || fail "the auth server did not log its address: $(cat "$work/serve-auth.log")"
+start_server serve-auth --store memory --auth jwt --jwt-issuer https://id.test --jwt-audience tig --jwt-key "$work/jwt.pub"
 for _ in $(seq 50); do "$tig" health --addr "$addr" >/dev/null && break; sleep 0.1; done
 read_token="$("$tig" token --key "$work/jwt.key" --issuer https://id.test --audience tig --tenant acme --scope planner.read --ttl 5m)"
 g "$addr" list >"$work/list.txt" && grep -qx tig.v1.PlannerService "$work/list.txt" \
@@ -179,15 +179,7 @@ wait "$server" || true
 
 # The README's walkthrough, as a user pastes it, against a fresh server:
 # the block under "A taste of the gRPC API" with only the address changed.
-"$tig" serve --store memory --addr 127.0.0.1:0 --log-format json >"$work/serve-readme.log" 2>&1 &
-server=$!
-addr=""
-for _ in $(seq 100); do
-    addr="$(grep -o '"addr":"127.0.0.1:[0-9]*"' "$work/serve-readme.log" | head -1 | cut -d'"' -f4 || true)"
-    [ -n "$addr" ] && break
-    sleep 0.1
-done
-[ -n "$addr" ] || fail "the walkthrough's server did not log its address: $(cat "$work/serve-readme.log")"
+start_server serve-readme --store memory
 for _ in $(seq 50); do "$tig" health --addr "$addr" >/dev/null && break; sleep 0.1; done
 awk '/^## A taste of the gRPC API/ { section = 1 }
      section && !done && /^```sh/ { inside = 1; next }

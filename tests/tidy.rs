@@ -279,8 +279,8 @@ fn the_bench_harnesses_reach_no_runtime_rpc_or_terminal_crate() {
     assert!(reached.contains("tig-core"), "the lock-file walk found tig-bench's dependencies: {reached:?}");
     // Nor a terminal crate: the command line draws the progress the
     // harnesses report through `tig_bench::Progress`.
-    let forbidden =
-        ["tokio", "tonic", "prost", "dashmap", "hyper", "h2", "tower", "mio", "tig-planner", "indicatif", "console"];
+    let runtime = ["tokio", "tonic", "prost", "dashmap", "hyper", "h2", "tower", "mio", "tig-planner"];
+    let forbidden: Vec<&str> = runtime.into_iter().chain(["indicatif", "console"]).collect();
     let found: Vec<_> = forbidden.iter().filter(|f| reached.contains(**f)).collect();
     assert!(found.is_empty(), "tig-bench runs the core only, but it reaches {found:?}");
 }
