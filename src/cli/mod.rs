@@ -19,6 +19,7 @@ pub mod health;
 pub mod loadgen;
 pub mod logging;
 pub mod plan;
+pub mod progress;
 pub mod report;
 pub mod serve;
 pub mod simulate;

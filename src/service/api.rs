@@ -679,9 +679,12 @@ impl PlannerService for Api {
             let api = self.clone();
             self.write(deadline, &tenant.clone(), &request_id, fingerprint, move |gate| async move {
                 let (flights, maps) = (api.flights.clone(), api.maps.clone());
-                let answer = || pb::EndFlightResponse {}.encode_to_vec();
-                blocking(move || flights.end(&maps, &tenant, &req.flight_id, &gate, &answer)).await?;
-                Ok(pb::EndFlightResponse {})
+                let answer = |f: &FlightSession| {
+                    pb::EndFlightResponse { flight: Some(f.view(convert::pb_flight)) }.encode_to_vec()
+                };
+                let ended =
+                    blocking(move || flights.end(&maps, &tenant, &req.flight_id, &gate, &answer)).await?;
+                Ok(pb::EndFlightResponse { flight: Some(ended.view(convert::pb_flight)) })
             })
             .await
         })

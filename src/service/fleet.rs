@@ -413,27 +413,29 @@ impl Flights {
         Ok(session)
     }
 
-    /// Ends `tenant`'s flight and forgets it; NOT_FOUND if it had already
-    /// ended. `answer` encodes the answer, for the gate's request record.
+    /// Ends `tenant`'s flight and forgets it, giving it back as it ended;
+    /// NOT_FOUND if it had already ended. `answer` encodes the answer from
+    /// the flight as of the commit (before its ENDED event), for the gate's
+    /// request record.
     pub fn end(
         &self,
         store: &Store,
         tenant: &Tenant,
         flight_id: &str,
         gate: &CommitGate,
-        answer: &dyn Fn() -> Vec<u8>,
-    ) -> Result<(), ServiceError> {
+        answer: &dyn Fn(&FlightSession) -> Vec<u8>,
+    ) -> Result<Arc<FlightSession>, ServiceError> {
         let flight = self.get(tenant, flight_id)?;
         gate.commit()?;
         let mut w = self.storage.write(tenant);
         w.end_flight(flight.id());
-        gate.record(&mut w, answer);
+        gate.record(&mut w, &|| answer(&flight));
         self.storage.commit(w)?;
         if !flight.end() {
             return Err(ServiceError::not_found("flight", flight.id()));
         }
         self.forget(store.map(tenant, flight.map_id()).ok().as_deref(), &flight);
-        Ok(())
+        Ok(flight)
     }
 
     /// Removes an ended flight from the registry and its map.
