@@ -521,3 +521,58 @@ fn backup_of_a_running_server_is_a_file_import_accepts() {
     let _ = std::fs::remove_dir_all(&target);
     let _ = std::fs::remove_file(&file);
 }
+
+/// The SVG `tig` wrote to `path`, read back.
+fn picture_at(path: &Path) -> String {
+    let doc = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(doc.starts_with("<svg ") && doc.trim_end().ends_with("</svg>"), "{doc}");
+    doc
+}
+
+#[test]
+fn plan_pictures_ring_the_turns_below_the_minimum_radius_or_the_tightest() {
+    let dir = scratch_dir("plan-svg");
+    std::fs::create_dir_all(&dir).unwrap();
+    let (free, tight) = (dir.join("free.svg"), dir.join("tight.svg"));
+    let map = example("short_a.json");
+    tig(&["plan", &map, "--json", "--svg", free.to_str().unwrap()]).expect(0, "ok");
+    let doc = picture_at(&free);
+    assert_eq!(doc.matches("<g class=\"mark\">").count(), 1, "one ring: the tightest turn");
+    // Legend text wraps, so look for the words.
+    assert!(doc.contains(">tightest turn (no minimum") && doc.contains("radius set)</text>"), "{doc}");
+    assert!(doc.contains("<title>scale bar: ") && doc.contains(">x (m)</text>"));
+    // A radius no turn of this map can meet: every turn the JSON reports is ringed.
+    let v = tig(&["plan", &map, "--json", "--min-turn-radius", "500", "--svg", tight.to_str().unwrap()])
+        .expect(0, "ok");
+    let violations = v["min_turn_radius_violations"].as_array().unwrap().len();
+    assert!(violations > 0, "{v}");
+    let doc = picture_at(&tight);
+    assert_eq!(doc.matches("<g class=\"mark\">").count(), violations);
+    assert!(doc.contains(">turn tighter than the") && doc.contains("radius 500 m</text>"), "{doc}");
+}
+
+#[test]
+fn unknown_mode_pictures_show_what_was_sensed_when_and_no_absent_things() {
+    let dir = scratch_dir("simulate-svg");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("unknown.svg");
+    let v = tig(&[
+        "simulate",
+        &example("dense_a.json"),
+        "--mode",
+        "unknown",
+        "--json",
+        "--svg",
+        out.to_str().unwrap(),
+    ])
+    .expect(0, "ok");
+    let doc = picture_at(&out);
+    assert!(v["replans"].as_array().unwrap().len() > 1, "{v}");
+    // The flown path once, the initial plan faint; no fan of corrected paths.
+    assert_eq!(doc.matches("<polyline").count(), 2, "{doc}");
+    assert!(doc.contains(">flown path</text>") && doc.contains(">initial plan</text>"));
+    assert!(doc.contains(">sensed at step 1, 0.0 s</text>"), "{doc}");
+    assert!(doc.contains(" (step 2)</title>"), "sensed obstacles carry their step");
+    assert!(!doc.contains("pop-up"), "no pop-ups in this flight, so none in the legend");
+    assert!(doc.contains(">tightest turn flown (no") && doc.contains("radius set)</text>"), "{doc}");
+}

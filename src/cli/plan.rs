@@ -5,6 +5,7 @@ use super::report::{guarded, plan_failure, read_text, write_file, Failure, Statu
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use tig_core::geometry::Point;
 use tig_core::map::{Clearance, MapFile};
 use tig_core::pipeline::{plan_path, PlannedPath};
 use tig_core::planner::{Budget, Planner, PlannerKind, STig, STigParams};
@@ -106,7 +107,10 @@ fn plan(args: &PlanArgs) -> Result<(), Failure> {
     }
     let result = plan_path(&scene, planner.as_ref(), file.start, file.goal, smoothing.as_ref(), &budget);
     if let Some(out) = &args.svg {
-        write_file(out, &picture(&file, &params, result.as_ref().ok()))?;
+        write_file(
+            out,
+            &picture(&file, &params, result.as_ref().ok(), smoothing.and_then(|s| s.min_turn_radius_m)),
+        )?;
     }
     let path = result.map_err(|e| plan_failure(&e))?;
     if args.json {
@@ -199,7 +203,12 @@ fn print_text(path: &PlannedPath) {
     }
 }
 
-fn picture(file: &MapFile, params: &STigParams, path: Option<&PlannedPath>) -> String {
+fn picture(
+    file: &MapFile,
+    params: &STigParams,
+    path: Option<&PlannedPath>,
+    min_radius_m: Option<f64>,
+) -> String {
     let mut svg = Svg::new(file.map.bounds);
     svg.obstacles(&file.map, Some(params.virtual_margin_m));
     if let Some(path) = path {
@@ -208,6 +217,7 @@ fn picture(file: &MapFile, params: &STigParams, path: Option<&PlannedPath>) -> S
         if path.smoothed.is_some() {
             svg.polyline(path.flyable(), Style::SMOOTHED, "smoothed path");
         }
+        mark_turns(&mut svg, path, min_radius_m);
         let m = path.smooth.as_ref().unwrap_or(&path.raw);
         svg.legend_line(&format!(
             "{}: length {:.1} m, smoothed {:.1} m",
@@ -231,4 +241,43 @@ fn picture(file: &MapFile, params: &STigParams, path: Option<&PlannedPath>) -> S
     }
     svg.endpoints(file.start, file.goal);
     svg.finish()
+}
+
+/// Rings the turns tighter than `--min-turn-radius`, or, without one, the
+/// tightest turn. The smoother reports each turn's exact smallest radius,
+/// where it is and whether it meets the minimum; an unsmoothed path turns on
+/// the spot (radius 0) at every corner.
+fn mark_turns(svg: &mut Svg, path: &PlannedPath, min_radius_m: Option<f64>) {
+    let turns: Vec<(Point, f64, bool)> = match &path.smoothed {
+        Some(s) => s
+            .turns
+            .iter()
+            .filter(|t| t.turn_rad > 0.0)
+            .map(|t| (t.tightest_point, t.min_radius_m, t.meets_min_radius))
+            .collect(),
+        None => path
+            .waypoints
+            .windows(3)
+            .filter(|w| tig_core::metrics::turning(w) > 0.0)
+            .map(|w| (w[1], 0.0, min_radius_m.is_none()))
+            .collect(),
+    };
+    match min_radius_m {
+        Some(r_min) => {
+            let label = format!("turn tighter than the minimum radius {r_min} m");
+            let too_tight: Vec<_> = turns.iter().filter(|(_, _, meets)| !meets).collect();
+            for (at, r, _) in &too_tight {
+                svg.mark(*at, &format!("r = {r:.1} m"), Style::TURN_MARK, &label);
+            }
+            if too_tight.is_empty() {
+                svg.legend_line(&format!("every turn meets the minimum turn radius {r_min} m"));
+            }
+        }
+        None => {
+            if let Some((at, r, _)) = turns.iter().min_by(|a, b| a.1.total_cmp(&b.1)) {
+                let label = "tightest turn (no minimum turn radius set)";
+                svg.mark(*at, &format!("r = {r:.1} m"), Style::TURN_MARK, label);
+            }
+        }
+    }
 }

@@ -3,12 +3,15 @@
 use super::points_json;
 use super::report::{add_wall, guarded, is_stdin, read_text, write_file, Failure, Status};
 use serde_json::json;
+use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tig_core::dynamic::{
     parse_popups_json, simulate, FlightError, Mode, Outcome, Popup, SimError, SimParams, SimResult,
 };
-use tig_core::map::{Clearance, MapFile, Obstacle};
+use tig_core::geometry::Point;
+use tig_core::map::{Clearance, Map, MapFile, Obstacle, ObstacleId};
+use tig_core::metrics::tightest_turn;
 use tig_core::scene::Scene;
 use tig_core::smoothing::SmoothParams;
 use tig_core::svg::{Style, Svg};
@@ -191,23 +194,61 @@ fn result_json(outcome: &str, status: Status, r: &SimResult) -> serde_json::Valu
     v
 }
 
+/// Radius estimates on the flown path look this far either side of a
+/// point, metres: a few of the smoother's 1 m chords.
+const TURN_WINDOW_M: f64 = 3.0;
+
 fn picture(file: &MapFile, popups: &[Popup], params: &SimParams, r: &SimResult) -> String {
     let mut svg = Svg::new(file.map.bounds);
-    svg.obstacles(&file.map, None);
+    // Each sensed obstacle is numbered by the sensing event that found it.
+    let step_of: HashMap<&ObstacleId, usize> =
+        r.sensed.iter().enumerate().flat_map(|(k, s)| s.obstacles.iter().map(move |id| (id, k))).collect();
+    let n_steps = r.sensed.len();
+    let (sensed, unsensed): (Vec<&Obstacle>, Vec<&Obstacle>) =
+        file.map.obstacles.iter().partition(|o| step_of.contains_key(&o.id));
+    let grey = Map { obstacles: unsensed.into_iter().cloned().collect(), ..file.map.clone() };
+    let grey_label =
+        if params.mode == Mode::Unknown { "obstacle never sensed" } else { "obstacle known at take-off" };
+    svg.obstacles_labelled(&grey, None, grey_label);
     let appeared: Vec<Obstacle> =
         popups.iter().filter(|p| r.appeared.contains(&p.obstacle.id)).map(|p| p.obstacle.clone()).collect();
+    let numbered: Vec<(&Obstacle, usize)> =
+        sensed.into_iter().chain(&appeared).filter_map(|o| step_of.get(&o.id).map(|k| (o, *k))).collect();
+    let when = |k: usize| format!("sensed at step {}, {:.1} s", k + 1, r.sensed[k].time_s);
+    let (first, last) = match n_steps {
+        0 => (String::new(), String::new()),
+        n => (when(0), when(n - 1)),
+    };
+    svg.numbered_obstacles(&numbered, n_steps, file.map.safety_margin, &first, &last);
+    // Pop-ups stay orange over their sensing colour; their numbers show.
     svg.highlight_obstacles(&appeared, file.map.safety_margin, Style::POPUP, "pop-up obstacle");
-    svg.polyline(&r.initial_path, Style::INITIAL, "initial path");
-    for (i, e) in r.replans.iter().enumerate() {
-        svg.polyline(&e.corrected, Style::CORRECTED, if i == 0 { "corrected path" } else { "" });
+    if let Some(s) = r.sensed.first() {
         svg.circle(
-            e.position,
+            s.position,
             params.sensor_range_m,
             Style::SENSOR,
-            if i == 0 { "sensor range at replan" } else { "" },
+            &format!("sensor range {} m", params.sensor_range_m),
         );
     }
-    svg.polyline(&r.trajectory, Style::TRAJECTORY, "flown trajectory");
+    svg.polyline(&r.initial_path, Style::INITIAL, "initial plan");
+    // The flown path shows every plan that was followed; only a flight that
+    // stopped short has a plan left to show.
+    if r.outcome != Outcome::Reached {
+        if let Some(e) = r.replans.last() {
+            svg.polyline(&e.corrected, Style::CORRECTED, "last plan");
+        }
+    }
+    svg.polyline(&r.trajectory, Style::TRAJECTORY, "flown path");
+    let dots: Vec<(Point, usize)> = r.sensed.iter().enumerate().map(|(k, s)| (s.position, k)).collect();
+    svg.numbered_dots(&dots, n_steps, "where each was sensed");
+    if let Some(t) = tightest_turn(&r.trajectory, TURN_WINDOW_M) {
+        svg.mark(
+            t.at,
+            &format!("r ≈ {:.1} m", t.radius_m),
+            Style::TURN_MARK,
+            "tightest turn flown (no minimum turn radius set)",
+        );
+    }
     svg.endpoints(file.start, file.goal);
     svg.legend_line(&format!(
         "flown {:.1} m, turning {:.2} rad, {} replans",

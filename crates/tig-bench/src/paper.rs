@@ -29,6 +29,7 @@ use tig_core::dynamic::{
 use tig_core::geometry::Point;
 use tig_core::map::MapFile;
 use tig_core::mapgen::{generate, Family};
+use tig_core::metrics::tightest_turn;
 use tig_core::pipeline::{plan_path, PlanFailure};
 use tig_core::planner::{AStar, Apf, Appatt, Budget, Planner, PlannerKind, STig};
 use tig_core::scene::Scene;
@@ -226,28 +227,50 @@ pub fn run_dynamic_case(
     Ok((file, popups.into_iter().map(|p| p.obstacle).collect(), cells))
 }
 
-/// The SVG of one case: its obstacles, pop-ups and every planner's path.
+/// The SVG of one case: its obstacles, pop-ups and every planner's path in
+/// the planner's own colour, each path's tightest turn ringed (the paths
+/// are raw planner output or flown trajectories; no minimum turning radius
+/// is asked of them).
 pub fn svg_case(file: &MapFile, popups: &[tig_core::map::Obstacle], cells: &[Cell], title: &str) -> String {
     let mut svg = Svg::new(file.map.bounds);
     svg.title(title);
     svg.obstacles(&file.map, None);
-    if !popups.is_empty() {
-        svg.highlight_obstacles(popups, file.map.safety_margin, Style::POPUP, "pop-up");
-    }
-    for (i, c) in cells.iter().enumerate() {
+    svg.highlight_obstacles(popups, file.map.safety_margin, Style::POPUP, "pop-up");
+    // A raw path's corners are sharp; this window only separates them from
+    // the chords of a flown (smoothed) trajectory.
+    let window_m = 3.0;
+    let mut rings = Vec::new();
+    for c in cells {
         match &c.path {
             Some(p) => {
-                svg.polyline(p, Style::series(i), c.planner);
-                svg.legend_line(&format!(
-                    "{}: {:.1} m, {:.2} ms, turning {:.2} rad",
-                    c.planner,
-                    c.length_m,
-                    c.time.as_secs_f64() * 1e3,
-                    c.turning_rad
-                ));
+                let style = Style::planner(c.planner);
+                svg.polyline(
+                    p,
+                    style,
+                    &format!(
+                        "{}: {:.1} m, {:.2} ms, turning {:.2} rad",
+                        c.planner,
+                        c.length_m,
+                        c.time.as_secs_f64() * 1e3,
+                        c.turning_rad
+                    ),
+                );
+                if let Some(t) = tightest_turn(p, window_m) {
+                    let note = match t.corner {
+                        true => {
+                            format!("{}: sharpest corner, {:.0} degrees", c.planner, t.turn_rad.to_degrees())
+                        }
+                        false => format!("{}: tightest turn, r = {:.1} m", c.planner, t.radius_m),
+                    };
+                    rings.push((t.at, note, style.with_width(1.2)));
+                }
             }
             None => svg.legend_line(&format!("{}: N/A ({})", c.planner, c.reason.as_deref().unwrap_or(""))),
         }
+    }
+    // After the paths, so that the legend lists the paths first.
+    for (at, note, style) in &rings {
+        svg.ring(*at, note, *style, "ring: each path's tightest turn (no minimum turn radius set)");
     }
     svg.endpoints(file.start, file.goal);
     svg.finish()

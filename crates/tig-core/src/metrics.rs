@@ -336,6 +336,92 @@ impl PathMetrics {
     }
 }
 
+/// Where a polyline turns tightest, from [`tightest_turn`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TightestTurn {
+    /// The vertex.
+    pub at: Point,
+    /// The radius of curvature there, metres: 0 at a sharp corner, else the
+    /// radius of the circle through the vertex and the points the window's
+    /// length before and after it along the path.
+    pub radius_m: f64,
+    /// The heading change at the vertex, radians in `[0, pi]`.
+    pub turn_rad: f64,
+    /// Whether the vertex is a sharp corner: both its segments are at least
+    /// the window long, so the path as drawn has radius 0 there (a polyline
+    /// sampled from a curve has shorter chords).
+    pub corner: bool,
+}
+
+/// The vertex where `path` turns tightest: the smallest [`TightestTurn::radius_m`],
+/// and among sharp corners the largest heading change. `None` for a path
+/// without a turn (fewer than three distinct points, or straight).
+///
+/// A flown path is a polyline, which has no curvature of its own; the
+/// radius at a vertex is estimated over `window_m` metres on either side
+/// (clamped to the path's ends): exact on a sampled circle, and on a
+/// sampled smooth curve its radius of curvature to within the sampling once
+/// the window spans a few chords. A window of 0 or less, or not finite,
+/// counts every vertex as a corner.
+pub fn tightest_turn(path: &[Point], window_m: f64) -> Option<TightestTurn> {
+    let mut pts: Vec<Point> = Vec::with_capacity(path.len());
+    for p in path {
+        if pts.last() != Some(p) {
+            pts.push(*p);
+        }
+    }
+    let window = if window_m.is_finite() { window_m.max(0.0) } else { 0.0 };
+    let mut arc = Vec::with_capacity(pts.len());
+    let mut s = 0.0;
+    for (i, p) in pts.iter().enumerate() {
+        if i > 0 {
+            s += (p - pts[i - 1]).norm();
+        }
+        arc.push(s);
+    }
+    let at_arc = |s: f64| -> Point {
+        let s = s.clamp(0.0, arc[arc.len() - 1]);
+        let j = arc.partition_point(|a| *a < s).clamp(1, arc.len() - 1);
+        let len = arc[j] - arc[j - 1];
+        let t = if len > 0.0 { (s - arc[j - 1]) / len } else { 1.0 };
+        pts[j - 1] + (pts[j] - pts[j - 1]) * t
+    };
+    let mut best: Option<TightestTurn> = None;
+    for i in 1..pts.len().saturating_sub(1) {
+        let (d1, d2) = (pts[i] - pts[i - 1], pts[i + 1] - pts[i]);
+        let turn_rad = cross(&d1, &d2).atan2(d1.dot(&d2)).abs();
+        if turn_rad == 0.0 {
+            continue;
+        }
+        let corner = window == 0.0 || (d1.norm() >= window && d2.norm() >= window);
+        let radius_m = if corner {
+            0.0
+        } else {
+            let (a, c) = (at_arc(arc[i] - window), at_arc(arc[i] + window));
+            circumradius(&a, &pts[i], &c)
+        };
+        let turn = TightestTurn { at: pts[i], radius_m, turn_rad, corner };
+        let tighter = match &best {
+            None => true,
+            Some(b) => radius_m < b.radius_m || (radius_m == b.radius_m && turn_rad > b.turn_rad),
+        };
+        if tighter {
+            best = Some(turn);
+        }
+    }
+    best
+}
+
+/// The radius of the circle through three points; infinite when they are
+/// collinear.
+fn circumradius(a: &Point, b: &Point, c: &Point) -> f64 {
+    let area2 = cross(&(b - a), &(c - a)).abs();
+    if area2 == 0.0 {
+        return f64::INFINITY;
+    }
+    (b - a).norm() * (c - b).norm() * (a - c).norm() / (2.0 * area2)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -584,5 +670,54 @@ mod tests {
                 prop_assert!(got >= -1e-9);
             }
         }
+    }
+
+    #[test]
+    fn the_tightest_turn_of_a_sampled_circle_is_its_radius() {
+        // A quarter circle of radius 20 m sampled every ~1 m between two
+        // straight legs.
+        let mut path = vec![Point::new(-50.0, 20.0)];
+        path.extend((0..=31).map(|i| {
+            let a = std::f64::consts::FRAC_PI_2 * (1.0 - i as f64 / 31.0);
+            Point::new(20.0 * a.cos(), 20.0 * a.sin())
+        }));
+        path.push(Point::new(20.0, -50.0));
+        let t = tightest_turn(&path, 3.0).unwrap();
+        assert!(!t.corner);
+        assert!((t.radius_m - 20.0).abs() < 0.5, "{t:?}");
+        // A tighter bend of 5 m later on wins.
+        path.extend((1..=8).map(|i| {
+            let a = std::f64::consts::PI * i as f64 / 8.0;
+            Point::new(25.0 - 5.0 * a.cos(), -50.0 - 5.0 * a.sin())
+        }));
+        let t = tightest_turn(&path, 2.0).unwrap();
+        assert!(t.radius_m > 4.5 && t.radius_m < 5.5, "{t:?}");
+        assert!(t.at.x > 20.0 && t.at.y < -50.0);
+    }
+
+    #[test]
+    fn the_sharpest_corner_of_a_polyline_is_its_tightest_turn() {
+        let path = [
+            Point::new(0.0, 0.0),
+            Point::new(10.0, 0.0),
+            Point::new(10.0, 0.0),
+            Point::new(20.0, 5.0),
+            Point::new(20.0, 15.0),
+            Point::new(30.0, 15.0),
+        ];
+        let t = tightest_turn(&path, 1.0).unwrap();
+        assert!(t.corner && t.radius_m == 0.0);
+        assert_eq!(t.at, Point::new(20.0, 15.0), "the right angle beats 63 and 27 degrees");
+        assert!((t.turn_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert_eq!(tightest_turn(&path[..2], 1.0), None);
+        assert_eq!(
+            tightest_turn(&[Point::new(0.0, 0.0), Point::new(1.0, 1.0), Point::new(2.0, 2.0)], 1.0),
+            None
+        );
+        assert_eq!(tightest_turn(&[], 1.0), None);
+        // A window longer than every segment estimates instead.
+        let t = tightest_turn(&path, 100.0).unwrap();
+        assert!(!t.corner && t.radius_m > 0.0 && t.radius_m.is_finite());
+        assert!(tightest_turn(&path, f64::NAN).unwrap().corner);
     }
 }

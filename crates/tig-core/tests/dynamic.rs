@@ -97,6 +97,44 @@ fn unknown_mode_escapes_the_u_trap_and_reports_the_walled_goal() {
 }
 
 #[test]
+fn the_simulator_records_what_was_sensed_when() {
+    let params = SimParams { mode: Mode::Unknown, ..SimParams::default() };
+    let file = example("dense_a");
+    let r = simulate(&file, &[], &params).unwrap();
+    assert_eq!(r.outcome, Outcome::Reached);
+    assert!(r.sensed.len() >= 2, "a dense unknown map is sensed step by step: {:?}", r.sensed);
+    let mut seen = std::collections::HashSet::new();
+    for (k, s) in r.sensed.iter().enumerate() {
+        assert!(!s.obstacles.is_empty());
+        assert!(k == 0 || s.time_s > r.sensed[k - 1].time_s, "one event per step, in time order");
+        assert!(r.trajectory.contains(&s.position), "sensed where the vehicle was");
+        for id in &s.obstacles {
+            assert!(seen.insert(id.clone()), "{id} sensed twice");
+            let o = file.map.obstacles.iter().find(|o| &o.id == id).expect("a map obstacle");
+            assert!(params.sensor().in_range(o, file.map.safety_margin, &s.position), "{id} out of range");
+        }
+    }
+    // Every replan is caused by something sensed at or before it.
+    for e in &r.replans {
+        for id in &e.blocked_by {
+            let when = r.sensed.iter().find(|s| s.obstacles.contains(id)).map(|s| s.time_s);
+            assert!(
+                when.is_some_and(|t| t <= e.time_s),
+                "{id} blocked a replan at {} s before it was sensed",
+                e.time_s
+            );
+        }
+    }
+    // In partial mode the map is known at take-off: only pop-ups are sensed.
+    let params = SimParams { mode: Mode::Partial, ..SimParams::default() };
+    let popups = popups_across_path(&file, params.sensor_range_m, 3);
+    let r = simulate(&file, &popups, &params).unwrap();
+    let popup_ids: Vec<&ObstacleId> = popups.iter().map(|p| &p.obstacle.id).collect();
+    assert!(!r.sensed.is_empty());
+    assert!(r.sensed.iter().flat_map(|s| &s.obstacles).all(|id| popup_ids.contains(&id)), "{:?}", r.sensed);
+}
+
+#[test]
 fn a_popup_on_top_of_the_vehicle_is_reported_not_hidden() {
     let file = example("short_a");
     let popup = Popup {

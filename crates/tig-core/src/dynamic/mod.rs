@@ -17,4 +17,4 @@ pub use baseline::{fly_with_planner, BaselineFlight};
 pub use flight::{Flight, FlightError, FlightParams, ObstacleChange, Replaced, Replan, ReplanKind, Update};
 pub use knowledge::{Mode, Sensor};
 pub use popups::{parse_popups_json, popups_across_path};
-pub use simulate::{simulate, Outcome, Popup, ReplanEvent, SimError, SimParams, SimResult, Trigger};
+pub use simulate::{simulate, Outcome, Popup, ReplanEvent, Sensing, SimError, SimParams, SimResult, Trigger};

@@ -114,6 +114,18 @@ pub struct ReplanEvent {
     pub corrected: Vec<Point>,
 }
 
+/// What the vehicle learnt at one step of the flight: the obstacles it
+/// sensed there for the first time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sensing {
+    pub time_s: f64,
+    /// Where the vehicle was.
+    pub position: Point,
+    /// The newly sensed obstacles, in the world's order (the map's, then
+    /// the pop-ups in the order they appeared).
+    pub obstacles: Vec<ObstacleId>,
+}
+
 #[derive(Debug, Clone)]
 pub struct SimResult {
     pub outcome: Outcome,
@@ -124,6 +136,9 @@ pub struct SimResult {
     pub replans: Vec<ReplanEvent>,
     /// Pop-ups that appeared, in order.
     pub appeared: Vec<ObstacleId>,
+    /// Every step at which the vehicle sensed an obstacle it had not known,
+    /// in time order; obstacles known at take-off are not in it.
+    pub sensed: Vec<Sensing>,
     pub flown_length_m: f64,
     pub turning_rad: f64,
     pub time_s: f64,
@@ -171,6 +186,7 @@ pub fn simulate(file: &MapFile, popups: &[Popup], params: &SimParams) -> Result<
         appeared: Vec::new(),
         known: flight.scene().map().obstacles.iter().map(|o| o.id.clone()).collect(),
         replans: Vec::new(),
+        sensed: Vec::new(),
         trajectory: vec![file.start],
         t: 0.0,
     };
@@ -186,6 +202,7 @@ pub fn simulate(file: &MapFile, popups: &[Popup], params: &SimParams) -> Result<
         initial_path,
         replans: sim.replans,
         appeared: sim.appeared,
+        sensed: sim.sensed,
         time_s: sim.t,
     })
 }
@@ -200,6 +217,7 @@ struct Sim<'a> {
     appeared: Vec<ObstacleId>,
     known: HashSet<ObstacleId>,
     replans: Vec<ReplanEvent>,
+    sensed: Vec<Sensing>,
     trajectory: Vec<Point>,
     t: f64,
 }
@@ -289,13 +307,20 @@ impl Sim<'_> {
     }
 
     /// Newly sensed obstacles: every existing obstacle in sensor range
-    /// ([`Sensor::sense_new`]) that the flight does not know yet.
+    /// ([`Sensor::sense_new`]) that the flight does not know yet, recorded
+    /// in `sensed`.
     fn sense(&mut self, pos: &Point) -> Vec<ObstacleChange> {
         let sensed = self.params.sensor().sense_new(&self.world, pos, &mut self.known);
-        sensed
-            .into_iter()
-            .map(|idx| ObstacleChange::Upsert(self.world.map().obstacles[idx].clone()))
-            .collect()
+        if sensed.is_empty() {
+            return Vec::new();
+        }
+        let obstacles: Vec<&Obstacle> = sensed.iter().map(|&idx| &self.world.map().obstacles[idx]).collect();
+        self.sensed.push(Sensing {
+            time_s: self.t,
+            position: *pos,
+            obstacles: obstacles.iter().map(|o| o.id.clone()).collect(),
+        });
+        obstacles.into_iter().map(|o| ObstacleChange::Upsert(o.clone())).collect()
     }
 }
 

@@ -88,6 +88,11 @@ impl QuadBezier {
         speed.powi(3) / k
     }
 
+    /// Where the curve is tightest: the point of [`QuadBezier::min_radius_m`].
+    pub fn tightest_point(&self) -> Point {
+        self.eval(self.slowest_t())
+    }
+
     /// The parameter in `[0, 1]` where the speed `|B'(t)|` is smallest.
     fn slowest_t(&self) -> f64 {
         let dd = self.second_derivative();

@@ -118,6 +118,9 @@ pub struct TurnReport {
     /// The smallest radius of curvature of the turn as flown, metres: of the
     /// curve, or 0 for a kept sharp corner (infinite if it is straight).
     pub min_radius_m: f64,
+    /// Where the turn is tightest: the curve's point of `min_radius_m`, or
+    /// the waypoint for a kept sharp corner.
+    pub tightest_point: Point,
     /// Whether `min_radius_m` reaches the requested minimum turning radius
     /// (always true without one).
     pub meets_min_radius: bool,

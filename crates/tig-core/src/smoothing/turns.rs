@@ -98,6 +98,7 @@ impl TurnsBuilder {
             None => 0.0,
         };
         let meets_min_radius = radius.is_none_or(|r| min_radius_m >= r * (1.0 - RADIUS_REL_TOL));
+        let tightest_point = curve.map_or(raw.pts[k + 1].1, |c| c.tightest_point());
         self.reports.push(TurnReport {
             waypoint_idx: raw.pts[k + 1].0,
             cut_m: cut,
@@ -105,6 +106,7 @@ impl TurnsBuilder {
             required_cut_m: turn.required_cut,
             turn_rad: turn.turn_rad,
             min_radius_m,
+            tightest_point,
             meets_min_radius,
         });
         self.curves.push(curve);
