@@ -13,10 +13,14 @@
 //! which is a measurement, not a check: the verifier decides every path.
 //! Obstacles whose multi-shape cover did not fit within the overshoot (and
 //! have the single cover, [`tig_core::geometry::offset::Cover::fitted`])
-//! are counted as `unfitted`.
+//! are counted as `unfitted`. `cover ms` is the median time per map to
+//! build every obstacle's cover ([`tig_core::geometry::offset::cover`]),
+//! which `Scene::new` does once per map under `offset`.
 
 use crate::stats::median;
 use std::fmt::Write as _;
+use std::time::Instant;
+use tig_core::geometry::offset::cover;
 use tig_core::geometry::{Ellipse, Point};
 use tig_core::map::{Clearance, MapFile};
 use tig_core::pipeline::plan_path;
@@ -46,6 +50,8 @@ pub struct FamilyCost {
     /// cover fitted, and the most shapes one obstacle has.
     pub unfitted: usize,
     pub max_shapes: usize,
+    /// Median over the maps of the time to build all covers of one map, ms.
+    pub cover_ms: f64,
 }
 
 /// Smallest sampled distance from the boundary of `p` to `q` (negative when
@@ -125,6 +131,16 @@ fn closures(file: &MapFile) -> (usize, usize, f64, usize, usize) {
     (closed, defects, widest, scene.unfitted_obstacles(), most)
 }
 
+/// The time to build the covers of every obstacle of `file`, ms.
+fn cover_ms(file: &MapFile) -> f64 {
+    let r = file.map.safety_margin;
+    let t = Instant::now();
+    let shapes: usize = file.map.obstacles.iter().map(|o| cover(&o.ellipse(), r).shapes.len()).sum();
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    std::hint::black_box(shapes);
+    ms
+}
+
 /// The comparison on `files` (one family).
 pub fn family_cost(family: &str, files: &[MapFile]) -> FamilyCost {
     let stig = STig::default();
@@ -132,8 +148,9 @@ pub fn family_cost(family: &str, files: &[MapFile]) -> FamilyCost {
     let (mut solved_eq1, mut solved_offset) = (0, 0);
     let (mut min_eq1, mut min_offset) = (f64::INFINITY, f64::INFINITY);
     let (mut closed, mut defects, mut widest, mut widest_map) = (0, 0, 0.0f64, String::new());
-    let (mut unfitted, mut max_shapes) = (0, 0);
+    let (mut unfitted, mut max_shapes, mut cover_times) = (0, 0, Vec::new());
     for file in files {
+        cover_times.push(cover_ms(file));
         let r = file.map.safety_margin.max(f64::MIN_POSITIVE);
         let plan = |clearance| {
             let mut map = file.map.clone();
@@ -178,6 +195,7 @@ pub fn family_cost(family: &str, files: &[MapFile]) -> FamilyCost {
         widest_map,
         unfitted,
         max_shapes,
+        cover_ms: median(&mut cover_times),
     }
 }
 
@@ -190,7 +208,7 @@ pub fn run(maps: u64) -> (Vec<FamilyCost>, String) {
     let mut text = String::new();
     let _ = writeln!(
         text,
-        "{:<14} {:>4} {:>7} {:>7} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9} {:>8} {:>6}  widest on",
+        "{:<14} {:>4} {:>7} {:>7} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9} {:>8} {:>6} {:>8}  widest on",
         "family",
         "maps",
         "ok eq1",
@@ -203,12 +221,13 @@ pub fn run(maps: u64) -> (Vec<FamilyCost>, String) {
         "defects",
         "widest m",
         "unfitted",
-        "shapes"
+        "shapes",
+        "cover ms"
     );
     for c in &rows {
         let _ = writeln!(
             text,
-            "{:<14} {:>4} {:>7} {:>7} {:>8.4} {:>8.3} {:>9.4} {:>9.4} {:>6} {:>7} {:>9.3} {:>8} {:>6}  {}",
+            "{:<14} {:>4} {:>7} {:>7} {:>8.4} {:>8.3} {:>9.4} {:>9.4} {:>6} {:>7} {:>9.3} {:>8} {:>6} {:>8.1}  {}",
             c.family,
             c.maps,
             c.solved_eq1,
@@ -222,6 +241,7 @@ pub fn run(maps: u64) -> (Vec<FamilyCost>, String) {
             c.widest_m,
             c.unfitted,
             c.max_shapes,
+            c.cover_ms,
             c.widest_map
         );
     }
