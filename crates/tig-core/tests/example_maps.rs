@@ -180,9 +180,10 @@ fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
 
 /// Under the offset model, a generated map of every family of `tig bench
 /// suite` (the paper's and the hard ones, one seed each) gets raw and
-/// smoothed paths at least the margin from every real obstacle. (Fat
-/// elongated obstacles of the random families may keep the single cover,
-/// `Scene::unfitted_obstacles`; that costs corridors, never clearance.)
+/// smoothed paths at least the margin from every real obstacle, and every
+/// obstacle's cover fits within the overshoot (fat elongated ones too:
+/// none keeps the single cover, `Scene::unfitted_obstacles`, which would
+/// close corridors beside it).
 #[test]
 fn generated_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
     use tig_core::mapgen::{generate, generate_hard, Family, HardFamily};
@@ -193,6 +194,10 @@ fn generated_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
         .collect();
     for file in files {
         let name = file.map.name.clone();
+        let mut map = file.map.clone();
+        map.clearance = tig_core::map::Clearance::Offset;
+        let unfitted = Scene::new(map).expect("generated maps are valid").unfitted_obstacles();
+        assert_eq!(unfitted, 0, "{name}: {unfitted} obstacles keep the single cover");
         assert!(offset_keeps_the_margin(&name, file), "{name} has no path under offset");
     }
 }

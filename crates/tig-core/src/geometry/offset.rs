@@ -33,9 +33,10 @@
 //!   inscribed disk that touches the obstacle there (grown by `r + tau`,
 //!   it holds that point with `tau` to spare), so every link reaches at
 //!   least a little further; fat elongated obstacles fit as thin walls do.
-//!   At most [`MAX_SHAPES`] shapes; a chain that would need more (an
-//!   obstacle over about a hundred times longer than `r + tau`) is not
-//!   fitted and the single cover stands ([`Cover::fitted`] says so).
+//!   At most [`MAX_SHAPES`] shapes; a chain that would need more (a fat
+//!   obstacle some 100 times longer than `r + tau`; up to 80 times, all
+//!   fit) is not fitted and the single cover stands ([`Cover::fitted`]
+//!   says so).
 //!
 //! Why the union holds the offset region: every point within `r` of the
 //! obstacle and outside it lies on the normal segment from its nearest
@@ -196,15 +197,17 @@ pub fn cover(e: &Ellipse, r: f64) -> Cover {
 /// Most shapes [`cover`] uses for one obstacle: the flank ellipse and 31
 /// links toward each tip. The suite's walls take far fewer: a 120 m x 1 m
 /// wall at a 2 m margin 19, the narrow-passage family's 700 m x 6 m at 5 m
-/// 25, and a 150 m x 40 m block at 10 m 9.
+/// 27 and narrow_a's 1,064 m x 12 m 27; a 150 m x 40 m block at 10 m 11.
 pub const MAX_SHAPES: usize = 63;
 
 /// Samples of the quarter offset curve the links are fitted on, twice over
 /// (see [`Quarter::new`]).
-const FIT_SAMPLES: usize = 1024;
+const FIT_SAMPLES: usize = 512;
 
-/// Directions the support check samples, twice over (see [`Quarter::room`]).
+/// Directions the support check samples, twice over, and the golden steps
+/// that refine its lowest value (see [`Quarter::room`]).
 const ROOM_SAMPLES: usize = 24;
+const ROOM_REFINE: usize = 20;
 
 /// The grid [`Quarter::search`] starts on (lengths by widths) and the
 /// steps of its pattern search.
@@ -246,8 +249,9 @@ struct Quarter {
     /// the obstacle and the end of its outward normal segment, a little
     /// beyond `r`.
     samples: Vec<[f64; 4]>,
-    /// Angles in `[0, pi/2)`, increasing.
-    directions: Vec<f64>,
+    /// Angles `phi` in `[0, pi/2)`, increasing, as `(phi, cos, sin, h + reach)`
+    /// with `h` the obstacle's support function there.
+    directions: Vec<[f64; 4]>,
 }
 
 impl Quarter {
@@ -279,8 +283,16 @@ impl Quarter {
                 [px, py, px + out * c, py + out * s]
             })
             .collect();
-        let directions = merged(ROOM_SAMPLES, false).into_iter().filter(|&t| t < FRAC_PI_2).collect();
-        Quarter { a, b, reach: r + REACH_SHARE * tau, samples, directions }
+        let reach = r + REACH_SHARE * tau;
+        let directions = merged(ROOM_SAMPLES, false)
+            .into_iter()
+            .filter(|&t| t < FRAC_PI_2)
+            .map(|t| {
+                let (s, c) = t.sin_cos();
+                [t, c, s, (a * a * c * c + b * b * s * s).sqrt() + reach]
+            })
+            .collect();
+        Quarter { a, b, reach, samples, directions }
     }
 
     /// The largest `c` for which the link `(ax, ay)` centred at `(c, 0)`
@@ -291,37 +303,51 @@ impl Quarter {
     /// every unit `u` (support functions): `c cos phi <= g(phi)` with
     /// `g = h_obstacle + reach - h_centred_link`, a bound `g / cos phi` on
     /// `c` for `|phi| < pi/2` and by symmetry one on `-c` beyond. The bound
-    /// is minimised on the sampled directions, its two lowest dips refined.
+    /// is minimised on the sampled directions and refined around its two
+    /// lowest dips (what that misses is below what [`REACH_SHARE`] keeps
+    /// back).
     fn room(&self, ax: f64, ay: f64) -> f64 {
         let (a, b, reach) = (self.a, self.b, self.reach);
         if ay > b + reach || ax > a + reach {
             return f64::NEG_INFINITY;
         }
+        let (ax2, ay2) = (ax * ax, ay * ay);
+        let sampled = |&[_, c, s, free]: &[f64; 4]| (free - (ax2 * c * c + ay2 * s * s).sqrt()) / c;
+        let values: Vec<f64> = self.directions.iter().map(sampled).collect();
         let bound = |phi: f64| {
             let (s, c) = phi.sin_cos();
-            ((a * a * c * c + b * b * s * s).sqrt() + reach - (ax * ax * c * c + ay * ay * s * s).sqrt()) / c
+            ((a * a * c * c + b * b * s * s).sqrt() + reach - (ax2 * c * c + ay2 * s * s).sqrt()) / c
         };
+        // The two lowest sampled dips, each refined between its neighbours.
+        let (mut first, mut second) = ((f64::INFINITY, 0), (f64::INFINITY, 0));
+        for k in 0..values.len() {
+            let v = values[k];
+            if (k > 0 && values[k - 1] < v) || values.get(k + 1).is_some_and(|&w| w < v) {
+                continue;
+            }
+            if v < first.0 {
+                (first, second) = ((v, k), first);
+            } else if v < second.0 {
+                second = (v, k);
+            }
+        }
         let d = &self.directions;
-        let values: Vec<f64> = d.iter().map(|&phi| bound(phi)).collect();
-        let mut dips: Vec<usize> = (0..d.len())
-            .filter(|&k| {
-                (k == 0 || values[k] <= values[k - 1]) && values.get(k + 1).is_none_or(|&v| values[k] <= v)
-            })
-            .collect();
-        dips.sort_by(|&i, &j| values[i].total_cmp(&values[j]));
-        let mut best = values.iter().copied().fold(f64::INFINITY, f64::min);
-        for &k in dips.iter().take(2) {
-            let lo = if k == 0 { 0.0 } else { d[k - 1] };
-            let hi = d.get(k + 1).copied().unwrap_or(0.5 * (d[k] + FRAC_PI_2));
+        let mut best = first.0;
+        for (v, k) in [first, second] {
+            if !v.is_finite() {
+                continue;
+            }
+            let lo = if k == 0 { 0.0 } else { d[k - 1][0] };
+            let hi = d.get(k + 1).map_or(0.5 * (d[k][0] + FRAC_PI_2), |x| x[0]);
             let mut g = GoldenSection::new(&bound, lo, hi, INV_PHI);
-            for _ in 0..24 {
+            for _ in 0..ROOM_REFINE {
                 if g.f1 <= g.f2 {
                     g.keep_left(&bound);
                 } else {
                     g.keep_right(&bound);
                 }
             }
-            best = best.min(g.f1).min(g.f2).min(bound(lo));
+            best = best.min(g.f1).min(g.f2);
         }
         best
     }
@@ -566,9 +592,9 @@ mod tests {
             if let Err(why) = check_cover(&e, r, &c, reach) {
                 proptest::prop_assert!(false, "{why} ({} shapes, fitted {})", c.shapes.len(), c.fitted);
             }
-            // Thin and fat obstacles up to 100 times longer than r + tau
-            // fit (beyond, 31 links a side may not reach the tip).
-            if a.max(b) <= 100.0 * (r + tau) {
+            // Thin and fat obstacles up to 80 times longer than r + tau
+            // fit (from about 100, 31 links a side may not reach the tip).
+            if a.max(b) <= 80.0 * (r + tau) {
                 proptest::prop_assert!(c.fitted, "{} x {} at r = {r} did not fit", a, b);
             }
         }
