@@ -197,7 +197,7 @@ pub fn cover(e: &Ellipse, r: f64) -> Cover {
 /// Most shapes [`cover`] uses for one obstacle: the flank ellipse and 31
 /// links toward each tip. The suite's walls take far fewer: a 120 m x 1 m
 /// wall at a 2 m margin 19, the narrow-passage family's 700 m x 6 m at 5 m
-/// 27 and narrow_a's 1,064 m x 12 m 27; a 150 m x 40 m block at 10 m 11.
+/// 23 and narrow_a's 1,064 m x 12 m 25; a 150 m x 40 m block at 10 m 7.
 pub const MAX_SHAPES: usize = 63;
 
 /// Samples of the quarter offset curve the links are fitted on, twice over
@@ -210,10 +210,14 @@ const ROOM_SAMPLES: usize = 24;
 const ROOM_REFINE: usize = 20;
 
 /// The grid [`Quarter::search`] starts on (lengths by widths) and the
-/// steps of its pattern search.
-const GRID_U: usize = 12;
-const GRID_V: usize = 6;
-const PATTERN_STEPS: usize = 10;
+/// steps of its pattern search. Fine, because how far a link reaches is a
+/// count of samples, far from smooth in its semi-axes: against a 12 by 6
+/// grid this takes half the shapes on the random families' obstacles
+/// (semi-axes 10 to 50 m at 2 and 5 m, at most 13) for about twice the
+/// time, about 1 ms per chained obstacle in release.
+const GRID_U: usize = 48;
+const GRID_V: usize = 8;
+const PATTERN_STEPS: usize = 16;
 
 /// The share of `tau` a fitted link may use: the support check's maximum
 /// is sampled and refined, so a little is kept back for what it misses.
@@ -461,16 +465,19 @@ impl Quarter {
         let [px, py, ox, oy] = self.samples[target];
         let (b_lo, b_hi) = (py.max(oy), self.b + self.reach);
         let a_hi = self.a + self.reach;
-        let length = 1e-4f64;
+        // The shortest link searched, as a share of the longest.
+        let length = 1e-3f64;
         // The seed: the obstacle's inscribed disk that touches it at the
         // target, centred where the target's normal meets the axis, grown
         // by the reach. It holds the target and lies within the reach of
         // the obstacle, so a link always exists.
         let (dx, dy) = (ox - px, oy - py);
         let radius = if dy > 0.0 { py * dx.hypot(dy) / dy } else { self.b * self.b / self.a } + self.reach;
-        let seed = ((radius / a_hi).ln() / length.ln(), (radius - b_lo) / (b_hi - b_lo));
+        let seed = ((radius / a_hi).ln() / length.ln(), ((radius - b_lo) / (b_hi - b_lo)).max(0.0).sqrt());
         self.search((seed.0.clamp(0.0, 1.0), seed.1.clamp(1e-3, 1.0)), |u, v| {
-            let l = self.place(a_hi * length.powf(u), b_lo + (b_hi - b_lo) * v, target)?;
+            // Widths dense near the narrowest: along a thin wall only a
+            // sliver of widths has room and holds the target.
+            let l = self.place(a_hi * length.powf(u), b_lo + (b_hi - b_lo) * v * v, target)?;
             Some((l, self.reach_down(l, target)))
         })
     }
@@ -636,7 +643,7 @@ mod tests {
             assert!(cover_excess(&e, r) > tau, "{a} x {b} at {r} needs no chain");
             let c = cover(&e, r);
             assert!(c.fitted, "{a} x {b} at {r}");
-            assert!(c.shapes.len() <= 31, "{a} x {b} at {r}: {} shapes", c.shapes.len());
+            assert!(c.shapes.len() <= 15, "{a} x {b} at {r}: {} shapes", c.shapes.len());
             eprintln!("{a} x {b} at r = {r}: {} shapes", c.shapes.len());
             check_cover(&e, r, &c, r + tau).unwrap();
         }
