@@ -623,7 +623,7 @@ mod tests {
             assert!(c.fitted, "{a} x {b} at {r}");
             // The chain of Eq. 1 sub-ellipses this replaced took 27 to 59.
             assert!(
-                c.shapes.len() > 1 && c.shapes.len() <= 31,
+                c.shapes.len() > 1 && c.shapes.len() <= 27,
                 "{a} x {b} at {r}: {} shapes",
                 c.shapes.len()
             );
