@@ -34,7 +34,7 @@
 use crate::geometry::boxes::Aabb;
 use crate::geometry::offset::cover;
 use crate::geometry::tolerance::{CLEAR_DEPTH_REL, TANGENT_GROWTH};
-use crate::geometry::{Ellipse, Point, SegmentHit};
+use crate::geometry::{Ellipse, Point, SegmentHit, Vector};
 use crate::map::{Clearance, Map, MapError, ObstacleId};
 use std::borrow::Cow;
 use std::collections::HashSet;
@@ -70,7 +70,97 @@ pub struct Scene {
     unfitted: usize,
     /// Bounding boxes of `shapes`, for a cheap reject before the exact test.
     boxes: Vec<Aabb>,
+    /// Per obstacle, the box of its shapes in its own frame, for obstacles
+    /// of more than one shape (`None` for the others; empty when every
+    /// obstacle has one shape, as under [`Clearance::Eq1`]).
+    cover_boxes: Vec<Option<CoverBox>>,
     grid: Grid,
+}
+
+/// An obstacle's cover seen in the obstacle's own frame (centre and axes of
+/// its real ellipse): the box of all its shapes there, and the box of each.
+/// A thin rotated wall's world-axis boxes are mostly empty, so a segment
+/// passing or crossing a wall meets the world boxes of tens of its shapes;
+/// it misses the cover's box unless it comes within about `r + tau` of the
+/// wall, and in this frame the shapes along the wall have tight boxes, so a
+/// segment crossing the wall reaches the exact test of only the few shapes
+/// where it crosses. Every box is grown by 1e-9 of the cover's size and of
+/// its distance from the origin, far above the rounding of the extents and
+/// of the change of frame, so no shape reaches out of its box.
+#[derive(Debug, Clone)]
+struct CoverBox {
+    frame: Ellipse,
+    /// The obstacle's first shape (index into the scene's shapes).
+    first: usize,
+    all: LocalBox,
+    /// The box of shape `first + k`.
+    shapes: Vec<LocalBox>,
+}
+
+/// `(lo, hi)` corners of an axis-aligned box in a cover's frame.
+type LocalBox = (Vector, Vector);
+
+impl CoverBox {
+    fn of(frame: Ellipse, first: usize, shapes: &[Ellipse]) -> CoverBox {
+        let mut boxes: Vec<LocalBox> = shapes
+            .iter()
+            .map(|e| {
+                let c = frame.world_to_local(&e.center);
+                let (sin, cos) = (e.theta_rad - frame.theta_rad).sin_cos();
+                let hx = ((e.a * cos).powi(2) + (e.b * sin).powi(2)).sqrt();
+                let hy = ((e.a * sin).powi(2) + (e.b * cos).powi(2)).sqrt();
+                (Vector::new(c.x - hx, c.y - hy), Vector::new(c.x + hx, c.y + hy))
+            })
+            .collect();
+        let mut all =
+            (Vector::new(f64::INFINITY, f64::INFINITY), Vector::new(f64::NEG_INFINITY, f64::NEG_INFINITY));
+        for (lo, hi) in &boxes {
+            all = (all.0.inf(lo), all.1.sup(hi));
+        }
+        let pad = 1e-9 * ((all.1 - all.0).amax() + frame.center.x.abs().max(frame.center.y.abs()));
+        let pad = Vector::new(pad, pad);
+        for b in boxes.iter_mut().chain(std::iter::once(&mut all)) {
+            *b = (b.0 - pad, b.1 + pad);
+        }
+        CoverBox { frame, first, all, shapes: boxes }
+    }
+
+    /// The segment `p`-`q` in the cover's frame, and whether it meets the
+    /// box of all the shapes.
+    fn local(&self, p: &Point, q: &Point) -> (Vector, Vector, bool) {
+        let (p, q) = (self.frame.world_to_local(p), self.frame.world_to_local(q));
+        (p, q, segment_meets_box(&p, &q, &self.all))
+    }
+
+    /// Whether the segment `p`-`q`, in the cover's frame, meets the box of
+    /// shape `shape` (an index into the scene's shapes).
+    fn meets_shape(&self, p: &Vector, q: &Vector, shape: usize) -> bool {
+        segment_meets_box(p, q, &self.shapes[shape - self.first])
+    }
+}
+
+/// Whether the segment `p`-`q` meets the box (slab clipping), widened by
+/// 1e-12 of the ends' coordinates, which bounds the rounding of the clip
+/// however far the ends are.
+fn segment_meets_box(p: &Vector, q: &Vector, (lo, hi): &LocalBox) -> bool {
+    let d = q - p;
+    let slack = 1e-12 * (p.amax() + q.amax());
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (pc, dc, lo, hi) in [(p.x, d.x, lo.x - slack, hi.x + slack), (p.y, d.y, lo.y - slack, hi.y + slack)] {
+        if dc == 0.0 {
+            if pc < lo || pc > hi {
+                return false;
+            }
+            continue;
+        }
+        let (a, b) = ((lo - pc) / dc, (hi - pc) / dc);
+        t0 = t0.max(a.min(b));
+        t1 = t1.min(a.max(b));
+        if t0 > t1 {
+            return false;
+        }
+    }
+    true
 }
 
 /// Cells an obstacle is registered in at most; an obstacle whose box spans
@@ -169,7 +259,16 @@ impl Scene {
         }
         let grid = Grid::build(&map, &shapes, MAX_CELLS_PER_OBSTACLE);
         let boxes = shapes.iter().map(Aabb::of_ellipse).collect();
-        Scene { map, required, shapes, owner, first_shape, unfitted, boxes, grid }
+        let cover_boxes = if shapes.len() > map.obstacles.len() {
+            let of = |(o, w): (&crate::map::Obstacle, &[u32])| {
+                let own = &shapes[w[0] as usize..w[1] as usize];
+                (own.len() > 1).then(|| CoverBox::of(o.ellipse(), w[0] as usize, own))
+            };
+            map.obstacles.iter().zip(first_shape.windows(2)).map(|(o, w)| of((o, w))).collect()
+        } else {
+            Vec::new()
+        };
+        Scene { map, required, shapes, owner, first_shape, unfitted, boxes, cover_boxes, grid }
     }
 
     pub fn map(&self) -> &Map {
@@ -212,7 +311,13 @@ impl Scene {
 
     /// The shapes of obstacle `obstacle`.
     pub fn obstacle_shapes(&self, obstacle: usize) -> &[Ellipse] {
-        &self.shapes[self.first_shape[obstacle] as usize..self.first_shape[obstacle + 1] as usize]
+        &self.shapes[self.obstacle_shape_range(obstacle)]
+    }
+
+    /// The indices into [`Scene::shapes`] of obstacle `obstacle`'s shapes
+    /// (consecutive).
+    pub fn obstacle_shape_range(&self, obstacle: usize) -> std::ops::Range<usize> {
+        self.first_shape[obstacle] as usize..self.first_shape[obstacle + 1] as usize
     }
 
     /// Obstacles whose offset cover did not fit within the overshoot
@@ -389,7 +494,25 @@ impl Scene {
     fn visit(&self, p: &Point, q: &Point, mut f: impl FnMut(usize, f64, f64) -> Option<f64>) {
         let mut tested = SeenSet::default();
         let seg_box = Aabb::of_segment(p.x, p.y, q.x, q.y);
+        // The last multi-shape obstacle whose cover box was tested, the
+        // segment in its frame and whether it meets the box: one
+        // obstacle's shapes are consecutive, so they come one after another
+        // within a cell.
+        let mut last_cover: Option<(u32, Vector, Vector, bool)> = None;
         let mut test = |idx: u32, f: &mut dyn FnMut(usize, f64, f64) -> Option<f64>| -> Option<f64> {
+            if !self.cover_boxes.is_empty() {
+                let owner = self.owner[idx as usize];
+                if let Some(cover) = &self.cover_boxes[owner as usize] {
+                    let (lp, lq, meets) = match last_cover {
+                        Some((o, lp, lq, meets)) if o == owner => (lp, lq, meets),
+                        _ => cover.local(p, q),
+                    };
+                    last_cover = Some((owner, lp, lq, meets));
+                    if !(meets && cover.meets_shape(&lp, &lq, idx as usize)) {
+                        return None;
+                    }
+                }
+            }
             if !tested.insert(idx) {
                 return None;
             }
@@ -850,6 +973,41 @@ mod tests {
                 let mut want: Vec<usize> = s.shapes().iter().enumerate().filter(|(_, e)| e.segment_enters(&p, &q) && e.segment_min_implicit(&p, &q) < 1.0 - CLEAR_DEPTH_REL).map(|(i, _)| i).collect();
                 want.sort_unstable();
                 prop_assert_eq!(all, want);
+            }
+        }
+    }
+
+    proptest! {
+        // Building offset covers is most of each case's time.
+        #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+        /// Under the offset model the cover boxes only skip shapes a
+        /// segment misses: thin rotated walls (tens of shapes each), and
+        /// segments from and to points a hair off their shapes'
+        /// boundaries, get the same answers, in the same order, as the same
+        /// scene without the boxes.
+        #[test]
+        fn cover_boxes_change_no_answer_or_order(
+            walls in prop::collection::vec((100.0..900.0f64, 100.0..900.0f64, 10.0..300.0f64, 0.05..4.0f64, -3.2..3.2f64), 1..8),
+            margin in 0.1..8.0f64,
+            ends in prop::collection::vec(((0usize..10_000, -3.2..3.2f64, -1e-6..1e-6f64), (0usize..10_000, -3.2..3.2f64, -1e-6..1e-6f64)), 40),
+        ) {
+            let mut map = scene(walls).map().clone();
+            map.safety_margin = margin;
+            map.clearance = Clearance::Offset;
+            let s = Scene::new(map).unwrap();
+            prop_assert!(s.cover_boxes.iter().any(Option::is_some), "some wall has a multi-shape cover");
+            let mut plain = s.clone();
+            plain.cover_boxes.clear();
+            let near = |(k, phi, rel): (usize, f64, f64)| {
+                let e = s.shapes()[k % s.n_shapes()];
+                e.center + (e.boundary_point(phi) - e.center) * (1.0 + rel)
+            };
+            for (a, b) in ends {
+                let (p, q) = (near(a), near(b));
+                prop_assert_eq!(s.first_hit(&p, &q), plain.first_hit(&p, &q));
+                prop_assert_eq!(s.is_clear(&p, &q), plain.is_clear(&p, &q));
+                prop_assert_eq!(s.obstacles_hit(&p, &q), plain.obstacles_hit(&p, &q));
             }
         }
     }
