@@ -503,8 +503,7 @@ impl<'a> Search<'a> {
                 }
                 let m = m as u32;
                 if !explored_obstacles.contains(&m) {
-                    explored_obstacles.push(m);
-                    self.push_tangent_targets(&p, m, 1, &mut to_explore);
+                    self.push_tangent_targets(&p, m, 1, &mut to_explore, &mut explored_obstacles);
                 }
             }
         }
@@ -529,40 +528,126 @@ impl<'a> Search<'a> {
             if explored_obstacles.contains(&blocker) {
                 continue;
             }
-            explored_obstacles.push(blocker);
-            self.push_tangent_targets(&p, blocker, depth + 1, &mut to_explore);
+            self.push_tangent_targets(&p, blocker, depth + 1, &mut to_explore, &mut explored_obstacles);
         }
         Ok(out)
     }
 
     /// The two virtual waypoints (Eq. 2) on the tangents from `p` to
-    /// `obstacle`, as temporary targets for the `to_Explore` recursion.
+    /// shape `shape`, as temporary targets for the `to_Explore` recursion;
+    /// the shapes whose tangents were taken join `explored`.
+    ///
+    /// A shape of a multi-shape cover (the offset model) is wrapped as its
+    /// whole cover: the tangents are the two supporting lines from `p` of the
+    /// convex hull of the obstacle's shapes ([`Search::cover_tangents`]), each
+    /// touching the shape that is extreme on its side, and every shape of the
+    /// obstacle counts as explored. A tangent to one shape of a wall runs
+    /// into the wall's next shape, so taken one by one the shapes only feed
+    /// the recursion dead ends and clipped twins (tens per wall, each a node
+    /// to expand); the hull's two tangents are the ones a path round the
+    /// obstacle can use. The hull lies within `r + tau` of the obstacle as
+    /// each shape does (the offset region grown by `tau` is convex), so this
+    /// closes no corridor the shapes leave open. Where `p` sees the cover
+    /// over half a turn or more (it is in a notch of the hull, or inside a
+    /// grown shape) there are no hull tangents and the shape is wrapped alone.
     fn push_tangent_targets(
         &mut self,
         p: &Point,
-        obstacle: u32,
+        shape: u32,
+        depth: u32,
+        to_explore: &mut Vec<(Point, Option<Wrap>, u32)>,
+        explored: &mut Vec<u32>,
+    ) {
+        let own = self.scene.obstacle_shape_range(self.scene.shape_obstacle(shape as usize));
+        if own.len() > 1 {
+            if let Some([left, right]) = self.cover_tangents(p, shape, own.clone()) {
+                for s in own.map(|s| s as u32) {
+                    if !explored.contains(&s) {
+                        explored.push(s);
+                    }
+                }
+                // Left tangent point: the obstacle is on the right of the path.
+                for ((s, tp), side) in [(left, -1i8), (right, 1i8)] {
+                    self.push_waypoint(p, s, tp, side, depth, to_explore);
+                }
+                return;
+            }
+        }
+        explored.push(shape);
+        let (grown, _) = self.shapes(shape);
+        let Some(tangents) =
+            grown.tangent_points(p).or_else(|| self.scene.shapes()[shape as usize].tangent_points(p))
+        else {
+            return;
+        };
+        for (tp, side) in [(tangents.left, -1i8), (tangents.right, 1i8)] {
+            self.push_waypoint(p, shape, tp, side, depth, to_explore);
+        }
+    }
+
+    /// The virtual waypoint on the tangent from `p` touching shape `shape`
+    /// at `tp`: where the tangent leaves the shape's virtual ellipse beyond
+    /// `tp`, clipped to the bounds; nothing when that is not beyond `tp`.
+    fn push_waypoint(
+        &mut self,
+        p: &Point,
+        shape: u32,
+        tp: Point,
+        side: i8,
         depth: u32,
         to_explore: &mut Vec<(Point, Option<Wrap>, u32)>,
     ) {
         let bounds = self.scene.map().bounds;
-        let (grown, virt) = self.shapes(obstacle);
-        let Some(tangents) =
-            grown.tangent_points(p).or_else(|| self.scene.shapes()[obstacle as usize].tangent_points(p))
-        else {
+        let (_, virt) = self.shapes(shape);
+        let dir = tp - p;
+        let LineIntersection::Secant(_, t_far) = virt.line_intersections(p, &dir) else {
             return;
         };
-        // Left tangent point: the obstacle is on the right of the path.
-        for (tp, side) in [(tangents.left, -1i8), (tangents.right, 1i8)] {
-            let dir = tp - p;
-            let LineIntersection::Secant(_, t_far) = virt.line_intersections(p, &dir) else {
-                continue;
-            };
-            let t = clip_to_bounds(&bounds, p, &dir, t_far);
-            if t <= 1.0 {
-                continue;
-            }
-            to_explore.push((p + dir * t, Some(Wrap { obstacle, side }), depth));
+        let t = clip_to_bounds(&bounds, p, &dir, t_far);
+        if t > 1.0 {
+            to_explore.push((p + dir * t, Some(Wrap { obstacle: shape, side }), depth));
         }
+    }
+
+    /// The supporting lines from `p` of the convex hull of the shapes
+    /// `own` (one obstacle's cover, `shape` among them), as
+    /// `[left, right]`, each the extreme shape on that side and its tangent
+    /// point on the grown ellipse. `None` when `p` is inside a grown shape
+    /// or the shapes span half a turn or more as seen from `p`.
+    ///
+    /// Angles are measured from the direction to `shape`'s centre, which
+    /// lies inside that shape's cone of directions: each shape's cone is an
+    /// interval of less than half a turn, one that holds the direction
+    /// straight back (its left end below its right end) gives up, and
+    /// otherwise the hull's cone runs from the least right end to the
+    /// greatest left end.
+    fn cover_tangents(
+        &self,
+        p: &Point,
+        shape: u32,
+        own: std::ops::Range<usize>,
+    ) -> Option<[(u32, Point); 2]> {
+        let shapes = self.scene.shapes();
+        let reference = shapes[shape as usize].center - p;
+        let angle = |q: &Point| {
+            let v = q - p;
+            cross(&reference, &v).atan2(reference.dot(&v))
+        };
+        let (mut left, mut right) = ((f64::NEG_INFINITY, shape, *p), (f64::INFINITY, shape, *p));
+        for s in own {
+            let t = shapes[s].grown(TANGENT_GROWTH).tangent_points(p)?;
+            let (a_left, a_right) = (angle(&t.left), angle(&t.right));
+            if a_left < a_right {
+                return None;
+            }
+            if a_left > left.0 {
+                left = (a_left, s as u32, t.left);
+            }
+            if a_right < right.0 {
+                right = (a_right, s as u32, t.right);
+            }
+        }
+        (left.0 - right.0 < PI - 1e-9).then_some([(left.1, left.2), (right.1, right.2)])
     }
 }
 
@@ -902,6 +987,59 @@ mod tests {
             shorter += usize::from(both_len < one_len - 1e-6);
         }
         assert!(shorter > 0, "on some dense map the reverse search finds the shorter path");
+    }
+
+    #[test]
+    fn cover_tangents_support_the_whole_cover() {
+        // A thin rotated wall: under offset tens of overlapping shapes.
+        let mut map = scene(&[(150.0, 150.0, 60.0, 1.0, 0.3)], 300.0).map().clone();
+        map.clearance = Clearance::Offset;
+        let s = Scene::new(map).unwrap();
+        let own = s.obstacle_shape_range(0);
+        assert!(own.len() > 10, "{} shapes", own.len());
+        let stig = STig::default();
+        let search = Search::new(&stig, &s, Point::new(0.0, 0.0));
+        for k in 0..72 {
+            let phi = k as f64 * 5.0f64.to_radians();
+            let p = Point::new(150.0 + 90.0 * phi.cos(), 150.0 + 90.0 * phi.sin());
+            for shape in own.clone() {
+                let [(l, tl), (r, tr)] = search.cover_tangents(&p, shape as u32, own.clone()).unwrap();
+                assert!(own.contains(&(l as usize)) && own.contains(&(r as usize)));
+                // Left is counter-clockwise of right, less than half a turn.
+                assert!(cross(&(tr - p), &(tl - p)) > 0.0, "at {phi}");
+                // Each line, run well past its tangent point, enters no shape.
+                for t in [tl, tr] {
+                    let far = p + (t - p) * 3.0;
+                    for e in &s.shapes()[own.clone()] {
+                        assert!(e.segment_min_implicit(&p, &far) >= 1.0, "at {phi}: a tangent cuts a shape");
+                    }
+                }
+            }
+        }
+        // From inside a grown shape there are none.
+        let inside = s.shapes()[own.start].center;
+        assert!(search.cover_tangents(&inside, own.start as u32, own.clone()).is_none());
+    }
+
+    #[test]
+    fn walls_under_offset_take_about_the_expansions_of_eq1() {
+        // Each shape of a wall wrapped on its own fed the search tens of
+        // dead-end waypoints per wall (the u-trap maps took about four times
+        // the expansions of eq1); wrapped as one cover they take about eq1's.
+        use crate::mapgen::{generate_hard, HardFamily};
+        let (mut eq1, mut offset) = (0, 0);
+        for seed in 1..=4 {
+            let file = generate_hard(HardFamily::UTrap, seed);
+            for (clearance, total) in [(Clearance::Eq1, &mut eq1), (Clearance::Offset, &mut offset)] {
+                let mut map = file.map.clone();
+                map.clearance = clearance;
+                let (s, _) = Scene::new(map).unwrap().into_query(&file.start, &file.goal);
+                let p = STig::default().plan(&s, file.start, file.goal, &Budget::default()).unwrap();
+                verify_polyline(&s, &p.waypoints).unwrap();
+                *total += p.stats.expansions;
+            }
+        }
+        assert!(offset * 4 <= eq1 * 5, "offset {offset} expansions, eq1 {eq1}");
     }
 
     #[test]
