@@ -44,6 +44,10 @@
 //!   the bounds is often found from its own side.
 //! * [`STigParams::neighbour_tangents`] also wraps the obstacles near the one
 //!   being wrapped (`tig plan --thorough`).
+//! * Under the offset model an elongated obstacle is a cover of many
+//!   overlapping shapes; the recursion wraps the cover's convex hull (two
+//!   tangents per obstacle, see `push_tangent_targets`), as it wraps a
+//!   single ellipse, instead of each shape.
 //!
 //! # Tightening
 //! Every vertex of the found path remembers the obstacle and side it wraps.
@@ -615,12 +619,12 @@ impl<'a> Search<'a> {
     /// point on the grown ellipse. `None` when `p` is inside a grown shape
     /// or the shapes span half a turn or more as seen from `p`.
     ///
-    /// Angles are measured from the direction to `shape`'s centre, which
-    /// lies inside that shape's cone of directions: each shape's cone is an
-    /// interval of less than half a turn, one that holds the direction
-    /// straight back (its left end below its right end) gives up, and
-    /// otherwise the hull's cone runs from the least right end to the
-    /// greatest left end.
+    /// Directions are ordered by their turn from the direction to
+    /// `shape`'s centre, which lies inside that shape's cone of directions:
+    /// each shape's cone is an interval of less than half a turn, one that
+    /// holds the direction straight back (its left end below its right end)
+    /// gives up, and otherwise the hull's cone runs from the least right end
+    /// to the greatest left end, if that is less than half a turn.
     fn cover_tangents(
         &self,
         p: &Point,
@@ -629,14 +633,11 @@ impl<'a> Search<'a> {
     ) -> Option<[(u32, Point); 2]> {
         let shapes = self.scene.shapes();
         let reference = shapes[shape as usize].center - p;
-        let angle = |q: &Point| {
-            let v = q - p;
-            cross(&reference, &v).atan2(reference.dot(&v))
-        };
+        let turn = |q: &Point| pseudo_angle(&reference, &(q - p));
         let (mut left, mut right) = ((f64::NEG_INFINITY, shape, *p), (f64::INFINITY, shape, *p));
         for s in own {
             let t = shapes[s].grown(TANGENT_GROWTH).tangent_points(p)?;
-            let (a_left, a_right) = (angle(&t.left), angle(&t.right));
+            let (a_left, a_right) = (turn(&t.left), turn(&t.right));
             if a_left < a_right {
                 return None;
             }
@@ -647,7 +648,25 @@ impl<'a> Search<'a> {
                 right = (a_right, s as u32, t.right);
             }
         }
-        (left.0 - right.0 < PI - 1e-9).then_some([(left.1, left.2), (right.1, right.2)])
+        let (l, r) = (left.2 - p, right.2 - p);
+        // Counter-clockwise from right to left by less than half a turn
+        // (less a hair, so a nearly straight-through view gives up too).
+        (cross(&r, &l) > 1e-9 * r.norm() * l.norm()).then_some([(left.1, left.2), (right.1, right.2)])
+    }
+}
+
+/// A number that increases with the counter-clockwise angle from `from` to
+/// `v` over (-pi, pi], without trigonometry: in (-2, 2], 0 along `from`,
+/// +-1 square to it, 2 straight back.
+fn pseudo_angle(from: &Vector, v: &Vector) -> f64 {
+    let (c, d) = (cross(from, v), from.dot(v));
+    let t = c / (c.abs() + d.abs());
+    if d >= 0.0 {
+        t
+    } else if c >= 0.0 {
+        2.0 - t
+    } else {
+        -2.0 - t
     }
 }
 
@@ -987,6 +1006,19 @@ mod tests {
             shorter += usize::from(both_len < one_len - 1e-6);
         }
         assert!(shorter > 0, "on some dense map the reverse search finds the shorter path");
+    }
+
+    #[test]
+    fn pseudo_angle_increases_with_the_angle() {
+        let from = Vector::new(0.6, -0.8);
+        let values: Vec<f64> = (-179..=180)
+            .map(|deg| {
+                let phi = -0.8f64.atan2(0.6) + (deg as f64).to_radians();
+                pseudo_angle(&from, &(Vector::new(phi.cos(), phi.sin()) * 7.0))
+            })
+            .collect();
+        assert!(values.windows(2).all(|w| w[0] < w[1]), "{values:?}");
+        assert!(values[0] > -2.0 && (values[359] - 2.0).abs() < 1e-12 && values[179].abs() < 1e-12);
     }
 
     #[test]
