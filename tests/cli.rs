@@ -166,8 +166,14 @@ fn plan_reports_every_input_failure_as_invalid_with_exit_1() {
 fn plan_answers_ok_and_no_path_with_exit_0_and_2() {
     let v = tig(&["plan", &example("short_a.json"), "--json"]).expect(0, "ok");
     assert!(v["waypoints"].as_array().unwrap().len() >= 2, "{v}");
+    // A map file without "clearance" is planned under the default, offset,
+    // and the answer says so; --clearance eq1 is the paper's model.
+    assert_eq!(v["clearance"], "offset", "{v}");
+    let eq1 = tig(&["plan", &example("short_a.json"), "--json", "--clearance", "eq1"]).expect(0, "ok");
+    assert_eq!(eq1["clearance"], "eq1", "{eq1}");
     let v = tig(&["plan", &example("unreachable_a.json"), "--json"]).expect(2, "no_path");
     assert!(!v["reason"].as_str().unwrap().is_empty(), "{v}");
+    assert_eq!(v["clearance"], "offset", "a no-path answer states its model too: {v}");
     // The ring of ten round the goal, not the map's 53 obstacles.
     let ring = serde_json::json!([0, 1, 2, 3, 4, 5, 6, 7, 8, 9]);
     assert_eq!((&v["wall"], &v["wall_minimal"]), (&ring, &serde_json::json!(true)), "{v}");
@@ -197,18 +203,62 @@ fn simulate_reports_invalid_input_and_never_says_ok_unless_reached() {
     tig(&["simulate", &short, "--json", "--speed", "0"]).expect(1, "invalid");
     let v = tig(&["simulate", &short, "--json"]).expect(0, "ok");
     assert_eq!(v["outcome"], "reached");
+    assert_eq!(v["clearance"], "offset", "{v}");
 
     // Partial mode: the known map already walls the goal off, so there is
     // no initial path: unreachable (exit 2), not an invalid map.
     let unreachable = example("unreachable_a.json");
     let v = tig(&["simulate", &unreachable, "--json"]).expect(2, "unreachable");
     assert!(!v["reason"].as_str().unwrap().is_empty(), "{v}");
+    assert_eq!(v["clearance"], "offset", "{v}");
     let ring = serde_json::json!([0, 1, 2, 3, 4, 5, 6, 7, 8, 9]);
     assert_eq!(v["wall"], ring, "{v}");
     // Unknown mode: the vehicle takes off and finds the same wall in flight.
     let v = tig(&["simulate", &unreachable, "--mode", "unknown", "--json"]).expect(2, "unreachable");
-    assert_eq!(v["outcome"], "unreachable");
+    assert_eq!((&v["outcome"], &v["clearance"]), (&"unreachable".into(), &"offset".into()), "{v}");
     assert_eq!((&v["wall"], &v["wall_minimal"]), (&ring, &serde_json::json!(true)), "{v}");
+}
+
+/// Issue 13, item 5: a start legal under Eq. 1 but closer than the margin
+/// to a real obstacle (1 % outside the Eq. 1 ellipse of a 60 x 2 m wall,
+/// near its tip) is planned under the default model with a warning naming
+/// the endpoint, the obstacle and its distance, and the path never comes
+/// closer to that wall than the start already is; `tig simulate` gives the
+/// same warning and flies the flight out. Under eq1 there is no warning.
+#[test]
+fn an_endpoint_closer_than_the_margin_is_left_outward_with_a_warning_in_plan_and_simulate() {
+    let map = scratch(
+        "tip-start.json",
+        br#"{"name": "tip", "bounds": [0, 0, 400, 200], "safety_margin": 3,
+             "start": [256.59091276914313, 119.31821130503742], "goal": [390, 120],
+             "obstacles": [{"id": "wall", "x": 200, "y": 100, "a": 60, "b": 2, "theta": 0.3}]}"#,
+    );
+    use tig_core::geometry::{Ellipse, Point};
+    let wall = Ellipse::new(Point::new(200.0, 100.0), 60.0, 2.0, 0.3);
+    let plan = tig(&["plan", &map, "--json"]).expect(0, "ok");
+    let sim = tig(&["simulate", &map, "--json"]).expect(0, "ok");
+    for v in [&plan, &sim] {
+        assert_eq!(v["clearance"], "offset", "{v}");
+        let w = &v["warnings"][0];
+        assert_eq!((&w["endpoint"], &w["obstacle"]), (&"start".into(), &"wall".into()), "{v}");
+        let distance = w["distance"].as_f64().unwrap();
+        assert!(distance > 0.0 && distance < 3.0, "{w}");
+        assert!(w["message"].as_str().unwrap().contains("wall"), "{w}");
+        assert_eq!(v["warnings"].as_array().unwrap().len(), 1, "{v}");
+    }
+    let kept = plan["warnings"][0]["kept"].as_f64().unwrap();
+    for path in [&plan["waypoints"], &plan["smoothed"], &sim["trajectory"]] {
+        let points: Vec<_> = path
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| Point::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+            .collect();
+        let d = tig_core::metrics::min_clearance(&points, &[wall]);
+        assert!(d >= kept - 1e-6, "the path comes {d} m from the wall, the start is {kept} m from it");
+    }
+    let eq1 = tig(&["plan", &map, "--json", "--clearance", "eq1"]).expect(0, "ok");
+    assert_eq!(eq1["warnings"], serde_json::json!([]), "{eq1}");
 }
 
 #[test]

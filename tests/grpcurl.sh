@@ -63,6 +63,9 @@ g -d '{"map_id": "yard", "spec": {"name": "yard", "bounds": {"xmin": 0, "ymin": 
       "safety_margin": 2, "obstacles": [{"id": {"num": 1}, "x": 200, "y": 100, "a": 30, "b": 15, "theta": 0.4}]}}' \
     "$addr" tig.v1.PlannerService/CreateMap >"$work/create.json" || fail "CreateMap"
 grep -q '"version": "1"' "$work/create.json" && ok "CreateMap -d JSON" || fail "CreateMap -d JSON"
+grep -q '"clearanceModel": "CLEARANCE_MODEL_OFFSET"' "$work/create.json" \
+    && ok "CreateMap without a clearance model: offset, the default, stated" \
+    || fail "CreateMap's model: $(cat "$work/create.json")"
 
 # Pagination: a second map, then ListMaps one map per page.
 g -d '{"map_id": "yard-b", "spec": {"bounds": {"xmax": 100, "ymax": 100}}}' "$addr" tig.v1.PlannerService/CreateMap >/dev/null \
@@ -80,6 +83,12 @@ g -d '{"map_id": "yard", "start": {"x": 10, "y": 100}, "goal": {"x": 390, "y": 1
     "$addr" tig.v1.PlannerService/PlanPath >"$work/plan.json" || fail "PlanPath"
 grep -q '"status": "PLAN_STATUS_OK"' "$work/plan.json" && grep -q '"polyline"' "$work/plan.json" \
     && grep -q '"lengthM"' "$work/plan.json" && ok "PlanPath -d JSON: a smoothed path with metrics" || fail "PlanPath answer"
+# Under offset every path point keeps the 2 m margin from the real obstacle.
+real="$(grep -o '"minClearanceRealM": [0-9.e+-]*' "$work/plan.json" | awk '{print $2}')"
+grep -q '"clearanceModel": "CLEARANCE_MODEL_OFFSET"' "$work/plan.json" \
+    && [ -n "$real" ] && echo "$real" | awk '$1 < 2 - 1e-6 { bad = 1 } END { exit bad }' \
+    && ok "PlanPath: offset stated, raw and smoothed paths at least 2 m from the real obstacle ($(echo $real))" \
+    || fail "PlanPath's clearance: model or minClearanceRealM ($real) wrong: $(head -c 400 "$work/plan.json")"
 
 set +e
 g -d '{"map_id": "nope"}' "$addr" tig.v1.PlannerService/GetMap >"$work/err.txt" 2>&1

@@ -108,7 +108,7 @@ fn plan(args: &PlanArgs) -> Result<(), Failure> {
     if let Some(out) = &args.svg {
         write_file(out, &picture(&file, &params, result.as_ref().ok()))?;
     }
-    let path = result.map_err(|e| plan_failure(&e))?;
+    let path = result.map_err(|e| plan_failure(&e).with_clearance(file.map.clearance))?;
     if args.json {
         outln!("{}", ok_json(&path));
     } else {

@@ -8,6 +8,7 @@ use std::fmt;
 use std::io::Read as _;
 use std::path::Path;
 use std::process::ExitCode;
+use tig_core::map::Clearance;
 use tig_core::pipeline::PlanFailure;
 use tig_core::planner::connectivity::Wall;
 use tig_core::planner::NoPathReason;
@@ -102,11 +103,21 @@ pub struct Failure {
     /// The wall a no-path answer names, when the obstacles are proven to
     /// separate the start from the goal.
     pub wall: Option<Wall>,
+    /// The clearance model a planning answer (no path, withheld) was
+    /// planned under, as its `ok` answer states it.
+    pub clearance: Option<Clearance>,
 }
 
 impl Failure {
     pub fn new(status: Status, message: impl fmt::Display) -> Failure {
-        Failure { status, key: "error", message: message.to_string(), file: None, wall: None }
+        Failure {
+            status,
+            key: "error",
+            message: message.to_string(),
+            file: None,
+            wall: None,
+            clearance: None,
+        }
     }
 
     pub fn invalid(message: impl fmt::Display) -> Failure {
@@ -119,6 +130,11 @@ impl Failure {
         Failure { key: "reason", wall: reason.wall(), ..Failure::new(status, reason) }
     }
 
+    pub fn with_clearance(mut self, clearance: Clearance) -> Failure {
+        self.clearance = Some(clearance);
+        self
+    }
+
     pub fn with_file(mut self, path: &Path) -> Failure {
         self.file = Some(display_name(path));
         self
@@ -129,6 +145,9 @@ impl Failure {
         let mut v = json!({ "status": self.status.as_str(), self.key: self.message });
         if let Some(file) = &self.file {
             v["file"] = json!(file);
+        }
+        if let Some(c) = self.clearance {
+            v["clearance"] = json!(c.name());
         }
         add_wall(&mut v, self.wall.as_ref());
         v

@@ -91,7 +91,7 @@ fn fly(args: &SimulateArgs) -> Result<Status, Failure> {
         ..SimParams::default()
     };
     params.flight.smoothing = (!args.no_smooth).then(SmoothParams::default);
-    let result = simulate(&file, &popups, &params).map_err(|e| sim_failure(&e))?;
+    let result = simulate(&file, &popups, &params).map_err(|e| sim_failure(&e, file.map.clearance))?;
     if let Some(out) = &args.svg {
         write_file(out, &picture(&file, &popups, &params, &result))?;
     }
@@ -147,9 +147,11 @@ fn outcome_status(outcome: &Outcome) -> (&'static str, Status) {
 
 /// A flight that could not take off: no initial path is an unreachable goal
 /// (exit 2, like `tig plan`'s no path), anything else is invalid input.
-fn sim_failure(e: &SimError) -> Failure {
+fn sim_failure(e: &SimError, clearance: Clearance) -> Failure {
     match e {
-        SimError::Flight(FlightError::NoInitialPath(reason)) => Failure::no_path(Status::Unreachable, reason),
+        SimError::Flight(FlightError::NoInitialPath(reason)) => {
+            Failure::no_path(Status::Unreachable, reason).with_clearance(clearance)
+        }
         SimError::Flight(FlightError::Map(_) | FlightError::UnknownObstacle(_))
         | SimError::BadPopup(..)
         | SimError::BadParam(_) => Failure::invalid(e),

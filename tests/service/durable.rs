@@ -148,6 +148,45 @@ async fn redb_keeps_everything_across_a_restart() {
     server.shutdown().await;
 }
 
+/// A store written before the default clearance model became `offset`
+/// (schema 1, its map records written as that build wrote them: `eq1`, the
+/// default of the time, left out) reopens with its map still under `eq1`,
+/// stated by GetMap and PlanPath; a map created after the restart without a
+/// model is `offset`.
+#[tokio::test]
+async fn a_schema_1_store_reopens_with_its_maps_under_eq1_and_new_maps_are_offset() {
+    use tig_planner::service::storage::keys::{self, Kind};
+    let backend = Arc::new(MemoryBackend::new());
+    let mut txn = Txn::default();
+    txn.puts.push((keys::SCHEMA.to_vec(), 1u32.to_be_bytes().to_vec()));
+    let record = r#"{"created":0,"base_version":1,"map":{"name":"yard","bounds":[0.0,0.0,400.0,200.0],"safety_margin":3.0,"obstacles":[{"id":"wall","x":200.0,"y":100.0,"a":60.0,"b":2.0,"theta":0.3}]}}"#;
+    txn.puts.push((keys::key("default", Kind::Map, "yard"), record.as_bytes().to_vec()));
+    txn.puts.push((keys::key("default", Kind::Head, "yard"), 1u64.to_be_bytes().to_vec()));
+    txn.puts.push((keys::key("default", Kind::Meta, "next_created"), 1u64.to_be_bytes().to_vec()));
+    backend.commit(&txn).unwrap();
+    let store = StoreChoice::Backend(backend);
+    let server = Server::start(on(store.clone())).await;
+    let mut c = server.client().await;
+    let eq1 = pb::ClearanceModel::Eq1 as i32;
+    let old = c.get_map(pb::GetMapRequest { map_id: "yard".into(), ..Default::default() }).await.unwrap();
+    assert_eq!(old.into_inner().spec.unwrap().clearance_model, eq1);
+    let plan = plan_on("yard", 0, p(10.0, 100.0), p(390.0, 120.0));
+    let r = c.plan_path(plan.clone()).await.unwrap().into_inner();
+    assert_eq!((r.status, r.clearance_model), (pb::PlanStatus::Ok as i32, eq1));
+    let new = create(&mut c, "new", pb::MapSpec { name: "new".into(), ..corridor() }).await;
+    assert_eq!(new.spec.unwrap().clearance_model, pb::ClearanceModel::Offset as i32);
+    drop(c);
+    server.shutdown().await;
+    // And again after a second restart (the migration ran once).
+    let server = Server::start(on(store)).await;
+    let mut c = server.client().await;
+    assert_eq!(c.plan_path(plan).await.unwrap().into_inner().clearance_model, eq1);
+    let new = c.get_map(pb::GetMapRequest { map_id: "new".into(), ..Default::default() }).await.unwrap();
+    assert_eq!(new.into_inner().spec.unwrap().clearance_model, pb::ClearanceModel::Offset as i32);
+    drop(c);
+    server.shutdown().await;
+}
+
 #[tokio::test]
 async fn a_second_server_on_a_locked_store_is_refused_naming_the_file() {
     let dir = TempDir::new("redb-lock");

@@ -283,14 +283,26 @@ async fn the_offset_model_is_stored_stated_and_kept() {
     assert!(w.kept_m <= w.distance_m && w.kept_m > 0.0, "{w:?}");
     let d = tig_core::metrics::min_clearance(&core_points(&r.waypoints), &[real]);
     assert!(d >= w.kept_m - 1e-6, "{d} {w:?}");
-    // Unspecified is the server's default, eq1 for now, and stated.
-    let inline = pb::PlanPathRequest {
-        target: Some(pb::plan_path_request::Target::InlineMap(pb::MapSpec { clearance_model: 0, ..spec })),
-        start: Some(p(10.0, 100.0)),
-        goal: Some(p(390.0, 120.0)),
-        ..Default::default()
-    };
-    let r = c.plan_path(inline).await.unwrap().into_inner();
-    assert_eq!(r.clearance_model, pb::ClearanceModel::Eq1 as i32);
+    // Unspecified is the server's default, offset, and stated; eq1 when
+    // asked for, stated too.
+    for (asked, used) in [
+        (pb::ClearanceModel::Unspecified, pb::ClearanceModel::Offset),
+        (pb::ClearanceModel::Eq1, pb::ClearanceModel::Eq1),
+    ] {
+        let spec = pb::MapSpec { clearance_model: asked as i32, ..spec.clone() };
+        let inline = pb::PlanPathRequest {
+            target: Some(pb::plan_path_request::Target::InlineMap(spec.clone())),
+            start: Some(p(10.0, 100.0)),
+            goal: Some(p(390.0, 120.0)),
+            ..Default::default()
+        };
+        let r = c.plan_path(inline).await.unwrap().into_inner();
+        assert_eq!(r.clearance_model, used as i32, "{asked:?}");
+        let id = format!("yard-{}", asked.as_str_name());
+        let stored = create(&mut c, &id, spec).await;
+        assert_eq!(stored.spec.unwrap().clearance_model, used as i32, "{asked:?}");
+        let r = c.plan_path(plan_on(&id, 0, p(10.0, 100.0), p(390.0, 120.0))).await.unwrap().into_inner();
+        assert_eq!(r.clearance_model, used as i32, "{asked:?}");
+    }
     server.shutdown().await;
 }

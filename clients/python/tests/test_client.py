@@ -12,6 +12,7 @@ from tig_client import (
     AddObstacle,
     AlreadyExists,
     Bounds,
+    ClearanceModel,
     Curve,
     FlightMode,
     FlightState,
@@ -106,6 +107,25 @@ def test_writes_retried_with_a_request_id_happen_once(client, unique_id):
     assert client.get_map(map_id).version == 2
     with pytest.raises(InvalidArgument, match="request_id"):
         client.update_obstacles(map_id, change, expected_version=2, request_id=f"{map_id}-update")
+
+
+def test_maps_keep_the_margin_from_real_obstacles_by_default_and_answers_say_which_model(client, unique_id):
+    # A long thin wall: under Eq. 1 a path past its tip comes closer than the margin.
+    wall = Obstacle("wall", 100, 50, 40, 1.5, theta=0.3)
+    spec = MapSpec(bounds=Bounds(0, 0, 200, 100), safety_margin=3, obstacles=(wall,))
+    map_id = unique_id()
+    assert client.create_map(spec, map_id=map_id).spec.clearance == ClearanceModel.OFFSET
+    assert client.get_map(map_id).spec.clearance == ClearanceModel.OFFSET
+    plan = client.plan_path((5, 50), (195, 60), map_id=map_id)
+    assert plan.ok and plan.clearance == ClearanceModel.OFFSET and plan.warnings == ()
+    for metrics in (plan.raw_metrics, plan.smoothed_metrics):
+        assert metrics is not None and metrics.min_clearance_real_m >= 3 - 1e-6
+    inline = client.plan_path((5, 50), (195, 60), inline_map=spec)
+    assert inline.clearance == ClearanceModel.OFFSET
+    eq1 = MapSpec(bounds=spec.bounds, safety_margin=3, obstacles=(wall,), clearance=ClearanceModel.EQ1)
+    eq1_id = unique_id()
+    assert client.create_map(eq1, map_id=eq1_id).spec.clearance == ClearanceModel.EQ1
+    assert client.plan_path((5, 50), (195, 60), map_id=eq1_id).clearance == ClearanceModel.EQ1
 
 
 def test_plan_on_stored_map(client, unique_id):

@@ -9,6 +9,7 @@ import pytest
 from tig_client import (
     AddObstacle,
     Bounds,
+    ClearanceModel,
     EventKind,
     MapSpec,
     Obstacle,
@@ -26,6 +27,15 @@ def test_map_spec_round_trips_with_both_id_kinds():
     assert msg.obstacles[0].id.WhichOneof("kind") == "num"
     assert msg.obstacles[1].id.WhichOneof("kind") == "name"
     assert cv.read_map_spec(msg) == spec
+
+
+def test_a_map_spec_asks_for_offset_unless_told_otherwise():
+    assert cv.map_spec_pb(MapSpec(Bounds(0, 0, 10, 10))).clearance_model == pb.CLEARANCE_MODEL_OFFSET
+    eq1 = MapSpec(Bounds(0, 0, 10, 10), clearance=ClearanceModel.EQ1)
+    assert cv.map_spec_pb(eq1).clearance_model == pb.CLEARANCE_MODEL_EQ1
+    assert cv.read_map_spec(cv.map_spec_pb(eq1)) == eq1
+    # A model this client does not know reads as UNSPECIFIED rather than failing.
+    assert cv.read_map_spec(pb.MapSpec(clearance_model=7)).clearance == ClearanceModel.UNSPECIFIED
 
 
 def test_bad_obstacle_ids_are_refused_before_sending():

@@ -10,6 +10,10 @@
 //! 3); table 4 the known map with three pop-ups across the S-TIG path
 //! (`popups_across_path`, sensor range 60 m).
 //!
+//! Every case is planned under the paper's Eq. 1 (`eq1`, pinned in
+//! [`case_map`]), whatever the default clearance model, so the tables stay
+//! the paper's and comparable with it.
+//!
 //! Budgets (fixed, so the whole run stays well inside 10 minutes on two
 //! cores): A* 1 m grid, at most 4,000,000 cells and expansions; PRM 1,500
 //! samples, 12 neighbours, seed 1; RRT* 3,000 iterations, step 3 % of the
@@ -27,7 +31,7 @@ use tig_core::dynamic::{
     fly_with_planner, popups_across_path, simulate, FlightError, Mode, Outcome, SimError, SimParams,
 };
 use tig_core::geometry::Point;
-use tig_core::map::MapFile;
+use tig_core::map::{Clearance, MapFile};
 use tig_core::mapgen::{generate, Family};
 use tig_core::pipeline::{plan_path, PlanFailure};
 use tig_core::planner::{AStar, Apf, Appatt, Budget, Planner, PlannerKind, STig};
@@ -106,6 +110,13 @@ fn time_planner(
     (result, quantile(&times, 0.5).expect("at least one run"))
 }
 
+/// Case `Ck`'s map: seed `k` of its family, under the paper's Eq. 1.
+pub fn case_map(case: usize) -> MapFile {
+    let mut file = generate(family_of(case), case as u64);
+    file.map.clearance = Clearance::Eq1;
+    file
+}
+
 /// Every planner of table 2 on static case `case` (1 to 16).
 pub fn run_static_case(case: usize) -> (MapFile, Vec<Cell>) {
     run_static_planners(case, &STATIC)
@@ -114,7 +125,7 @@ pub fn run_static_case(case: usize) -> (MapFile, Vec<Cell>) {
 /// `planners` on static case `case`, in that order.
 pub fn run_static_planners(case: usize, planners: &[PlannerKind]) -> (MapFile, Vec<Cell>) {
     let family = family_of(case);
-    let file = generate(family, case as u64);
+    let file = case_map(case);
     let scene = Scene::new(file.map.clone()).expect("generated maps are valid");
     let mut cells = Vec::new();
     for &kind in planners {
@@ -189,7 +200,7 @@ pub fn run_dynamic_case(
     mode: Mode,
 ) -> Result<(MapFile, Vec<tig_core::map::Obstacle>, Vec<Cell>), PaperError> {
     let family = family_of(case);
-    let file = generate(family, case as u64);
+    let file = case_map(case);
     let mut params = SimParams { mode, ..SimParams::default() };
     params.flight.smoothing = Some(SmoothParams::default());
     let popups =
@@ -399,7 +410,13 @@ pub fn render(all: &[Cell], elapsed: Duration) -> Report {
         &["apf", "appatt"],
     ));
     sums.extend(summary(&mut text, "Summary, pop-ups: D-TIG's reduction", &t4, "d-tig", &["appatt"]));
-    let _ = writeln!(text, "\n{} runs in {:.1} s", all.len(), elapsed.as_secs_f64());
+    let _ = writeln!(
+        text,
+        "\n{} runs in {:.1} s, clearance model {} (the paper's)",
+        all.len(),
+        elapsed.as_secs_f64(),
+        Clearance::Eq1
+    );
     let mut csv = String::from(
         "case,table,family,planner,status,length_m,time_ms,turning_rad,grid_ms,search_ms,reason\n",
     );
@@ -435,7 +452,8 @@ pub fn render(all: &[Cell], elapsed: Duration) -> Report {
                 "path": c.path.as_deref().map(points_json)})
         })
         .collect();
-    let doc = json!({"results": records, "summary": sums, "elapsed_s": elapsed.as_secs_f64()});
+    let doc = json!({"clearance": Clearance::Eq1.name(), "results": records, "summary": sums,
+        "elapsed_s": elapsed.as_secs_f64()});
     Report { text, csv, json: doc }
 }
 
@@ -463,6 +481,7 @@ mod tests {
     fn a_static_case_gives_one_verified_cell_per_planner_and_renders_in_every_format() {
         let planners = [PlannerKind::STig, PlannerKind::TangentGraph, PlannerKind::Appatt];
         let (file, cells) = run_static_planners(1, &planners);
+        assert_eq!(file.map.clearance, Clearance::Eq1, "the paper's tables are planned under Eq. 1");
         assert_eq!(cells.iter().map(|c| c.planner).collect::<Vec<_>>(), ["s-tig", "tangent-graph", "appatt"]);
         let scene = Scene::new(file.map.clone()).unwrap();
         for c in &cells {
@@ -482,7 +501,12 @@ mod tests {
         let row = report.text.lines().find(|l| l.starts_with("  short   C1 ")).expect("a C1 row");
         assert_eq!(row.split_whitespace().count(), 2 + STATIC.len());
         assert!(row.contains(&format!("{:.2}", cells[0].length_m)), "{row}");
-        assert!(report.text.ends_with("\n3 runs in 2.0 s\n"), "{}", report.text);
+        assert!(
+            report.text.ends_with("\n3 runs in 2.0 s, clearance model eq1 (the paper's)\n"),
+            "{}",
+            report.text
+        );
+        assert_eq!(report.json["clearance"], "eq1");
         let mut csv = report.csv.lines();
         assert_eq!(
             csv.next(),
@@ -499,6 +523,7 @@ mod tests {
     #[test]
     fn a_dynamic_case_flies_d_tig_and_the_baselines_of_its_table() {
         let (file, popups, cells) = run_dynamic_case(17, Mode::Partial).unwrap();
+        assert_eq!(file.map.clearance, Clearance::Eq1);
         assert_eq!(popups.len(), 3);
         assert_eq!(
             cells.iter().map(|c| (c.planner, c.table)).collect::<Vec<_>>(),

@@ -182,23 +182,24 @@ impl Bounds {
 /// What the safety margin promises: how far a path keeps from the real
 /// obstacles.
 ///
-/// The default is still `eq1`: the offset model's planning shape (one
-/// ellipse per obstacle, [`crate::geometry::offset`]) closes corridors
-/// between long thin obstacles that are wider than twice the margin, so it
-/// is opt-in until a cover of several ellipses along elongated obstacles
-/// lands (issue 13). The default is this one attribute; the map file, the
-/// CLI and the service all follow it.
+/// The default is `offset` (issue 13): an operator reads "safety margin 3 m"
+/// as a promise, and only `offset` keeps it. `eq1` stays selectable
+/// everywhere and is what `tig bench paper` pins, so the paper's tables stay
+/// reproducible. The default is this one attribute; the map file, the CLI,
+/// the service and the Python client all follow it. (Maps the service stored
+/// before the flip were planned under `eq1` and keep it: the store's schema
+/// 2 migration records the model of every stored map.)
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Clearance {
     /// Every point of every returned path is at least `safety_margin` from
     /// every real ellipse (the offset curve of the obstacle at that
     /// distance), checked exactly by the verifier.
+    #[default]
     Offset,
     /// The paper's Eq. 1: the path stays out of the ellipse with semi-axes
     /// `a + r`, `b + r`, which near the tips of an elongated ellipse is
     /// closer than `r` to it. The paper's tables are reproduced with it.
-    #[default]
     Eq1,
 }
 
@@ -243,10 +244,13 @@ pub struct Map {
     /// `r_safe`, metres: the clearance every path keeps from every obstacle,
     /// in the sense `clearance` gives it.
     pub safety_margin: f64,
-    /// How the margin is kept; the default ([`Clearance::default`]) for a
-    /// file without the field, which is also how a map with the default is
-    /// written (so files written before the field existed, and the
-    /// generators' pinned output, read the same).
+    /// How the margin is kept; the default ([`Clearance::default`],
+    /// `offset`) for a file without the field, which is also how a map with
+    /// the default is written (so the generators' pinned output stays the
+    /// same bytes). Files written before the field existed read as `offset`
+    /// too: the same obstacles, the margin kept as a promise. Records that
+    /// must not change meaning when the default does (the service's store
+    /// and its export) write the field always.
     #[serde(default, skip_serializing_if = "Clearance::is_default")]
     pub clearance: Clearance,
     pub obstacles: Vec<Obstacle>,

@@ -116,3 +116,40 @@ fn a_popup_on_top_of_the_vehicle_is_reported_not_hidden() {
         Outcome::Collision { obstacle: ObstacleId::Str("drop".into()), popup_too_close: true }
     );
 }
+
+/// Issue 13, item 6: sensed and pop-up obstacles and the simulator's
+/// per-step check follow the map's clearance model. On walls_a (long thin
+/// walls, margin 3 m) under the default, offset, the trajectory flown with
+/// every wall sensed in flight (unknown mode) and the one flown round three
+/// pop-ups dropped across the path (partial mode) keep the margin from every
+/// real obstacle that exists, pop-ups included. The same unknown-mode flight
+/// under eq1 comes closer than the margin near a wall's tip: the model, not
+/// luck, is what keeps the margin.
+#[test]
+fn sensed_and_popup_obstacles_and_the_step_check_follow_the_map_model() {
+    use tig_core::geometry::tolerance::COLLISION_DEPTH_M;
+    use tig_core::map::Clearance;
+    use tig_core::metrics::min_clearance;
+    let file = example("walls_a");
+    assert_eq!(file.map.clearance, Clearance::Offset, "a map file without the field is offset");
+    let r_safe = file.map.safety_margin;
+    let flown_clearance = |file: &MapFile, popups: &[Popup], mode: Mode| {
+        let params = SimParams { mode, step_s: 0.5, ..SimParams::default() };
+        let r = simulate(file, popups, &params).unwrap();
+        assert_eq!(r.outcome, Outcome::Reached, "{mode:?} under {}", file.map.clearance);
+        check_trajectory(file, popups, &r);
+        let appeared = popups.iter().filter(|p| r.appeared.contains(&p.obstacle.id)).map(|p| &p.obstacle);
+        let real: Vec<_> = file.map.obstacles.iter().chain(appeared).map(Obstacle::ellipse).collect();
+        (min_clearance(&r.trajectory, &real), r.appeared.len())
+    };
+    let (d, _) = flown_clearance(&file, &[], Mode::Unknown);
+    assert!(d >= r_safe - COLLISION_DEPTH_M, "unknown mode: {d} m from a real wall, margin {r_safe}");
+    let popups = popups_across_path(&file, SimParams::default().sensor_range_m, 3);
+    let (d, appeared) = flown_clearance(&file, &popups, Mode::Partial);
+    assert!(appeared > 0, "the pop-ups appeared");
+    assert!(d >= r_safe - COLLISION_DEPTH_M, "partial mode: {d} m from a real obstacle, margin {r_safe}");
+    let mut eq1 = file.clone();
+    eq1.map.clearance = Clearance::Eq1;
+    let (d, _) = flown_clearance(&eq1, &[], Mode::Unknown);
+    assert!(d < r_safe - 0.1, "under eq1 the flight passes {d} m from a wall's tip, margin {r_safe}");
+}

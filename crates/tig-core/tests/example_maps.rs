@@ -135,15 +135,18 @@ fn scaled_maps_get_paths_whose_length_scales() {
     assert!(planned >= 40, "only {planned} scaled maps planned");
 }
 
-/// Plans `file` under the offset model with S-TIG and smoothing; `false`
-/// when there is no path, else checks that the raw and the smoothed path
-/// keep the margin from every real obstacle.
-fn offset_keeps_the_margin(name: &str, mut file: MapFile) -> bool {
+/// Plans `file` under its own clearance model, which must be the default
+/// (`offset`: the shipped maps and `tig gen`'s have no `clearance` field),
+/// with S-TIG and smoothing; `false` when there is no path, else checks that
+/// the raw and the smoothed path keep the margin from every real obstacle
+/// (less the verifier's tolerance) and that no endpoint asked for less.
+fn default_keeps_the_margin(name: &str, file: MapFile) -> bool {
+    use tig_core::geometry::tolerance::COLLISION_DEPTH_M;
     use tig_core::map::Clearance;
     use tig_core::metrics::min_clearance;
     use tig_core::pipeline::plan_path;
     use tig_core::smoothing::SmoothParams;
-    file.map.clearance = Clearance::Offset;
+    assert_eq!(file.map.clearance, Clearance::Offset, "{name}: the default model is offset");
     let scene = Scene::new(file.map.clone()).unwrap();
     let smoothing = SmoothParams::default();
     let Ok(path) =
@@ -151,25 +154,30 @@ fn offset_keeps_the_margin(name: &str, mut file: MapFile) -> bool {
     else {
         return false;
     };
+    assert_eq!(path.clearance, Clearance::Offset, "{name}");
+    assert!(path.warnings.is_empty(), "{name}: {:?}", path.warnings);
     let real: Vec<_> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
     let r = file.map.safety_margin;
-    for poly in [&path.waypoints, path.flyable()] {
+    for (poly, which) in [(&path.waypoints[..], "raw"), (path.flyable(), "smoothed")] {
         let d = min_clearance(poly, &real);
-        assert!(d >= r - 1e-6, "{name}: {d} m to a real obstacle, margin {r}");
+        assert!(
+            d >= r - COLLISION_DEPTH_M,
+            "{name}: the {which} path is {d} m from a real obstacle, margin {r}"
+        );
     }
     true
 }
 
-/// Under the offset model every solvable shipped map gets raw and smoothed
-/// paths at least the margin from every real obstacle, narrow_a (a corridor
-/// 2 r + 1 m wide between two long walls, which the one-ellipse cover
-/// closed) included.
+/// Under the default model (offset) every solvable shipped map gets raw
+/// and smoothed paths at least the margin from every real obstacle
+/// (`min_clearance_real >= r_safe`), narrow_a (a corridor 2 r + 1 m wide
+/// between two long walls, which the one-ellipse cover closed) included.
 #[test]
-fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
+fn example_maps_under_the_default_keep_the_margin_from_the_real_obstacles() {
     let mut planned = 0;
     for (name, text) in example_maps() {
         let Ok(file) = MapFile::from_json(&text) else { continue };
-        if offset_keeps_the_margin(&name, file) {
+        if default_keeps_the_margin(&name, file) {
             planned += 1;
         } else {
             assert_eq!(name, "unreachable_a.json", "{name} has no path under offset");
@@ -178,13 +186,14 @@ fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
     assert!(planned >= 9, "{planned}");
 }
 
-/// Under the offset model, a generated map of every family of `tig bench
-/// suite` (the paper's and the hard ones, one seed each) gets raw and
-/// smoothed paths at least the margin from every real obstacle. (Fat
-/// elongated obstacles of the random families may keep the single cover,
-/// `Scene::unfitted_obstacles`; that costs corridors, never clearance.)
+/// Under the default model (offset), a generated map of every `tig gen`
+/// family and every hard family of `tig bench suite` (one seed each) gets
+/// raw and smoothed paths at least the margin from every real obstacle.
+/// (Fat elongated obstacles of the random families may keep the single
+/// cover, `Scene::unfitted_obstacles`; that costs corridors, never
+/// clearance.)
 #[test]
-fn generated_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
+fn generated_maps_under_the_default_keep_the_margin_from_the_real_obstacles() {
     use tig_core::mapgen::{generate, generate_hard, Family, HardFamily};
     let files: Vec<MapFile> = Family::ALL
         .iter()
@@ -193,6 +202,6 @@ fn generated_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
         .collect();
     for file in files {
         let name = file.map.name.clone();
-        assert!(offset_keeps_the_margin(&name, file), "{name} has no path under offset");
+        assert!(default_keeps_the_margin(&name, file), "{name} has no path under offset");
     }
 }

@@ -8,7 +8,7 @@
 //! format is documented line by line in docs/backup.md:
 //!
 //! ```text
-//! {"format":"tig-export","format_version":1,"schema_version":1}
+//! {"format":"tig-export","format_version":1,"schema_version":2}
 //! {"record":"map","tenant":"default","id":"m","created":0,"base_version":1,"map":{...},"deltas":[{"version":2,"changes":[...]}]}
 //! {"record":"feed","tenant":"default","map_id":"m","reserved":4096}
 //! {"record":"flight","tenant":"default","id":"f-1","flight":{...},"known":[...]}
@@ -65,7 +65,15 @@ struct Delta {
 enum Line {
     /// A map: its oldest retained version in full and the changes of every
     /// later one; its latest version is `base_version + deltas.len()`.
-    Map { tenant: String, id: String, created: u64, base_version: u64, map: Map, deltas: Vec<Delta> },
+    Map {
+        tenant: String,
+        id: String,
+        created: u64,
+        base_version: u64,
+        #[serde(with = "super::explicit_clearance")]
+        map: Map,
+        deltas: Vec<Delta>,
+    },
     /// How far a map's event sequence was given out.
     Feed { tenant: String, map_id: String, reserved: u64 },
     /// A flight and the obstacles it knows.
@@ -360,9 +368,10 @@ fn visit_prefix(
 /// versions contiguous, no record twice, and the end line's count. With
 /// `replace` the whole input is first read once without writing (`open` is
 /// called twice), so a bad file never costs the store it was to replace.
-/// The records are written at the file's schema version and the store is
-/// then opened the way a server opens it, which migrates an older one
-/// ([`Storage::open`]), and loaded back as a check. On an error after the
+/// Each line of an older schema is brought to this build's as it is read
+/// (the steps `Storage::open`'s migration makes to a store), the records
+/// are written at this build's schema version, and the store is then opened
+/// the way a server opens it and loaded back as a check. On an error after the
 /// first write the store is left empty.
 pub fn import(
     open: &mut dyn FnMut() -> std::io::Result<Box<dyn BufRead>>,
@@ -457,7 +466,7 @@ impl<'a> Importer<'a> {
             if !text.ends_with('\n') {
                 return Err(bad("the last line has no newline (the input was cut short)".into()));
             }
-            let line: Line = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+            let line = parse_line(&text, schema).map_err(bad)?;
             if let Line::End { records } = line {
                 if records != summary.records {
                     return Err(bad(format!("records: {records}, but {} came before it", summary.records)));
@@ -474,7 +483,8 @@ impl<'a> Importer<'a> {
                 self.flush()?;
             }
         }
-        self.txn.puts.push((keys::SCHEMA.to_vec(), schema.to_be_bytes().to_vec()));
+        // Every line was brought to this build's schema as it was read.
+        self.txn.puts.push((keys::SCHEMA.to_vec(), SCHEMA_VERSION.to_be_bytes().to_vec()));
         Ok(summary)
     }
 
@@ -566,6 +576,22 @@ impl<'a> Importer<'a> {
             None => Ok(()),
         }
     }
+}
+
+/// One record line of an export of schema `schema`, brought to this
+/// build's schema: the map of a schema-1 line without `clearance` is `eq1`
+/// ([`super::upgrade_map_json`], the step `migrate` applies to a store).
+fn parse_line(text: &str, schema: u32) -> Result<Line, String> {
+    if schema == SCHEMA_VERSION {
+        return serde_json::from_str(text).map_err(|e| e.to_string());
+    }
+    let mut v: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    if v.get("record").and_then(|r| r.as_str()) == Some("map") {
+        if let Some(map) = v.get_mut("map") {
+            super::upgrade_map_json(map, schema);
+        }
+    }
+    serde_json::from_value(v).map_err(|e| e.to_string())
 }
 
 /// The schema version a header announces, or what is wrong with it.
@@ -665,6 +691,7 @@ mod tests {
     use crate::service::storage::tests::map;
     use crate::service::tenant::Tenant;
     use tig_core::dynamic::ObstacleChange;
+    use tig_core::map::Clearance;
 
     /// A store with a map at version 3 (a delta of each kind), a flight and
     /// an answered request id: the export of it.
@@ -756,6 +783,40 @@ mod tests {
         // Into a store that holds records: refused, and --force replaces it.
         assert!(matches!(import_bytes(&file, backend.clone(), false), Err(ImportError::NotEmpty(_))));
         assert_eq!(import_bytes(&file, backend, true).unwrap(), summary);
+    }
+
+    #[test]
+    fn a_schema_1_export_imports_its_maps_without_a_model_as_eq1() {
+        let all = lines(&sample());
+        assert!(all[0].contains(&format!(r#""schema_version":{SCHEMA_VERSION}"#)), "{}", all[0]);
+        assert!(all[1].contains(r#""clearance":"offset""#), "the export states the model: {}", all[1]);
+        // The same file as schema 1 wrote it: the default model of the time
+        // (`eq1`) left out, any other written.
+        let header =
+            all[0].replace(&format!(r#""schema_version":{SCHEMA_VERSION}"#), r#""schema_version":1"#);
+        let eq1 = all[1].replace(r#""clearance":"offset","#, "");
+        assert_ne!(eq1, all[1]);
+        let chosen = eq1
+            .replace(r#""id":"m/1""#, r#""id":"m/2""#)
+            .replace(r#""name":"m","#, r#""name":"m","clearance":"offset","#);
+        assert!(chosen.contains(r#""clearance":"offset""#), "{chosen}");
+        let mut old = vec![header, eq1, chosen];
+        old.extend(all[2..].iter().cloned());
+        let end = format!(r#"{{"record":"end","records":{}}}"#, old.len() - 2);
+        *old.last_mut().unwrap() = end;
+        let backend = Arc::new(MemoryBackend::new());
+        import_bytes(&join(&old), backend.clone(), false).unwrap();
+        let storage = Storage::open(&StoreChoice::Backend(backend.clone())).unwrap();
+        let models: Vec<(String, Clearance)> =
+            storage.load().unwrap().maps.into_iter().map(|m| (m.id, m.base.clearance)).collect();
+        assert_eq!(models, [("m/1".to_string(), Clearance::Eq1), ("m/2".to_string(), Clearance::Offset)]);
+        assert_eq!(backend.get(keys::SCHEMA).unwrap(), Some(SCHEMA_VERSION.to_be_bytes().to_vec()));
+        // Exported again, the models are stated and the schema is this build's.
+        let mut again = Vec::new();
+        export(&*storage.snapshot().unwrap(), None, &mut again).unwrap();
+        let again = lines(&again);
+        assert!(again[0].contains(&format!(r#""schema_version":{SCHEMA_VERSION}"#)));
+        assert!(again[1].contains(r#""clearance":"eq1""#), "{}", again[1]);
     }
 
     #[test]

@@ -80,6 +80,16 @@ pub fn seq_prefix(tenant: &str, kind: Kind, id: &str) -> Vec<u8> {
     k
 }
 
+/// Whether `key` is a `(tenant, kind, ..)` key of `kind`, of any tenant.
+pub fn is_kind(key: &[u8], kind: Kind) -> bool {
+    match key.iter().position(|&b| b == 0) {
+        Some(end) if end > 0 => {
+            key[end + 1..].strip_prefix(kind.tag()).is_some_and(|rest| rest.first() == Some(&0))
+        }
+        _ => false,
+    }
+}
+
 /// The id of a key made by [`key`] with this `prefix`.
 pub fn id_of(prefix: &[u8], key: &[u8]) -> Option<String> {
     let rest = key.strip_prefix(prefix)?;
@@ -118,5 +128,10 @@ mod tests {
         assert!(k2 < k10);
         assert_eq!(seq_of(&p, &k10), Some(10));
         assert!(!key("default", Kind::Map, "m").starts_with(SCHEMA));
+        // A tenant or id spelled like a kind does not fool `is_kind`.
+        assert!(is_kind(&key("map", Kind::Map, "head"), Kind::Map));
+        assert!(!is_kind(&key("map", Kind::Head, "map"), Kind::Map));
+        assert!(!is_kind(&seq_key("a", Kind::Delta, "m", 1), Kind::Map));
+        assert!(!is_kind(SCHEMA, Kind::Map));
     }
 }

@@ -40,8 +40,25 @@
 //! `(tenant, event, map id, seq)` with the same layout.
 //!
 //! Values are JSON with defaults for missing fields, so later issues can add
-//! fields (a clearance model, zones) without a migration; a change that needs
-//! one bumps [`SCHEMA_VERSION`] and adds a step to `migrate`.
+//! fields (zones) without a migration; a change that needs one bumps
+//! [`SCHEMA_VERSION`] and adds a step to `migrate`.
+//!
+//! # Schema versions
+//!
+//! - 1: the first layout. A map record's `clearance` was written only when
+//!   it was not the default of the time, `eq1`, so an absent field meant
+//!   `eq1`.
+//! - 2: the default clearance model became `offset` (issue 13), which would
+//!   silently change what an absent field means. Maps stored before were
+//!   planned and answered under `eq1` and must keep it, so this is a real
+//!   migration rather than a serde default: `migrate` rewrites every
+//!   version-1 map record without the field to say `"clearance": "eq1"`
+//!   ([`upgrade_map_json`], the same step `export::import` applies to the
+//!   map lines of a version-1 export), in the transaction that writes the
+//!   new schema version. A serde default alone could not tell an old `eq1`
+//!   record from a new `offset` one. From version 2 on every map record
+//!   states its model whatever the default (`explicit_clearance`), so a
+//!   later change of the default needs no migration.
 
 pub mod export;
 pub mod keys;
@@ -56,12 +73,13 @@ use std::path::Path;
 use std::sync::Arc;
 use tig_core::dynamic::{Mode, ObstacleChange};
 use tig_core::geometry::Point;
-use tig_core::map::{Map, Obstacle, ObstacleId};
+use tig_core::map::{Clearance, Map, Obstacle, ObstacleId};
 use tig_core::planner::STigParams;
 use tig_core::smoothing::SmoothParams;
 
-/// The layout this build writes and reads.
-pub const SCHEMA_VERSION: u32 = 1;
+/// The layout this build writes and reads (the module docs list the
+/// versions).
+pub const SCHEMA_VERSION: u32 = 2;
 
 pub use super::tenant::DEFAULT_TENANT;
 
@@ -210,7 +228,40 @@ impl std::fmt::Debug for StoreChoice {
 struct MapRecord {
     created: u64,
     base_version: u64,
+    #[serde(with = "explicit_clearance")]
     map: Map,
+}
+
+/// A map in the core's JSON form with its `clearance` always written: the
+/// map file format leaves out the default model, and a stored record must
+/// not change meaning when the default does (schema 2, the module docs).
+pub(super) mod explicit_clearance {
+    use serde::{ser::Error, Deserialize, Deserializer, Serialize, Serializer};
+    use tig_core::map::Map;
+
+    pub fn serialize<S: Serializer>(map: &Map, s: S) -> Result<S::Ok, S::Error> {
+        let mut v = serde_json::to_value(map).map_err(S::Error::custom)?;
+        if let Some(fields) = v.as_object_mut() {
+            fields.insert("clearance".into(), map.clearance.name().into());
+        }
+        v.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Map, D::Error> {
+        Map::deserialize(d)
+    }
+}
+
+/// Brings a map in the JSON form of schema `from` to [`SCHEMA_VERSION`]:
+/// from 1, a map without `clearance` was planned under `eq1` (the default
+/// of the time) and says so now. Idempotent; anything but an object is left
+/// for the decoder to refuse.
+pub(super) fn upgrade_map_json(map: &mut serde_json::Value, from: u32) {
+    if from < 2 {
+        if let Some(fields) = map.as_object_mut() {
+            fields.entry("clearance").or_insert_with(|| Clearance::Eq1.name().into());
+        }
+    }
 }
 
 #[derive(Serialize, Deserialize)]
@@ -544,12 +595,33 @@ impl<'a> Scan<'a> {
     }
 }
 
-/// Brings a store written with schema `found` to [`SCHEMA_VERSION`]. There
-/// is one version so far; a new one adds a step here (rewrite the records it
-/// changes, then the schema key, in one transaction).
-fn migrate(_backend: &dyn Backend, found: u32) -> Result<(), StorageError> {
+/// Brings a store written with schema `found` to [`SCHEMA_VERSION`]: the
+/// records each step changes and the new schema key in one transaction,
+/// checked against the schema key it read, so a store is migrated once and
+/// never half (the module docs list the steps).
+fn migrate(backend: &dyn Backend, found: u32) -> Result<(), StorageError> {
     debug_assert!(found <= SCHEMA_VERSION);
-    Ok(())
+    if found == SCHEMA_VERSION {
+        return Ok(());
+    }
+    let mut txn = Txn::default();
+    txn.checks.push(Check::Equals(keys::SCHEMA.to_vec(), found.to_be_bytes().to_vec()));
+    for (k, v) in backend.scan(b"")? {
+        if !keys::is_kind(&k, Kind::Map) {
+            continue;
+        }
+        let corrupt = |detail: String| StorageError::Corrupt {
+            file: backend.describe(),
+            detail: format!("{}: {detail} (migrating from schema {found})", keys::show(&k)),
+        };
+        let mut rec: serde_json::Value = serde_json::from_slice(&v).map_err(|e| corrupt(e.to_string()))?;
+        let map = rec.get_mut("map").ok_or_else(|| corrupt("no map".into()))?;
+        upgrade_map_json(map, found);
+        let upgraded: MapRecord = serde_json::from_value(rec).map_err(|e| corrupt(e.to_string()))?;
+        txn.puts.push((k, json(&upgraded)));
+    }
+    txn.puts.push((keys::SCHEMA.to_vec(), SCHEMA_VERSION.to_be_bytes().to_vec()));
+    backend.commit(&txn)
 }
 
 impl ChangeRecord {
@@ -836,6 +908,62 @@ mod tests {
         txn.puts.push((b"other".to_vec(), b"x".to_vec()));
         backend.commit(&txn).unwrap();
         assert!(Storage::open(&StoreChoice::Backend(backend)).is_err());
+    }
+
+    /// A map record as schema 1 wrote it: `clearance` only when it was not
+    /// that schema's default (`eq1`).
+    pub(super) fn schema_1_map_record(name: &str, clearance: Option<&str>) -> String {
+        let clearance = clearance.map_or(String::new(), |c| format!(r#""clearance":"{c}","#));
+        format!(
+            r#"{{"created":0,"base_version":1,"map":{{"name":"{name}","bounds":[0.0,0.0,100.0,100.0],"safety_margin":1.0,{clearance}"obstacles":[{{"id":0,"x":50.0,"y":50.0,"a":20.0,"b":2.0,"theta":0.3}}]}}}}"#
+        )
+    }
+
+    #[test]
+    fn a_schema_1_store_keeps_eq1_for_its_maps_and_new_maps_are_offset() {
+        let backend = Arc::new(memory::MemoryBackend::new());
+        let mut txn = Txn::default();
+        txn.puts.push((keys::SCHEMA.to_vec(), 1u32.to_be_bytes().to_vec()));
+        for (tenant, id, clearance) in [("default", "old", None), ("acme", "chosen", Some("offset"))] {
+            let record = schema_1_map_record(id, clearance);
+            txn.puts.push((keys::key(tenant, Kind::Map, id), record.into_bytes()));
+            txn.puts.push((keys::key(tenant, Kind::Head, id), 1u64.to_be_bytes().to_vec()));
+        }
+        backend.commit(&txn).unwrap();
+        let s = Storage::open(&StoreChoice::Backend(backend.clone())).unwrap();
+        assert_eq!(backend.get(keys::SCHEMA).unwrap(), Some(SCHEMA_VERSION.to_be_bytes().to_vec()));
+        let old = backend.get(&keys::key("default", Kind::Map, "old")).unwrap().unwrap();
+        assert!(String::from_utf8(old).unwrap().contains(r#""clearance":"eq1""#), "the model is recorded");
+        let mut w = s.write(&Tenant::default_tenant());
+        w.create_map("new", 1, &map(1));
+        s.commit(w).unwrap();
+        let new = backend.get(&keys::key("default", Kind::Map, "new")).unwrap().unwrap();
+        assert!(String::from_utf8(new).unwrap().contains(r#""clearance":"offset""#), "written explicitly");
+        let clearances = |s: &Storage| -> Vec<(String, Clearance)> {
+            s.load().unwrap().maps.into_iter().map(|m| (m.id, m.base.clearance)).collect()
+        };
+        let want = vec![
+            ("chosen".to_string(), Clearance::Offset),
+            ("new".to_string(), Clearance::Offset),
+            ("old".to_string(), Clearance::Eq1),
+        ];
+        assert_eq!(clearances(&s), want);
+        // Opening again migrates nothing more.
+        let again = Storage::open(&StoreChoice::Backend(backend)).unwrap();
+        assert_eq!(clearances(&again), want);
+    }
+
+    #[test]
+    fn a_schema_1_map_record_that_does_not_decode_fails_the_migration_naming_it() {
+        let backend = Arc::new(memory::MemoryBackend::new());
+        let mut txn = Txn::default();
+        txn.puts.push((keys::SCHEMA.to_vec(), 1u32.to_be_bytes().to_vec()));
+        txn.puts.push((keys::key("default", Kind::Map, "bad"), br#"{"created":0}"#.to_vec()));
+        backend.commit(&txn).unwrap();
+        let e = Storage::open(&StoreChoice::Backend(backend.clone())).err().unwrap();
+        assert!(matches!(e, StorageError::Corrupt { .. }), "{e}");
+        assert!(e.to_string().contains("default/map/bad"), "{e}");
+        assert_eq!(backend.get(keys::SCHEMA).unwrap(), Some(1u32.to_be_bytes().to_vec()), "nothing changed");
     }
 
     fn put(key: &str, value: &str) -> Txn {

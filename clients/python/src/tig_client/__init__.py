@@ -34,7 +34,9 @@ from .options import ConnectionOptions, ReconnectPolicy, RetryPolicy, TlsConfig
 from .types import (
     AddObstacle,
     Bounds,
+    ClearanceModel,
     Curve,
+    EndpointWarning,
     EventKind,
     Flight,
     FlightEvent,

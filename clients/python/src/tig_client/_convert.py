@@ -15,7 +15,9 @@ from ._gen import planner_pb2 as pb
 from .types import (
     AddObstacle,
     Bounds,
+    ClearanceModel,
     Curve,
+    EndpointWarning,
     EventKind,
     Flight,
     FlightEvent,
@@ -82,6 +84,7 @@ def map_spec_pb(spec: MapSpec) -> pb.MapSpec:
         bounds=pb.Bounds(xmin=b.xmin, ymin=b.ymin, xmax=b.xmax, ymax=b.ymax),
         safety_margin=spec.safety_margin,
         obstacles=[obstacle_pb(o) for o in spec.obstacles],
+        clearance_model=int(spec.clearance),
     )
 
 
@@ -215,6 +218,7 @@ def read_map_spec(s: pb.MapSpec) -> MapSpec:
         safety_margin=s.safety_margin,
         obstacles=tuple(read_obstacle(o) for o in s.obstacles),
         name=s.name,
+        clearance=_enum(ClearanceModel, s.clearance_model),
     )
 
 
@@ -282,6 +286,18 @@ def read_plan(r: pb.PlanPathResponse) -> PlanResult:
         plan_time=read_duration(r.plan_time),
         total_time=read_duration(r.total_time),
         cached=r.cached,
+        clearance=_enum(ClearanceModel, r.clearance_model),
+        warnings=tuple(read_warning(w) for w in r.warnings),
+    )
+
+
+def read_warning(w: pb.EndpointWarning) -> EndpointWarning:
+    return EndpointWarning(
+        endpoint=w.endpoint,
+        obstacle=read_obstacle_id(w.obstacle),
+        distance_m=w.distance_m,
+        kept_m=w.kept_m,
+        message=w.message,
     )
 
 

@@ -50,6 +50,19 @@ class PlannerKind(enum.IntEnum):
     APF = 10
 
 
+class ClearanceModel(enum.IntEnum):
+    """What a map's ``safety_margin`` promises."""
+
+    #: The server's default (``OFFSET``); answers never carry it.
+    UNSPECIFIED = 0
+    #: Every point of every returned raw and smoothed path keeps at least ``safety_margin`` from
+    #: every real obstacle, checked exactly (the client's default).
+    OFFSET = 1
+    #: The paper's Eq. 1: paths stay out of the ellipse with semi-axes ``a + r``, ``b + r``, which
+    #: near the tips of an elongated obstacle is closer than ``r`` to it.
+    EQ1 = 2
+
+
 class PlanStatus(enum.IntEnum):
     UNSPECIFIED = 0
     OK = 1
@@ -146,13 +159,17 @@ class Obstacle:
 class MapSpec:
     """A map's content, for :meth:`PlannerClient.create_map` or inline planning.
 
-    ``safety_margin`` is r_safe of the paper's Eq. 1 (metres, >= 0), added to both semi-axes.
+    ``safety_margin`` is r_safe (metres, >= 0) in the sense ``clearance`` gives it: under
+    ``OFFSET`` (the default) every returned path keeps at least that distance from every real
+    obstacle; under ``EQ1`` it is added to both semi-axes (the paper's Eq. 1). A map read back
+    from the server (:meth:`PlannerClient.get_map`) states the model it is planned under.
     """
 
     bounds: Bounds
     safety_margin: float = 0.0
     obstacles: tuple[Obstacle, ...] = ()
     name: str = ""
+    clearance: ClearanceModel = ClearanceModel.OFFSET
 
 
 @dataclass(frozen=True, slots=True)
@@ -277,6 +294,18 @@ class PathMetrics:
 
 
 @dataclass(frozen=True, slots=True)
+class EndpointWarning:
+    """A start or goal closer than the safety margin to a real obstacle (legal outside its Eq. 1
+    ellipse): the path leaves it outward, keeping ``kept_m`` from that obstacle."""
+
+    endpoint: str
+    obstacle: ObstacleId
+    distance_m: float
+    kept_m: float
+    message: str
+
+
+@dataclass(frozen=True, slots=True)
 class PlanResult:
     """The answer of :meth:`PlannerClient.plan_path`. "No path" is an answer, not an exception:
     check :attr:`ok` or :attr:`status`, and :attr:`no_path` for the reason."""
@@ -296,6 +325,11 @@ class PlanResult:
     #: Served from the server's plan cache: the same map version, start, goal and options were
     #: planned before; the times and expansions are those of that computation.
     cached: bool = False
+    #: The model the path was planned and verified under (never ``UNSPECIFIED`` from a server
+    #: that knows the field).
+    clearance: ClearanceModel = ClearanceModel.UNSPECIFIED
+    #: Endpoints too close to an obstacle to keep the margin from it.
+    warnings: tuple[EndpointWarning, ...] = ()
 
     @property
     def ok(self) -> bool:
