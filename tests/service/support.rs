@@ -208,7 +208,12 @@ pub async fn next_event(stream: &mut tonic::Streaming<pb::FlightEvent>) -> pb::F
 }
 
 /// A lattice of `n * n` small obstacles: slow to plan across, for deadline
-/// and load tests.
+/// and load tests. Under `eq1`: these tests are about deadlines, load and
+/// the store, and under `offset` (the default) building the scene alone
+/// costs about 55 ms per obstacle of this 3:1 shape in a debug build
+/// (`Scene::new` fitting each obstacle's cover: `tig plan` on `lattice(60)`
+/// took 216 s under offset against 0.6 s under eq1), which puts CreateMap
+/// past its deadline before planning starts.
 pub fn lattice(n: usize) -> pb::MapSpec {
     let mut obstacles = Vec::new();
     for i in 0..n {
@@ -229,7 +234,7 @@ pub fn lattice(n: usize) -> pb::MapSpec {
         name: "lattice".into(),
         bounds: Some(pb::Bounds { xmin: 0.0, ymin: 0.0, xmax: side, ymax: side }),
         safety_margin: 1.0,
-        clearance_model: 0,
+        clearance_model: pb::ClearanceModel::Eq1 as i32,
         obstacles,
     }
 }

@@ -11,6 +11,7 @@ from tig_client import (
     AddObstacle,
     AlreadyExists,
     Bounds,
+    ClearanceModel,
     DeadlineExceeded,
     FailedPrecondition,
     InvalidArgument,
@@ -122,8 +123,10 @@ def test_deadline_exceeded(client, unique_id):
     # The exact optimum among 1,600 obstacles takes seconds; the deadline is
     # 300 ms, long enough that the server's planner (not a transport timer
     # racing a 1 ms deadline) is what answers.
+    # EQ1: this test is about the deadline, and under OFFSET (the default) fitting the covers of
+    # 1,600 elongated obstacles takes a debug server longer than CreateMap's deadline.
     obstacles = tuple(Obstacle(i, 10 + (i % 40) * 24.5, 10 + (i // 40) * 24.5, 6, 4, i * 0.1) for i in range(1600))
-    spec = MapSpec(bounds=Bounds(0, 0, 1000, 1000), safety_margin=1, obstacles=obstacles)
+    spec = MapSpec(bounds=Bounds(0, 0, 1000, 1000), safety_margin=1, obstacles=obstacles, clearance=ClearanceModel.EQ1)
     map_id = unique_id()
     client.create_map(spec, map_id=map_id)
     exact = PlanOptions(planner=PlannerKind.TANGENT_GRAPH)
