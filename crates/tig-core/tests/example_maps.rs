@@ -86,7 +86,10 @@ fn length(plan: &tig_core::planner::Plan) -> f64 {
 /// `bigscale_a.json`: its 1 m virtual margin made every wrap step smaller
 /// than a treatedSet bin.) Below scale 1 the default 1 m virtual margin is
 /// large next to the obstacles and costs some length, hence the looser bound
-/// there.
+/// there. Under `eq1`: the offset model is not scale-free by design (its
+/// covers may overshoot by `0.4 max(0.1 m, 0.05 r)`, an absolute floor), so
+/// narrow_a's corridor, 1 m wider than `2 r`, is 1 mm wider at scale 1e-3
+/// and may close under offset (it does: "separated by 0, 1").
 #[test]
 fn scaled_maps_get_paths_whose_length_scales() {
     const FACTORS: [f64; 10] = [1e-3, 1e-2, 0.1, 1.0, 10.0, 1e2, 1e3, 1e4, 1e5, 1e6];
@@ -100,7 +103,8 @@ fn scaled_maps_get_paths_whose_length_scales() {
         if expect["reachable"] != true || name.starts_with("dense") {
             continue;
         }
-        let file = MapFile::from_json(&text).unwrap();
+        let mut file = MapFile::from_json(&text).unwrap();
+        file.map.clearance = tig_core::map::Clearance::Eq1;
         let base = {
             let scene = Scene::new(file.map.clone()).unwrap();
             length(&STig::default().plan(&scene, file.start, file.goal, &Budget::default()).unwrap())
