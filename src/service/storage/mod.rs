@@ -53,7 +53,7 @@
 //!   planned and answered under `eq1` and must keep it, so this is a real
 //!   migration rather than a serde default: `migrate` rewrites every
 //!   version-1 map record without the field to say `"clearance": "eq1"`
-//!   ([`upgrade_map_json`], the same step `export::import` applies to the
+//!   (`upgrade_map_json`, the same step `export::import` applies to the
 //!   map lines of a version-1 export), in the transaction that writes the
 //!   new schema version. A serde default alone could not tell an old `eq1`
 //!   record from a new `offset` one. From version 2 on every map record
