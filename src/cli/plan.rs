@@ -112,7 +112,7 @@ fn plan(args: &PlanArgs) -> Result<(), Failure> {
             &picture(&file, &params, result.as_ref().ok(), smoothing.and_then(|s| s.min_turn_radius_m)),
         )?;
     }
-    let path = result.map_err(|e| plan_failure(&e))?;
+    let path = result.map_err(|e| plan_failure(&e).with_clearance(file.map.clearance))?;
     if args.json {
         outln!("{}", ok_json(&path));
     } else {

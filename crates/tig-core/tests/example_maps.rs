@@ -86,7 +86,10 @@ fn length(plan: &tig_core::planner::Plan) -> f64 {
 /// `bigscale_a.json`: its 1 m virtual margin made every wrap step smaller
 /// than a treatedSet bin.) Below scale 1 the default 1 m virtual margin is
 /// large next to the obstacles and costs some length, hence the looser bound
-/// there.
+/// there. Under `eq1`: the offset model is not scale-free by design (its
+/// covers may overshoot by `0.4 max(0.1 m, 0.05 r)`, an absolute floor), so
+/// narrow_a's corridor, 1 m wider than `2 r`, is 1 mm wider at scale 1e-3
+/// and may close under offset (it does: "separated by 0, 1").
 #[test]
 fn scaled_maps_get_paths_whose_length_scales() {
     const FACTORS: [f64; 10] = [1e-3, 1e-2, 0.1, 1.0, 10.0, 1e2, 1e3, 1e4, 1e5, 1e6];
@@ -100,7 +103,8 @@ fn scaled_maps_get_paths_whose_length_scales() {
         if expect["reachable"] != true || name.starts_with("dense") {
             continue;
         }
-        let file = MapFile::from_json(&text).unwrap();
+        let mut file = MapFile::from_json(&text).unwrap();
+        file.map.clearance = tig_core::map::Clearance::Eq1;
         let base = {
             let scene = Scene::new(file.map.clone()).unwrap();
             length(&STig::default().plan(&scene, file.start, file.goal, &Budget::default()).unwrap())
@@ -135,15 +139,18 @@ fn scaled_maps_get_paths_whose_length_scales() {
     assert!(planned >= 40, "only {planned} scaled maps planned");
 }
 
-/// Plans `file` under the offset model with S-TIG and smoothing; `false`
-/// when there is no path, else checks that the raw and the smoothed path
-/// keep the margin from every real obstacle.
-fn offset_keeps_the_margin(name: &str, mut file: MapFile) -> bool {
+/// Plans `file` under its own clearance model, which must be the default
+/// (`offset`: the shipped maps and `tig gen`'s have no `clearance` field),
+/// with S-TIG and smoothing; `false` when there is no path, else checks that
+/// the raw and the smoothed path keep the margin from every real obstacle
+/// (less the verifier's tolerance) and that no endpoint asked for less.
+fn default_keeps_the_margin(name: &str, file: MapFile) -> bool {
+    use tig_core::geometry::tolerance::COLLISION_DEPTH_M;
     use tig_core::map::Clearance;
     use tig_core::metrics::min_clearance;
     use tig_core::pipeline::plan_path;
     use tig_core::smoothing::SmoothParams;
-    file.map.clearance = Clearance::Offset;
+    assert_eq!(file.map.clearance, Clearance::Offset, "{name}: the default model is offset");
     let scene = Scene::new(file.map.clone()).unwrap();
     let smoothing = SmoothParams::default();
     let Ok(path) =
@@ -151,25 +158,30 @@ fn offset_keeps_the_margin(name: &str, mut file: MapFile) -> bool {
     else {
         return false;
     };
+    assert_eq!(path.clearance, Clearance::Offset, "{name}");
+    assert!(path.warnings.is_empty(), "{name}: {:?}", path.warnings);
     let real: Vec<_> = file.map.obstacles.iter().map(|o| o.ellipse()).collect();
     let r = file.map.safety_margin;
-    for poly in [&path.waypoints, path.flyable()] {
+    for (poly, which) in [(&path.waypoints[..], "raw"), (path.flyable(), "smoothed")] {
         let d = min_clearance(poly, &real);
-        assert!(d >= r - 1e-6, "{name}: {d} m to a real obstacle, margin {r}");
+        assert!(
+            d >= r - COLLISION_DEPTH_M,
+            "{name}: the {which} path is {d} m from a real obstacle, margin {r}"
+        );
     }
     true
 }
 
-/// Under the offset model every solvable shipped map gets raw and smoothed
-/// paths at least the margin from every real obstacle, narrow_a (a corridor
-/// 2 r + 1 m wide between two long walls, which the one-ellipse cover
-/// closed) included.
+/// Under the default model (offset) every solvable shipped map gets raw
+/// and smoothed paths at least the margin from every real obstacle
+/// (`min_clearance_real >= r_safe`), narrow_a (a corridor 2 r + 1 m wide
+/// between two long walls, which the one-ellipse cover closed) included.
 #[test]
-fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
+fn example_maps_under_the_default_keep_the_margin_from_the_real_obstacles() {
     let mut planned = 0;
     for (name, text) in example_maps() {
         let Ok(file) = MapFile::from_json(&text) else { continue };
-        if offset_keeps_the_margin(&name, file) {
+        if default_keeps_the_margin(&name, file) {
             planned += 1;
         } else {
             assert_eq!(name, "unreachable_a.json", "{name} has no path under offset");
@@ -178,14 +190,14 @@ fn example_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
     assert!(planned >= 9, "{planned}");
 }
 
-/// Under the offset model, a generated map of every family of `tig bench
-/// suite` (the paper's and the hard ones, one seed each) gets raw and
-/// smoothed paths at least the margin from every real obstacle, and every
-/// obstacle's cover fits within the overshoot (fat elongated ones too:
-/// none keeps the single cover, `Scene::unfitted_obstacles`, which would
-/// close corridors beside it).
+/// Under the default model (offset), a generated map of every `tig gen`
+/// family and every hard family of `tig bench suite` (one seed each) gets
+/// raw and smoothed paths at least the margin from every real obstacle, and
+/// every obstacle's cover fits within the overshoot (fat elongated ones
+/// too: none keeps the single cover, `Scene::unfitted_obstacles`, which
+/// would close corridors beside it).
 #[test]
-fn generated_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
+fn generated_maps_under_the_default_keep_the_margin_from_the_real_obstacles() {
     use tig_core::mapgen::{generate, generate_hard, Family, HardFamily};
     let files: Vec<MapFile> = Family::ALL
         .iter()
@@ -194,10 +206,8 @@ fn generated_maps_under_offset_keep_the_margin_from_the_real_obstacles() {
         .collect();
     for file in files {
         let name = file.map.name.clone();
-        let mut map = file.map.clone();
-        map.clearance = tig_core::map::Clearance::Offset;
-        let unfitted = Scene::new(map).expect("generated maps are valid").unfitted_obstacles();
+        let unfitted = Scene::new(file.map.clone()).expect("generated maps are valid").unfitted_obstacles();
         assert_eq!(unfitted, 0, "{name}: {unfitted} obstacles keep the single cover");
-        assert!(offset_keeps_the_margin(&name, file), "{name} has no path under offset");
+        assert!(default_keeps_the_margin(&name, file), "{name} has no path under offset");
     }
 }
