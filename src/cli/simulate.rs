@@ -277,6 +277,7 @@ mod tests {
             initial_path: Vec::new(),
             replans: Vec::new(),
             appeared: Vec::new(),
+            sensed: Vec::new(),
             flown_length_m: 0.0,
             turning_rad: 0.0,
             time_s: 0.0,
@@ -294,13 +295,13 @@ mod tests {
             assert_eq!((v["status"].as_str(), v["outcome"].as_str()), (Some(status.as_str()), Some(word)));
         }
         let no_start = SimError::Flight(FlightError::NoInitialPath(NoPathReason::SearchExhausted));
-        assert_eq!(sim_failure(&no_start).status, Status::Unreachable);
+        assert_eq!(sim_failure(&no_start, Clearance::Offset).status, Status::Unreachable);
         for e in [
             SimError::Flight(FlightError::UnknownObstacle(ObstacleId::Int(1))),
             SimError::BadPopup(ObstacleId::Int(1), "outside the bounds".into()),
             SimError::BadParam("speed"),
         ] {
-            assert_eq!(sim_failure(&e).status, Status::Invalid, "{e}");
+            assert_eq!(sim_failure(&e, Clearance::Offset).status, Status::Invalid, "{e}");
         }
     }
 }
