@@ -429,7 +429,7 @@ impl Flights {
         gate.commit()?;
         let mut w = self.storage.write(tenant);
         w.end_flight(flight.id());
-        gate.record(&mut w, &|| answer(&flight));
+        gate.record(&mut w, || answer(&flight));
         self.storage.commit(w)?;
         if !flight.end() {
             return Err(ServiceError::not_found("flight", flight.id()));
