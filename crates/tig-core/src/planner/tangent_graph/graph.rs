@@ -60,9 +60,20 @@ impl<'a> Graph<'a> {
         budget: &Budget,
     ) -> Result<Self, NoPathReason> {
         let n = scene.n_shapes();
+        // Under `offset` a map of walls has tens of thousands of shapes:
+        // preparing them alone outlasts a short deadline.
+        let mut shapes = Vec::with_capacity(n);
+        for (k, e) in scene.shapes().iter().enumerate() {
+            if k % PAIRS_PER_BUDGET_CHECK == 0 {
+                if let Some(reason) = budget.exhausted(0) {
+                    return Err(reason);
+                }
+            }
+            shapes.push(BitangentShape::new(&e.grown(TANGENT_GROWTH)));
+        }
         let mut g = Graph {
             scene,
-            shapes: scene.shapes().iter().map(|e| BitangentShape::new(&e.grown(TANGENT_GROWTH))).collect(),
+            shapes,
             nodes: vec![start, goal],
             adjacency: vec![Vec::new(), Vec::new()],
             on_obstacle: vec![Vec::new(); n],
