@@ -11,6 +11,7 @@ Layout:
 - ``tig_client._gen``: the stubs generated from ``proto/`` (``tools/gen_stubs.py``).
 """
 
+from ._mapfile import MapFormatError
 from .aio import AsyncEventStream, AsyncPlannerClient, AsyncResumingEventStream
 from .client import DEFAULT, EventStream, PlannerClient, ResumingEventStream
 from .errors import (

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import datetime
 import enum
+import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Generic, NamedTuple, TypeVar, Union
+from typing import Any, Generic, NamedTuple, TypeVar, Union
 
 T = TypeVar("T")
 
@@ -170,6 +172,28 @@ class MapSpec:
     obstacles: tuple[Obstacle, ...] = ()
     name: str = ""
     clearance: ClearanceModel = ClearanceModel.OFFSET
+
+    @classmethod
+    def from_json(cls, doc: Mapping[str, Any]) -> MapSpec:
+        """The map of a parsed map file of the CLI (``tig plan map.json``), e.g. ``json.load``'s
+        result: the same field names and defaults (``name`` "", ``clearance`` "offset"); ``start``,
+        ``goal`` and unknown fields (``family``, ``expect``, ...) are ignored.
+
+        Raises :class:`~tig_client.MapFormatError` (a ``ValueError``) naming the field when the
+        document is not of that format; the ranges are checked by the server.
+        """
+        # Imported here: _mapfile builds on this module.
+        from ._mapfile import map_spec_from_json
+
+        return map_spec_from_json(doc)
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike[str]) -> MapSpec:
+        """The map of a map file of the CLI (see :meth:`from_json`); errors start with the path,
+        and a file that is not JSON raises :class:`~tig_client.MapFormatError` too."""
+        from ._mapfile import map_spec_from_file
+
+        return map_spec_from_file(path)
 
 
 @dataclass(frozen=True, slots=True)
