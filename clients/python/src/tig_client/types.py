@@ -3,8 +3,8 @@
 Everything is an immutable dataclass (or a ``NamedTuple`` for points) with
 Python types: obstacle ids are ``int`` or ``str`` (the integer 7 and the string
 "7" are different ids, as on the server), durations are ``datetime.timedelta``,
-enums are ``IntEnum`` with the proto's numbers. Units are metres and radians,
-angles counter-clockwise from +x. Conversion to and from the generated protobuf
+enums are ``IntEnum`` with the proto's numbers, printed as their names. Units are metres and
+radians, angles counter-clockwise from +x. Conversion to and from the generated protobuf
 messages lives in :mod:`tig_client._convert`, so these classes stay plain data.
 """
 
@@ -33,7 +33,25 @@ class Point(NamedTuple):
 PointLike = Union[Point, tuple[float, float]]
 
 
-class PlannerKind(enum.IntEnum):
+class _NamedEnum(enum.IntEnum):
+    """An ``IntEnum`` (the proto's numbers, compares equal to them) that prints as its name:
+    ``str()`` and ``f"{x}"`` give ``"OK"``, ``repr()`` gives ``PlanStatus.OK``, so a printed
+    :class:`PlanResult` reads ``status=PlanStatus.OK`` rather than ``1`` or
+    ``<PlanStatus.OK: 1>``. A format spec of a number type (``f"{x:d}"``, ``f"{x:03x}"``)
+    formats the number, any other (``f"{x:>10}"``) the name."""
+
+    def __str__(self) -> str:
+        return self.name
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}.{self.name}"
+
+    def __format__(self, spec: str) -> str:
+        numeric = spec != "" and spec[-1] in "bcdeEfFgGnoxX%"
+        return int(self).__format__(spec) if numeric else self.name.__format__(spec)
+
+
+class PlannerKind(_NamedEnum):
     UNSPECIFIED = 0
     #: S-TIG ranked by cost so far plus Eq. 3 (the server's default).
     S_TIG = 1
@@ -52,7 +70,7 @@ class PlannerKind(enum.IntEnum):
     APF = 10
 
 
-class ClearanceModel(enum.IntEnum):
+class ClearanceModel(_NamedEnum):
     """What a map's ``safety_margin`` promises."""
 
     #: The server's default (``OFFSET``); answers never carry it.
@@ -65,13 +83,13 @@ class ClearanceModel(enum.IntEnum):
     EQ1 = 2
 
 
-class PlanStatus(enum.IntEnum):
+class PlanStatus(_NamedEnum):
     UNSPECIFIED = 0
     OK = 1
     NO_PATH = 2
 
 
-class NoPathCode(enum.IntEnum):
+class NoPathCode(_NamedEnum):
     UNSPECIFIED = 0
     SEPARATED = 1
     GOAL_COVERED = 2
@@ -85,7 +103,7 @@ class NoPathCode(enum.IntEnum):
     INFEASIBLE = 9
 
 
-class FlightMode(enum.IntEnum):
+class FlightMode(_NamedEnum):
     UNSPECIFIED = 0
     #: Every obstacle of the map, and every later change at once (the default).
     KNOWN = 1
@@ -95,14 +113,14 @@ class FlightMode(enum.IntEnum):
     UNKNOWN = 3
 
 
-class FlightState(enum.IntEnum):
+class FlightState(_NamedEnum):
     UNSPECIFIED = 0
     ACTIVE = 1
     BLOCKED = 2
     ENDED = 3
 
 
-class EventKind(enum.IntEnum):
+class EventKind(_NamedEnum):
     UNSPECIFIED = 0
     #: Current state and full remaining path: first on every watch and after RESYNC.
     SNAPSHOT = 1
@@ -124,7 +142,7 @@ class EventKind(enum.IntEnum):
     MAP_DELETED = 9
 
 
-class ReplanKind(enum.IntEnum):
+class ReplanKind(_NamedEnum):
     UNSPECIFIED = 0
     #: Only the blocked stretch was replanned and spliced in.
     SPLICE = 1
