@@ -9,7 +9,9 @@ from __future__ import annotations
 import datetime
 import enum
 from collections.abc import Iterable, Sequence
-from typing import TypeVar
+from typing import TypeVar, cast
+
+from google.protobuf import duration_pb2
 
 from ._gen import planner_pb2 as pb
 from .types import (
@@ -48,6 +50,13 @@ from .types import (
 )
 
 E = TypeVar("E", bound=enum.IntEnum)
+P = TypeVar("P", bound=int)
+
+
+def _pb_enum(cls: type[P], value: enum.IntEnum) -> P:
+    """One of the client's enums as the generated stubs type the proto's (the same numbers;
+    the stubs' enum classes are ``int`` subclasses that are never instantiated)."""
+    return cast(P, int(value))
 
 
 def _enum(cls: type[E], value: int) -> E:
@@ -84,7 +93,7 @@ def map_spec_pb(spec: MapSpec) -> pb.MapSpec:
         bounds=pb.Bounds(xmin=b.xmin, ymin=b.ymin, xmax=b.xmax, ymax=b.ymax),
         safety_margin=spec.safety_margin,
         obstacles=[obstacle_pb(o) for o in spec.obstacles],
-        clearance_model=int(spec.clearance),
+        clearance_model=_pb_enum(pb.ClearanceModel, spec.clearance),
     )
 
 
@@ -101,7 +110,7 @@ def change_pb(change: ObstacleChange) -> pb.ObstacleChange:
 def plan_options_pb(options: PlanOptions | None) -> pb.PlanOptions | None:
     if options is None:
         return None
-    msg = pb.PlanOptions(planner=int(options.planner))
+    msg = pb.PlanOptions(planner=_pb_enum(pb.PlannerKind, options.planner))
     for name in (
         "smoothing",
         "min_turn_radius_m",
@@ -174,7 +183,7 @@ def start_flight_request(
         vehicle_id=vehicle_id,
         start=point_pb(start),
         goal=point_pb(goal),
-        mode=int(mode),
+        mode=_pb_enum(pb.FlightMode, mode),
         sensor_range_m=sensor_range_m,
     )
     opts = plan_options_pb(options)
@@ -234,7 +243,7 @@ def read_update(r: pb.UpdateObstaclesResponse) -> UpdateResult:
     return UpdateResult(r.map_id, r.version, r.n_obstacles, r.n_flights)
 
 
-def read_duration(d) -> datetime.timedelta:  # google.protobuf.Duration
+def read_duration(d: duration_pb2.Duration) -> datetime.timedelta:
     return datetime.timedelta(seconds=d.seconds, microseconds=d.nanos / 1000)
 
 

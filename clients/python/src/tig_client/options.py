@@ -4,10 +4,23 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Union, cast
 
 import grpc
+import grpc.aio
 
 from .errors import TigError
+
+SyncInterceptor = Union[
+    grpc.UnaryUnaryClientInterceptor,
+    grpc.UnaryStreamClientInterceptor,
+    grpc.StreamUnaryClientInterceptor,
+    grpc.StreamStreamClientInterceptor,
+]
+"""A client interceptor of the synchronous ``grpc`` API."""
+
+Interceptor = Union[SyncInterceptor, grpc.aio.ClientInterceptor]
+"""A client interceptor for :class:`PlannerClient` (sync) or :class:`AsyncPlannerClient` (aio)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,7 +141,7 @@ class ConnectionOptions:
     token: str | None = None
     metadata: tuple[tuple[str, str], ...] = ()
     channel_options: tuple[tuple[str, object], ...] = ()
-    interceptors: Sequence[object] = ()
+    interceptors: Sequence[Interceptor] = ()
 
     def _channel_args(self) -> list[tuple[str, object]]:
         args: list[tuple[str, object]] = [
@@ -166,12 +179,14 @@ class ConnectionOptions:
         else:
             channel = grpc.secure_channel(self.address, self._credentials(), options=args)
         if self.interceptors:
-            channel = grpc.intercept_channel(channel, *self.interceptors)
+            # One field serves both clients; grpc raises TypeError for an interceptor of the
+            # other kind.
+            channel = grpc.intercept_channel(channel, *cast("Sequence[SyncInterceptor]", self.interceptors))
         return channel
 
     def aio_channel(self) -> grpc.aio.Channel:
         args = self._channel_args()
-        interceptors = list(self.interceptors) or None
+        interceptors = list(cast("Sequence[grpc.aio.ClientInterceptor]", self.interceptors)) or None
         if self.tls is None:
             return grpc.aio.insecure_channel(self.address, options=args, interceptors=interceptors)
         return grpc.aio.secure_channel(
