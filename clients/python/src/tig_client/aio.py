@@ -4,9 +4,10 @@ as coroutines, and watch streams as async iterators."""
 from __future__ import annotations
 
 import asyncio
+import re
 import time
 from collections.abc import AsyncIterator, Callable, Iterable, Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 import grpc
 from grpc_health.v1 import health_pb2, health_pb2_grpc
@@ -14,7 +15,7 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from . import _convert as cv
 from ._gen import planner_pb2 as pb
 from ._gen import planner_pb2_grpc as pb_grpc
-from .client import DEFAULT, _with_id, resolve_options
+from .client import DEFAULT, EventStream, PlannerClient, ResumingEventStream, _with_id, resolve_options
 from .errors import TigError, from_rpc_error
 from ._resume import ResumeState
 from .options import NO_RETRY, ConnectionOptions, ReconnectPolicy
@@ -35,7 +36,45 @@ from .types import (
     UpdateResult,
 )
 
+# How a sync docstring reads for its asyncio twin: the same words, the async classes.
+_ASYNC_WORDING = (
+    (re.compile(r"\bResumingEventStream\b"), "AsyncResumingEventStream"),
+    (re.compile(r"\bEventStream\b"), "AsyncEventStream"),
+    (re.compile(r"a blocked ``next`` in another thread"), "a pending ``async for``"),
+)
 
+
+def async_doc(sync_doc: str | None) -> str | None:
+    """``sync_doc`` as the asyncio twin's docstring (see :func:`_docs_from`)."""
+    if sync_doc is None:
+        return None
+    for pattern, wording in _ASYNC_WORDING:
+        sync_doc = pattern.sub(wording, sync_doc)
+    return sync_doc
+
+
+C = TypeVar("C", bound=type)
+
+
+def _docs_from(sync_cls: type) -> Callable[[C], C]:
+    """Gives every public method and property of the decorated asyncio class the docstring of
+    its twin in ``sync_cls`` (:func:`async_doc`), so the two are one text, not two kept by hand.
+    A twin with a docstring of its own is refused at import."""
+
+    def apply(async_cls: C) -> C:
+        for name, member in vars(async_cls).items():
+            twin = getattr(sync_cls, name, None)
+            if name.startswith("_") or twin is None:
+                continue
+            if member.__doc__ is not None:
+                raise TypeError(f"{async_cls.__name__}.{name} has a docstring; it takes {sync_cls.__name__}'s")
+            member.__doc__ = async_doc(twin.__doc__)
+        return async_cls
+
+    return apply
+
+
+@_docs_from(EventStream)
 class AsyncEventStream(AsyncIterator[FlightEvent]):
     """The events of a watch stream, as an async iterator (``async for event in stream``).
     Ends when the server closes the stream or after :meth:`cancel`; failures raise
@@ -75,6 +114,7 @@ class AsyncEventStream(AsyncIterator[FlightEvent]):
         self.cancel()
 
 
+@_docs_from(ResumingEventStream)
 class AsyncResumingEventStream(AsyncIterator[FlightEvent]):
     """The asyncio twin of :class:`~tig_client.ResumingEventStream`: an async iterator that,
     when its stream breaks with a code of the :class:`ReconnectPolicy` (UNAVAILABLE: the server
@@ -98,12 +138,10 @@ class AsyncResumingEventStream(AsyncIterator[FlightEvent]):
 
     @property
     def last_seq(self) -> int | None:
-        """Where a reconnect resumes (see :attr:`ResumingEventStream.last_seq`)."""
         return self._state.last_seq
 
     @property
     def reconnects(self) -> int:
-        """How many times the stream was opened again after a break."""
         return self._state.reconnects
 
     def __aiter__(self) -> AsyncResumingEventStream:
@@ -144,6 +182,7 @@ class AsyncResumingEventStream(AsyncIterator[FlightEvent]):
         self.cancel()
 
 
+@_docs_from(PlannerClient)
 class AsyncPlannerClient:
     """The asyncio twin of :class:`~tig_client.PlannerClient` (same arguments and options).
 
@@ -225,8 +264,6 @@ class AsyncPlannerClient:
         return cv.read_map(await self._unary("GetMap", req, idempotent=True, timeout=timeout))
 
     async def list_maps(self, *, page_size: int = 0, timeout: Any = DEFAULT) -> list[MapSummary]:
-        """Every map, in creation order, fetched ``page_size`` at a time (0: the server's default,
-        100); ``timeout`` applies to each page."""
         maps: list[MapSummary] = []
         token = ""
         while True:
@@ -239,8 +276,6 @@ class AsyncPlannerClient:
     async def list_maps_page(
         self, page_size: int = 0, page_token: str = "", *, timeout: Any = DEFAULT
     ) -> Page[MapSummary]:
-        """One page of maps: at most ``page_size`` (0: 100; the server caps it at 1000), after
-        ``page_token`` (a previous page's ``next_page_token``; empty for the first page)."""
         req = pb.ListMapsRequest(page_size=page_size, page_token=page_token)
         resp = await self._unary("ListMaps", req, idempotent=True, timeout=timeout)
         return Page(tuple(cv.read_map_summary(m) for m in resp.maps), resp.next_page_token)
@@ -300,8 +335,6 @@ class AsyncPlannerClient:
         return cv.read_flight(await self._unary("GetFlight", req, idempotent=True, timeout=timeout))
 
     async def list_flights(self, map_id: str = "", *, page_size: int = 0, timeout: Any = DEFAULT) -> list[Flight]:
-        """Every flight, or those of ``map_id``, by id, fetched ``page_size`` at a time (0: the
-        server's default, 100); ``timeout`` applies to each page."""
         flights: list[Flight] = []
         token = ""
         while True:
@@ -314,8 +347,6 @@ class AsyncPlannerClient:
     async def list_flights_page(
         self, map_id: str = "", page_size: int = 0, page_token: str = "", *, timeout: Any = DEFAULT
     ) -> Page[Flight]:
-        """One page of flights (of ``map_id``, or of every map), by id: at most ``page_size``
-        after ``page_token``; a token is valid only with the ``map_id`` it was issued for."""
         req = pb.ListFlightsRequest(map_id=map_id, page_size=page_size, page_token=page_token)
         resp = await self._unary("ListFlights", req, idempotent=True, timeout=timeout)
         return Page(tuple(cv.read_flight(f) for f in resp.flights), resp.next_page_token)
@@ -354,9 +385,6 @@ class AsyncPlannerClient:
         reconnect: ReconnectPolicy | None = None,
         timeout: float | None = None,
     ) -> AsyncEventStream | AsyncResumingEventStream:
-        """As :meth:`PlannerClient.watch_flight`: ``after_seq`` resumes, and ``reconnect=`` (a
-        :class:`ReconnectPolicy`) gives an :class:`AsyncResumingEventStream` that reconnects and
-        resumes by itself."""
 
         def make(seq: int | None) -> Any:
             return pb.WatchFlightRequest(flight_id=flight_id, after_seq=seq)
@@ -371,8 +399,6 @@ class AsyncPlannerClient:
         reconnect: ReconnectPolicy | None = None,
         timeout: float | None = None,
     ) -> AsyncEventStream | AsyncResumingEventStream:
-        """As :meth:`PlannerClient.watch_map` (``after_seq`` and ``reconnect=`` as for
-        :meth:`watch_flight`)."""
 
         def make(seq: int | None) -> Any:
             return pb.WatchMapRequest(map_id=map_id, after_seq=seq)

@@ -191,6 +191,7 @@ class PlannerClient:
     # ---- plumbing ---------------------------------------------------------
 
     def close(self) -> None:
+        """Closes the channel; calls still running (watch streams too) are cancelled."""
         self._channel.close()
 
     def __enter__(self) -> PlannerClient:
@@ -231,7 +232,8 @@ class PlannerClient:
         return health_pb2.HealthCheckResponse.ServingStatus.Name(resp.status)
 
     def wait_until_serving(self, timeout_s: float = 10.0, poll_s: float = 0.05) -> None:
-        """Blocks until the server answers SERVING; raises the last error after ``timeout_s``."""
+        """Returns once the server answers SERVING, polling every ``poll_s``; raises the last
+        error (or ``TimeoutError``) after ``timeout_s``."""
         deadline = time.monotonic() + timeout_s
         while True:
             try:
@@ -344,6 +346,7 @@ class PlannerClient:
         return cv.read_flight(self._unary("StartFlight", req, idempotent=bool(request_id), timeout=timeout))
 
     def get_flight(self, flight_id: str, *, timeout: Any = DEFAULT) -> Flight:
+        """A flight's current state and remaining path."""
         req = pb.GetFlightRequest(flight_id=flight_id)
         return cv.read_flight(self._unary("GetFlight", req, idempotent=True, timeout=timeout))
 
@@ -382,6 +385,7 @@ class PlannerClient:
         return cv.read_progress(self._unary("ReportProgress", req, idempotent=bool(request_id), timeout=timeout))
 
     def end_flight(self, flight_id: str, *, request_id: str = "", timeout: Any = DEFAULT) -> None:
+        """Ends a flight: its watchers get an ENDED event and their streams close."""
         req = pb.EndFlightRequest(flight_id=flight_id, request_id=request_id)
         self._unary("EndFlight", req, idempotent=bool(request_id), timeout=timeout)
 
