@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
+import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -110,8 +113,70 @@ def test_file_errors_name_the_file(tmp_path: Path):
     bad.write_text(json.dumps({**SMALL, "bounds": [0, 0]}))
     with pytest.raises(MapFormatError, match=r"^.*bad\.json: bounds must be"):
         MapSpec.from_file(bad)
+    bad.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(MapFormatError, match=r"bad\.json: malformed map file"):
+        MapSpec.from_file(bad)
     with pytest.raises(FileNotFoundError):
         MapSpec.from_file(tmp_path / "missing.json")
+
+
+QUERY = {"start": [1, 1], "goal": [99, 99]}
+
+
+def _set(key: str, value: object) -> Callable[[dict], None]:
+    return lambda d: d.update({key: value})
+
+
+def _set_obstacle(key: str, value: object) -> Callable[[dict], None]:
+    return lambda d: d["obstacles"][0].update({key: value})
+
+
+# Shape changes only: with the ranges all valid, the CLI accepts a map iff the reader does.
+VARIANTS: dict[str, Callable[[dict], None]] = {
+    "as is": lambda d: None,
+    "no name": lambda d: d.pop("name"),
+    "eq1": _set("clearance", "eq1"),
+    "unknown fields": _set("family", "x"),
+    "unknown obstacle field": _set_obstacle("colour", "red"),
+    "negative id": _set_obstacle("id", -5),
+    "string id": _set_obstacle("id", "tower"),
+    "integer numbers": _set("bounds", [0, 0, 100, 100]),
+    "no theta": lambda d: d["obstacles"][0].pop("theta"),
+    "no safety_margin": lambda d: d.pop("safety_margin"),
+    "clearance Offset": _set("clearance", "Offset"),
+    "clearance null": _set("clearance", None),
+    "float id": _set_obstacle("id", 1.0),
+    "bool id": _set_obstacle("id", True),
+    "bool margin": _set("safety_margin", True),
+    "3 bounds": _set("bounds", [0, 0, 100]),
+    "name number": _set("name", 3),
+    "name null": _set("name", None),
+    "x string": _set_obstacle("x", "5"),
+    "obstacles null": _set("obstacles", None),
+}
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=str)
+def test_the_cli_and_the_reader_accept_the_same_shapes(variant: str, tig_binary: Path, tmp_path: Path):
+    doc = {
+        "name": "p",
+        "bounds": [0.0, 0.0, 100.0, 100.0],
+        "safety_margin": 1.0,
+        "obstacles": [{"id": 1, "x": 50.0, "y": 50.0, "a": 5.0, "b": 3.0, "theta": 0.1}],
+        **QUERY,
+    }
+    doc = copy.deepcopy(doc)
+    VARIANTS[variant](doc)
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps(doc))
+    cli = subprocess.run([str(tig_binary), "plan", str(path), "--json"], capture_output=True, text=True, timeout=60)
+    assert cli.returncode in (0, 1), cli
+    try:
+        MapSpec.from_file(path)
+        reader_ok = True
+    except MapFormatError:
+        reader_ok = False
+    assert reader_ok == (cli.returncode == 0), (cli.stdout, cli.stderr)
 
 
 def test_the_server_stores_an_example_map_as_read(client, unique_id):

@@ -136,6 +136,8 @@ def map_spec_from_file(path: PathLike) -> MapSpec:
             doc = json.load(f, parse_constant=_no_constants)
     except (ValueError, UnicodeDecodeError) as e:
         raise MapFormatError(f"{os.fspath(path)}: malformed map file: {e}") from e
+    except RecursionError:
+        raise MapFormatError(f"{os.fspath(path)}: malformed map file: nested too deeply") from None
     try:
         return map_spec_from_json(doc)
     except MapFormatError as e:
