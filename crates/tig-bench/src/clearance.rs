@@ -13,15 +13,11 @@
 //! which is a measurement, not a check: the verifier decides every path.
 //! Obstacles whose multi-shape cover did not fit within the overshoot (and
 //! have the single cover, [`tig_core::geometry::offset::Cover::fitted`])
-//! are counted as `unfitted`. `cover ms` is the median time per map to
-//! build every obstacle's cover ([`tig_core::geometry::offset::cover`]),
-//! which `Scene::new` does once per map under `offset`.
+//! are counted as `unfitted`.
 
 use crate::stats::{fixed, median};
 use crate::Progress;
 use std::fmt::Write as _;
-use std::time::Instant;
-use tig_core::geometry::offset::cover;
 use tig_core::geometry::{Ellipse, Point};
 use tig_core::map::{Clearance, MapFile};
 use tig_core::pipeline::plan_path;
@@ -51,8 +47,6 @@ pub struct FamilyCost {
     /// cover fitted, and the most shapes one obstacle has.
     pub unfitted: usize,
     pub max_shapes: usize,
-    /// Median over the maps of the time to build all covers of one map, ms.
-    pub cover_ms: f64,
 }
 
 /// Smallest sampled distance from the boundary of `p` to `q` (negative when
@@ -132,16 +126,6 @@ fn closures(file: &MapFile) -> (usize, usize, f64, usize, usize) {
     (closed, defects, widest, scene.unfitted_obstacles(), most)
 }
 
-/// The time to build the covers of every obstacle of `file`, ms.
-fn cover_ms(file: &MapFile) -> f64 {
-    let r = file.map.safety_margin;
-    let t = Instant::now();
-    let shapes: usize = file.map.obstacles.iter().map(|o| cover(&o.ellipse(), r).shapes.len()).sum();
-    let ms = t.elapsed().as_secs_f64() * 1e3;
-    std::hint::black_box(shapes);
-    ms
-}
-
 /// The comparison on `files` (one family), telling `progress` of each map.
 pub fn family_cost(family: &str, files: &[MapFile], progress: &dyn Progress) -> FamilyCost {
     let stig = STig::default();
@@ -149,9 +133,8 @@ pub fn family_cost(family: &str, files: &[MapFile], progress: &dyn Progress) -> 
     let (mut solved_eq1, mut solved_offset) = (0, 0);
     let (mut min_eq1, mut min_offset) = (f64::INFINITY, f64::INFINITY);
     let (mut closed, mut defects, mut widest, mut widest_map) = (0, 0, 0.0f64, String::new());
-    let (mut unfitted, mut max_shapes, mut cover_times) = (0, 0, Vec::new());
+    let (mut unfitted, mut max_shapes) = (0, 0);
     for file in files {
-        cover_times.push(cover_ms(file));
         let r = file.map.safety_margin.max(f64::MIN_POSITIVE);
         let plan = |clearance| {
             let mut map = file.map.clone();
@@ -197,7 +180,6 @@ pub fn family_cost(family: &str, files: &[MapFile], progress: &dyn Progress) -> 
         widest_map,
         unfitted,
         max_shapes,
-        cover_ms: median(&mut cover_times),
     }
 }
 
@@ -216,7 +198,7 @@ pub fn table(rows: &[FamilyCost]) -> String {
     let mut text = String::new();
     let _ = writeln!(
         text,
-        "{:<14} {:>4} {:>7} {:>7} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9} {:>8} {:>6} {:>8}  widest on",
+        "{:<14} {:>4} {:>7} {:>7} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9} {:>8} {:>6}  widest on",
         "family",
         "maps",
         "ok eq1",
@@ -229,13 +211,12 @@ pub fn table(rows: &[FamilyCost]) -> String {
         "defects",
         "widest m",
         "unfitted",
-        "shapes",
-        "cover ms"
+        "shapes"
     );
     for c in rows {
         let _ = writeln!(
             text,
-            "{:<14} {:>4} {:>7} {:>7} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9.3} {:>8} {:>6} {:>8.1}  {}",
+            "{:<14} {:>4} {:>7} {:>7} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9.3} {:>8} {:>6}  {}",
             c.family,
             c.maps,
             c.solved_eq1,
@@ -249,7 +230,6 @@ pub fn table(rows: &[FamilyCost]) -> String {
             c.widest_m,
             c.unfitted,
             c.max_shapes,
-            c.cover_ms,
             c.widest_map
         );
     }
