@@ -679,8 +679,15 @@ impl PlannerService for Api {
             let api = self.clone();
             self.write(deadline, &tenant.clone(), &request_id, fingerprint, move |gate| async move {
                 let (flights, maps) = (api.flights.clone(), api.maps.clone());
+                // Recorded with the commit, before the flight's ENDED event:
+                // the state it is committed to, the number it had.
                 let answer = |f: &FlightSession| {
-                    pb::EndFlightResponse { flight: Some(f.view(convert::pb_flight)) }.encode_to_vec()
+                    let flight = pb::Flight {
+                        state: pb::FlightState::Ended as i32,
+                        blocked: None,
+                        ..f.view(convert::pb_flight)
+                    };
+                    pb::EndFlightResponse { flight: Some(flight) }.encode_to_vec()
                 };
                 let ended =
                     blocking(move || flights.end(&maps, &tenant, &req.flight_id, &gate, &answer)).await?;

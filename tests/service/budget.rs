@@ -57,7 +57,9 @@ fn tangle(n: usize) -> pb::MapSpec {
         name: "tangle".into(),
         bounds: Some(pb::Bounds { xmin: 0.0, ymin: 0.0, xmax: 1000.0, ymax: 1000.0 }),
         safety_margin: 1.0,
-        clearance_model: 0,
+        // Eq. 1: these tests are about planning budgets, and the offset
+        // covers of 2,000 long walls take seconds to fit in a debug build.
+        clearance_model: pb::ClearanceModel::Eq1 as i32,
         obstacles,
     }
 }

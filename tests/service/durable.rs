@@ -548,7 +548,10 @@ async fn a_write_whose_answer_never_left_is_answered_from_its_own_commit() {
     disk.watch("r-end");
     let first = c.end_flight(end.clone()).await.unwrap().into_inner();
     let again = retried_after_the_crash(disk.image(), |mut c| async move { c.end_flight(end).await }).await;
-    assert_eq!(again, first, "EndFlight (without the id, NOT_FOUND)");
+    // Recorded at the commit as ENDED; the ENDED event's number came after.
+    let (again, first) = (again.flight.unwrap(), first.flight.unwrap());
+    assert!(again.seq <= first.seq, "{} > {}", again.seq, first.seq);
+    assert_eq!(pb::Flight { seq: first.seq, ..again }, first, "EndFlight (without the id, NOT_FOUND)");
 
     low_lane_flight(&mut c, "m", "g").await;
     let delete =

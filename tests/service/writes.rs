@@ -92,7 +92,9 @@ async fn an_update_past_its_deadline_leaves_the_version() {
     };
     for _ in 0..3 {
         let mut req = tonic::Request::new(change());
-        req.set_timeout(SHORT);
+        // An update rebuilds less than a whole CreateMap: a tenth of the
+        // create's deadline keeps it well short of the work on an idle machine.
+        req.set_timeout(SHORT / 10);
         let (k, msg) = code(c.update_obstacles(req).await);
         assert!(missed_deadline(k, &msg), "{k:?} {msg}");
     }

@@ -7,7 +7,7 @@
 //! loaded machine); the closing note has the measured figures.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant};
 use tig_core::geometry::Point;
 use tig_core::map::{Bounds, Clearance, Map, Obstacle, ObstacleId};
@@ -59,6 +59,13 @@ fn tangle(n: usize) -> (Scene, Point, Point) {
     (scene, start, goal)
 }
 
+/// The 3,000-wall tangle, built once for every test: under `offset` its
+/// covers take most of a debug run to fit.
+fn big_tangle() -> &'static (Scene, Point, Point) {
+    static TANGLE: OnceLock<(Scene, Point, Point)> = OnceLock::new();
+    TANGLE.get_or_init(|| tangle(3000))
+}
+
 fn expired() -> Budget {
     Budget { deadline: Some(Instant::now()), ..Budget::default() }
 }
@@ -92,7 +99,7 @@ fn long_polyline(n: usize) -> Vec<Point> {
 
 #[test]
 fn every_planner_stops_at_a_passed_deadline_and_at_a_cancellation() {
-    let (scene, start, goal) = tangle(3000);
+    let &(ref scene, start, goal) = big_tangle();
     for kind in PlannerKind::ALL {
         let planner = kind.planner();
         for (budget, want) in stopped_budgets() {
@@ -106,7 +113,7 @@ fn every_planner_stops_at_a_passed_deadline_and_at_a_cancellation() {
 
 #[test]
 fn every_planner_stops_soon_after_a_deadline_passes_during_its_work() {
-    let (scene, start, goal) = tangle(3000);
+    let &(ref scene, start, goal) = big_tangle();
     for kind in PlannerKind::ALL {
         let planner = kind.planner();
         let budget = Budget::with_timeout(Duration::from_millis(100));
@@ -123,7 +130,7 @@ fn every_planner_stops_soon_after_a_deadline_passes_during_its_work() {
 
 #[test]
 fn the_connectivity_proof_stops_at_a_passed_deadline_and_at_a_cancellation() {
-    let (scene, start, goal) = tangle(3000);
+    let &(ref scene, start, goal) = big_tangle();
     for (budget, want) in stopped_budgets() {
         let t = Instant::now();
         assert_eq!(separating_wall(&scene, &start, &goal, &budget), Err(want));
@@ -133,7 +140,7 @@ fn the_connectivity_proof_stops_at_a_passed_deadline_and_at_a_cancellation() {
 
 #[test]
 fn the_smoother_and_the_verifier_stop_at_a_passed_deadline_and_at_a_cancellation() {
-    let (scene, _, _) = tangle(3000);
+    let (scene, _, _) = big_tangle();
     let path = long_polyline(200_001);
     let zigzag = zigzag(400);
     for (budget, want) in stopped_budgets() {
@@ -157,7 +164,7 @@ fn zigzag(n: usize) -> Vec<Point> {
 
 #[test]
 fn resmoothing_and_the_metrics_stop_at_a_passed_deadline_and_at_a_cancellation() {
-    let (scene, _, _) = tangle(3000);
+    let (scene, _, _) = big_tangle();
     let path = zigzag(400);
     let params = SmoothParams::default();
     // The previous smoothing shares only its first turns with the new path,
