@@ -104,7 +104,7 @@ fn every_planner_stops_at_a_passed_deadline_and_at_a_cancellation() {
         let planner = kind.planner();
         for (budget, want) in stopped_budgets() {
             let t = Instant::now();
-            let got = planner.plan(&scene, start, goal, &budget).map(|p| p.waypoints.len());
+            let got = planner.plan(scene, start, goal, &budget).map(|p| p.waypoints.len());
             assert_eq!(got.map_err(|no| no.reason), Err(want.clone()), "{kind}");
             assert!(t.elapsed() < LOOSE, "{kind} took {:?} to see {want}", t.elapsed());
         }
@@ -118,7 +118,7 @@ fn every_planner_stops_soon_after_a_deadline_passes_during_its_work() {
         let planner = kind.planner();
         let budget = Budget::with_timeout(Duration::from_millis(100));
         let t = Instant::now();
-        let got = planner.plan(&scene, start, goal, &budget);
+        let got = planner.plan(scene, start, goal, &budget);
         // A planner may finish or give up for its own reasons first; if it
         // was still working at the deadline, it stopped then.
         if let Err(NoPath { reason, .. }) = &got {
@@ -133,7 +133,7 @@ fn the_connectivity_proof_stops_at_a_passed_deadline_and_at_a_cancellation() {
     let &(ref scene, start, goal) = big_tangle();
     for (budget, want) in stopped_budgets() {
         let t = Instant::now();
-        assert_eq!(separating_wall(&scene, &start, &goal, &budget), Err(want));
+        assert_eq!(separating_wall(scene, &start, &goal, &budget), Err(want));
         assert!(t.elapsed() < LOOSE, "took {:?}", t.elapsed());
     }
 }
@@ -145,13 +145,13 @@ fn the_smoother_and_the_verifier_stop_at_a_passed_deadline_and_at_a_cancellation
     let zigzag = zigzag(400);
     for (budget, want) in stopped_budgets() {
         let t = Instant::now();
-        assert_eq!(verify_polyline_within(&scene, &path, &budget), Err(want.clone()));
-        let smoothed = smooth_within(&scene, &zigzag, &SmoothParams::default(), &budget);
+        assert_eq!(verify_polyline_within(scene, &path, &budget), Err(want.clone()));
+        let smoothed = smooth_within(scene, &zigzag, &SmoothParams::default(), &budget);
         assert_eq!(smoothed.map(|s| s.polyline.len()), Err(want));
         assert!(t.elapsed() < LOOSE, "took {:?}", t.elapsed());
     }
     // Unbudgeted, the same check runs to its verdict.
-    assert_eq!(verify_polyline_within(&scene, &path, &Budget::default()), Ok(Ok(())));
+    assert_eq!(verify_polyline_within(scene, &path, &Budget::default()), Ok(Ok(())));
 }
 
 /// A zigzag of `n` points through the middle of the tangle: every segment
@@ -169,12 +169,12 @@ fn resmoothing_and_the_metrics_stop_at_a_passed_deadline_and_at_a_cancellation()
     let params = SmoothParams::default();
     // The previous smoothing shares only its first turns with the new path,
     // so resmoothing has most of the turns to search afresh.
-    let previous = smooth(&scene, &path[..4], &params);
+    let previous = smooth(scene, &path[..4], &params);
     for (budget, want) in stopped_budgets() {
         let t = Instant::now();
-        let again = resmooth_within(&scene, &path, &params, &previous, &path[..4], &budget);
+        let again = resmooth_within(scene, &path, &params, &previous, &path[..4], &budget);
         assert_eq!(again.map(|s| s.polyline.len()), Err(want.clone()));
-        assert_eq!(PathMetrics::compute_within(&scene, &path, &budget), Err(want));
+        assert_eq!(PathMetrics::compute_within(scene, &path, &budget), Err(want));
         assert!(t.elapsed() < LOOSE, "took {:?}", t.elapsed());
     }
     // A deadline that passes during the work stops it: unbudgeted, the
@@ -184,15 +184,15 @@ fn resmoothing_and_the_metrics_stop_at_a_passed_deadline_and_at_a_cancellation()
         let budget = Budget::with_timeout(Duration::from_millis(50));
         let t = Instant::now();
         let got = match which {
-            "metrics" => PathMetrics::compute_within(&scene, &path, &budget).map(|m| m.n_waypoints),
-            _ => resmooth_within(&scene, &path, &params, &previous, &path[..4], &budget)
+            "metrics" => PathMetrics::compute_within(scene, &path, &budget).map(|m| m.n_waypoints),
+            _ => resmooth_within(scene, &path, &params, &previous, &path[..4], &budget)
                 .map(|s| s.polyline.len()),
         };
         assert_eq!(got, Err(NoPathReason::DeadlineExceeded), "{which}");
         assert!(t.elapsed() < LOOSE + Duration::from_millis(50), "{which} took {:?}", t.elapsed());
     }
     // Unbudgeted, the same measure runs to its value: the zigzag enters walls.
-    let unbudgeted = PathMetrics::compute_within(&scene, &path[..3], &Budget::default()).unwrap();
+    let unbudgeted = PathMetrics::compute_within(scene, &path[..3], &Budget::default()).unwrap();
     assert!(unbudgeted.min_clearance_inflated_m < 0.0);
 }
 
